@@ -1,0 +1,149 @@
+"""The navigation graph of a house: nodes over the free floor 1–3 m apart, one in every doorway.
+
+It plays the part of Matterport's connectivity graph in R2R: reference paths follow it, and the
+waypoint predictor learns its neighbours as targets. Nodes are drawn by Poisson-disc sampling from
+the seed, preferring floor with clearance; an edge joins two nodes within `max_edge` metres whose
+straight segment stays on the navigable floor.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
+
+from tsnav.services.sim.house import House
+from tsnav.services.sim.navmesh import NavGrid
+
+
+@dataclass
+class NavGraph:
+    nodes: np.ndarray  # (N, 2) xy
+    rooms: np.ndarray  # (N,) room id of each node
+    doorway: np.ndarray  # (N,) door id for doorway nodes, -1 otherwise
+    edges: np.ndarray  # (E, 2) node index pairs, i < j
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.linalg.norm(self.nodes[self.edges[:, 0]] - self.nodes[self.edges[:, 1]], axis=1)
+
+    def adjacency(self) -> csr_matrix:
+        n = len(self.nodes)
+        w = self.lengths
+        rows = np.concatenate([self.edges[:, 0], self.edges[:, 1]])
+        cols = np.concatenate([self.edges[:, 1], self.edges[:, 0]])
+        return csr_matrix((np.concatenate([w, w]), (rows, cols)), shape=(n, n))
+
+    def neighbours(self, i: int) -> np.ndarray:
+        mask = (self.edges[:, 0] == i) | (self.edges[:, 1] == i)
+        pairs = self.edges[mask]
+        return np.where(pairs[:, 0] == i, pairs[:, 1], pairs[:, 0])
+
+    def shortest_route(self, a: int, b: int) -> list[int]:
+        """Node indices from a to b along the graph's shortest route."""
+        _, pred = dijkstra(self.adjacency(), indices=a, return_predecessors=True)
+        if pred[b] < 0 and a != b:
+            raise ValueError(f"nodes {a} and {b} are not connected")
+        route = [b]
+        while route[-1] != a:
+            route.append(int(pred[route[-1]]))
+        return route[::-1]
+
+    def distances_from(self, a: int) -> np.ndarray:
+        return dijkstra(self.adjacency(), indices=a)
+
+    def to_dict(self) -> dict:
+        return {
+            "nodes": np.round(self.nodes, 3).tolist(),
+            "rooms": self.rooms.tolist(),
+            "doorway": self.doorway.tolist(),
+            "edges": self.edges.tolist(),
+        }
+
+
+def build_navgraph(
+    house: House,
+    grid: NavGrid,
+    rng: np.random.Generator,
+    spacing: float = 1.5,
+    max_edge: float = 3.0,
+    min_clearance: float = 0.15,
+) -> NavGraph:
+    """Samples nodes and links them; connects stray components through extra nodes on shortest paths."""
+    spec = grid.spec
+    reachable = grid.largest_component()
+    nodes: list[np.ndarray] = []
+    doorway: list[int] = []
+    for door in house.doors:
+        p = np.array([door.x, door.y])
+        if grid.is_navigable(p) and reachable[tuple(spec.cell_of(p[None])[0])]:
+            nodes.append(p)
+            doorway.append(door.id)
+    # Poisson-disc over cells with clearance, visiting the most open floor first within random order
+    lattice = np.zeros_like(reachable)
+    lattice[::2, ::2] = True  # a 10 cm lattice is fine enough for 1.5 m spacing, and 4x cheaper
+    cand = np.argwhere(reachable & lattice & (grid.clearance >= min_clearance))
+    order = rng.permutation(len(cand))
+    cand = cand[order]
+    clear = grid.clearance[cand[:, 0], cand[:, 1]]
+    cand = cand[np.argsort(-np.minimum(clear, 0.6), kind="stable")]
+    pts = spec.centre_of(cand)
+    taken = np.array(nodes) if nodes else np.zeros((0, 2))
+    for p in pts:
+        if len(taken) and np.min(np.sum((taken - p) ** 2, axis=1)) < spacing * spacing:
+            continue
+        taken = np.vstack([taken, p])
+        doorway.append(-1)
+    nodes_arr = taken
+    edges = _link(grid, nodes_arr, max_edge)
+    nodes_arr, doorway_arr, edges = _join_components(grid, nodes_arr, np.array(doorway), edges, spacing, max_edge)
+    rooms = np.array([(house.room_at(x, y).id if house.room_at(x, y) else -1) for x, y in nodes_arr])
+    for i, d in enumerate(doorway_arr):  # a doorway node belongs to the first room of its door
+        if d >= 0:
+            rooms[i] = house.doors[d].rooms[0]
+    return NavGraph(nodes_arr, rooms, doorway_arr, edges)
+
+
+def _link(grid: NavGrid, nodes: np.ndarray, max_edge: float) -> np.ndarray:
+    edges = []
+    for i in range(len(nodes)):
+        d = np.linalg.norm(nodes[i + 1 :] - nodes[i], axis=1)
+        for k in np.flatnonzero(d <= max_edge):
+            j = i + 1 + int(k)
+            if grid.line_of_sight(nodes[i], nodes[j]):
+                edges.append((i, j))
+    return np.array(edges, dtype=np.int64).reshape(-1, 2)
+
+
+def _join_components(grid, nodes, doorway, edges, spacing, max_edge):
+    """Adds nodes along grid shortest paths until every node is in one connected component."""
+    for _ in range(50):
+        graph = NavGraph(nodes, np.zeros(len(nodes), int), doorway, edges)
+        n_comp, labels = connected_components(graph.adjacency(), directed=False)
+        if n_comp <= 1:
+            break
+        main = np.bincount(labels).argmax()
+        stray = np.flatnonzero(labels != main)
+        inside = np.flatnonzero(labels == main)
+        # the closest pair between a stray node and the main component, by straight distance
+        d = np.linalg.norm(nodes[stray][:, None] - nodes[inside][None], axis=2)
+        si, mi = np.unravel_index(np.argmin(d), d.shape)
+        path = grid.shortest_path(nodes[stray[si]], nodes[inside[mi]])
+        dense = _densify(path, spacing * 0.7)
+        extra = dense[1:-1]
+        nodes = np.vstack([nodes, extra]) if len(extra) else nodes
+        doorway = np.concatenate([doorway, -np.ones(len(extra), int)])
+        edges = _link(grid, nodes, max_edge)
+    return nodes, doorway, edges
+
+
+def _densify(path: np.ndarray, step: float) -> np.ndarray:
+    """Points along a polyline at most `step` apart, keeping its ends."""
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+        for t in np.linspace(0, 1, n + 1)[1:]:
+            out.append(a + (b - a) * t)
+    return np.array(out)

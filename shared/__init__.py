@@ -1,0 +1,2 @@
+"""tsnav: Three-Step Nav."""
+__version__ = "0.1.0"

@@ -1,0 +1,1 @@
+"""The benchmark: episodes, the speaker that writes their instructions, and the splits."""
