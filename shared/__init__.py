@@ -1,2 +1,3 @@
 """tsnav: Three-Step Nav."""
+
 __version__ = "0.1.0"

@@ -209,6 +209,10 @@ def _score(rects: dict[int, Rect], types: list[str]) -> float | None:
             continue
         if short < MIN_SIDE[types[rid]] - 1e-6 or long_ / short > MAX_ASPECT:
             return None
+        if (
+            r.area > 1.8 * AREA_RANGES[types[rid]][1]
+        ):  # stretched far past its kind (ProcTHOR's 95th percentile)
+            return None
         penalty += (long_ / short - 1.0) ** 2
         target = np.mean(AREA_RANGES[types[rid]])
         penalty += 0.5 * abs(np.log(r.area / target))

@@ -25,11 +25,13 @@ FRONT_MARGIN = 0.5
 MIDDLE_MARGIN = 0.35
 PATH_HALF_WIDTH = 0.35
 DOOR_CLEARANCE = 0.9
+MAX_WALL_MOUNTED = 4  # paintings, mirrors, clocks, wall TVs per room (ProcTHOR: 0-4 paintings)
+MIN_OPEN_AREA = 1.0  # m² of floor the agent's corridor must reach in every room
 # What each room type gets first, in this order; a tuple means one of its members.
 PRIORITY: dict[str, list[str | tuple[str, ...]]] = {
     "bedroom": ["bed", "wardrobe"],
     "kitchen": ["refrigerator", "stove", "kitchen_sink", "kitchen_counter"],
-    "bathroom": ["toilet", "bathroom_sink", ("bathtub", "shower")],
+    "bathroom": ["toilet", "bathroom_sink", ("shower", "bathtub")],
     "living_room": ["sofa", "tv_stand", "armchair"],
     "dining_room": ["dining_table"],
     "office": ["desk", "bookshelf"],
@@ -47,7 +49,8 @@ class _RoomCanvas:
     room: Room
     inner: Rect  # the free floor: the room rectangle less its walls
     occupied: np.ndarray  # objects' footprints (for the corridor check)
-    reserved: np.ndarray  # footprints plus margins and door zones (for placement)
+    reserved: np.ndarray  # footprints plus their margins
+    door_zone: np.ndarray  # kept clear in front of each doorway
     door_cells: list[tuple[int, int]]
     tall_on_side: dict[str, list[tuple[float, float]]]  # intervals along each wall with tall furniture
 
@@ -82,7 +85,15 @@ def _door_side(door: Door, inner: Rect) -> str:
 def _new_canvas(room: Room, outline: Rect, doors: list[Door]) -> _RoomCanvas:
     inner = _inner_rect(room, outline)
     shape = (max(int(round(inner.depth / CELL)), 1), max(int(round(inner.width / CELL)), 1))
-    canvas = _RoomCanvas(room, inner, np.zeros(shape, bool), np.zeros(shape, bool), [], {s: [] for s in SIDE_YAW})
+    canvas = _RoomCanvas(
+        room,
+        inner,
+        np.zeros(shape, bool),
+        np.zeros(shape, bool),
+        np.zeros(shape, bool),
+        [],
+        {s: [] for s in SIDE_YAW},
+    )
     for door in doors:
         if room.id not in door.rooms:
             continue
@@ -94,7 +105,7 @@ def _new_canvas(room: Room, outline: Rect, doors: list[Door]) -> _RoomCanvas:
             "west": Rect(inner.x0, door.y - hw, inner.x0 + DOOR_CLEARANCE, door.y + hw),
             "east": Rect(inner.x1 - DOOR_CLEARANCE, door.y - hw, inner.x1, door.y + hw),
         }[side]
-        canvas.reserved[canvas.cells(zone)] = True
+        canvas.door_zone[canvas.cells(zone)] = True
         # a cell just inside the doorway, which the corridor check must keep connected
         px = min(max(door.x, inner.x0 + 0.2), inner.x1 - 0.2)
         py = min(max(door.y, inner.y0 + 0.2), inner.y1 - 0.2)
@@ -123,7 +134,7 @@ def _corridors_ok(canvas: _RoomCanvas) -> bool:
     if len(door_labels) > 1:
         return False
     main = door_labels.pop() if door_labels else int(np.argmax(np.bincount(labels.ravel())[1:]) + 1)
-    return (labels == main).sum() >= 0.3 * free.size
+    return (labels == main).sum() * CELL * CELL >= MIN_OPEN_AREA
 
 
 def _footprint(x: float, y: float, yaw: float, w: float, d: float) -> Rect:
@@ -162,7 +173,9 @@ class Furnisher:
     def _colour(self, kind: ObjectKind) -> str:
         return str(self.rng.choice(kind.colours))
 
-    def _add(self, canvas: _RoomCanvas, kind: ObjectKind, x, y, z, yaw, w, d, h, colour, on=None) -> PlacedObject:
+    def _add(
+        self, canvas: _RoomCanvas, kind: ObjectKind, x, y, z, yaw, w, d, h, colour, on=None
+    ) -> PlacedObject:
         obj = PlacedObject(
             id=len(self.objects),
             category=kind.category,
@@ -181,7 +194,10 @@ class Furnisher:
         self.objects.append(obj)
         return obj
 
-    def _fits(self, canvas: _RoomCanvas, footprint: Rect, margin_rect: Rect) -> bool:
+    def _fits(self, canvas: _RoomCanvas, footprint: Rect, margin_rect: Rect | None) -> bool:
+        """Inside the room; a new object's footprint keeps off the door zones and earlier margins, and its
+        own margin keeps off earlier footprints. Companions (margin None: chairs at a table) only avoid
+        footprints; the corridor check still keeps every doorway passable."""
         inner = canvas.inner
         if (
             footprint.x0 < inner.x0 + WALL_PAD - 1e-6
@@ -190,9 +206,14 @@ class Furnisher:
             or footprint.y1 > inner.y1 - WALL_PAD + 1e-6
         ):
             return False
-        return not canvas.reserved[canvas.cells(footprint)].any()
+        cells = canvas.cells(footprint)
+        if margin_rect is None:
+            return not canvas.occupied[cells].any()
+        if canvas.door_zone[cells].any():
+            return False
+        return not canvas.reserved[cells].any() and not canvas.occupied[canvas.cells(margin_rect)].any()
 
-    def _commit(self, canvas: _RoomCanvas, footprint: Rect, margin_rect: Rect, blocks: bool) -> bool:
+    def _commit(self, canvas: _RoomCanvas, footprint: Rect, margin_rect: Rect | None, blocks: bool) -> bool:
         """Marks a footprint as taken, unless it would cut the room's corridors."""
         sl = canvas.cells(footprint)
         if blocks:
@@ -201,7 +222,7 @@ class Furnisher:
             if not _corridors_ok(canvas):
                 canvas.occupied[sl] = before
                 return False
-        canvas.reserved[canvas.cells(margin_rect)] = True
+        canvas.reserved[canvas.cells(margin_rect or footprint)] = True
         return True
 
     def _try_wall(self, canvas: _RoomCanvas, kind: ObjectKind, corner: bool, tries: int = 25):
@@ -232,22 +253,30 @@ class Furnisher:
                 return self._add(canvas, kind, x, y, 0.0, yaw, w, d, h, self._colour(kind)), side
         return None
 
-    def _try_middle(self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 25, margin: float = MIDDLE_MARGIN):
+    def _try_middle(
+        self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 25, margin: float = MIDDLE_MARGIN
+    ):
         inner = canvas.inner
-        for _ in range(tries):
+        seats = kind.category == "dining_table"  # leave room for the chairs that come with it
+        for attempt in range(tries):
+            if seats:
+                margin = 0.65 if attempt < tries // 2 else MIDDLE_MARGIN
             yaw = float(self.rng.choice([0.0, math.pi / 2, math.pi, -math.pi / 2]))
             w, d, h = self._size(kind)
             ext = (d / 2, w / 2) if round(yaw / (math.pi / 2)) % 2 else (w / 2, d / 2)
             pad = WALL_PAD + margin
             if inner.width - 2 * (ext[0] + pad) < 0 or inner.depth - 2 * (ext[1] + pad) < 0:
                 continue
-            # middle objects gather towards the room centre, as real furniture does
+            # middle objects gather towards the room centre, as real furniture does, then anywhere
             cx, cy = inner.centre
-            x = cx + float(self.rng.normal(0, 0.2)) * (inner.width / 2 - ext[0] - pad)
-            y = cy + float(self.rng.normal(0, 0.2)) * (inner.depth / 2 - ext[1] - pad)
+            spread = 0.2 if attempt < tries // 2 else 10.0
+            fx = float(np.clip(self.rng.normal(0, spread), -1, 1))
+            fy = float(np.clip(self.rng.normal(0, spread), -1, 1))
+            x = cx + fx * (inner.width / 2 - ext[0] - pad)
+            y = cy + fy * (inner.depth / 2 - ext[1] - pad)
             fp = _footprint(x, y, yaw, w, d)
             m = _expand(fp, yaw, margin, margin, margin)
-            if self._fits(canvas, m, m) and self._commit(canvas, fp, m, kind.blocks):
+            if self._fits(canvas, fp, m) and self._commit(canvas, fp, m, kind.blocks):
                 return self._add(canvas, kind, x, y, 0.0, yaw, w, d, h, self._colour(kind))
         return None
 
@@ -264,24 +293,35 @@ class Furnisher:
 
     def _try_wall_mount(self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 20):
         inner = canvas.inner
-        door_sides = {(_door_side(dr, inner), dr.x if dr.axis == "x" else dr.y, dr.width) for dr in self.doors if canvas.room.id in dr.rooms}
+        door_sides = {
+            (_door_side(dr, inner), dr.x if dr.axis == "x" else dr.y, dr.width)
+            for dr in self.doors
+            if canvas.room.id in dr.rooms
+        }
         for _ in range(tries):
             side = str(self.rng.choice(list(SIDE_YAW)))
             span = inner.width if side in ("south", "north") else inner.depth
             w, d, h = self._size(kind, max_width=span - 0.6)
             if w < kind.width[0] - 1e-9:
                 continue
-            along = float(self.rng.uniform(0.3 + w / 2, span - 0.3 - w / 2))
+            lo, hi = 0.3 + w / 2, span - 0.3 - w / 2
+            along = float(self.rng.uniform(lo, max(lo, hi)))
             origin = inner.x0 if side in ("south", "north") else inner.y0
             a0, a1 = origin + along - w / 2, origin + along + w / 2
             if any(s == side and abs(c - (origin + along)) < (wd + w) / 2 + 0.2 for s, c, wd in door_sides):
                 continue
             z = float(self.rng.uniform(*kind.mount_height))
-            if any(lo < along + w / 2 and along - w / 2 < hi for lo, hi in canvas.tall_on_side[side]) and z < 1.6:
+            if (
+                any(lo < along + w / 2 and along - w / 2 < hi for lo, hi in canvas.tall_on_side[side])
+                and z < 1.6
+            ):
                 continue
             if any(  # no two wall-mounted things overlap on one wall
-                o.room == canvas.room.id and CATALOGUE[o.category].anchor == "wall_mount" and _side_of(o) == side
-                and abs((o.x if side in ("south", "north") else o.y) - (origin + along)) < (o.width + w) / 2 + 0.1
+                o.room == canvas.room.id
+                and CATALOGUE[o.category].anchor == "wall_mount"
+                and _side_of(o) == side
+                and abs((o.x if side in ("south", "north") else o.y) - (origin + along))
+                < (o.width + w) / 2 + 0.1
                 for o in self.objects
             ):
                 continue
@@ -298,8 +338,10 @@ class Furnisher:
 
     def _try_on_top(self, canvas: _RoomCanvas, kind: ObjectKind):
         hosts = [
-            o for o in self.objects
-            if o.room == canvas.room.id and o.category in TOP_HOSTS
+            o
+            for o in self.objects
+            if o.room == canvas.room.id
+            and o.category in TOP_HOSTS
             and not any(c.on == o.id for c in self.objects)
         ]
         if not hosts:
@@ -314,7 +356,7 @@ class Furnisher:
         y = host.y + off * math.sin(host.yaw)
         return self._add(canvas, kind, x, y, host.height, host.yaw, w, d, h, self._colour(kind), on=host.id)
 
-    def _place(self, canvas: _RoomCanvas, kind: ObjectKind):
+    def _place(self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 25):
         if kind.category == "rug":
             return self._try_rug(canvas, kind)
         if kind.anchor == "wall_mount":
@@ -322,9 +364,22 @@ class Furnisher:
         if kind.anchor == "on_counter":
             return self._try_on_top(canvas, kind)
         if kind.anchor in ("wall", "corner"):
-            placed = self._try_wall(canvas, kind, corner=kind.anchor == "corner")
+            placed = self._try_wall(canvas, kind, corner=kind.anchor == "corner", tries=tries)
             return placed[0] if placed else None
-        return self._try_middle(canvas, kind)
+        return self._try_middle(canvas, kind, tries=tries)
+
+    def _place_group(self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 25) -> PlacedObject | None:
+        """Places an object with its companions; a dining table no chair fits at is taken back."""
+        snapshot = (canvas.occupied.copy(), canvas.reserved.copy(), len(self.objects))
+        obj = self._place(canvas, kind, tries)
+        if obj is None:
+            return None
+        self._companions(canvas, obj)
+        if obj.category == "dining_table" and len(self.objects) == snapshot[2] + 1:
+            canvas.occupied, canvas.reserved = snapshot[0], snapshot[1]
+            del self.objects[snapshot[2] :]
+            return None
+        return obj
 
     def _companions(self, canvas: _RoomCanvas, obj: PlacedObject) -> None:
         """Objects that come in groups: chairs round a dining table, a chair at a desk, nightstands by a bed."""
@@ -340,33 +395,54 @@ class Furnisher:
         return host.x + c * lx - s * ly, host.y + s * lx + c * ly
 
     def _beside(self, canvas: _RoomCanvas, host: PlacedObject, kind: ObjectKind, slots) -> None:
+        if canvas.room.type not in kind.rooms:
+            return
         for sx, sy in slots:
             w, d, h = self._size(kind)
             if sy:  # in front, facing the host
-                lx, ly, yaw = 0.0, host.depth / 2 + d / 2 - 0.1, host.yaw + math.pi
+                lx, ly, yaw = 0.0, host.depth / 2 + d / 2 + 0.05, host.yaw + math.pi
             else:  # at the host's side, back to the same wall
                 lx, ly, yaw = sx * (host.width / 2 + w / 2 + 0.05), -host.depth / 2 + d / 2, host.yaw
             x, y = self._local_to_world(host, lx, ly)
             fp = _footprint(x, y, yaw, w, d)
-            if self._fits(canvas, fp, fp) and self._commit(canvas, fp, fp, kind.blocks):
-                self._add(canvas, kind, x, y, 0.0, (yaw + math.pi) % (2 * math.pi) - math.pi, w, d, h, self._colour(kind))
+            if self._fits(canvas, fp, None) and self._commit(canvas, fp, None, kind.blocks):
+                self._add(
+                    canvas,
+                    kind,
+                    x,
+                    y,
+                    0.0,
+                    (yaw + math.pi) % (2 * math.pi) - math.pi,
+                    w,
+                    d,
+                    h,
+                    self._colour(kind),
+                )
 
     def _chairs_around(self, canvas: _RoomCanvas, table: PlacedObject) -> None:
         kind = CATALOGUE["chair"]
+        if canvas.room.type not in kind.rooms:
+            return
         colour = self._colour(kind)
         w, d, h = self._size(kind)
         per_side = max(1, min(3, int(table.width / 0.6)))
         slots = []
         for k in range(per_side):
             lx = (k - (per_side - 1) / 2) * table.width / per_side
-            slots += [(lx, table.depth / 2 + d / 2 - 0.08, math.pi), (lx, -table.depth / 2 - d / 2 + 0.08, 0.0)]
+            slots += [
+                (lx, table.depth / 2 + d / 2 + 0.03, math.pi),
+                (lx, -table.depth / 2 - d / 2 - 0.03, 0.0),
+            ]
         if table.width > 1.3:
-            slots += [(table.width / 2 + d / 2 - 0.05, 0.0, math.pi / 2), (-table.width / 2 - d / 2 + 0.05, 0.0, -math.pi / 2)]
+            slots += [
+                (table.width / 2 + d / 2 + 0.03, 0.0, math.pi / 2),
+                (-table.width / 2 - d / 2 - 0.03, 0.0, -math.pi / 2),
+            ]
         for lx, ly, rel in slots:
             x, y = self._local_to_world(table, lx, ly)
             yaw = (table.yaw + rel + math.pi) % (2 * math.pi) - math.pi
             fp = _footprint(x, y, yaw, w, d)
-            if self._fits(canvas, fp, fp) and self._commit(canvas, fp, fp, kind.blocks):
+            if self._fits(canvas, fp, None) and self._commit(canvas, fp, None, kind.blocks):
                 self._add(canvas, kind, x, y, 0.0, yaw, w, d, h, colour)
 
     def furnish(self, room: Room) -> None:
@@ -374,19 +450,23 @@ class Furnisher:
         kinds = kinds_for_room(room.type)
         limit = int(np.clip(room.rect.area / 2.6, 3, 9))
         floor_count = 0
-        priority = []
+        firsts: set[str] = set()
         for entry in PRIORITY.get(room.type, []):
             options = [c for c in ((entry,) if isinstance(entry, str) else entry) if c in CATALOGUE]
-            if options:
-                priority.append(CATALOGUE[str(self.rng.choice(options))])
-        firsts = {k.category for k in priority}
-        ordinary = [k for k in kinds if k.category not in firsts and k.category not in ("chair", "office_chair", "nightstand")]
-        for kind in priority:
-            obj = self._place(canvas, kind)
-            if obj is not None:
-                floor_count += kind.anchor not in ("wall_mount", "on_counter")
-                self._companions(canvas, obj)
+            firsts.update(options)
+            for category in self.rng.permutation(options):
+                kind = CATALOGUE[str(category)]
+                obj = self._place_group(canvas, kind, tries=60)
+                if obj is not None:
+                    floor_count += kind.anchor not in ("wall_mount", "on_counter")
+                    break
+        ordinary = [
+            k
+            for k in kinds
+            if k.category not in firsts and k.category not in ("chair", "office_chair", "nightstand")
+        ]
         placed = {o.category for o in self.objects if o.room == room.id}
+        wall_mounted = 0
         for _ in range(40):
             if floor_count >= limit:
                 break
@@ -398,14 +478,18 @@ class Furnisher:
             if weights.sum() <= 0:
                 break
             kind = pool[int(self.rng.choice(len(pool), p=weights / weights.sum()))]
-            obj = self._place(canvas, kind)
+            if kind.anchor == "wall_mount" and wall_mounted >= MAX_WALL_MOUNTED:
+                ordinary = [k for k in ordinary if k.anchor != "wall_mount"]
+                continue
+            obj = self._place_group(canvas, kind)
             if obj is None:
                 ordinary = [k for k in ordinary if k is not kind]
                 continue
             placed.add(kind.category)
-            if kind.anchor not in ("wall_mount", "on_counter"):
+            if kind.anchor == "wall_mount":
+                wall_mounted += 1
+            elif kind.anchor != "on_counter":
                 floor_count += 1
-            self._companions(canvas, obj)
 
 
 def _side_of(obj: PlacedObject) -> str:

@@ -149,10 +149,12 @@ class House:
             outline=Rect(**data["outline"]),
             wall_height=float(data["wall_height"]),
             rooms=[
-                Room(r["id"], r["type"], Rect(**r["rect"]), r["floor"], tuple(r["wall_rgb"])) for r in data["rooms"]
+                Room(r["id"], r["type"], Rect(**r["rect"]), r["floor"], tuple(r["wall_rgb"]))
+                for r in data["rooms"]
             ],
             walls=[
-                Wall(w["x0"], w["y0"], w["x1"], w["y1"], tuple(w["rooms"]), w["thickness"]) for w in data["walls"]
+                Wall(w["x0"], w["y0"], w["x1"], w["y1"], tuple(w["rooms"]), w["thickness"])
+                for w in data["walls"]
             ],
             doors=[Door(**{**d, "rooms": tuple(d["rooms"])}) for d in data["doors"]],
             objects=[PlacedObject(**o) for o in data["objects"]],

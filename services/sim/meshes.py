@@ -111,7 +111,7 @@ def _capsule(radius: float, half: float):
     return mesh.arrays()
 
 
-def _axis_rotation(axis: str) -> np.ndarray:
+def axis_rotation(axis: str) -> np.ndarray:
     """Rotation taking local z to the part's long axis, as MJCF's zaxis does."""
     if axis == "x":
         return np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -135,7 +135,7 @@ def part_triangles(part: Part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         v, n, f = _ellipsoid(size)
     else:
         raise ValueError(f"unknown part shape {part.shape!r}")
-    rot = _axis_rotation(part.axis)
+    rot = axis_rotation(part.axis)
     return v @ rot.T + np.asarray(part.pos), n @ rot.T, f
 
 

@@ -12,12 +12,13 @@ from __future__ import annotations
 import math
 from xml.sax.saxutils import quoteattr
 
+import mujoco
 import numpy as np
 
 from tsnav.services.sim.catalogue import CATALOGUE, Part, build_parts
 from tsnav.services.sim.config import SimConfig
 from tsnav.services.sim.house import EXTERIOR, House, PlacedObject, Wall
-from tsnav.services.sim.meshes import Mesh, mesh_asset, part_triangles, placed
+from tsnav.services.sim.meshes import Mesh, axis_rotation, mesh_asset, part_triangles, placed
 
 GROUP_STRUCTURE, GROUP_FURNITURE, GROUP_SEGMENTATION, GROUP_COLLISION, GROUP_AGENT = 0, 1, 2, 3, 4
 RGB_GROUPS = (GROUP_STRUCTURE, GROUP_FURNITURE)
@@ -63,7 +64,9 @@ def _materials() -> list[str]:
     return lines
 
 
-def _box(name: str, centre: tuple[float, float, float], half: tuple[float, float, float], **attrs: str) -> str:
+def _box(
+    name: str, centre: tuple[float, float, float], half: tuple[float, float, float], **attrs: str
+) -> str:
     extra = " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items())
     return f'<geom name="{name}" type="box" pos="{_f(*centre)}" size="{_f(*half)}" {extra}/>'
 
@@ -135,21 +138,40 @@ def _door_frames(house: House) -> list[tuple[tuple[float, float, float], tuple[f
 
 
 class _Batches:
-    """Merged meshes keyed by colour; each becomes one geom, so one draw call per colour."""
+    """Drawn parts of one kind, merged into one mesh per colour (one draw call each), or, with
+    merge=False, kept as one primitive geom per part (for the benchmark that shows what merging buys)."""
 
-    def __init__(self, prefix: str):
+    def __init__(self, prefix: str, merge: bool = True):
         self.prefix = prefix
+        self.merge = merge
         self.meshes: dict[tuple[float, ...], Mesh] = {}
+        self.primitives: list[str] = []
 
-    def add(self, rgba: tuple[float, ...], v: np.ndarray, n: np.ndarray, f: np.ndarray) -> None:
-        key = tuple(round(float(c), 3) for c in rgba)
-        self.meshes.setdefault(key, Mesh()).add(v, n, f)
+    def add_part(self, part: Part, x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> None:
+        if self.merge:
+            v, n, f = part_triangles(part)
+            v, n = placed(v, n, x, y, z, yaw)
+            key = tuple(round(float(c), 3) for c in part.rgba)
+            self.meshes.setdefault(key, Mesh()).add(v, n, f)
+            return
+        c, s = math.cos(yaw), math.sin(yaw)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ axis_rotation(part.axis)
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, rot.ravel())
+        pos = np.array([x, y, z]) + np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.asarray(
+            part.pos
+        )
+        self.primitives.append(
+            f'<geom name="{self.prefix}_p{len(self.primitives)}" type="{part.shape}" size="{_f(*part.size)}" '
+            f'pos="{_f(*pos)}" quat="{_f(*quat)}" rgba="{_f(*part.rgba)}" group="{{group}}" contype="0" conaffinity="0"/>'
+        )
 
     def add_box(self, rgba, centre, half) -> None:
-        v, n, f = part_triangles(Part("box", tuple(half), tuple(centre), (0, 0, 0, 1)))
-        self.add(rgba, v, n, f)
+        self.add_part(Part("box", tuple(half), tuple(centre), tuple(rgba)))
 
     def emit(self, group: int) -> tuple[list[str], list[str]]:
+        if not self.merge:
+            return [], [g.replace("{group}", str(group)) for g in self.primitives]
         assets, geoms = [], []
         for k, (rgba, mesh) in enumerate(self.meshes.items()):
             name = self.prefix if len(self.meshes) == 1 else f"{self.prefix}_{k}"
@@ -167,7 +189,7 @@ def object_parts(house: House, obj: PlacedObject) -> list[Part]:
     return build_parts(CATALOGUE[obj.category], obj.width, obj.depth, obj.height, obj.colour, rng)
 
 
-def _body(house: House) -> tuple[list[str], list[str]]:
+def _body(house: House, merge: bool = True) -> tuple[list[str], list[str]]:
     """Assets and worldbody geoms of the static house: drawn meshes plus invisible collision boxes."""
     rooms = {r.id: r for r in house.rooms}
     geoms: list[str] = []
@@ -175,29 +197,42 @@ def _body(house: House) -> tuple[list[str], list[str]]:
     for room in house.rooms:
         r = room.rect
         geoms.append(
-            _box(f"floor_{room.id}", (*r.centre, -0.01), (r.width / 2, r.depth / 2, 0.01), material=room.floor,
-                 group=str(GROUP_STRUCTURE), contype="0", conaffinity="0")
+            _box(
+                f"floor_{room.id}",
+                (*r.centre, -0.01),
+                (r.width / 2, r.depth / 2, 0.01),
+                material=room.floor,
+                group=str(GROUP_STRUCTURE),
+                contype="0",
+                conaffinity="0",
+            )
         )
         geoms.append(
-            _box(f"ceiling_{room.id}", (*r.centre, house.wall_height + 0.02), (r.width / 2, r.depth / 2, 0.02),
-                 material="ceiling", group=str(GROUP_STRUCTURE), contype="0", conaffinity="0")
+            _box(
+                f"ceiling_{room.id}",
+                (*r.centre, house.wall_height + 0.02),
+                (r.width / 2, r.depth / 2, 0.02),
+                material="ceiling",
+                group=str(GROUP_STRUCTURE),
+                contype="0",
+                conaffinity="0",
+            )
         )
     # one wall mesh per room, so a segmentation pixel on a wall names its room
-    walls = {r.id: _Batches(f"walls_room_{r.id}") for r in house.rooms}
+    walls = {r.id: _Batches(f"walls_room_{r.id}", merge) for r in house.rooms}
     for k, (rid, centre, half) in enumerate(_wall_boxes(house)):
         walls[rid].add_box(rooms[rid].wall_rgb + (1.0,), centre, half)
         geoms.append(_box(f"wall_{k}", centre, half, group=str(GROUP_COLLISION), rgba="0.5 0.5 0.5 1"))
-    frames = _Batches("doorframes")
+    frames = _Batches("doorframes", merge)
     for centre, half in _door_frames(house):
         frames.add_box(FRAME_RGB + (1.0,), centre, half)
-    furniture = _Batches("furniture")
+    furniture = _Batches("furniture", merge)
     for obj in house.objects:
         per_object = Mesh()
         for part in object_parts(house, obj):
+            furniture.add_part(part, obj.x, obj.y, obj.z, obj.yaw)
             v, n, f = part_triangles(part)
-            v, n = placed(v, n, obj.x, obj.y, obj.z, obj.yaw)
-            furniture.add(part.rgba, v, n, f)
-            per_object.add(v, n, f)
+            per_object.add(*placed(v, n, obj.x, obj.y, obj.z, obj.yaw), f)
         name = f"obj_{obj.id}_{obj.category}"
         assets.append(mesh_asset(name, per_object))
         geoms.append(
@@ -211,10 +246,18 @@ def _body(house: House) -> tuple[list[str], list[str]]:
             if abs(c * s) > 1e-6:
                 raise ValueError(f"object {obj.id} has yaw {obj.yaw}: only quarter turns are supported")
             geoms.append(
-                _box(f"obj_{obj.id}_collision", (obj.x, obj.y, obj.z + obj.height / 2), (hx, hy, obj.height / 2),
-                     group=str(GROUP_COLLISION), rgba="1 0 0 0.3")
+                _box(
+                    f"obj_{obj.id}_collision",
+                    (obj.x, obj.y, obj.z + obj.height / 2),
+                    (hx, hy, obj.height / 2),
+                    group=str(GROUP_COLLISION),
+                    rgba="1 0 0 0.3",
+                )
             )
-    batched = [(b, GROUP_STRUCTURE) for b in walls.values()] + [(frames, GROUP_STRUCTURE), (furniture, GROUP_FURNITURE)]
+    batched = [(b, GROUP_STRUCTURE) for b in walls.values()] + [
+        (frames, GROUP_STRUCTURE),
+        (furniture, GROUP_FURNITURE),
+    ]
     for batches, group in batched:
         a, g = batches.emit(group)
         assets += a
@@ -222,7 +265,7 @@ def _body(house: House) -> tuple[list[str], list[str]]:
     return assets, geoms
 
 
-def _lights(house: House) -> list[str]:
+def _lights(house: House, shadows: bool) -> list[str]:
     """One ceiling light per room; OpenGL's fixed pipeline uses at most 8, so the largest rooms win."""
     rooms = sorted(house.rooms, key=lambda r: -r.rect.area)[:7]
     lines = []
@@ -230,7 +273,7 @@ def _lights(house: House) -> list[str]:
         cx, cy = room.rect.centre
         lines.append(
             f'<light name="light_{room.id}" pos="{_f(cx, cy, house.wall_height - 0.25)}" dir="0 0 -1" '
-            f'directional="false" castshadow="false" diffuse="0.32 0.3 0.27" specular="0.05 0.05 0.05" '
+            f'directional="false" castshadow="{str(shadows).lower()}" diffuse="0.32 0.3 0.27" specular="0.05 0.05 0.05" '
             f'cutoff="180" exponent="0" attenuation="1 0.1 0.05"/>'
         )
     return lines
@@ -257,12 +300,12 @@ def _agent(cfg: SimConfig) -> list[str]:
     return lines
 
 
-def house_to_mjcf(house: House, cfg: SimConfig | None = None) -> str:
-    """The whole house and agent as an MJCF document."""
+def house_to_mjcf(house: House, cfg: SimConfig | None = None, merge: bool = True) -> str:
+    """The whole house and agent as an MJCF document (merge=False: one geom per drawn part)."""
     cfg = cfg or SimConfig()
     s = cfg.sensors
     size = max(s.rgb_size, s.depth_size, s.segmentation_size)
-    assets, geoms = _body(house)
+    assets, geoms = _body(house, merge)
     lines = [
         f'<mujoco model="tsnav_house_{house.seed}">',
         '<compiler angle="radian"/>',
@@ -279,7 +322,7 @@ def house_to_mjcf(house: House, cfg: SimConfig | None = None) -> str:
         *assets,
         "</asset>",
         "<worldbody>",
-        *_lights(house),
+        *_lights(house, s.shadows),
         *geoms,
         *_agent(cfg),
         "</worldbody>",

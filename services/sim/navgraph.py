@@ -22,7 +22,7 @@ from tsnav.services.sim.navmesh import NavGrid
 class NavGraph:
     nodes: np.ndarray  # (N, 2) xy
     rooms: np.ndarray  # (N,) room id of each node
-    doorway: np.ndarray  # (N,) door id for doorway nodes, -1 otherwise
+    doorway: np.ndarray  # (N,) door id for the nodes either side of a doorway, -1 otherwise
     edges: np.ndarray  # (E, 2) node index pairs, i < j
 
     @property
@@ -77,10 +77,15 @@ def build_navgraph(
     nodes: list[np.ndarray] = []
     doorway: list[int] = []
     for door in house.doors:
-        p = np.array([door.x, door.y])
-        if grid.is_navigable(p) and reachable[tuple(spec.cell_of(p[None])[0])]:
-            nodes.append(p)
-            doorway.append(door.id)
+        # a node on each side of the doorway, on its axis, so an edge passes straight through it
+        normal = np.array([0.0, 1.0]) if door.axis == "x" else np.array([1.0, 0.0])
+        for side in (-1.0, 1.0):
+            for offset in (0.75, 0.6, 0.9, 0.45):
+                p = np.array([door.x, door.y]) + side * offset * normal
+                if grid.is_navigable(p) and reachable[tuple(spec.cell_of(p[None])[0])]:
+                    nodes.append(p)
+                    doorway.append(door.id)
+                    break
     # Poisson-disc over cells with clearance, visiting the most open floor first within random order
     lattice = np.zeros_like(reachable)
     lattice[::2, ::2] = True  # a 10 cm lattice is fine enough for 1.5 m spacing, and 4x cheaper
@@ -98,11 +103,12 @@ def build_navgraph(
         doorway.append(-1)
     nodes_arr = taken
     edges = _link(grid, nodes_arr, max_edge)
-    nodes_arr, doorway_arr, edges = _join_components(grid, nodes_arr, np.array(doorway), edges, spacing, max_edge)
+    # joining paths keep off the walls, so their corners are proper places to stand and see from
+    roomy = NavGrid(grid.navigable & (grid.clearance >= min_clearance), spec)
+    nodes_arr, doorway_arr, edges = _join_components(
+        grid, roomy, nodes_arr, np.array(doorway), edges, max_edge
+    )
     rooms = np.array([(house.room_at(x, y).id if house.room_at(x, y) else -1) for x, y in nodes_arr])
-    for i, d in enumerate(doorway_arr):  # a doorway node belongs to the first room of its door
-        if d >= 0:
-            rooms[i] = house.doors[d].rooms[0]
     return NavGraph(nodes_arr, rooms, doorway_arr, edges)
 
 
@@ -117,33 +123,68 @@ def _link(grid: NavGrid, nodes: np.ndarray, max_edge: float) -> np.ndarray:
     return np.array(edges, dtype=np.int64).reshape(-1, 2)
 
 
-def _join_components(grid, nodes, doorway, edges, spacing, max_edge):
-    """Adds nodes along grid shortest paths until every node is in one connected component."""
-    for _ in range(50):
-        graph = NavGraph(nodes, np.zeros(len(nodes), int), doorway, edges)
-        n_comp, labels = connected_components(graph.adjacency(), directed=False)
+def _join_components(grid: NavGrid, roomy: NavGrid, nodes, doorway, edges, max_edge: float):
+    """Joins stray components to the main one along grid shortest paths.
+
+    A string-pulled path's consecutive corners see each other, so the corners (split so no piece
+    is longer than an edge may be) become nodes chained by edges that are free by construction.
+    """
+    forced: list[tuple[int, int]] = []
+    for _ in range(200):
+        adj = NavGraph(nodes, np.zeros(len(nodes), int), doorway, edges).adjacency()
+        n_comp, labels = connected_components(adj, directed=False)
         if n_comp <= 1:
             break
         main = np.bincount(labels).argmax()
-        stray = np.flatnonzero(labels != main)
-        inside = np.flatnonzero(labels == main)
-        # the closest pair between a stray node and the main component, by straight distance
+        stray, inside = np.flatnonzero(labels != main), np.flatnonzero(labels == main)
         d = np.linalg.norm(nodes[stray][:, None] - nodes[inside][None], axis=2)
         si, mi = np.unravel_index(np.argmin(d), d.shape)
-        path = grid.shortest_path(nodes[stray[si]], nodes[inside[mi]])
-        dense = _densify(path, spacing * 0.7)
-        extra = dense[1:-1]
-        nodes = np.vstack([nodes, extra]) if len(extra) else nodes
-        doorway = np.concatenate([doorway, -np.ones(len(extra), int)])
-        edges = _link(grid, nodes, max_edge)
+        a, b = int(stray[si]), int(inside[mi])
+        try:
+            route = roomy.shortest_path(nodes[a], nodes[b])
+        except ValueError:  # the stray node is in a tight spot: route it on the full floor
+            route = grid.shortest_path(nodes[a], nodes[b])
+        path = _sparse_chain(grid, route, 0.9 * max_edge)
+        chain = [a]
+        for k in range(1, len(path) - 1):
+            p, after = path[k], path[k + 1]
+            # reuse a node close by if it links both ways, so joins keep the nodes spaced out
+            d = np.linalg.norm(nodes - p, axis=1)
+            reuse = [
+                int(i)
+                for i in np.argsort(d)[:4]
+                if d[i] < 0.9
+                and i != chain[-1]
+                and np.linalg.norm(nodes[i] - nodes[chain[-1]]) <= max_edge
+                and np.linalg.norm(nodes[i] - after) <= max_edge
+                and grid.line_of_sight(nodes[chain[-1]], nodes[i])
+                and grid.line_of_sight(nodes[i], after)
+            ]
+            if reuse:
+                chain.append(reuse[0])
+            else:
+                nodes = np.vstack([nodes, p])
+                doorway = np.concatenate([doorway, [-1]])
+                chain.append(len(nodes) - 1)
+        chain.append(b)
+        forced += [(min(p, q), max(p, q)) for p, q in zip(chain[:-1], chain[1:], strict=True) if p != q]
+        edges = np.unique(np.vstack([_link(grid, nodes, max_edge), np.array(forced)]), axis=0)
     return nodes, doorway, edges
 
 
-def _densify(path: np.ndarray, step: float) -> np.ndarray:
-    """Points along a polyline at most `step` apart, keeping its ends."""
-    out = [path[0]]
-    for a, b in zip(path[:-1], path[1:], strict=True):
-        n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
-        for t in np.linspace(0, 1, n + 1)[1:]:
-            out.append(a + (b - a) * t)
+def _sparse_chain(grid: NavGrid, path: np.ndarray, longest: float) -> np.ndarray:
+    """Few points along a free path: from each, the farthest later point in sight and within reach."""
+    dense = [path[0]]
+    for p, q in zip(path[:-1], path[1:], strict=True):
+        n = max(int(np.ceil(np.linalg.norm(q - p) / 0.1)), 1)
+        dense.extend(p + (q - p) * t for t in np.linspace(0, 1, n + 1)[1:])
+    out, i = [dense[0]], 0
+    while i < len(dense) - 1:
+        j = i + 1
+        for k in range(len(dense) - 1, i, -1):
+            if np.linalg.norm(dense[k] - dense[i]) <= longest and grid.line_of_sight(dense[i], dense[k]):
+                j = k
+                break
+        out.append(dense[j])
+        i = j
     return np.array(out)

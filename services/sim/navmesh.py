@@ -38,7 +38,9 @@ class GridSpec:
 
     def centre_of(self, cells: np.ndarray) -> np.ndarray:
         cells = np.asarray(cells).reshape(-1, 2)
-        return np.stack([self.x0 + cells[:, 1] * self.resolution, self.y0 + cells[:, 0] * self.resolution], axis=1)
+        return np.stack(
+            [self.x0 + cells[:, 1] * self.resolution, self.y0 + cells[:, 0] * self.resolution], axis=1
+        )
 
 
 def collision_boxes(model: mujoco.MjModel, data: mujoco.MjData, agent_geom: int, agent_height: float):
@@ -188,8 +190,11 @@ class NavGrid:
         return cls(free, spec)
 
     def _in_bounds(self, cells: np.ndarray) -> np.ndarray:
-        return (cells[..., 0] >= 0) & (cells[..., 0] < self.spec.shape[0]) & (cells[..., 1] >= 0) & (
-            cells[..., 1] < self.spec.shape[1]
+        return (
+            (cells[..., 0] >= 0)
+            & (cells[..., 0] < self.spec.shape[0])
+            & (cells[..., 1] >= 0)
+            & (cells[..., 1] < self.spec.shape[1])
         )
 
     def is_navigable(self, xy) -> bool | np.ndarray:

@@ -8,11 +8,9 @@ depth resolution and resampled, so one pass serves both sensors (same frustum, H
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-
 import importlib
 import os
+from dataclasses import dataclass
 
 import cv2
 import mujoco
@@ -77,7 +75,9 @@ class PanoramaRenderer:
             cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
             cam.fixedcamid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, f"view_{i}")
             if cam.fixedcamid < 0:
-                raise ValueError(f"the model has no camera view_{i}; was it compiled for {sensors.views} views?")
+                raise ValueError(
+                    f"the model has no camera view_{i}; was it compiled for {sensors.views} views?"
+                )
             self._cams.append(cam)
         d = sensors.depth_size
         self._rect = mujoco.MjrRect(0, 0, d, d)
@@ -87,6 +87,7 @@ class PanoramaRenderer:
         self._seg_rect = mujoco.MjrRect(0, 0, s, s)
         self._seg_buf = np.empty((s, s, 3), np.uint8)
         extent = model.stat.extent
+        self.drawn_geoms = 0  # geoms in the last RGB pass, for benchmarks
         self._near = model.vis.map.znear * extent
         self._far = model.vis.map.zfar * extent
 
@@ -123,6 +124,7 @@ class PanoramaRenderer:
         mujoco.mjv_updateScene(
             self.model, data, self._opt, self._pert, self._cams[0], mujoco.mjtCatBit.mjCAT_ALL, scn
         )
+        self.drawn_geoms = scn.ngeom
         for i, cam in enumerate(self._cams):
             if i:
                 mujoco.mjv_updateCamera(self.model, data, cam, scn)
@@ -130,7 +132,11 @@ class PanoramaRenderer:
             mujoco.mjr_readPixels(self._rgb_buf, self._depth_buf, self._rect, ctx)
             # OpenGL rows run bottom-up
             img = self._rgb_buf[::-1]
-            rgb[i] = img if s.rgb_size == d else cv2.resize(img, (s.rgb_size, s.rgb_size), interpolation=cv2.INTER_LINEAR)
+            rgb[i] = (
+                img
+                if s.rgb_size == d
+                else cv2.resize(img, (s.rgb_size, s.rgb_size), interpolation=cv2.INTER_LINEAR)
+            )
             depth[i] = self._depth_buf[::-1]
         depth = self._linear_depth(depth)
         geom_ids = self._segment(data) if segmentation else None

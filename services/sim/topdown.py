@@ -33,15 +33,29 @@ class MapCanvas:
 
     def px(self, x: float, y: float) -> tuple[int, int]:
         o = self.house.outline
-        return (int(round((x - o.x0 + self.margin) * self.ppm)), int(round((o.y1 - y + self.margin) * self.ppm)))
+        return (
+            int(round((x - o.x0 + self.margin) * self.ppm)),
+            int(round((o.y1 - y + self.margin) * self.ppm)),
+        )
 
     def rect(self, x0, y0, x1, y1, colour, thickness=-1) -> None:
         cv2.rectangle(self.image, self.px(x0, y1), self.px(x1, y0), colour, thickness, cv2.LINE_AA)
 
-    def text(self, x: float, y: float, label: str, scale: float = 0.4, colour=(20, 20, 20), bold: int = 1) -> None:
+    def text(
+        self, x: float, y: float, label: str, scale: float = 0.4, colour=(20, 20, 20), bold: int = 1
+    ) -> None:
         (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, bold)
         u, v = self.px(x, y)
-        cv2.putText(self.image, label, (u - tw // 2, v + th // 2), cv2.FONT_HERSHEY_SIMPLEX, scale, colour, bold, cv2.LINE_AA)
+        cv2.putText(
+            self.image,
+            label,
+            (u - tw // 2, v + th // 2),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            scale,
+            colour,
+            bold,
+            cv2.LINE_AA,
+        )
 
     def polyline(self, pts: np.ndarray, colour, thickness: int = 2) -> None:
         if len(pts) < 2:
@@ -71,7 +85,10 @@ def draw_house(house: House, ppm: int = 60, labels: bool = True) -> MapCanvas:
             continue
         hw, hd = obj.width / 2, obj.depth / 2
         cs, sn = math.cos(obj.yaw), math.sin(obj.yaw)
-        corners = [(obj.x + cs * a - sn * b, obj.y + sn * a + cs * b) for a, b in ((-hw, -hd), (hw, -hd), (hw, hd), (-hw, hd))]
+        corners = [
+            (obj.x + cs * a - sn * b, obj.y + sn * a + cs * b)
+            for a, b in ((-hw, -hd), (hw, -hd), (hw, hd), (-hw, hd))
+        ]
         pts = np.array([c.px(*p) for p in corners], np.int32)
         fill = (215, 200, 180) if obj.category != "rug" else (235, 220, 200)
         cv2.fillPoly(c.image, [pts], fill, cv2.LINE_AA)
@@ -81,8 +98,18 @@ def draw_house(house: House, ppm: int = 60, labels: bool = True) -> MapCanvas:
         cv2.line(c.image, c.px(wall.x0, wall.y0), c.px(wall.x1, wall.y1), (40, 40, 40), t)
     for door in house.doors:
         hw = door.width / 2
-        a, b = ((door.x - hw, door.y), (door.x + hw, door.y)) if door.axis == "x" else ((door.x, door.y - hw), (door.x, door.y + hw))
-        cv2.line(c.image, c.px(*a), c.px(*b), ROOM_TINT["hallway"] if door.kind == "opening" else (170, 120, 60), max(int(0.22 * ppm), 3))
+        a, b = (
+            ((door.x - hw, door.y), (door.x + hw, door.y))
+            if door.axis == "x"
+            else ((door.x, door.y - hw), (door.x, door.y + hw))
+        )
+        cv2.line(
+            c.image,
+            c.px(*a),
+            c.px(*b),
+            ROOM_TINT["hallway"] if door.kind == "opening" else (170, 120, 60),
+            max(int(0.22 * ppm), 3),
+        )
     if labels:
         for obj in house.objects:
             if obj.category == "rug" or (obj.z > 0.3 and obj.on is None):

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from tsnav.errors import UserError
 from tsnav.services.sim.config import SimConfig
 from tsnav.services.sim.house import EXTERIOR, House
 from tsnav.services.sim.mjcf import house_to_mjcf
@@ -33,7 +34,7 @@ class Action(enum.IntEnum):
     TURN_RIGHT = 3
 
 
-class PoseError(ValueError):
+class PoseError(UserError, ValueError):
     """A requested pose the agent cannot occupy."""
 
 
@@ -81,15 +82,17 @@ def room_raster(house: House, spec: GridSpec) -> np.ndarray:
 class World:
     """A house, its MuJoCo model and the agent in it. Not thread-safe; one episode at a time."""
 
-    def __init__(self, house: House, cfg: SimConfig | None = None):
+    def __init__(self, house: House, cfg: SimConfig | None = None, merge_meshes: bool = True):
         self.house = house
         self.cfg = cfg or SimConfig()
-        self.model = mujoco.MjModel.from_xml_string(house_to_mjcf(house, self.cfg))
+        self.model = mujoco.MjModel.from_xml_string(house_to_mjcf(house, self.cfg, merge_meshes))
         self.data = mujoco.MjData(self.model)
         self._agent_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "agent")
         self._qx = self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "agent_x")]
         self._qy = self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "agent_y")]
-        self._qyaw = self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "agent_yaw")]
+        self._qyaw = self.model.jnt_qposadr[
+            mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "agent_yaw")
+        ]
         self._geom_object, self._geom_room = self._geom_tables()
         self._renderer: PanoramaRenderer | None = None
         self._grid: NavGrid | None = None
@@ -110,8 +113,10 @@ class World:
             if name.startswith("obj_"):
                 objects[g] = int(name.split("_")[1])
                 rooms[g] = self.house.objects[objects[g]].room
-            elif name.startswith(("floor_", "ceiling_", "walls_room_")):
-                rooms[g] = int(name.rsplit("_", 1)[1])
+            elif name.startswith(("floor_", "ceiling_")):
+                rooms[g] = int(name.split("_")[1])
+            elif name.startswith("walls_room_"):
+                rooms[g] = int(name.split("_")[2])
         return objects, rooms
 
     def _set_qpos(self, x: float, y: float, heading: float) -> None:
@@ -185,7 +190,9 @@ class World:
         """Places the agent and starts a new trajectory; refuses a pose inside a wall or object."""
         o = self.house.outline
         if not (o.x0 < x < o.x1 and o.y0 < y < o.y1):
-            raise PoseError(f"pose ({x:.2f}, {y:.2f}) is outside the house (x {o.x0}..{o.x1}, y {o.y0}..{o.y1})")
+            raise PoseError(
+                f"pose ({x:.2f}, {y:.2f}) is outside the house (x {o.x0}..{o.x1}, y {o.y0}..{o.y1})"
+            )
         hits = self._contacts(x, y)
         if hits:
             what = self.describe_geom(min(hits, key=lambda h: h[1])[0])

@@ -1,4 +1,49 @@
+"""The `tsnav` command line: thin commands over the library, grouped as the operator's verbs."""
+
+from __future__ import annotations
+
+import sys
+
 import typer
-app = typer.Typer()
-@app.command()
-def hello(): print("hi")
+from rich.console import Console
+
+from tsnav import __version__
+from tsnav.cli import bench, dataset, scene
+from tsnav.errors import UserError
+
+app = typer.Typer(
+    name="tsnav",
+    help="Three-Step Nav: a zero-shot vision-and-language navigator over MuJoCo houses.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="rich",
+)
+app.add_typer(scene.app, name="scene")
+app.add_typer(dataset.app, name="dataset")
+app.add_typer(bench.app, name="bench")
+
+err = Console(stderr=True)
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"tsnav {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version."
+    ),
+) -> None:
+    """Three-Step Nav: a zero-shot vision-and-language navigator over MuJoCo houses."""
+
+
+def main() -> None:
+    """Entry point: a user's mistake prints one line and exits 2, never a traceback."""
+    try:
+        app()
+    except UserError as exc:
+        err.print(f"[bold red]error:[/] {exc}")
+        sys.exit(2)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from tsnav.metrics import (
     METRIC_NAMES,
     EpisodeMetrics,

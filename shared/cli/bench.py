@@ -1,0 +1,77 @@
+"""`tsnav bench …`: performance figures, each reported against a baseline from the same run."""
+
+from __future__ import annotations
+
+import json
+import platform
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(help="Measure performance (figures for docs/BENCHMARKS.md).", no_args_is_help=True)
+console = Console()
+
+
+@app.command("sim")
+def sim(
+    scene: int = typer.Option(3, help="House seed for the panorama, action and geodesic figures."),
+    rounds: int = typer.Option(
+        15, min=3, help="Interleaved rounds per rendering variant (medians reported)."
+    ),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Panorama rendering, low-level actions, geodesic queries and house generation.
+
+    Example: [bold]tsnav bench sim --rounds 20 --json runs/bench_sim.json[/]
+    """
+    from tsnav.services.sim.bench import run_sim_bench
+
+    with console.status("benchmarking") as status:
+        result = run_sim_bench(scene, rounds, progress=lambda stage: status.update(f"benchmarking {stage}"))
+    result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
+    p, a, g, h = result["panorama"], result["actions"], result["geodesic"], result["generation"]
+    table = Table(title=f"tsnav bench sim (house {p['house']}: {p['rooms']} rooms, {p['objects']} objects)")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_column("baseline / note")
+    ms = p["ms"]
+    table.add_row(
+        "panorama, 12 RGB + 12 depth + segmentation",
+        f"{ms['tsnav']:.1f} ms",
+        f"bare MuJoCo loop {ms['bare']:.1f} ms (ratio {p['ratio_vs_bare']:.2f})",
+    )
+    table.add_row(
+        "panorama without segmentation",
+        f"{ms['tsnav_no_seg']:.1f} ms",
+        f"bare {ms['bare_no_seg']:.1f} ms (ratio {p['ratio_vs_bare_no_seg']:.2f})",
+    )
+    table.add_row(
+        "same house, one geom per part",
+        f"{ms['unmerged']:.1f} ms",
+        f"merged meshes are {p['merging_speedup']:.2f}x faster "
+        f"({p['drawn_geoms_unmerged']} vs {p['drawn_geoms_rgb_pass']} drawn geoms)",
+    )
+    table.add_row("with shadows", f"{ms['shadows']:.1f} ms", f"{p['shadow_cost']:.1f}x the default")
+    table.add_row(
+        "low-level action with collision check",
+        f"{a['us_per_action']:.0f} us",
+        f"one bare mj_collision {a['us_bare_collision_query']:.0f} us",
+    )
+    table.add_row(
+        "geodesic query (field built)",
+        f"{g['us_per_query']:.0f} us",
+        f"field build {g['ms_field_build']:.1f} ms; batched {g['us_per_query_batched']:.2f} us/point",
+    )
+    table.add_row(
+        "house generation",
+        f"{h['ms_generate_median']:.0f} ms",
+        f"max {h['ms_generate_max']:.0f} ms over {h['houses']}; compile {h['ms_compile_median']:.0f} ms, "
+        f"grid {h['ms_grid_median']:.0f} ms",
+    )
+    console.print(table)
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result, indent=2))
+        console.print(f"wrote {json_out}")

@@ -1,0 +1,125 @@
+"""Deterministic generation of the benchmark splits from house seeds.
+
+Splits use disjoint house seed ranges (val_seen reuses train houses with new start/goal pairs), so
+"unseen" means houses no one trained or tuned on; `test` also uses phrasing families the other
+splits never use. Everything follows from the seeds: rebuilding gives byte-identical files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from tsnav.dataset.episodes import Episode
+from tsnav.dataset.speaker import SEEN_FAMILIES, UNSEEN_FAMILIES, describe
+from tsnav.services.sim.generator import generate_house
+from tsnav.services.sim.navgraph import NavGraph, build_navgraph
+from tsnav.services.sim.world import World
+
+PATH_SPACING = 0.25
+
+
+@dataclass(frozen=True)
+class SplitSpec:
+    houses: tuple[int, ...]
+    per_house: int
+    style: str
+    families: tuple[str, ...]
+    distance: tuple[float, float]  # geodesic start-goal range, metres
+    typical: float  # distances near this are preferred (R2R's mean is about 9.5 m)
+    code: int  # keeps each split's random stream separate
+    offset: int = 0  # skip this many episodes per house (val_seen after train in the same houses)
+
+
+SPLIT_SPECS: dict[str, SplitSpec] = {
+    "train": SplitSpec(tuple(range(1000, 1040)), 15, "r2r", SEEN_FAMILIES, (5.0, 20.0), 9.0, 1),
+    "val_seen": SplitSpec(tuple(range(1000, 1020)), 5, "r2r", SEEN_FAMILIES, (5.0, 20.0), 9.0, 1, offset=15),
+    "val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "r2r", SEEN_FAMILIES, (5.0, 20.0), 9.0, 2),
+    "test": SplitSpec(tuple(range(3000, 3010)), 10, "r2r", UNSEEN_FAMILIES, (5.0, 20.0), 9.0, 3),
+    "rxr_val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "rxr", SEEN_FAMILIES, (8.0, 25.0), 14.0, 4),
+}
+
+
+def densify(points: np.ndarray, spacing: float = PATH_SPACING) -> np.ndarray:
+    """Points along a polyline about `spacing` apart, keeping every corner and both ends."""
+    out = [points[0]]
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        n = max(int(round(np.linalg.norm(b - a) / spacing)), 1)
+        out.extend(a + (b - a) * t for t in np.linspace(0, 1, n + 1)[1:])
+    return np.array(out)
+
+
+def _pairs(
+    world: World, graph: NavGraph, spec: SplitSpec, rng: np.random.Generator
+) -> Iterator[tuple[int, int, float]]:
+    """Start/goal node pairs in random order, weighted towards the split's typical distance and
+    towards leaving the start room, as R2R paths usually do."""
+    grid = world.grid
+    candidates, weights = [], []
+    goals = [i for i in range(len(graph.nodes)) if graph.doorway[i] < 0]
+    for g in goals:
+        field = grid.field(graph.nodes[g])
+        d = field.distance(graph.nodes)
+        for s in np.flatnonzero((d >= spec.distance[0]) & (d <= spec.distance[1])):
+            candidates.append((int(s), g, float(d[s])))
+            w = np.exp(-0.5 * ((d[s] - spec.typical) / 3.0) ** 2)
+            weights.append(w * (3.0 if graph.rooms[s] != graph.rooms[g] else 1.0))
+    if not candidates:
+        return
+    p = np.array(weights) / np.sum(weights)
+    order = rng.choice(len(candidates), size=len(candidates), replace=False, p=p)
+    for k in order:
+        yield candidates[k]
+
+
+def house_episodes(seed: int, split: str, spec: SplitSpec, start_index: int) -> list[Episode]:
+    house = generate_house(seed)
+    world = World(house)
+    graph = build_navgraph(house, world.grid, np.random.default_rng([seed, 17]))
+    rng = np.random.default_rng([spec.code, seed])
+    episodes: list[Episode] = []
+    used: set[tuple[int, int]] = set()
+    skipped = 0
+    for s, g, geo in _pairs(world, graph, spec, rng):
+        if (s, g) in used or (g, s) in used:
+            continue
+        used.add((s, g))
+        if skipped < spec.offset:
+            skipped += 1
+            continue
+        route = graph.shortest_route(s, g)
+        path = densify(graph.nodes[route])
+        heading = float(rng.uniform(0, 2 * np.pi))
+        instr = describe(house, path, heading, rng, style=spec.style, families=spec.families)
+        idx = start_index + len(episodes)
+        episodes.append(
+            Episode(
+                episode_id=f"{split}_{idx:04d}",
+                split=split,
+                scene=seed,
+                start_position=(float(path[0][0]), float(path[0][1])),
+                start_heading=round(heading, 5),
+                goal_position=(float(path[-1][0]), float(path[-1][1])),
+                geodesic_distance=round(geo, 3),
+                reference_path=tuple((float(x), float(y)) for x, y in path),
+                instruction=instr.text,
+                style=instr.style,
+                family=instr.family,
+                route=tuple(route),
+            )
+        )
+        if len(episodes) == spec.per_house:
+            break
+    world.close()
+    return episodes
+
+
+def build_split(split: str, progress: Callable[[int, int], None] = lambda done, total: None) -> list[Episode]:
+    spec = SPLIT_SPECS[split]
+    episodes: list[Episode] = []
+    for k, seed in enumerate(spec.houses):
+        episodes.extend(house_episodes(seed, split, spec, len(episodes)))
+        progress(k + 1, len(spec.houses))
+    return episodes
