@@ -55,10 +55,10 @@ class _RoomCanvas:
     tall_on_side: dict[str, list[tuple[float, float]]]  # intervals along each wall with tall furniture
 
     def cells(self, r: Rect) -> tuple[slice, slice]:
-        i0 = max(int(math.floor((r.y0 - self.inner.y0) / CELL + 1e-6)), 0)
-        i1 = min(int(math.ceil((r.y1 - self.inner.y0) / CELL - 1e-6)), self.occupied.shape[0])
-        j0 = max(int(math.floor((r.x0 - self.inner.x0) / CELL + 1e-6)), 0)
-        j1 = min(int(math.ceil((r.x1 - self.inner.x0) / CELL - 1e-6)), self.occupied.shape[1])
+        i0 = max(math.floor((r.y0 - self.inner.y0) / CELL + 1e-6), 0)
+        i1 = min(math.ceil((r.y1 - self.inner.y0) / CELL - 1e-6), self.occupied.shape[0])
+        j0 = max(math.floor((r.x0 - self.inner.x0) / CELL + 1e-6), 0)
+        j1 = min(math.ceil((r.x1 - self.inner.x0) / CELL - 1e-6), self.occupied.shape[1])
         return slice(i0, max(i0, i1)), slice(j0, max(j0, j1))
 
 
@@ -84,7 +84,7 @@ def _door_side(door: Door, inner: Rect) -> str:
 
 def _new_canvas(room: Room, outline: Rect, doors: list[Door]) -> _RoomCanvas:
     inner = _inner_rect(room, outline)
-    shape = (max(int(round(inner.depth / CELL)), 1), max(int(round(inner.width / CELL)), 1))
+    shape = (max(round(inner.depth / CELL), 1), max(round(inner.width / CELL), 1))
     canvas = _RoomCanvas(
         room,
         inner,

@@ -221,11 +221,11 @@ def _body(house: House, merge: bool = True) -> tuple[list[str], list[str]]:
     # one wall mesh per room, so a segmentation pixel on a wall names its room
     walls = {r.id: _Batches(f"walls_room_{r.id}", merge) for r in house.rooms}
     for k, (rid, centre, half) in enumerate(_wall_boxes(house)):
-        walls[rid].add_box(rooms[rid].wall_rgb + (1.0,), centre, half)
+        walls[rid].add_box((*rooms[rid].wall_rgb, 1.0), centre, half)
         geoms.append(_box(f"wall_{k}", centre, half, group=str(GROUP_COLLISION), rgba="0.5 0.5 0.5 1"))
     frames = _Batches("doorframes", merge)
     for centre, half in _door_frames(house):
-        frames.add_box(FRAME_RGB + (1.0,), centre, half)
+        frames.add_box((*FRAME_RGB, 1.0), centre, half)
     furniture = _Batches("furniture", merge)
     for obj in house.objects:
         per_object = Mesh()

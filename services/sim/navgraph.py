@@ -8,6 +8,7 @@ straight segment stays on the navigable floor.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,7 +168,7 @@ def _join_components(grid: NavGrid, roomy: NavGrid, nodes, doorway, edges, max_e
                 doorway = np.concatenate([doorway, [-1]])
                 chain.append(len(nodes) - 1)
         chain.append(b)
-        forced += [(min(p, q), max(p, q)) for p, q in zip(chain[:-1], chain[1:], strict=True) if p != q]
+        forced += [(min(p, q), max(p, q)) for p, q in itertools.pairwise(chain) if p != q]
         edges = np.unique(np.vstack([_link(grid, nodes, max_edge), np.array(forced)]), axis=0)
     return nodes, doorway, edges
 
@@ -175,7 +176,7 @@ def _join_components(grid: NavGrid, roomy: NavGrid, nodes, doorway, edges, max_e
 def _sparse_chain(grid: NavGrid, path: np.ndarray, longest: float) -> np.ndarray:
     """Few points along a free path: from each, the farthest later point in sight and within reach."""
     dense = [path[0]]
-    for p, q in zip(path[:-1], path[1:], strict=True):
+    for p, q in itertools.pairwise(path):
         n = max(int(np.ceil(np.linalg.norm(q - p) / 0.1)), 1)
         dense.extend(p + (q - p) * t for t in np.linspace(0, 1, n + 1)[1:])
     out, i = [dense[0]], 0

@@ -181,7 +181,7 @@ class NavGrid:
         if resolution > 0.05 + 1e-9:
             raise ValueError(f"grid resolution {resolution} m is coarser than the required 5 cm")
         x0, y0, x1, y1 = bounds
-        shape = (int(math.ceil((y1 - y0) / resolution)) + 1, int(math.ceil((x1 - x0) / resolution)) + 1)
+        shape = (math.ceil((y1 - y0) / resolution) + 1, math.ceil((x1 - x0) / resolution) + 1)
         spec = GridSpec(x0, y0, resolution, shape)
         boxes = collision_boxes(model, data, agent_geom, agent_height)
         free = rasterise_free(boxes, spec, agent_radius)

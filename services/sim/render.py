@@ -8,6 +8,7 @@ depth resolution and resampled, so one pass serves both sensors (same frustum, H
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 from dataclasses import dataclass
@@ -98,10 +99,8 @@ class PanoramaRenderer:
             self._gl = None
 
     def __del__(self) -> None:  # a renderer left for the collector still releases its context
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     def _linear_depth(self, zbuf: np.ndarray) -> np.ndarray:
         """OpenGL depth buffer (0..1, non-linear) to metres along the optical axis, in place."""

@@ -34,8 +34,8 @@ class MapCanvas:
     def px(self, x: float, y: float) -> tuple[int, int]:
         o = self.house.outline
         return (
-            int(round((x - o.x0 + self.margin) * self.ppm)),
-            int(round((o.y1 - y + self.margin) * self.ppm)),
+            round((x - o.x0 + self.margin) * self.ppm),
+            round((o.y1 - y + self.margin) * self.ppm),
         )
 
     def rect(self, x0, y0, x1, y1, colour, thickness=-1) -> None:

@@ -71,10 +71,10 @@ def room_raster(house: House, spec: GridSpec) -> np.ndarray:
     r = spec.resolution
     for room in house.rooms:
         rc = room.rect
-        i0 = max(int(math.ceil((rc.y0 - spec.y0) / r - 1e-9)), 0)
-        i1 = min(int(math.floor((rc.y1 - spec.y0) / r + 1e-9)) + 1, spec.shape[0])
-        j0 = max(int(math.ceil((rc.x0 - spec.x0) / r - 1e-9)), 0)
-        j1 = min(int(math.floor((rc.x1 - spec.x0) / r + 1e-9)) + 1, spec.shape[1])
+        i0 = max(math.ceil((rc.y0 - spec.y0) / r - 1e-9), 0)
+        i1 = min(math.floor((rc.y1 - spec.y0) / r + 1e-9) + 1, spec.shape[0])
+        j0 = max(math.ceil((rc.x0 - spec.x0) / r - 1e-9), 0)
+        j1 = min(math.floor((rc.x1 - spec.x0) / r + 1e-9) + 1, spec.shape[1])
         out[i0:i1, j0:j1] = room.id
     return out
 

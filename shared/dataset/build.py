@@ -7,6 +7,7 @@ splits never use. Everything follows from the seeds: rebuilding gives byte-ident
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -34,19 +35,19 @@ class SplitSpec:
 
 
 SPLIT_SPECS: dict[str, SplitSpec] = {
-    "train": SplitSpec(tuple(range(1000, 1040)), 15, "r2r", SEEN_FAMILIES, (5.0, 20.0), 9.0, 1),
-    "val_seen": SplitSpec(tuple(range(1000, 1020)), 5, "r2r", SEEN_FAMILIES, (5.0, 20.0), 9.0, 1, offset=15),
-    "val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "r2r", SEEN_FAMILIES, (5.0, 20.0), 9.0, 2),
-    "test": SplitSpec(tuple(range(3000, 3010)), 10, "r2r", UNSEEN_FAMILIES, (5.0, 20.0), 9.0, 3),
-    "rxr_val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "rxr", SEEN_FAMILIES, (8.0, 25.0), 14.0, 4),
+    "train": SplitSpec(tuple(range(1000, 1040)), 15, "r2r", SEEN_FAMILIES, (5.0, 20.0), 12.5, 1),
+    "val_seen": SplitSpec(tuple(range(1000, 1020)), 5, "r2r", SEEN_FAMILIES, (5.0, 20.0), 12.5, 1, offset=15),
+    "val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "r2r", SEEN_FAMILIES, (5.0, 20.0), 12.5, 2),
+    "test": SplitSpec(tuple(range(3000, 3010)), 10, "r2r", UNSEEN_FAMILIES, (5.0, 20.0), 12.5, 3),
+    "rxr_val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "rxr", SEEN_FAMILIES, (8.0, 25.0), 15.0, 4),
 }
 
 
 def densify(points: np.ndarray, spacing: float = PATH_SPACING) -> np.ndarray:
     """Points along a polyline about `spacing` apart, keeping every corner and both ends."""
     out = [points[0]]
-    for a, b in zip(points[:-1], points[1:], strict=True):
-        n = max(int(round(np.linalg.norm(b - a) / spacing)), 1)
+    for a, b in itertools.pairwise(points):
+        n = max(round(np.linalg.norm(b - a) / spacing), 1)
         out.extend(a + (b - a) * t for t in np.linspace(0, 1, n + 1)[1:])
     return np.array(out)
 

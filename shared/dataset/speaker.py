@@ -602,6 +602,7 @@ def _goal_without_object(house, p, s, g, runs, goal_rooms, path_rooms, rooms_by_
 _F = dict[str, tuple[str, ...]]
 
 _PLAIN: _F = {
+    "exit_into": ("walk out of {via} into {room}", "go out of {via} into {room}"),
     "end": ("You are now in {room}.", "You should now be in {room}."),
     "via": ("walk through {via} into {room}", "go through {via} and into {room}"),
     "init.left": ("turn left", "turn to your left"),
@@ -649,6 +650,7 @@ _PLAIN: _F = {
 }  # fmt: skip
 
 _SEQUENTIAL: _F = {
+    "exit_into": ("head out of {via} into {room}",),
     "end": ("You will then be in {room}.",),
     "via": ("head through {via} into {room}", "move through {via} into {room}"),
     "init.left": ("turn left", "take a left"),
@@ -697,6 +699,7 @@ _SEQUENTIAL: _F = {
 }  # fmt: skip
 
 _FORMAL: _F = {
+    "exit_into": ("proceed out of {via} into {room}", "exit {via} into {room}"),
     "end": ("You should now be inside {room}.",),
     "via": ("proceed through {via} into {room}", "continue through {via} into {room}"),
     "init.left": ("make a left turn", "turn to the left"),
@@ -739,6 +742,7 @@ _FORMAL: _F = {
 }  # fmt: skip
 
 _COMPACT: _F = {
+    "exit_into": ("exit {via} into {room}", "leave {via} for {room}"),
     "end": ("You are now in {room}.",),
     "via": ("go through {via} into {room}",),
     "init.left": ("turn left",),
@@ -765,7 +769,7 @@ _COMPACT: _F = {
     "stop.after": ("stop {rel} it",),
     "stop.doorway": ("stop in the {portal} of {room}",),
     "stop.doorway_out": ("stop in the {portal} leading out of {room}",),
-    "stop.enter": ("stop inside the entrance of {room}",),
+    "stop.enter": ("stop just inside {room}",),
     "stop.middle": ("stop in the middle of {room}",),
     "stop.room": ("stop in {room}",),
     "rel.next_to": ("next to", "by"),
@@ -780,6 +784,7 @@ _COMPACT: _F = {
 }  # fmt: skip
 
 _CASUAL: _F = {
+    "exit_into": ("make your way out of {via} into {room}", "duck out of {via} into {room}"),
     "end": ("You'll find yourself in {room}.",),
     "via": ("cut through {via} into {room}", "make your way through {via} into {room}"),
     "init.left": ("hang a left",),
@@ -823,6 +828,7 @@ _CASUAL: _F = {
 }  # fmt: skip
 
 _LANDMARK_FIRST: _F = {
+    "exit_into": ("get yourself out of {via} and into {room}",),
     "end": ("By now you'll be in {room}.",),
     "via": ("carry on through {via} and into {room}",),
     "init.left": ("to begin, swing left",),
@@ -1064,14 +1070,15 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
             pairs = [
                 i
                 for i in range(len(steps) - 1)
-                if steps[i].kind in ("enter", "hall") and steps[i + 1].kind == "enter"
+                if (steps[i].kind in ("enter", "hall") and steps[i + 1].kind == "enter")
+                or (steps[i].kind == "exit" and steps[i + 1].kind in ("enter", "hall"))
             ]
             if not pairs:
                 break
             i = min(pairs, key=lambda i: (steps[i].priority + steps[i + 1].priority, i))
             first, second = steps[i], steps[i + 1]
             via = _Step(
-                "via",
+                "exit_into" if first.kind == "exit" else "via",
                 first.s,
                 max(first.priority, second.priority),
                 {"via": first.params["room"], "room": second.params["room"]},
@@ -1116,6 +1123,7 @@ class _Realiser:
         self.mentioned_rooms: list[int] = []
         self.room_objects: dict[int, list[PlacedObject]] = {}
         self.used: dict[str, list[int]] = {}
+        self.last: dict[str, int] = {}
         self.names: dict[int, str] = {}  # an object keeps the name it was first given
         for o in house.objects:
             self.room_objects.setdefault(o.room, []).append(o)
@@ -1127,8 +1135,12 @@ class _Realiser:
         used = self.used.setdefault(key, [0] * len(options))
         least = min(used)
         fresh = [i for i, u in enumerate(used) if u == least]
+        last = self.last.get(key)
+        if len(fresh) > 1 and last in fresh:  # and never the same wording twice in a row
+            fresh.remove(last)
         i = fresh[int(self.rng.integers(len(fresh)))]
         used[i] += 1
+        self.last[key] = i
         return str(options[i])
 
     def has(self, key: str) -> bool:
@@ -1203,8 +1215,8 @@ class _Realiser:
                 return _Clause(self.fill("enter.until", room=self.room_np(p["room"])), k, glue=" ")
             key = "enter.door" if p["door"] == "door" else "enter.opening"
             return _Clause(self.fill(key, room=self.room_np(p["room"])), k)
-        if k == "via":
-            return _Clause(self.fill("via", via=self.room_np(p["via"]), room=self.room_np(p["room"])), k)
+        if k in ("via", "exit_into"):
+            return _Clause(self.fill(k, via=self.room_np(p["via"]), room=self.room_np(p["room"])), k)
         if k == "turn":
             d = p["dir"]
             anchor: Passing | None = p["anchor"]

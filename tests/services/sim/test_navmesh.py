@@ -1,3 +1,4 @@
+import itertools
 import math
 
 import numpy as np
@@ -31,7 +32,7 @@ def test_geodesic_goes_round_the_wall_through_the_door(two_rooms):
     path = grid.shortest_path(a, b)
     length = np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))
     assert length == pytest.approx(geo, rel=0.03)
-    assert all(grid.line_of_sight(p, q) for p, q in zip(path[:-1], path[1:], strict=True))
+    assert all(grid.line_of_sight(p, q) for p, q in itertools.pairwise(path))
     assert path[0] == pytest.approx(a) and path[-1] == pytest.approx(b)
 
 

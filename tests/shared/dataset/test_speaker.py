@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 
@@ -31,7 +32,7 @@ CONNECTIVES = ("past", "until", "between", "through", "towards", "into", "and th
 
 def densify(pts: np.ndarray, step: float = 0.25) -> np.ndarray:
     out = [pts[0]]
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
+    for a, b in itertools.pairwise(pts):
         n = max(math.ceil(float(np.linalg.norm(b - a)) / step), 1)
         out.extend(a + (b - a) * t for t in np.linspace(0, 1, n + 1)[1:])
     return np.array(out)
@@ -356,7 +357,7 @@ def test_walls_hide_the_next_room():
     near = obj(2, "dresser", 0, 2.0, 3.7, colour="white", w=1.0, d=0.5)
     on_top = obj(3, "table_lamp", 0, 2.0, 3.7, colour="red", w=0.2, d=0.2, h=0.4, z=0.9, on=2)
     house = two_room_house([behind, far, near, on_top])
-    path = line((0.5, 3.0), (3.7, 3.0))
+    path = line((0.5, 3.0), (3.7, 3.0), (3.7, 0.8))  # along the wall, then away from it
     for style in ("r2r", "rxr"):
         for seed in range(25):
             ins = describe(house, path, 0.0, np.random.default_rng(seed), style, ALL_FAMILIES)

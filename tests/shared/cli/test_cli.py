@@ -1,0 +1,87 @@
+"""The CLI as a user runs it: separate processes, exit codes, files written, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import mujoco
+import pytest
+
+
+def tsnav(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tsnav", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_help_lists_the_commands():
+    out = tsnav("--help")
+    assert out.returncode == 0
+    for cmd in ("scene", "dataset", "bench"):
+        assert cmd in out.stdout
+    assert "Example" in tsnav("scene", "show", "--help").stdout
+
+
+def test_scene_show_writes_mjcf_map_and_panorama(tmp_path):
+    out = tsnav("scene", "show", "17", "--out", str(tmp_path / "h17"))
+    assert out.returncode == 0, out.stderr
+    assert "rooms" in out.stdout and "wrote" in out.stdout
+    d = tmp_path / "h17"
+    model = mujoco.MjModel.from_xml_path(str(d / "house.xml"))
+    assert model.ncam == 12
+    pano = cv2.imread(str(d / "panorama.png"))
+    assert pano.shape[0] == 224 and pano.shape[1] >= 12 * 224
+    assert cv2.imread(str(d / "map.png")).shape[0] > 300
+    # the saved house loads back and gives the same model
+    again = tsnav("scene", "show", str(d / "house.json"), "--out", str(tmp_path / "again"))
+    assert again.returncode == 0, again.stderr
+    assert (tmp_path / "again" / "house.xml").read_text() == (d / "house.xml").read_text()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("scene", "show", "no-such-house"), "neither a seed"),
+        (("scene", "show", "99999999999"), "unknown scene seed"),
+        (("scene", "show", "17", "--pose", "1,2"), "must be X,Y,HEADING"),
+        (("scene", "show", "17", "--pose", "0.02,0.02,0"), "collides with"),
+        (("scene", "show", "17", "--pose", "-3,1,0"), "outside the house"),
+        (("dataset", "show", "val_nope"), "unknown split"),
+        (("dataset", "build", "--split", "nope", "--check"), "unknown split"),
+    ],
+)
+def test_user_mistakes_get_one_line_errors(args, message, tmp_path):
+    out = tsnav(*args, cwd=tmp_path)
+    assert out.returncode == 2
+    assert message in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_an_unreadable_scene_file_is_named(tmp_path):
+    bad = tmp_path / "house.json"
+    bad.write_text("{not json")
+    out = tsnav("scene", "show", str(bad), "--out", str(tmp_path / "o"))
+    assert out.returncode == 2 and "not valid JSON" in out.stderr and str(bad) in out.stderr
+    bad.write_text(json.dumps({"seed": 1}))
+    out = tsnav("scene", "show", str(bad), "--out", str(tmp_path / "o"))
+    assert out.returncode == 2 and "not a tsnav house" in out.stderr
+
+
+def test_dataset_show_json_lines():
+    out = tsnav("dataset", "show", "val_unseen", "--format", "json", "--limit", "3")
+    assert out.returncode == 0, out.stderr
+    lines = [json.loads(line) for line in out.stdout.splitlines()]
+    assert len(lines) == 3
+    assert {"episode_id", "scene", "instruction", "reference_path", "geodesic_distance"} <= set(lines[0])
+
+
+@pytest.mark.slow
+def test_bench_sim_reports_ratios(tmp_path):
+    out = tsnav("bench", "sim", "--rounds", "3", "--json", str(tmp_path / "b.json"))
+    assert out.returncode == 0, out.stderr
+    result = json.loads((tmp_path / "b.json").read_text())
+    p = result["panorama"]
+    assert p["ms"]["tsnav"] > 0 and p["ms"]["bare"] > 0 and p["ratio_vs_bare"] > 0
+    assert p["drawn_geoms_unmerged"] > p["drawn_geoms_rgb_pass"]
+    assert result["actions"]["us_per_action"] > 0 and result["geodesic"]["us_per_query"] > 0
