@@ -9,6 +9,7 @@ Many candidate layouts are drawn from the seed and the best-proportioned one is 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -307,15 +308,16 @@ def _connect(
 def _make_door(rng: np.random.Generator, did: int, types: list[str], a: int, b: int, wall: Wall) -> Door:
     public_pair = {types[a], types[b]} <= OPEN_PLAN
     hall_living = {types[a], types[b]} == {"hallway", "living_room"}
-    room_space = wall.length - 0.4
+    end_gap = 0.15  # solid wall kept at each end of the doorway
+    room_space = math.floor((wall.length - 2 * end_gap) / GRID) * GRID
     if (public_pair and rng.random() < 0.6) or (hall_living and rng.random() < 0.35):
-        width = _snap(min(float(rng.uniform(1.4, 2.4)), room_space))
+        width = min(_snap(float(rng.uniform(1.4, 2.4))), room_space)
         kind = "opening"
     else:
-        width = _snap(float(rng.uniform(0.9, 1.0)))
+        width = min(_snap(float(rng.uniform(0.9, 1.0))), room_space)
         kind = "door"
-    margin = 0.2 + width / 2
-    along = float(rng.uniform(margin, wall.length - margin))
+    margin = end_gap + width / 2
+    along = float(rng.uniform(margin, max(margin, wall.length - margin)))
     if wall.axis == "x":
         x, y = _snap(min(wall.x0, wall.x1) + along), wall.y0
     else:

@@ -22,7 +22,7 @@ app.add_typer(scene.app, name="scene")
 app.add_typer(dataset.app, name="dataset")
 app.add_typer(bench.app, name="bench")
 
-err = Console(stderr=True)
+err = Console(stderr=True, soft_wrap=True)  # one line, whatever the terminal width
 
 
 def _version(value: bool) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -75,7 +75,9 @@ def _pairs(
         yield candidates[k]
 
 
-def house_episodes(seed: int, split: str, spec: SplitSpec, start_index: int) -> list[Episode]:
+def house_episodes(seed: int, split: str, spec: SplitSpec, count: int) -> list[Episode]:
+    """Up to `count` episodes in one house (ids are given by build_split); the first k of a larger
+    count are the same k episodes, so topping a split up never changes what is already there."""
     house = generate_house(seed)
     world = World(house)
     graph = build_navgraph(house, world.grid, np.random.default_rng([seed, 17]))
@@ -94,10 +96,9 @@ def house_episodes(seed: int, split: str, spec: SplitSpec, start_index: int) -> 
         path = densify(graph.nodes[route])
         heading = float(rng.uniform(0, 2 * np.pi))
         instr = describe(house, path, heading, rng, style=spec.style, families=spec.families)
-        idx = start_index + len(episodes)
         episodes.append(
             Episode(
-                episode_id=f"{split}_{idx:04d}",
+                episode_id="",
                 split=split,
                 scene=seed,
                 start_position=(float(path[0][0]), float(path[0][1])),
@@ -111,16 +112,28 @@ def house_episodes(seed: int, split: str, spec: SplitSpec, start_index: int) -> 
                 route=tuple(route),
             )
         )
-        if len(episodes) == spec.per_house:
+        if len(episodes) == count:
             break
     world.close()
     return episodes
 
 
 def build_split(split: str, progress: Callable[[int, int], None] = lambda done, total: None) -> list[Episode]:
+    """All episodes of a split, numbered in house order. A house too small for its quota is made up
+    for by one more episode from each of the following houses that can give one."""
     spec = SPLIT_SPECS[split]
-    episodes: list[Episode] = []
+    per_house: dict[int, list[Episode]] = {}
     for k, seed in enumerate(spec.houses):
-        episodes.extend(house_episodes(seed, split, spec, len(episodes)))
+        per_house[seed] = house_episodes(seed, split, spec, spec.per_house)
         progress(k + 1, len(spec.houses))
-    return episodes
+    short = spec.per_house * len(spec.houses) - sum(len(v) for v in per_house.values())
+    for seed in spec.houses:
+        if short <= 0:
+            break
+        if len(per_house[seed]) == spec.per_house:
+            more = house_episodes(seed, split, spec, spec.per_house + 1)
+            if len(more) > spec.per_house:
+                per_house[seed] = more
+                short -= 1
+    ordered = [e for seed in spec.houses for e in per_house[seed]]
+    return [replace(e, episode_id=f"{split}_{i:04d}") for i, e in enumerate(ordered)]

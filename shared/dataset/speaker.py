@@ -988,7 +988,7 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
         slight = t.direction.startswith("slight")
         if slight and style == "r2r":
             continue
-        pr = 1.5 if slight else 5.0
+        pr = 1.5 if slight else 7.5 if t.direction == "around" else 5.0  # a U-turn mid-way is never left out
         params = {"dir": t.direction, "anchor": anchors.get(ti)}
         steps.append(_Step("turn", t.s, pr, params))
     per_room = 1 if style == "r2r" else (2 if detail <= 0 else 2 + detail)
@@ -1047,6 +1047,13 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
     steps.append(_Step("stop", a.length, 10.0, {"goal": goal}))
     steps.sort(key=lambda st: (st.kind == "stop", st.s, -st.priority))
 
+    for k, st in enumerate(steps):  # a U-turn on the way only makes sense after the walk before it
+        if st.kind == "turn" and st.params["dir"] == "around":
+            before = [b for b in steps[:k] if b.kind in ("hall", "enter", "exit")]
+            before = before or [b for b in steps[:k] if b.kind in ("pass", "between")]
+            if before:
+                before[-1].priority = max(before[-1].priority, 7.6)
+
     if style == "rxr" and detail >= 0:  # rough distances before turns and the stop
         out: list[_Step] = []
         prev_s = 0.0
@@ -1065,8 +1072,16 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
         steps = out
 
     if style == "r2r":
-        cap = int(np.clip(int(rng.integers(4, 7)) + detail, 2, 6))
-        while len(steps) > cap:  # first fold room after room into "through the X into the Y"
+        structural = sum(st.priority >= 6.0 for st in steps)  # rooms, the initial turn, U-turns, the stop
+        cap = int(np.clip(max(int(rng.integers(4, 7)), min(structural, 6)) + detail, 2, 6))
+        while len(steps) > cap:
+            # drop minor things first (landmarks passed, slight turns), then fold room after room into
+            # "through the X into the Y", and only then drop turns and rooms
+            jitter = rng.random(len(steps)) * 0.2
+            low = min(range(len(steps)), key=lambda i: (steps[i].priority + jitter[i], i))
+            if steps[low].priority < 4.5:
+                del steps[low]
+                continue
             pairs = [
                 i
                 for i in range(len(steps) - 1)
@@ -1074,7 +1089,8 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
                 or (steps[i].kind == "exit" and steps[i + 1].kind in ("enter", "hall"))
             ]
             if not pairs:
-                break
+                del steps[low]
+                continue
             i = min(pairs, key=lambda i: (steps[i].priority + steps[i + 1].priority, i))
             first, second = steps[i], steps[i + 1]
             via = _Step(
@@ -1084,10 +1100,6 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
                 {"via": first.params["room"], "room": second.params["room"]},
             )
             steps[i : i + 2] = [via]
-        if len(steps) > cap:
-            order = sorted(range(len(steps)), key=lambda i: (-steps[i].priority - 0.2 * rng.random(), i))
-            keep = sorted(order[:cap])
-            steps = [steps[i] for i in keep]
     elif detail <= -1:
         limit = 14 if detail == -1 else 9
         if len(steps) > limit:
