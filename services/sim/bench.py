@@ -176,7 +176,9 @@ def bench_generation(seeds: list[int]) -> dict:
     }
 
 
-def run_sim_bench(seed: int = 3, rounds: int = 15, progress: Callable[[str], None] = lambda _: None) -> dict:
+def run_sim_bench(
+    seed: int = 2000, rounds: int = 15, progress: Callable[[str], None] = lambda _: None
+) -> dict:
     """All simulator figures for docs/BENCHMARKS.md."""
     progress("panorama")
     pano = bench_panorama(seed, rounds)

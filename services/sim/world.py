@@ -105,18 +105,18 @@ class World:
 
     # ----------------------------------------------------------------- model queries
     def _geom_tables(self) -> tuple[np.ndarray, np.ndarray]:
-        """Object id and room id of every drawn geom (-1 where it has none), from the geom names."""
-        objects = np.full(self.model.ngeom, -1, dtype=np.int16)
-        rooms = np.full(self.model.ngeom, -1, dtype=np.int16)
+        """Object id and room id per model geom id + 1 (-1 where none; entry 0 is "no geom"), from names."""
+        objects = np.full(self.model.ngeom + 1, -1, dtype=np.int16)
+        rooms = np.full(self.model.ngeom + 1, -1, dtype=np.int16)
         for g in range(self.model.ngeom):
             name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
             if name.startswith("obj_"):
-                objects[g] = int(name.split("_")[1])
-                rooms[g] = self.house.objects[objects[g]].room
+                objects[g + 1] = int(name.split("_")[1])
+                rooms[g + 1] = self.house.objects[objects[g + 1]].room
             elif name.startswith(("floor_", "ceiling_")):
-                rooms[g] = int(name.split("_")[1])
+                rooms[g + 1] = int(name.split("_")[1])
             elif name.startswith("walls_room_"):
-                rooms[g] = int(name.split("_")[2])
+                rooms[g + 1] = int(name.split("_")[2])
         return objects, rooms
 
     def _set_qpos(self, x: float, y: float, heading: float) -> None:
@@ -150,7 +150,7 @@ class World:
         return hit
 
     def describe_geom(self, g: int) -> str:
-        obj = self._geom_object[g]
+        obj = self._geom_object[g + 1]
         if obj >= 0:
             return f"the {self.house.objects[obj].name}"
         name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}"
@@ -283,10 +283,9 @@ class World:
         raw = self._renderer.render(self.data, segmentation)
         objects = rooms = None
         if raw.geom_ids is not None:
-            hit = raw.geom_ids >= 0
-            ids = np.maximum(raw.geom_ids, 0)
-            objects = np.where(hit, self._geom_object[ids], -1).astype(np.int16)
-            rooms = np.where(hit, self._geom_room[ids], -1).astype(np.int16)
+            shifted = raw.geom_ids + 1  # 0 for "nothing", which the tables map to -1
+            objects = self._geom_object[shifted]
+            rooms = self._geom_room[shifted]
         return Panorama(raw.rgb, raw.depth, objects, rooms, self.pose, self.view_headings())
 
     def close(self) -> None:

@@ -16,7 +16,7 @@ console = Console()
 
 @app.command("sim")
 def sim(
-    scene: int = typer.Option(3, help="House seed for the panorama, action and geodesic figures."),
+    scene: int = typer.Option(2000, help="House seed for the panorama, action and geodesic figures."),
     rounds: int = typer.Option(
         15, min=3, help="Interleaved rounds per rendering variant (medians reported)."
     ),
