@@ -307,7 +307,6 @@ class Furnisher:
             lo, hi = 0.3 + w / 2, span - 0.3 - w / 2
             along = float(self.rng.uniform(lo, max(lo, hi)))
             origin = inner.x0 if side in ("south", "north") else inner.y0
-            a0, a1 = origin + along - w / 2, origin + along + w / 2
             if any(s == side and abs(c - (origin + along)) < (wd + w) / 2 + 0.2 for s, c, wd in door_sides):
                 continue
             z = float(self.rng.uniform(*kind.mount_height))
@@ -332,7 +331,6 @@ class Furnisher:
                 "west": (inner.x0 + back, origin + along),
                 "east": (inner.x1 - back, origin + along),
             }[side]
-            del a0, a1
             return self._add(canvas, kind, x, y, z, SIDE_YAW[side], w, d, h, self._colour(kind))
         return None
 

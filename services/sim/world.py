@@ -96,7 +96,6 @@ class World:
         self._geom_object, self._geom_room = self._geom_tables()
         self._renderer: PanoramaRenderer | None = None
         self._grid: NavGrid | None = None
-        self._room_raster: np.ndarray | None = None
         self.pose = Pose(0.0, 0.0, 0.0)
         self.trajectory: list[tuple[float, float]] = []
         self.stopped = False
@@ -173,17 +172,7 @@ class World:
                 self.cfg.grid_resolution,
                 inside=lambda spec: room_raster(self.house, spec) != EXTERIOR,
             )
-            self._room_raster = room_raster(self.house, self._grid.spec)
         return self._grid
-
-    def room_id_at(self, xy: np.ndarray) -> np.ndarray:
-        """Room id for (N, 2) points, EXTERIOR outside."""
-        grid = self.grid
-        cells = grid.spec.cell_of(xy)
-        ok = grid._in_bounds(cells)
-        out = np.full(len(cells), EXTERIOR, dtype=np.int16)
-        out[ok] = self._room_raster[cells[ok, 0], cells[ok, 1]]
-        return out
 
     # ----------------------------------------------------------------- acting
     def reset(self, x: float, y: float, heading: float) -> Pose:
