@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -98,6 +99,7 @@ class World:
         self._grid: NavGrid | None = None
         self.pose = Pose(0.0, 0.0, 0.0)
         self.trajectory: list[tuple[float, float]] = []
+        self.on_step: Callable[[Pose], None] | None = None  # called after every low-level action
         self.stopped = False
         self._set_qpos(0.0, 0.0, 0.0)
         mujoco.mj_kinematics(self.model, self.data)
@@ -234,6 +236,8 @@ class World:
             self.pose = Pose(self.pose.x, self.pose.y, heading)
             self._set_qpos(self.pose.x, self.pose.y, heading)
         self.trajectory.append((self.pose.x, self.pose.y))
+        if self.on_step is not None:
+            self.on_step(self.pose)
         return collided
 
     def move_to(self, relative_heading: float, distance: float) -> MoveResult:

@@ -1,0 +1,7 @@
+"""`python -m tsnav.services.sim`: run the sim service (see `tsnav serve sim --help`)."""
+
+import sys
+
+from tsnav.serve import main
+
+sys.exit(main("sim"))

@@ -1,0 +1,182 @@
+"""The sim service: N independent worlds on Zenoh, each serving reset / act / observe for one episode.
+
+Each worker is a thread that owns its World (MuJoCo model, EGL context): requests for
+`tsnav/<ns>/sim/<worker>/{reset,act,observe}` are queued by the Zenoh callback and served in order by
+that thread, which also replies, so OpenGL is only ever used from the thread that created it. The
+payloads are in docs/PROTOCOL.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+from typing import Any
+
+import zenoh
+
+from tsnav import protocol
+from tsnav.bus import Service, handle_query
+from tsnav.errors import UserError
+from tsnav.services.sim.config import SimConfig
+from tsnav.services.sim.scenes import load_scene
+from tsnav.services.sim.world import Action, Pose, World
+
+log = logging.getLogger("tsnav.sim")
+ACTIONS = {a.name: a for a in Action}
+
+
+def pose_dict(pose: Pose) -> dict[str, float]:
+    return {"x": pose.x, "y": pose.y, "heading": pose.heading}
+
+
+class SimWorker:
+    """The core of one worker, with no Zenoh in it: a request map in, a reply map out."""
+
+    def __init__(self, index: int, cfg: SimConfig):
+        self.index = index
+        self.cfg = cfg
+        self.world: World | None = None
+        self.episode_id: str | None = None
+        self.on_step = None  # forwarded to each world: publishes poses
+        self.last_panorama: dict[str, Any] | None = None
+
+    def close(self) -> None:
+        if self.world is not None:
+            self.world.close()
+            self.world = None
+
+    def handle(self, op: str, msg: dict[str, Any]) -> dict[str, Any]:
+        if op == "reset":
+            return self.reset(msg)
+        if self.world is None:
+            raise protocol.ProtocolError(
+                protocol.NO_EPISODE, f"sim worker {self.index} has no episode: reset first"
+            )
+        if op == "act":
+            return self.act(msg)
+        if op == "observe":
+            return self.observation(msg)
+        raise protocol.ProtocolError(
+            protocol.BAD_REQUEST, f"unknown sim operation {op!r} (reset, act, observe)"
+        )
+
+    def reset(self, msg: dict[str, Any]) -> dict[str, Any]:
+        ep = protocol.field(msg, "episode", dict)
+        scene = protocol.field(ep, "scene", (int, str))
+        start = protocol.field(ep, "start_position", list)
+        heading = protocol.field(ep, "start_heading", float)
+        if len(start) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in start):
+            raise protocol.ProtocolError(protocol.MALFORMED, "start_position must be [x, y] in metres")
+        try:
+            if self.world is None or str(self.world.house.seed) != str(scene):
+                house = load_scene(scene)
+                self.close()
+                self.world = World(house, self.cfg)
+            self.world.on_step = self.on_step
+            self.world.reset(float(start[0]), float(start[1]), heading)
+        except UserError as exc:
+            raise protocol.ProtocolError(protocol.BAD_REQUEST, str(exc)) from exc
+        self.episode_id = str(ep.get("episode_id", ""))
+        return self.observation(msg)
+
+    def act(self, msg: dict[str, Any]) -> dict[str, Any]:
+        world = self.world
+        if "move_to" in msg:
+            move = protocol.field(msg, "move_to", dict)
+            heading = protocol.field(move, "heading", float)
+            distance = protocol.field(move, "distance", float)
+            if not (math.isfinite(heading) and math.isfinite(distance)) or not 0 <= distance <= 10:
+                raise protocol.ProtocolError(
+                    protocol.BAD_REQUEST, "move_to needs a finite heading and 0-10 m distance"
+                )
+            result = world.move_to(heading, distance)
+            collided, steps = result.collided, result.steps
+        else:
+            name = protocol.field(msg, "action", str)
+            if name not in ACTIONS:
+                raise protocol.ProtocolError(
+                    protocol.BAD_REQUEST, f"unknown action {name!r} ({', '.join(ACTIONS)})"
+                )
+            collided, steps = world.step(ACTIONS[name]), 1
+        out = self.observation(msg)
+        out.update(collided=collided, steps=steps)
+        return out
+
+    def observation(self, msg: dict[str, Any]) -> dict[str, Any]:
+        world = self.world
+        out: dict[str, Any] = {
+            "episode_id": self.episode_id,
+            "worker": self.index,
+            "pose": pose_dict(world.pose),
+            "step": len(world.trajectory) - 1,
+            "stopped": world.stopped,
+        }
+        if protocol.field(msg, "panorama", bool, True):
+            segmentation = protocol.field(msg, "segmentation", bool, self.cfg.sensors.segmentation)
+            pano = world.panorama(segmentation=segmentation)
+            body: dict[str, Any] = {
+                "views": int(pano.rgb.shape[0]),
+                "hfov": self.cfg.sensors.hfov,
+                "headings": pano.view_headings.tolist(),
+                "depth_mm": protocol.depth_to_mm(pano.depth),
+            }
+            if self.cfg.jpeg:
+                body["rgb_jpeg"] = protocol.jpeg_views(pano.rgb, self.cfg.jpeg_quality)
+            else:
+                body["rgb"] = pano.rgb
+            if pano.objects is not None:
+                body["objects"] = pano.objects
+                body["rooms"] = pano.rooms
+            out["panorama"] = body
+            self.last_panorama = {"episode_id": self.episode_id, "pose": out["pose"], **body}
+        return out
+
+
+class SimService(Service):
+    name = "sim"
+
+    def start(self, session: zenoh.Session) -> None:
+        ns = self.cfg.bus.namespace
+        self._threads: list[threading.Thread] = []
+        self._queryables = []
+        for w in range(self.cfg.sim.workers):
+            worker = SimWorker(w, self.cfg.sim)
+            pose_pub = session.declare_publisher(protocol.sim_key(ns, w, "pose"))
+            pano_pub = session.declare_publisher(
+                protocol.sim_key(ns, w, "panorama"), congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            worker.on_step = lambda pose, pub=pose_pub, wk=worker: pub.put(
+                protocol.encode({"episode_id": wk.episode_id, "pose": pose_dict(pose)})
+            )
+            inbox: queue.Queue = queue.Queue()
+            queryable = session.declare_queryable(f"{protocol.ROOT}/{ns}/sim/{w}/*", inbox.put)
+            self._queryables.append(queryable)
+            thread = threading.Thread(
+                target=self._serve, args=(worker, inbox, pano_pub), name=f"sim-worker-{w}", daemon=True
+            )
+            thread.start()
+            self._threads.append(thread)
+
+    def _serve(self, worker: SimWorker, inbox: queue.Queue, pano_pub) -> None:
+        try:
+            while not self.stopping.is_set():
+                try:
+                    query = inbox.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                op = str(query.key_expr).rsplit("/", 1)[-1]
+                handle_query(query, lambda msg, op=op: worker.handle(op, msg))
+                del query  # finishes the request: see handle_query
+                if worker.last_panorama is not None and self.cfg.sim.publish_panorama:
+                    pano_pub.put(protocol.encode(worker.last_panorama))
+                    worker.last_panorama = None
+        finally:
+            worker.close()
+
+    def stop(self) -> None:
+        for q in self._queryables:
+            q.undeclare()
+        for t in self._threads:
+            t.join(timeout=5)

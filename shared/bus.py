@@ -1,0 +1,144 @@
+"""Zenoh sessions from the configuration, and the small service base every tsnav process uses.
+
+A service is a process with one Zenoh session: it declares its queryables and publishers, a liveliness
+token (protocol.LiveInfo) so `tsnav status` and clients see it, and closes cleanly on SIGINT/SIGTERM.
+Never fork after a session is open: start services as new processes (`python -m …`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from tsnav import __version__, protocol
+from tsnav.config import BusConfig, ConfigError, TsnavConfig
+
+log = logging.getLogger("tsnav.bus")
+
+Handler = Callable[[dict[str, Any]], dict[str, Any]]
+
+
+def zenoh_config(bus: BusConfig, mode: str | None = None, listen=None, connect=None) -> zenoh.Config:
+    """A Zenoh config: the optional JSON5 file first, then mode and explicit endpoints, no multicast."""
+    if bus.zenoh_config:
+        try:
+            conf = zenoh.Config.from_file(bus.zenoh_config)
+        except Exception as exc:  # zenoh reports a bad file as a generic error
+            raise ConfigError(f"bus.zenoh_config {bus.zenoh_config!r} cannot be used: {exc}") from exc
+    else:
+        conf = zenoh.Config()
+    mode = mode or bus.mode
+    if mode not in ("peer", "client", "router"):
+        raise ConfigError(f"bus.mode must be peer, client or router, not {mode!r}")
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    connect = list(bus.connect if connect is None else connect)
+    listen = list(bus.listen if listen is None else listen)
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(connect))
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(listen))
+    conf.insert_json5("transport/shared_memory/enabled", json.dumps(bool(bus.shared_memory)))
+    return conf
+
+
+def open_session(bus: BusConfig, **kw: Any) -> zenoh.Session:
+    return zenoh.open(zenoh_config(bus, **kw))
+
+
+def handle_query(query: zenoh.Query, handler: Handler) -> None:
+    """Decodes a request, runs the handler, replies; any failure becomes a structured error reply.
+
+    The caller must drop its last reference to `query` right after this returns: Zenoh finishes the
+    request (and the client's get returns) only when the Query object is dropped; a query kept alive
+    delays even a sent reply until the client's timeout (measured: 5 s instead of 3 ms).
+    """
+    payload = query.payload.to_bytes() if query.payload is not None else b""
+    rid = protocol.request_id_of(payload)
+    try:
+        msg = protocol.decode(payload)
+        rid = msg.get("id") if isinstance(msg.get("id"), str) else rid
+        out = protocol.reply(rid, **handler(msg))
+    except protocol.ProtocolError as exc:
+        out = protocol.error_reply(rid, exc.code, exc.message)
+    except Exception as exc:  # the service stays up and says what went wrong
+        log.exception("handler for %s failed", query.key_expr)
+        out = protocol.error_reply(rid, protocol.INTERNAL, f"{type(exc).__name__}: {exc}")
+    query.reply(query.key_expr, out)
+
+
+class RemoteError(Exception):
+    """A service answered with a structured error."""
+
+    def __init__(self, key: str, code: str, message: str):
+        super().__init__(f"{key}: {code}: {message}")
+        self.key, self.code, self.message = key, code, message
+
+
+class NoReply(Exception):
+    """Nobody answered: no service serves the key, or it did not reply in time."""
+
+
+def request(session: zenoh.Session, key: str, timeout: float, **fields: Any) -> dict[str, Any]:
+    """One request/reply round trip; raises RemoteError for an error reply, NoReply for silence."""
+    rid = protocol.new_request_id()
+    payload = protocol.encode({"id": rid, **fields})
+    for rep in session.get(key, payload=payload, timeout=timeout):
+        if rep.ok is None:
+            raise NoReply(f"{key}: transport error {rep.err.payload.to_bytes()!r}")
+        msg = protocol.decode(rep.ok.payload.to_bytes())
+        if not msg.get("ok"):
+            err = msg.get("error") or {}
+            raise RemoteError(key, str(err.get("code")), str(err.get("message")))
+        return msg
+    raise NoReply(f"no reply from {key} within {timeout:.1f} s (is the service running?)")
+
+
+class Service(ABC):
+    """One tsnav process: subclasses declare their Zenoh entities in start() and release them in stop()."""
+
+    name: str = "service"
+
+    def __init__(self, cfg: TsnavConfig, instance: str | None = None):
+        self.cfg = cfg
+        self.instance = instance or f"{socket.gethostname()}-{os.getpid()}"
+        self.stopping = threading.Event()
+
+    @abstractmethod
+    def start(self, session: zenoh.Session) -> None: ...
+
+    def stop(self) -> None:  # noqa: B027 - optional hook
+        """Releases what start() declared (called before the session closes)."""
+
+    def live_info(self) -> protocol.LiveInfo:
+        host = socket.gethostname().replace(".", "-")
+        return protocol.LiveInfo(
+            self.cfg.bus.namespace, self.name, self.instance, host, os.getpid(), __version__, int(time.time())
+        )
+
+    def run(self) -> int:
+        """Serves until SIGINT/SIGTERM; returns the process exit code."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self.stopping.set())
+        session = open_session(self.cfg.bus)
+        try:
+            self.start(session)
+            token = session.liveliness().declare_token(self.live_info().key)
+            log.info("%s %s serving in namespace %s", self.name, self.instance, self.cfg.bus.namespace)
+            self.stopping.wait()
+            token.undeclare()
+            self.stop()
+        finally:
+            session.close()
+        log.info("%s %s stopped", self.name, self.instance)
+        return 0

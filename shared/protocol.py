@@ -1,0 +1,239 @@
+"""The wire contract: key expressions, payload encoding, request/reply envelopes, errors, liveliness.
+
+docs/PROTOCOL.md is the human-readable form of this module; keep the two in step. Payloads are
+msgpack maps carrying `v` (the schema version). NumPy arrays travel as a map
+`{"__nd__": 1, "dtype": str, "shape": [..], "data": bin}`; decoding gives a read-only array that views
+the payload bytes (no copy). RGB may travel as JPEG per view for thin links; depth travels as uint16
+millimetres.
+"""
+
+from __future__ import annotations
+
+import re
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import msgpack
+import numpy as np
+
+SCHEMA_VERSION = 1
+ROOT = "tsnav"
+LIVE_ROOT = f"{ROOT}/@live"
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-:=+]+$")
+
+
+class ProtocolError(Exception):
+    """A message that cannot be served; becomes a structured error reply."""
+
+    def __init__(self, code: str, message: str):
+        super().__init__(f"{code}: {message}")
+        self.code = code
+        self.message = message
+
+
+# error codes (docs/PROTOCOL.md lists them with their meaning)
+MALFORMED = "malformed"  # not msgpack, not a map, or a field missing or of the wrong type
+VERSION = "version_mismatch"  # a schema version this service does not speak
+BAD_REQUEST = "bad_request"  # well-formed but unacceptable: an unknown action, a pose in a wall
+NO_EPISODE = "no_episode"  # act/observe before reset
+INTERNAL = "internal"  # the service failed; it keeps serving
+
+
+# ------------------------------------------------------------------------------------------ keys
+def _chunk(value: str | int, what: str) -> str:
+    text = str(value)
+    if not _CHUNK.match(text):
+        raise ValueError(f"{what} {text!r} may use only letters, digits and _ . - : = +")
+    return text
+
+
+def sim_key(ns: str, worker: int | str, op: str) -> str:
+    """`tsnav/<ns>/sim/<worker>/<op>`: reset, act, observe (queryables); pose, panorama (publications)."""
+    return f"{ROOT}/{_chunk(ns, 'namespace')}/sim/{_chunk(worker, 'worker')}/{_chunk(op, 'operation')}"
+
+
+def service_key(ns: str, service: str, op: str) -> str:
+    """`tsnav/<ns>/<service>/<op>`, e.g. perception/candidates, planner/forward, judge/backward."""
+    return f"{ROOT}/{_chunk(ns, 'namespace')}/{_chunk(service, 'service')}/{_chunk(op, 'operation')}"
+
+
+def events_key(ns: str, episode_id: str) -> str:
+    return f"{ROOT}/{_chunk(ns, 'namespace')}/episode/{_chunk(episode_id, 'episode id')}/events"
+
+
+@dataclass(frozen=True)
+class LiveInfo:
+    """What a liveliness token says about a running service instance."""
+
+    namespace: str
+    service: str
+    instance: str
+    host: str
+    pid: int
+    version: str
+    since: int  # unix seconds when the instance started
+
+    @property
+    def key(self) -> str:
+        return (
+            f"{LIVE_ROOT}/{_chunk(self.namespace, 'namespace')}/{_chunk(self.service, 'service')}/"
+            f"{_chunk(self.instance, 'instance')}/{_chunk(self.host, 'host')}/{self.pid}/"
+            f"{_chunk(self.version, 'version')}/{self.since}"
+        )
+
+    @classmethod
+    def parse(cls, key: str) -> LiveInfo:
+        parts = str(key).split("/")
+        if len(parts) != 9 or "/".join(parts[:2]) != LIVE_ROOT:
+            raise ValueError(
+                f"{key!r} is not a tsnav liveliness key ({LIVE_ROOT}/ns/service/instance/host/pid/version/since)"
+            )
+        ns, service, instance, host, pid, version, since = parts[2:]
+        return cls(ns, service, instance, host, int(pid), version, int(since))
+
+
+def live_selector(ns: str = "*") -> str:
+    """Every token of a namespace (`*` for all namespaces)."""
+    return f"{LIVE_ROOT}/{ns}/**"
+
+
+# ------------------------------------------------------------------------------------------ encoding
+def _default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        arr = obj if obj.flags.c_contiguous else np.ascontiguousarray(obj)
+        return {
+            "__nd__": 1,
+            "dtype": arr.dtype.str,
+            "shape": list(arr.shape),
+            "data": memoryview(arr).cast("B"),
+        }
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, tuple):
+        return list(obj)
+    raise TypeError(f"cannot encode {type(obj).__name__}")
+
+
+def _hook(obj: dict) -> Any:
+    if obj.get("__nd__") == 1:
+        try:
+            dtype = np.dtype(obj["dtype"])
+            shape = tuple(int(s) for s in obj["shape"])
+            arr = np.frombuffer(obj["data"], dtype=dtype)
+            return arr.reshape(shape)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
+    return obj
+
+
+def encode(message: Mapping[str, Any]) -> bytes:
+    """A message map to msgpack bytes, with the schema version added."""
+    return msgpack.packb({"v": SCHEMA_VERSION, **message}, default=_default, use_bin_type=True)
+
+
+def decode(payload: bytes | bytearray | memoryview) -> dict[str, Any]:
+    """msgpack bytes to a message map; raises ProtocolError for anything that is not one of ours."""
+    try:
+        msg = msgpack.unpackb(payload, object_hook=_hook, raw=False, strict_map_key=False)
+    except ProtocolError:
+        raise
+    except Exception as exc:  # msgpack raises several unrelated types for garbage
+        raise ProtocolError(MALFORMED, f"payload is not msgpack: {exc}") from exc
+    if not isinstance(msg, dict):
+        raise ProtocolError(MALFORMED, f"payload is a {type(msg).__name__}, not a map")
+    v = msg.get("v")
+    if v != SCHEMA_VERSION:
+        raise ProtocolError(VERSION, f"schema version {v!r}; this side speaks {SCHEMA_VERSION}")
+    return msg
+
+
+def field(msg: Mapping[str, Any], name: str, kind: type | tuple[type, ...], default: Any = ...) -> Any:
+    """A required (or defaulted) field of the expected type, else a MALFORMED error naming it."""
+    if name not in msg or msg[name] is None:
+        if default is ...:
+            raise ProtocolError(MALFORMED, f"missing field {name!r}")
+        return default
+    value = msg[name]
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, kind) or (isinstance(value, bool) and kind in (int, float)):
+        want = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+        raise ProtocolError(MALFORMED, f"field {name!r} must be {want}, not {type(value).__name__}")
+    return value
+
+
+def new_request_id() -> str:
+    return uuid.uuid4().hex[:16]
+
+
+def reply(request_id: str | None, **fields: Any) -> bytes:
+    return encode({"id": request_id, "ok": True, **fields})
+
+
+def error_reply(request_id: str | None, code: str, message: str) -> bytes:
+    return encode({"id": request_id, "ok": False, "error": {"code": code, "message": message}})
+
+
+def request_id_of(payload: bytes | None) -> str | None:
+    """Best-effort id of a request that failed to decode, so the error reply still names it."""
+    if not payload:
+        return None
+    try:
+        msg = msgpack.unpackb(payload, raw=False)
+        rid = msg.get("id") if isinstance(msg, dict) else None
+        return rid if isinstance(rid, str) else None
+    except Exception:
+        return None
+
+
+# ------------------------------------------------------------------------------------------ images
+def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
+    """Metres (float) to uint16 millimetres: 1 mm steps up to 65.5 m, half the bytes of float32."""
+    return np.clip(np.rint(depth_m * 1000.0), 0, 65535).astype(np.uint16)
+
+
+def mm_to_depth(depth_mm: np.ndarray) -> np.ndarray:
+    return depth_mm.astype(np.float32) / 1000.0
+
+
+def jpeg_views(rgb: np.ndarray, quality: int) -> list[bytes]:
+    import cv2
+
+    out = []
+    for view in rgb:
+        ok, buf = cv2.imencode(
+            ".jpg", cv2.cvtColor(view, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+        )
+        if not ok:
+            raise ProtocolError(INTERNAL, "JPEG encoding failed")
+        out.append(buf.tobytes())
+    return out
+
+
+def unjpeg_views(views: list[bytes]) -> np.ndarray:
+    import cv2
+
+    imgs = []
+    for b in views:
+        img = cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ProtocolError(MALFORMED, "a JPEG view does not decode")
+        imgs.append(cv2.cvtColor(img, cv2.COLOR_BGR2RGB))
+    return np.stack(imgs)
+
+
+def summarise(value: Any, depth: int = 0) -> Any:
+    """A readable stand-in for a decoded message: arrays as shape/dtype, long bytes as their size."""
+    if isinstance(value, np.ndarray):
+        return f"<{value.dtype} {'x'.join(map(str, value.shape))}>"
+    if isinstance(value, bytes | bytearray | memoryview):
+        return f"<{len(value)} bytes>"
+    if isinstance(value, dict):
+        return {k: summarise(v, depth + 1) for k, v in value.items()}
+    if isinstance(value, list):
+        if len(value) > 8 and depth > 0:
+            return [summarise(v, depth + 1) for v in value[:3]] + [f"... {len(value)} items"]
+        return [summarise(v, depth + 1) for v in value]
+    return value
