@@ -58,9 +58,9 @@ class UpConfig:
 
 @dataclass(frozen=True)
 class TsnavConfig:
-    bus: BusConfig = BusConfig()
-    sim: SimConfig = SimConfig()
-    up: UpConfig = UpConfig()
+    bus: BusConfig = field(default_factory=BusConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    up: UpConfig = field(default_factory=UpConfig)
 
 
 def _coerce(value: Any, kind: Any, where: str) -> Any:
