@@ -1,10 +1,11 @@
 """The wire contract: key expressions, payload encoding, request/reply envelopes, errors, liveliness.
 
-docs/PROTOCOL.md is the human-readable form of this module; keep the two in step. Payloads are
-msgpack maps carrying `v` (the schema version). NumPy arrays travel as a map
-`{"__nd__": 1, "dtype": str, "shape": [..], "data": bin}`; decoding gives a read-only array that views
-the payload bytes (no copy). RGB may travel as JPEG per view for thin links; depth travels as uint16
-millimetres.
+docs/PROTOCOL.md is the human-readable form of this module; keep the two in step. A payload is a frame:
+a 4-byte little-endian length N, a msgpack map of N bytes carrying `v` (the schema version), then the
+raw bytes of any NumPy arrays, which the map references as `{"__nd__": 1, "dtype", "shape", "at", "n"}`
+(offset and size within that tail). Arrays are written once and decoded as read-only views of the
+payload (no copy): msgpack's own bin type would copy every array on both sides. RGB may travel as JPEG
+per view for thin links; depth travels as uint16 millimetres.
 """
 
 from __future__ import annotations
@@ -100,53 +101,70 @@ def live_selector(ns: str = "*") -> str:
 
 
 # ------------------------------------------------------------------------------------------ encoding
-def _default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        arr = obj if obj.flags.c_contiguous else np.ascontiguousarray(obj)
-        return {
-            "__nd__": 1,
-            "dtype": arr.dtype.str,
-            "shape": list(arr.shape),
-            "data": memoryview(arr).cast("B"),
-        }
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, tuple):
-        return list(obj)
-    raise TypeError(f"cannot encode {type(obj).__name__}")
-
-
-def _hook(obj: dict) -> Any:
-    if obj.get("__nd__") == 1:
-        try:
-            dtype = np.dtype(obj["dtype"])
-            shape = tuple(int(s) for s in obj["shape"])
-            arr = np.frombuffer(obj["data"], dtype=dtype)
-            return arr.reshape(shape)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
-    return obj
+HEADER = 4  # bytes of the frame's map length
 
 
 def encode(message: Mapping[str, Any]) -> bytes:
-    """A message map to msgpack bytes, with the schema version added."""
-    return msgpack.packb({"v": SCHEMA_VERSION, **message}, default=_default, use_bin_type=True)
+    """A message map to a frame, with the schema version added."""
+    blobs: list[memoryview] = []
+    offset = 0
+
+    def default(obj: Any) -> Any:
+        nonlocal offset
+        if isinstance(obj, np.ndarray):
+            arr = obj if obj.flags.c_contiguous else np.ascontiguousarray(obj)
+            ref = {"__nd__": 1, "dtype": arr.dtype.str, "shape": list(arr.shape), "at": offset, "n": arr.nbytes}
+            blobs.append(memoryview(arr).cast("B"))
+            offset += arr.nbytes
+            return ref
+        if isinstance(obj, np.generic):
+            return obj.item()
+        raise TypeError(f"cannot encode {type(obj).__name__}")
+
+    head = msgpack.packb({"v": SCHEMA_VERSION, **message}, default=default, use_bin_type=True)
+    return b"".join([len(head).to_bytes(HEADER, "little"), head, *blobs])
+
+
+def _split(payload: bytes | bytearray | memoryview) -> tuple[dict, memoryview]:
+    view = memoryview(payload).cast("B")
+    if len(view) < HEADER:
+        raise ProtocolError(MALFORMED, f"payload of {len(view)} bytes is too short to be a tsnav frame")
+    n = int.from_bytes(view[:HEADER], "little")
+    if n > len(view) - HEADER:
+        raise ProtocolError(MALFORMED, f"frame says its map has {n} bytes but the payload has {len(view) - HEADER}")
+    try:
+        msg = msgpack.unpackb(view[HEADER : HEADER + n], raw=False, strict_map_key=False)
+    except Exception as exc:  # msgpack raises several unrelated types for garbage
+        raise ProtocolError(MALFORMED, f"payload is not a tsnav frame: {exc}") from exc
+    return msg, view[HEADER + n :]
+
+
+def _arrays(value: Any, tail: memoryview) -> Any:
+    if isinstance(value, dict):
+        if value.get("__nd__") == 1:
+            try:
+                dtype = np.dtype(value["dtype"])
+                at, n = int(value["at"]), int(value["n"])
+                if at < 0 or at + n > len(tail):
+                    raise ValueError(f"bytes {at}..{at + n} lie outside the frame's {len(tail)}")
+                return np.frombuffer(tail[at : at + n], dtype=dtype).reshape([int(s) for s in value["shape"]])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
+        return {k: _arrays(v, tail) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_arrays(v, tail) for v in value]
+    return value
 
 
 def decode(payload: bytes | bytearray | memoryview) -> dict[str, Any]:
-    """msgpack bytes to a message map; raises ProtocolError for anything that is not one of ours."""
-    try:
-        msg = msgpack.unpackb(payload, object_hook=_hook, raw=False, strict_map_key=False)
-    except ProtocolError:
-        raise
-    except Exception as exc:  # msgpack raises several unrelated types for garbage
-        raise ProtocolError(MALFORMED, f"payload is not msgpack: {exc}") from exc
+    """A frame to a message map; raises ProtocolError for anything that is not one of ours."""
+    msg, tail = _split(payload)
     if not isinstance(msg, dict):
         raise ProtocolError(MALFORMED, f"payload is a {type(msg).__name__}, not a map")
     v = msg.get("v")
     if v != SCHEMA_VERSION:
         raise ProtocolError(VERSION, f"schema version {v!r}; this side speaks {SCHEMA_VERSION}")
-    return msg
+    return _arrays(msg, tail)
 
 
 def field(msg: Mapping[str, Any], name: str, kind: type | tuple[type, ...], default: Any = ...) -> Any:
@@ -181,11 +199,11 @@ def request_id_of(payload: bytes | None) -> str | None:
     if not payload:
         return None
     try:
-        msg = msgpack.unpackb(payload, raw=False)
-        rid = msg.get("id") if isinstance(msg, dict) else None
-        return rid if isinstance(rid, str) else None
-    except Exception:
+        msg, _ = _split(payload)
+    except ProtocolError:
         return None
+    rid = msg.get("id") if isinstance(msg, dict) else None
+    return rid if isinstance(rid, str) else None
 
 
 # ------------------------------------------------------------------------------------------ images

@@ -75,3 +75,39 @@ def sim(
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(result, indent=2))
         console.print(f"wrote {json_out}")
+
+
+@app.command("fabric")
+def fabric(
+    episode: str = typer.Option("val_unseen:0", help="Episode whose start pose is observed (SPLIT:ID)."),
+    rounds: int = typer.Option(20, min=3, help="Timed rounds per figure (medians reported)."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """What the Zenoh fabric costs: a panorama through the sim service, the protocol against raw zenoh,
+    and the sim's step time with a tap running. Starts its own router and sim service on free ports.
+
+    Example: [bold]tsnav bench fabric --rounds 30 --json docs/bench/fabric.json[/]
+    """
+    from tsnav.fabric_bench import run_fabric_bench
+
+    with console.status("benchmarking") as status:
+        result = run_fabric_bench(episode, rounds, progress=lambda stage: status.update(f"benchmarking {stage}"))
+    result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
+    p, q, t = result["panorama"], result["protocol"], result["tap"]
+    table = Table(title="tsnav bench fabric (one host, loopback)")
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_column("baseline / note")
+    table.add_row("panorama observation through the sim service", f"{p['ms_through_sim_service']:.1f} ms",
+                  f"rendered in-process {p['ms_rendered_in_process']:.1f} ms "
+                  f"(transport adds {100 * p['transport_overhead']:.0f} %)")
+    table.add_row(f"tsnav request, {q['payload_bytes'] / 1e6:.1f} MB observation", f"{q['ms_tsnav_request']:.2f} ms",
+                  f"raw zenoh get of the same bytes {q['ms_raw_zenoh_get']:.2f} ms "
+                  f"(protocol adds {100 * q['protocol_overhead']:.0f} %)")
+    table.add_row("sim step (act round trip) with tap --hz on poses", f"{t['ms_step_with_tap_hz']:.3f} ms",
+                  f"without the tap {t['ms_step_alone']:.3f} ms (ratio {t['ratio']:.2f})")
+    console.print(table)
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result, indent=2))
+        console.print(f"wrote {json_out}")

@@ -1,0 +1,208 @@
+"""The sim service: its core without Zenoh, then the real process over a real router."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from tsnav import protocol
+from tsnav.bus import NoReply, RemoteError, open_session, request
+from tsnav.config import load
+from tsnav.dataset.episodes import find_episode
+from tsnav.services.sim.config import SimConfig
+from tsnav.services.sim.generator import generate_house
+from tsnav.services.sim.service import SimWorker
+from tsnav.services.sim.world import World
+
+
+def episode_map(ref: str) -> dict:
+    e = find_episode(ref)
+    return {"episode_id": e.episode_id, "scene": e.scene, "start_position": list(e.start_position),
+            "start_heading": e.start_heading}
+
+
+# ----------------------------------------------------------------------------------- the core
+@pytest.fixture(scope="module")
+def worker():
+    w = SimWorker(0, SimConfig())
+    yield w
+    w.close()
+
+
+def test_core_reset_act_observe(worker):
+    obs = worker.handle("reset", {"episode": episode_map("val_unseen:0")})
+    assert obs["episode_id"] == "val_unseen_0000" and obs["step"] == 0
+    pano = obs["panorama"]
+    assert pano["rgb"].shape == (12, 224, 224, 3) and pano["depth_mm"].dtype == np.uint16
+    moved = worker.handle("act", {"action": "TURN_LEFT", "panorama": False})
+    assert "panorama" not in moved and moved["steps"] == 1 and moved["step"] == 1
+    assert moved["pose"]["heading"] == pytest.approx((obs["pose"]["heading"] + math.radians(15)) % (2 * math.pi))
+    moved = worker.handle("act", {"move_to": {"heading": 0.0, "distance": 0.5}, "panorama": False})
+    assert moved["steps"] == 2
+
+
+@pytest.mark.parametrize(
+    ("op", "msg", "code"),
+    [
+        ("act", {"action": "FLY"}, protocol.BAD_REQUEST),
+        ("act", {"move_to": {"heading": "left", "distance": 1.0}}, protocol.MALFORMED),
+        ("act", {"move_to": {"heading": 0.0, "distance": 50.0}}, protocol.BAD_REQUEST),
+        ("reset", {"episode": {"scene": 2000, "start_position": [0.01, 0.01], "start_heading": 0.0}}, protocol.BAD_REQUEST),
+        ("reset", {"episode": {"scene": 2000, "start_position": [1.0], "start_heading": 0.0}}, protocol.MALFORMED),
+        ("reset", {}, protocol.MALFORMED),
+        ("teleport", {}, protocol.BAD_REQUEST),
+    ],
+)
+def test_core_refuses_bad_requests(worker, op, msg, code):
+    worker.handle("reset", {"episode": episode_map("val_unseen:0")})
+    with pytest.raises(protocol.ProtocolError) as err:
+        worker.handle(op, msg)
+    assert err.value.code == code
+
+
+def test_core_needs_a_reset_first():
+    w = SimWorker(3, SimConfig())
+    with pytest.raises(protocol.ProtocolError) as err:
+        w.handle("observe", {})
+    assert err.value.code == protocol.NO_EPISODE
+
+
+# ----------------------------------------------------------------------------------- the process
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def system():
+    """A router and a 2-worker sim service, each its own process, meeting only at the router."""
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    ns = f"t{os.getpid()}"
+    env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
+    router = subprocess.Popen([sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.PIPE)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", "2"], env=env,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    cfg = load(flags={"bus.connect": (ep,), "bus.namespace": ns, "bus.mode": "client"}, env={})
+    time.sleep(0.5)
+    session = open_session(cfg.bus)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline:
+            if list(session.liveliness().get(protocol.live_selector(ns), timeout=1.0)):
+                break
+            time.sleep(0.2)
+        else:
+            pytest.fail("the sim service did not come up")
+        yield {"session": session, "ns": ns, "sim": sim, "endpoint": ep}
+    finally:
+        session.close()
+        for p in (sim, router):
+            if p.poll() is None:
+                p.terminate()
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+
+def test_status_sees_the_service(system):
+    tokens = [protocol.LiveInfo.parse(str(r.ok.key_expr))
+              for r in system["session"].liveliness().get(protocol.live_selector(system["ns"]), timeout=2.0)]
+    assert [t.service for t in tokens] == ["sim"]
+    assert tokens[0].pid == system["sim"].pid and tokens[0].version
+
+
+def test_round_trip_returns_the_right_observation(system):
+    s, ns = system["session"], system["ns"]
+    ep = episode_map("val_unseen:3")
+    obs = request(s, protocol.sim_key(ns, 0, "reset"), 60, episode=ep)
+    assert obs["episode_id"] == "val_unseen_0003" and obs["worker"] == 0
+    # the same panorama rendered in this process
+    world = World(generate_house(ep["scene"]))
+    world.reset(*ep["start_position"], ep["start_heading"])
+    local = world.panorama()
+    remote = obs["panorama"]
+    assert np.abs(protocol.mm_to_depth(remote["depth_mm"]) - local.depth).max() <= 0.0006
+    assert np.abs(remote["rgb"].astype(int) - local.rgb.astype(int)).mean() < 1.0
+    assert (remote["objects"] == local.objects).mean() > 0.99
+    moved = request(s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.0, "distance": 0.5})
+    world.move_to(0.0, 0.5)
+    assert moved["pose"]["x"] == pytest.approx(world.pose.x) and moved["pose"]["y"] == pytest.approx(world.pose.y)
+    world.close()
+
+
+def test_two_workers_serve_two_episodes_without_cross_talk(system):
+    s, ns = system["session"], system["ns"]
+    results: dict[int, list] = {0: [], 1: []}
+    refs = {0: "val_unseen:10", 1: "val_unseen:55"}
+
+    def drive(w: int) -> None:
+        obs = request(s, protocol.sim_key(ns, w, "reset"), 60, episode=episode_map(refs[w]))
+        results[w].append(obs)
+        for _ in range(4):
+            results[w].append(request(s, protocol.sim_key(ns, w, "act"), 30, action="TURN_LEFT", panorama=False))
+
+    threads = [threading.Thread(target=drive, args=(w,)) for w in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    for w in (0, 1):
+        ep = find_episode(refs[w])
+        assert all(r["worker"] == w and r["episode_id"] == ep.episode_id for r in results[w])
+        assert [r["step"] for r in results[w]] == [0, 1, 2, 3, 4]
+        assert results[w][-1]["pose"]["x"] == pytest.approx(ep.start_position[0], abs=1e-3)
+
+
+def test_bad_messages_get_errors_and_the_service_keeps_serving(system):
+    s, ns = system["session"], system["ns"]
+    replies = list(s.get(protocol.sim_key(ns, 0, "act"), payload=b"\xc1garbage", timeout=10))
+    msg = protocol.decode(replies[0].ok.payload.to_bytes())
+    assert msg["ok"] is False and msg["error"]["code"] == protocol.MALFORMED
+    with pytest.raises(RemoteError, match="unknown action"):
+        request(s, protocol.sim_key(ns, 0, "act"), 10, action="JUMP")
+    with pytest.raises(NoReply):
+        request(s, protocol.sim_key(ns, 9, "act"), 1.0, action="STOP")  # no such worker: silence, not a hang
+    assert request(s, protocol.sim_key(ns, 1, "observe"), 30, panorama=False)["worker"] == 1
+
+
+def test_poses_are_published_at_every_low_level_step(system):
+    s, ns = system["session"], system["ns"]
+    request(s, protocol.sim_key(ns, 0, "reset"), 60, episode=episode_map("val_unseen:0"), panorama=False)
+    got = []
+    sub = s.declare_subscriber(protocol.sim_key(ns, 0, "pose"), lambda sample: got.append(sample.payload.to_bytes()))
+    time.sleep(0.3)
+    out = request(s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.5, "distance": 1.0}, panorama=False)
+    deadline = time.time() + 5
+    while len(got) < out["steps"] and time.time() < deadline:
+        time.sleep(0.05)
+    sub.undeclare()
+    assert len(got) == out["steps"] == 2 + 4
+    assert protocol.decode(got[-1])["pose"]["x"] == pytest.approx(out["pose"]["x"])
+
+
+def test_killing_the_service_is_seen_at_once(system):
+    s, ns = system["session"], system["ns"]
+    events = []
+    sub = s.liveliness().declare_subscriber(protocol.live_selector(ns), lambda sample: events.append(sample.kind))
+    time.sleep(0.3)
+    killed = time.time()
+    os.kill(system["sim"].pid, signal.SIGKILL)
+    while time.time() - killed < 5 and not any(str(k).endswith("DELETE") for k in events):
+        time.sleep(0.02)
+    sub.undeclare()
+    assert any(str(k).endswith("DELETE") for k in events), events
+    assert time.time() - killed < 5
