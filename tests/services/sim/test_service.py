@@ -69,6 +69,16 @@ def test_core_refuses_bad_requests(worker, op, msg, code):
     assert err.value.code == code
 
 
+def test_core_sends_jpeg_when_configured():
+    w = SimWorker(0, SimConfig(jpeg=True, jpeg_quality=80))
+    obs = w.handle("reset", {"episode": episode_map("val_unseen:0"), "segmentation": False})
+    pano = obs["panorama"]
+    assert "rgb" not in pano and "objects" not in pano and len(pano["rgb_jpeg"]) == 12
+    assert protocol.unjpeg_views(pano["rgb_jpeg"]).shape == (12, 224, 224, 3)
+    assert sum(map(len, pano["rgb_jpeg"])) < 12 * 224 * 224 * 3 / 5
+    w.close()
+
+
 def test_core_needs_a_reset_first():
     w = SimWorker(3, SimConfig())
     with pytest.raises(protocol.ProtocolError) as err:
