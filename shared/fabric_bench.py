@@ -19,11 +19,13 @@ import sys
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
+from pathlib import Path
 
 from tsnav import protocol
 from tsnav.bus import open_session, request
 from tsnav.config import load
 from tsnav.dataset.episodes import find_episode
+
 
 def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     """A stand-in server (run in its own process): replies to every query with a recorded observation,
@@ -31,7 +33,7 @@ def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     from tsnav.bus import handle_query
 
     cfg = load(flags={"bus.connect": (endpoint,), "bus.namespace": ns}, env={})
-    payload = open(path, "rb").read()
+    payload = Path(path).read_bytes()
     cached = {k: v for k, v in protocol.decode(payload).items() if k not in ("v", "id", "ok")}
     session = open_session(cfg.bus)
 
@@ -70,11 +72,19 @@ def _system(workers: int = 1):
     ep = f"tcp/127.0.0.1:{port}"
     ns = f"bench{os.getpid()}"
     env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
-    procs = [subprocess.Popen([sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.DEVNULL
+        )
+    ]
     time.sleep(0.3)
     procs.append(
-        subprocess.Popen([sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", str(workers)],
-                         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.Popen(
+            [sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", str(workers)],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
     )
     cfg = load(flags={"bus.connect": (ep,), "bus.namespace": ns}, env={})
     session = open_session(cfg.bus)
@@ -101,12 +111,16 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
     from tsnav.services.sim.world import World
 
     e = find_episode(episode)
-    ep_map = {"episode_id": e.episode_id, "scene": e.scene, "start_position": list(e.start_position),
-              "start_heading": e.start_heading}
+    ep_map = {
+        "episode_id": e.episode_id,
+        "scene": e.scene,
+        "start_position": list(e.start_position),
+        "start_heading": e.start_heading,
+    }
     world = World(generate_house(e.scene))
     world.reset(*e.start_position, e.start_heading)
     out: dict = {"episode": episode, "rounds": rounds}
-    with _system() as (session, ns, endpoint, env, procs):
+    with _system() as (session, ns, endpoint, env, _procs):
         progress("panorama round trip")
         request(session, protocol.sim_key(ns, 0, "reset"), 60, episode=ep_map)
         observe = protocol.sim_key(ns, 0, "observe")
@@ -121,24 +135,35 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
             world.panorama()
             samples["local"].append((time.perf_counter() - t) * 1000)
         remote, local = statistics.median(samples["remote"]), statistics.median(samples["local"])
-        out["panorama"] = {"ms_through_sim_service": round(remote, 2), "ms_rendered_in_process": round(local, 2),
-                           "transport_overhead": round(remote / local - 1, 3)}
+        out["panorama"] = {
+            "ms_through_sim_service": round(remote, 2),
+            "ms_rendered_in_process": round(local, 2),
+            "transport_overhead": round(remote / local - 1, 3),
+        }
 
         progress("protocol vs raw zenoh")
         reply_msg = request(session, observe, 30)
-        payload = protocol.reply(reply_msg["id"], **{k: v for k, v in reply_msg.items() if k not in ("v", "id", "ok")})
+        payload = protocol.reply(
+            reply_msg["id"], **{k: v for k, v in reply_msg.items() if k not in ("v", "id", "ok")}
+        )
         blob = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"tsnav_bench_{os.getpid()}.bin")
         with open(blob, "wb") as f:
             f.write(payload)
         servers = []
         for mode in ("raw", "tsnav"):
             code = f"from tsnav.fabric_bench import serve_blob; serve_blob({endpoint!r}, {ns!r}, {blob!r}, {mode!r})"
-            srv = subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.PIPE,
-                                   stdout=subprocess.PIPE, text=True)
+            srv = subprocess.Popen(
+                [sys.executable, "-c", code],
+                env=env,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
             srv.stdout.readline()
             servers.append(srv)
         time.sleep(0.5)
         try:
+
             def raw_get() -> None:
                 for rep in session.get(f"bench/{ns}/raw", timeout=30):
                     rep.ok.payload.to_bytes()
@@ -153,8 +178,12 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
                 raw_ms.append(_median_ms(raw_get, 1))
                 ours_ms.append(_median_ms(tsnav_get, 1))
             r, o = statistics.median(raw_ms), statistics.median(ours_ms)
-            out["protocol"] = {"payload_bytes": len(payload), "ms_raw_zenoh_get": round(r, 2),
-                               "ms_tsnav_request": round(o, 2), "protocol_overhead": round(o / r - 1, 3)}
+            out["protocol"] = {
+                "payload_bytes": len(payload),
+                "ms_raw_zenoh_get": round(r, 2),
+                "ms_tsnav_request": round(o, 2),
+                "protocol_overhead": round(o / r - 1, 3),
+            }
         finally:
             for p in servers:
                 p.stdin.close()
@@ -168,16 +197,33 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
             request(session, act, 30, action="TURN_LEFT", panorama=False)
 
         alone = _median_ms(step, rounds * 5)
-        tap = subprocess.Popen([sys.executable, "-m", "tsnav", "tap", protocol.sim_key(ns, 0, "pose"), "--hz",
-                                "--connect", endpoint, "--duration", "120"], env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        tap = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "tsnav",
+                "tap",
+                protocol.sim_key(ns, 0, "pose"),
+                "--hz",
+                "--connect",
+                endpoint,
+                "--duration",
+                "120",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(2.0)
         try:
             tapped = _median_ms(step, rounds * 5)
         finally:
             tap.terminate()
             tap.wait(10)
-        out["tap"] = {"ms_step_alone": round(alone, 3), "ms_step_with_tap_hz": round(tapped, 3),
-                      "ratio": round(tapped / alone, 3)}
+        out["tap"] = {
+            "ms_step_alone": round(alone, 3),
+            "ms_step_with_tap_hz": round(tapped, 3),
+            "ratio": round(tapped / alone, 3),
+        }
     world.close()
     return out

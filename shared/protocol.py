@@ -113,7 +113,13 @@ def encode(message: Mapping[str, Any]) -> bytes:
         nonlocal offset
         if isinstance(obj, np.ndarray):
             arr = obj if obj.flags.c_contiguous else np.ascontiguousarray(obj)
-            ref = {"__nd__": 1, "dtype": arr.dtype.str, "shape": list(arr.shape), "at": offset, "n": arr.nbytes}
+            ref = {
+                "__nd__": 1,
+                "dtype": arr.dtype.str,
+                "shape": list(arr.shape),
+                "at": offset,
+                "n": arr.nbytes,
+            }
             blobs.append(memoryview(arr).cast("B"))
             offset += arr.nbytes
             return ref
@@ -131,7 +137,9 @@ def _split(payload: bytes | bytearray | memoryview) -> tuple[dict, memoryview]:
         raise ProtocolError(MALFORMED, f"payload of {len(view)} bytes is too short to be a tsnav frame")
     n = int.from_bytes(view[:HEADER], "little")
     if n > len(view) - HEADER:
-        raise ProtocolError(MALFORMED, f"frame says its map has {n} bytes but the payload has {len(view) - HEADER}")
+        raise ProtocolError(
+            MALFORMED, f"frame says its map has {n} bytes but the payload has {len(view) - HEADER}"
+        )
     try:
         msg = msgpack.unpackb(view[HEADER : HEADER + n], raw=False, strict_map_key=False)
     except Exception as exc:  # msgpack raises several unrelated types for garbage

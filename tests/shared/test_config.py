@@ -33,7 +33,12 @@ def test_config_file_from_the_environment(tmp_path):
 
 
 def test_lists_and_strings_from_the_environment():
-    cfg = load(env={"TSNAV__BUS__CONNECT": '["tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447"]', "TSNAV__BUS__MODE": "client"})
+    cfg = load(
+        env={
+            "TSNAV__BUS__CONNECT": '["tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447"]',
+            "TSNAV__BUS__MODE": "client",
+        }
+    )
     assert cfg.bus.connect == ("tcp/10.0.0.2:7447", "tcp/10.0.0.3:7447") and cfg.bus.mode == "client"
 
 
@@ -56,7 +61,7 @@ def test_bad_files_are_named(tmp_path, text, message):
 
 
 def test_bad_overrides():
-    with pytest.raises(ConfigError, match="section.key=value"):
+    with pytest.raises(ConfigError, match=r"section\.key=value"):
         load(overrides=["workers"], env={})
     with pytest.raises(ConfigError, match="cannot read config file"):
         load("/no/such/file.toml", env={})

@@ -9,7 +9,9 @@ from tsnav.protocol import LiveInfo, ProtocolError
 def test_arrays_round_trip_as_views_of_the_payload():
     rgb = np.random.default_rng(0).integers(0, 255, (12, 8, 8, 3), dtype=np.uint8)
     depth = np.arange(24, dtype=np.uint16).reshape(2, 3, 4)
-    payload = protocol.encode({"id": "r1", "pano": {"rgb": rgb, "depth_mm": depth[:, ::2]}, "xs": [np.float32(1.5)]})
+    payload = protocol.encode(
+        {"id": "r1", "pano": {"rgb": rgb, "depth_mm": depth[:, ::2]}, "xs": [np.float32(1.5)]}
+    )
     msg = protocol.decode(payload)
     assert msg["v"] == protocol.SCHEMA_VERSION and msg["id"] == "r1"
     assert np.array_equal(msg["pano"]["rgb"], rgb) and msg["pano"]["rgb"].dtype == np.uint8

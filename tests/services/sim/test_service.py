@@ -26,8 +26,12 @@ from tsnav.services.sim.world import World
 
 def episode_map(ref: str) -> dict:
     e = find_episode(ref)
-    return {"episode_id": e.episode_id, "scene": e.scene, "start_position": list(e.start_position),
-            "start_heading": e.start_heading}
+    return {
+        "episode_id": e.episode_id,
+        "scene": e.scene,
+        "start_position": list(e.start_position),
+        "start_heading": e.start_heading,
+    }
 
 
 # ----------------------------------------------------------------------------------- the core
@@ -45,7 +49,9 @@ def test_core_reset_act_observe(worker):
     assert pano["rgb"].shape == (12, 224, 224, 3) and pano["depth_mm"].dtype == np.uint16
     moved = worker.handle("act", {"action": "TURN_LEFT", "panorama": False})
     assert "panorama" not in moved and moved["steps"] == 1 and moved["step"] == 1
-    assert moved["pose"]["heading"] == pytest.approx((obs["pose"]["heading"] + math.radians(15)) % (2 * math.pi))
+    assert moved["pose"]["heading"] == pytest.approx(
+        (obs["pose"]["heading"] + math.radians(15)) % (2 * math.pi)
+    )
     moved = worker.handle("act", {"move_to": {"heading": 0.0, "distance": 0.5}, "panorama": False})
     assert moved["steps"] == 2
 
@@ -56,8 +62,16 @@ def test_core_reset_act_observe(worker):
         ("act", {"action": "FLY"}, protocol.BAD_REQUEST),
         ("act", {"move_to": {"heading": "left", "distance": 1.0}}, protocol.MALFORMED),
         ("act", {"move_to": {"heading": 0.0, "distance": 50.0}}, protocol.BAD_REQUEST),
-        ("reset", {"episode": {"scene": 2000, "start_position": [0.01, 0.01], "start_heading": 0.0}}, protocol.BAD_REQUEST),
-        ("reset", {"episode": {"scene": 2000, "start_position": [1.0], "start_heading": 0.0}}, protocol.MALFORMED),
+        (
+            "reset",
+            {"episode": {"scene": 2000, "start_position": [0.01, 0.01], "start_heading": 0.0}},
+            protocol.BAD_REQUEST,
+        ),
+        (
+            "reset",
+            {"episode": {"scene": 2000, "start_position": [1.0], "start_heading": 0.0}},
+            protocol.MALFORMED,
+        ),
         ("reset", {}, protocol.MALFORMED),
         ("teleport", {}, protocol.BAD_REQUEST),
     ],
@@ -100,10 +114,14 @@ def system():
     ep = f"tcp/127.0.0.1:{port}"
     ns = f"t{os.getpid()}"
     env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
-    router = subprocess.Popen([sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.PIPE)
+    router = subprocess.Popen(
+        [sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.PIPE
+    )
     sim = subprocess.Popen(
-        [sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", "2"], env=env,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", "2"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     cfg = load(flags={"bus.connect": (ep,), "bus.namespace": ns, "bus.mode": "client"}, env={})
     time.sleep(0.5)
@@ -129,8 +147,10 @@ def system():
 
 
 def test_status_sees_the_service(system):
-    tokens = [protocol.LiveInfo.parse(str(r.ok.key_expr))
-              for r in system["session"].liveliness().get(protocol.live_selector(system["ns"]), timeout=2.0)]
+    tokens = [
+        protocol.LiveInfo.parse(str(r.ok.key_expr))
+        for r in system["session"].liveliness().get(protocol.live_selector(system["ns"]), timeout=2.0)
+    ]
     assert [t.service for t in tokens] == ["sim"]
     assert tokens[0].pid == system["sim"].pid and tokens[0].version
 
@@ -150,7 +170,9 @@ def test_round_trip_returns_the_right_observation(system):
     assert (remote["objects"] == local.objects).mean() > 0.99
     moved = request(s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.0, "distance": 0.5})
     world.move_to(0.0, 0.5)
-    assert moved["pose"]["x"] == pytest.approx(world.pose.x) and moved["pose"]["y"] == pytest.approx(world.pose.y)
+    assert moved["pose"]["x"] == pytest.approx(world.pose.x) and moved["pose"]["y"] == pytest.approx(
+        world.pose.y
+    )
     world.close()
 
 
@@ -163,7 +185,9 @@ def test_two_workers_serve_two_episodes_without_cross_talk(system):
         obs = request(s, protocol.sim_key(ns, w, "reset"), 60, episode=episode_map(refs[w]))
         results[w].append(obs)
         for _ in range(4):
-            results[w].append(request(s, protocol.sim_key(ns, w, "act"), 30, action="TURN_LEFT", panorama=False))
+            results[w].append(
+                request(s, protocol.sim_key(ns, w, "act"), 30, action="TURN_LEFT", panorama=False)
+            )
 
     threads = [threading.Thread(target=drive, args=(w,)) for w in (0, 1)]
     for t in threads:
@@ -193,9 +217,13 @@ def test_poses_are_published_at_every_low_level_step(system):
     s, ns = system["session"], system["ns"]
     request(s, protocol.sim_key(ns, 0, "reset"), 60, episode=episode_map("val_unseen:0"), panorama=False)
     got = []
-    sub = s.declare_subscriber(protocol.sim_key(ns, 0, "pose"), lambda sample: got.append(sample.payload.to_bytes()))
+    sub = s.declare_subscriber(
+        protocol.sim_key(ns, 0, "pose"), lambda sample: got.append(sample.payload.to_bytes())
+    )
     time.sleep(0.3)
-    out = request(s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.5, "distance": 1.0}, panorama=False)
+    out = request(
+        s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.5, "distance": 1.0}, panorama=False
+    )
     deadline = time.time() + 5
     while len(got) < out["steps"] and time.time() < deadline:
         time.sleep(0.05)
@@ -207,7 +235,9 @@ def test_poses_are_published_at_every_low_level_step(system):
 def test_killing_the_service_is_seen_at_once(system):
     s, ns = system["session"], system["ns"]
     events = []
-    sub = s.liveliness().declare_subscriber(protocol.live_selector(ns), lambda sample: events.append(sample.kind))
+    sub = s.liveliness().declare_subscriber(
+        protocol.live_selector(ns), lambda sample: events.append(sample.kind)
+    )
     time.sleep(0.3)
     killed = time.time()
     os.kill(system["sim"].pid, signal.SIGKILL)
