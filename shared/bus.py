@@ -46,7 +46,7 @@ def zenoh_config(bus: BusConfig, mode: str | None = None, listen=None, connect=N
     listen = list(bus.listen if listen is None else listen)
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(connect))
-    if listen:
+    if mode != "client":  # always explicit: Zenoh's peer default listens on every interface
         conf.insert_json5("listen/endpoints", json.dumps(listen))
     conf.insert_json5("transport/shared_memory/enabled", json.dumps(bool(bus.shared_memory)))
     return conf

@@ -38,7 +38,10 @@ class BusConfig:
     namespace: str = _help("isolates one system from others on the same Zenoh network", default="default")
     mode: str = _help("how services open their session: peer or client", default="peer")
     connect: tuple[str, ...] = _help("endpoints to connect to (the router)", default=("tcp/127.0.0.1:7447",))
-    listen: tuple[str, ...] = _help("endpoints a service also listens on (usually none)", default=())
+    listen: tuple[str, ...] = _help(
+        "endpoints a peer listens on for direct links to other peers (loopback: same-host peers only)",
+        default=("tcp/127.0.0.1:0",),
+    )
     router_listen: tuple[str, ...] = _help(
         "endpoints `tsnav up` starts its router on", default=("tcp/127.0.0.1:7447",)
     )

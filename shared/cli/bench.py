@@ -91,21 +91,32 @@ def fabric(
     from tsnav.fabric_bench import run_fabric_bench
 
     with console.status("benchmarking") as status:
-        result = run_fabric_bench(episode, rounds, progress=lambda stage: status.update(f"benchmarking {stage}"))
+        result = run_fabric_bench(
+            episode, rounds, progress=lambda stage: status.update(f"benchmarking {stage}")
+        )
     result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
     p, q, t = result["panorama"], result["protocol"], result["tap"]
     table = Table(title="tsnav bench fabric (one host, loopback)")
     table.add_column("figure")
     table.add_column("value", justify="right")
     table.add_column("baseline / note")
-    table.add_row("panorama observation through the sim service", f"{p['ms_through_sim_service']:.1f} ms",
-                  f"rendered in-process {p['ms_rendered_in_process']:.1f} ms "
-                  f"(transport adds {100 * p['transport_overhead']:.0f} %)")
-    table.add_row(f"tsnav request, {q['payload_bytes'] / 1e6:.1f} MB observation", f"{q['ms_tsnav_request']:.2f} ms",
-                  f"raw zenoh get of the same bytes {q['ms_raw_zenoh_get']:.2f} ms "
-                  f"(protocol adds {100 * q['protocol_overhead']:.0f} %)")
-    table.add_row("sim step (act round trip) with tap --hz on poses", f"{t['ms_step_with_tap_hz']:.3f} ms",
-                  f"without the tap {t['ms_step_alone']:.3f} ms (ratio {t['ratio']:.2f})")
+    table.add_row(
+        "panorama observation through the sim service",
+        f"{p['ms_through_sim_service']:.1f} ms",
+        f"rendered in-process {p['ms_rendered_in_process']:.1f} ms "
+        f"(transport adds {100 * p['transport_overhead']:.0f} %)",
+    )
+    table.add_row(
+        f"tsnav request, {q['payload_bytes'] / 1e6:.1f} MB observation",
+        f"{q['ms_tsnav_request']:.2f} ms",
+        f"raw zenoh get of the same bytes {q['ms_raw_zenoh_get']:.2f} ms "
+        f"(protocol adds {100 * q['protocol_overhead']:.0f} %)",
+    )
+    table.add_row(
+        "sim step (act round trip) with tap --hz on poses",
+        f"{t['ms_step_with_tap_hz']:.3f} ms",
+        f"without the tap {t['ms_step_alone']:.3f} ms (ratio {t['ratio']:.2f})",
+    )
     console.print(table)
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -8,7 +8,8 @@ import typer
 from rich.console import Console
 
 from tsnav import __version__
-from tsnav.cli import bench, dataset, scene
+from tsnav.cli import bench, dataset, scene, system
+from tsnav.cli import tap as tap_cli
 from tsnav.errors import UserError
 
 app = typer.Typer(
@@ -21,6 +22,12 @@ app = typer.Typer(
 app.add_typer(scene.app, name="scene")
 app.add_typer(dataset.app, name="dataset")
 app.add_typer(bench.app, name="bench")
+app.command("up")(system.up)
+app.command("down")(system.down)
+app.command("serve")(system.serve)
+app.command("status")(system.status)
+app.add_typer(system.config_app, name="config")
+tap_cli.register(app)  # tsnav tap, tsnav replay
 
 err = Console(stderr=True, soft_wrap=True)  # one line, whatever the terminal width
 

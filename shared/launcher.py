@@ -1,0 +1,838 @@
+"""Process management behind `tsnav up`, `tsnav down` and `tsnav status`.
+
+`Launcher` is plain Python with no Zenoh in it: it spawns child processes (always as new processes via
+subprocess, never by forking a Python that holds a Zenoh session), pumps each child's merged
+stdout/stderr through a thread that prefixes its lines, keeps the last lines of each for crash reports,
+restarts a child that dies (at most `restart_limit` times in a row, with a short backoff) and stops them
+all with SIGTERM, then SIGKILL after a grace period.
+
+`run_up` is the `tsnav up` recipe on top of it: router first, then the services, then (only then) a Zenoh
+session of its own that watches liveliness tokens to know when each service is ready and when one
+leaves. While it runs, a state file (`state_path(namespace)`) records its pid, its children's pids, the
+router's endpoints and the start time, so `tsnav down` on the same host can stop it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from importlib.util import find_spec
+from pathlib import Path
+from typing import Any
+
+from tsnav import __version__, protocol
+from tsnav.errors import UserError
+
+SERVICE_GROUP = "tsnav.services"
+STATE_FORMAT = 1
+ROUTER = "router"
+ROUTER_READY = "router listening on"  # what `python -m tsnav.router` prints once it listens
+COLOURS = ("cyan", "magenta", "green", "yellow", "blue", "bright_magenta", "bright_cyan", "bright_green")
+
+
+# ------------------------------------------------------------------------------------------ helpers
+def service_names() -> list[str]:
+    """The services `up` and `serve` know (the `tsnav.services` entry points), without importing them."""
+    return sorted({ep.name for ep in entry_points(group=SERVICE_GROUP)})
+
+
+def local_host() -> str:
+    """This host as liveliness tokens spell it (protocol chunks allow no dots)."""
+    return socket.gethostname().replace(".", "-")
+
+
+def describe_exit(rc: int | None) -> str:
+    if rc is None:
+        return "still running"
+    if rc < 0:
+        try:
+            return f"code {rc} ({signal.Signals(-rc).name})"
+        except ValueError:
+            return f"code {rc}"
+    return f"code {rc}"
+
+
+def format_age(seconds: float) -> str:
+    """A readable age: 42s, 3m 05s, 2h 07m, 3d 04h."""
+    s = max(0, int(seconds))
+    if s < 60:
+        return f"{s}s"
+    if s < 3600:
+        return f"{s // 60}m {s % 60:02d}s"
+    if s < 86400:
+        return f"{s // 3600}h {s % 3600 // 60:02d}m"
+    return f"{s // 86400}d {s % 86400 // 3600:02d}h"
+
+
+def local_endpoint(endpoint: str) -> str:
+    """How a process on this host reaches a listen endpoint: a wildcard address becomes loopback."""
+    proto, sep, rest = endpoint.partition("/")
+    if not sep:
+        return endpoint
+    for wildcard, loop in (("0.0.0.0:", "127.0.0.1:"), ("[::]:", "[::1]:")):
+        if rest.startswith(wildcard):
+            return f"{proto}/{loop}{rest[len(wildcard) :]}"
+    return endpoint
+
+
+def local_endpoints(listen: Iterable[str]) -> list[str]:
+    """The endpoints processes on this host use to reach a router listening on `listen`: the loopback
+    ones if it listens on loopback (one link, no detour through a network interface), else all."""
+    eps = [local_endpoint(e) for e in listen]
+    loop = [e for e in eps if e.partition("/")[2].startswith(("127.", "[::1]", "localhost"))]
+    return loop or eps
+
+
+def check_namespace(ns: str) -> str:
+    try:
+        protocol.service_key(ns, "up", "check")
+    except ValueError as exc:
+        raise UserError(f"bus.namespace: {exc}") from exc
+    return ns
+
+
+def pid_alive(pid: int | None) -> bool:
+    """True if the process exists and is not a zombie."""
+    if not pid or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return True
+
+
+def is_tsnav_process(pid: int | None) -> bool:
+    """Alive and, where /proc tells, running tsnav (guards against a recycled pid)."""
+    if not pid_alive(pid):
+        return False
+    try:
+        return b"tsnav" in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return True
+
+
+# ------------------------------------------------------------------------------------------ state file
+def state_dir(env: Mapping[str, str] | None = None) -> Path:
+    """`$XDG_RUNTIME_DIR/tsnav/run`, else `~/.cache/tsnav/run`."""
+    env = os.environ if env is None else env
+    runtime = env.get("XDG_RUNTIME_DIR")
+    base = Path(runtime) / "tsnav" if runtime else Path.home() / ".cache" / "tsnav"
+    return base / "run"
+
+
+def state_path(namespace: str, env: Mapping[str, str] | None = None) -> Path:
+    return state_dir(env) / f"{check_namespace(namespace)}.json"
+
+
+def write_state(path: Path, state: Mapping[str, Any]) -> None:
+    """Atomically (write aside, then rename), so `down` never reads half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(state, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def read_state(path: Path) -> dict[str, Any] | None:
+    """The state file's content, None if there is none; an unreadable one counts as stale (empty map)."""
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def signal_group(pid: int, sig: int) -> None:
+    """Signals a child's process group (each child leads its own), falling back to the process."""
+    try:
+        os.killpg(pid, sig)
+    except (ProcessLookupError, PermissionError):
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, sig)
+
+
+# ------------------------------------------------------------------------------------------ launcher
+@dataclass(frozen=True)
+class ChildSpec:
+    """How to start one child: its name (the `[name]` prefix), argv, extra environment."""
+
+    name: str
+    argv: list[str]
+    env: Mapping[str, str] = field(default_factory=dict)
+    ready_line: str | None = None  # a line containing this marks the child ready
+    stop_last: bool = False  # stopped after the others (the router, so services leave cleanly)
+
+
+@dataclass
+class Child:
+    spec: ChildSpec
+    colour: str
+    proc: subprocess.Popen | None = None
+    pid: int | None = None
+    started: float = 0.0  # unix time of the current run
+    started_mono: float = 0.0
+    restarts: int = 0  # restarts in a row (reset after a stable run)
+    total_restarts: int = 0
+    returncode: int | None = None
+    given_up: bool = False
+    restart_at: float | None = None  # monotonic time of a scheduled restart
+    lines: deque = field(default_factory=lambda: deque(maxlen=200))
+    ready: threading.Event = field(default_factory=threading.Event)
+    pump: threading.Thread | None = None
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    @property
+    def status(self) -> str:
+        if self.given_up:
+            return "given up"
+        if self.restart_at is not None:
+            return "restarting"
+        return "running" if self.proc is not None else "exited"
+
+    def last_lines(self, n: int) -> list[str]:
+        return list(self.lines)[-n:]
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something the launcher did or saw; `kind` is started, exited, restarted, gave_up or stopped."""
+
+    kind: str
+    child: Child
+    returncode: int | None = None
+    last_lines: tuple[str, ...] = ()
+    restart_in: float | None = None  # seconds, for an exit that will be restarted
+
+
+class Launcher:
+    """Spawns, tracks, restarts and stops child processes; prints nothing itself (callbacks do)."""
+
+    def __init__(
+        self,
+        restart_limit: int = 3,
+        grace_s: float = 5.0,
+        on_line: Callable[[Child, str], None] | None = None,
+        on_event: Callable[[Event], None] | None = None,
+        log_lines: int = 10,
+        backoff_s: float = 0.5,
+        stable_s: float = 300.0,
+    ):
+        self.restart_limit = max(0, int(restart_limit))
+        self.grace_s = grace_s
+        self.on_line = on_line or (lambda child, line: print(f"[{child.name}] {line}", flush=True))
+        self.on_event = on_event or (lambda event: None)
+        self.log_lines = log_lines
+        self.backoff_s = backoff_s
+        self.stable_s = stable_s
+        self.children: dict[str, Child] = {}
+        self.stopping = False
+
+    # -- starting
+    def start(self, spec: ChildSpec) -> Child:
+        if spec.name in self.children:
+            raise ValueError(f"a child named {spec.name!r} is already managed")
+        child = Child(spec, COLOURS[len(self.children) % len(COLOURS)])
+        self.children[spec.name] = child
+        self._spawn(child)
+        self.on_event(Event("started", child))
+        return child
+
+    def _spawn(self, child: Child) -> None:
+        env = {**os.environ, "PYTHONUNBUFFERED": "1", **child.spec.env}
+        child.ready.clear()
+        child.returncode = None
+        child.restart_at = None
+        # A new process (fork+exec inside subprocess, no Python runs in between), in its own session so
+        # a terminal's Ctrl-C reaches only `up`, which then stops the children in order.
+        proc = subprocess.Popen(
+            child.spec.argv,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
+        child.proc, child.pid = proc, proc.pid
+        child.started, child.started_mono = time.time(), time.monotonic()
+        child.pump = threading.Thread(
+            target=self._pump, args=(child, proc), name=f"pump-{child.name}", daemon=True
+        )
+        child.pump.start()
+
+    def _pump(self, child: Child, proc: subprocess.Popen) -> None:
+        assert proc.stdout is not None
+        with proc.stdout:
+            for raw in iter(proc.stdout.readline, b""):
+                line = raw.decode("utf-8", "replace").rstrip("\r\n")
+                child.lines.append(line)
+                if child.spec.ready_line and child.spec.ready_line in line:
+                    child.ready.set()
+                # a printing problem must not stop the pump (the child would block on a full pipe)
+                with contextlib.suppress(Exception):
+                    self.on_line(child, line)
+
+    # -- watching
+    def poll(self, restart: bool = True) -> list[Event]:
+        """Notices children that exited (reporting each) and starts the restarts that are due."""
+        events: list[Event] = []
+        now = time.monotonic()
+        for child in list(self.children.values()):
+            if child.proc is None:
+                if child.restart_at is not None and now >= child.restart_at and not self.stopping:
+                    self._spawn(child)
+                    events.append(Event("restarted", child))
+                continue
+            rc = child.proc.poll()
+            if rc is None:
+                continue
+            if child.pump is not None:
+                child.pump.join(timeout=2.0)  # so the report has the child's last words
+            child.proc, child.returncode = None, rc
+            if self.stopping:
+                continue
+            last = tuple(child.last_lines(self.log_lines))
+            if now - child.started_mono >= self.stable_s:
+                child.restarts = 0  # it ran well for a while: this is a fresh failure, not a crash loop
+            if not restart or child.restarts >= self.restart_limit:
+                child.given_up = restart
+                events.append(Event("gave_up" if restart else "exited", child, rc, last))
+                continue
+            child.restarts += 1
+            child.total_restarts += 1
+            delay = min(self.backoff_s * 2 ** (child.restarts - 1), 10.0)
+            child.restart_at = now + delay
+            events.append(Event("exited", child, rc, last, restart_in=delay))
+        for event in events:
+            self.on_event(event)
+        return events
+
+    def alive(self) -> list[Child]:
+        """Children running or about to be restarted."""
+        return [c for c in self.children.values() if c.proc is not None or c.restart_at is not None]
+
+    # -- stopping
+    def stop(self, force: bool = False, grace_s: float | None = None) -> None:
+        """SIGTERM every child (the `stop_last` ones after the rest), SIGKILL after the grace period."""
+        self.stopping = True
+        grace = self.grace_s if grace_s is None else grace_s
+        for child in self.children.values():
+            child.restart_at = None
+        first = [c for c in self.children.values() if not c.spec.stop_last]
+        last = [c for c in self.children.values() if c.spec.stop_last]
+        for group in (first, last):
+            self._stop_group(group, 0.0 if force else grace)
+
+    def _stop_group(self, group: Iterable[Child], grace: float) -> None:
+        running = [c for c in group if c.proc is not None]
+        for child in running:
+            if child.proc.poll() is None:
+                signal_group(child.proc.pid, signal.SIGKILL if grace <= 0 else signal.SIGTERM)
+        deadline = time.monotonic() + grace
+        for child in running:
+            try:
+                child.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                signal_group(child.proc.pid, signal.SIGKILL)
+                child.proc.wait(timeout=10)
+        for child in running:
+            if child.pump is not None:
+                child.pump.join(timeout=2.0)
+            child.returncode = child.proc.returncode
+            child.proc = None
+            self.on_event(Event("stopped", child, child.returncode))
+
+    def snapshot(self) -> dict[str, dict[str, Any]]:
+        """Name -> pid, status and restarts, for the state file."""
+        return {
+            c.name: {
+                "pid": c.pid if c.proc is not None else None,
+                "status": c.status,
+                "restarts": c.total_restarts,
+                "started": round(c.started, 3),
+                "argv": list(c.spec.argv),
+            }
+            for c in self.children.values()
+        }
+
+
+# ------------------------------------------------------------------------------------------ argv
+def service_argv(
+    name: str,
+    config: str | None,
+    overrides: Iterable[str],
+    connect: Iterable[str] = (),
+    workers: int | None = None,
+) -> list[str]:
+    """`python -m tsnav.services.<name>` (any registered service: `tsnav.serve.main`) with the options."""
+    if find_spec(f"tsnav.services.{name}") is not None and find_spec(f"tsnav.services.{name}.__main__"):
+        argv = [sys.executable, "-m", f"tsnav.services.{name}"]
+    else:
+        argv = [
+            sys.executable,
+            "-c",
+            "import sys; from tsnav.serve import main; sys.exit(main(sys.argv[1], sys.argv[2:]))",
+            name,
+        ]
+    return (
+        argv
+        + _common_args(config, overrides)
+        + [
+            *(a for ep in connect for a in ("--connect", ep)),
+            *(["--workers", str(workers)] if workers is not None and name == "sim" else []),
+        ]
+    )
+
+
+def router_argv(config: str | None, overrides: Iterable[str]) -> list[str]:
+    """`python -m tsnav.router`, listening on bus.router_listen of the same configuration."""
+    return [sys.executable, "-m", "tsnav.router", *_common_args(config, overrides)]
+
+
+def _common_args(config: str | None, overrides: Iterable[str]) -> list[str]:
+    args = ["--config", str(Path(config).absolute())] if config else []
+    for item in overrides:
+        args += ["--set", item]
+    return args
+
+
+# ------------------------------------------------------------------------------------------ liveliness
+class RouterUnreachable(Exception):
+    pass
+
+
+def _zenoh_message(exc: Exception) -> str:
+    return str(exc).split("  at ")[0].strip()
+
+
+def live_services(bus_cfg, namespace: str, connect: list[str] | None = None, timeout: float = 3.0):
+    """Every liveliness token in a namespace (`*` for all), as LiveInfo, from a client session."""
+    from tsnav.bus import open_session
+
+    endpoints = list(connect or bus_cfg.connect)
+    try:
+        session = open_session(bus_cfg, mode="client", connect=endpoints, listen=[])
+    except Exception as exc:  # zenoh.ZError: nothing listens there
+        raise RouterUnreachable(
+            f"no router answers at {', '.join(endpoints)} ({_zenoh_message(exc)})"
+        ) from exc
+    found: dict[str, protocol.LiveInfo] = {}
+    try:
+        for rep in session.liveliness().get(protocol.live_selector(namespace), timeout=timeout):
+            if rep.ok is None:
+                continue
+            with contextlib.suppress(ValueError):
+                info = protocol.LiveInfo.parse(str(rep.ok.key_expr))
+                found[info.key] = info
+    finally:
+        session.close()
+    return sorted(found.values(), key=lambda i: (i.namespace, i.service, i.instance, i.pid))
+
+
+# ------------------------------------------------------------------------------------------ up
+@dataclass
+class UpOptions:
+    services: list[str]
+    config: str | None = None
+    overrides: list[str] = field(default_factory=list)
+    workers: int | None = None
+    start_router: bool = True
+    grace_s: float = 5.0
+
+
+class _Printer:
+    """Writes children's lines with a coloured `[name]` prefix and `up`'s own reports, one at a time."""
+
+    def __init__(self, console, width: int = 8):
+        from rich.text import Text
+
+        self.console = console
+        self.Text = Text
+        self.lock = threading.Lock()
+        self.width = width
+
+    def line(self, child: Child, text: str) -> None:
+        prefix = f"[{child.name}]".ljust(self.width)
+        with self.lock:
+            self.console.print(
+                self.Text.assemble((prefix, f"bold {child.colour}"), " ", text),
+                soft_wrap=True,
+                highlight=False,
+            )
+
+    def say(self, text: str, style: str = "bold", lines: Iterable[str] = ()) -> None:
+        with self.lock:
+            self.console.print(
+                self.Text.assemble(("[up]".ljust(self.width), "bold white"), " ", (text, style)),
+                soft_wrap=True,
+                highlight=False,
+            )
+            for ln in lines:
+                self.console.print(self.Text("    | " + ln, style="dim"), soft_wrap=True, highlight=False)
+
+
+class Up:
+    """`tsnav up` for one configuration: router, services, readiness, watching, stopping."""
+
+    def __init__(self, cfg, opts: UpOptions, console=None, stop: threading.Event | None = None):
+        from rich.console import Console
+
+        self.cfg, self.opts = cfg, opts
+        self.console = console or Console()
+        self.ns = check_namespace(cfg.bus.namespace)
+        known = service_names()
+        unknown = [s for s in opts.services if s not in known]
+        if unknown:
+            raise UserError(f"unknown service {unknown[0]!r}; known services: {', '.join(known) or 'none'}")
+        if not opts.services and not opts.start_router:
+            raise UserError("nothing to start: no services and --no-router")
+        self.path = state_path(self.ns)
+        self.out = _Printer(self.console, max(8, *(len(s) + 2 for s in [ROUTER, *opts.services])))
+        self.launcher = Launcher(
+            cfg.up.restart_limit, opts.grace_s, on_line=self.out.line, on_event=self.report
+        )
+        self.stop = stop or threading.Event()
+        self.force = threading.Event()
+        # services on this host reach the router we start through its listen endpoints
+        if opts.start_router:
+            self.connect = local_endpoints(cfg.bus.router_listen)
+        else:
+            self.connect = list(cfg.bus.connect)
+        self.session = self.sub = None
+        self.events: queue.Queue = queue.Queue()  # (deleted, key) from the liveliness subscriber
+        self.live: dict[str, protocol.LiveInfo] = {}
+        self.state: dict[str, Any] = {
+            "format": STATE_FORMAT,
+            "namespace": self.ns,
+            "pid": os.getpid(),
+            "host": local_host(),
+            "started": round(time.time(), 3),
+            "started_iso": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "config": str(Path(opts.config).absolute()) if opts.config else None,
+            "router": {"listen": list(cfg.bus.router_listen)} if opts.start_router else None,
+            "connect": self.connect,
+            "services": list(opts.services),
+            "children": {},
+        }
+
+    # -- the whole run
+    def run(self) -> int:
+        prior = read_state(self.path)
+        if prior is not None:
+            if is_tsnav_process(prior.get("pid")):
+                raise UserError(
+                    f"tsnav up is already running for namespace {self.ns} (pid {prior.get('pid')}); "
+                    f"stop it with `tsnav down` first"
+                )
+            children = (prior.get("children") or {}).values()
+            orphans = [c["pid"] for c in children if isinstance(c, dict) and is_tsnav_process(c.get("pid"))]
+            if orphans:
+                raise UserError(
+                    f"a previous tsnav up for namespace {self.ns} died and left pids "
+                    f"{', '.join(map(str, orphans))} running; `tsnav down` stops them"
+                )
+            self.path.unlink(missing_ok=True)
+            self.out.say(f"removed a stale state file (up pid {prior.get('pid')} is gone)", "dim")
+        handlers = self._install_signals()
+        t0 = time.monotonic()
+        try:
+            deadline = t0 + self.cfg.up.ready_timeout_s
+            if self.opts.start_router and not self._start_router(deadline):
+                return 0 if self.stop.is_set() else 1
+            # the services, as new processes, before this process opens any Zenoh session
+            for name in self.opts.services:
+                argv = service_argv(
+                    name, self.opts.config, self.opts.overrides, self.connect, self.opts.workers
+                )
+                self.launcher.start(ChildSpec(name, argv))
+            self.save()
+            if not self._watch_liveliness() or not self._wait_ready(deadline):
+                return 0 if self.stop.is_set() else 1
+            self.console.print(self.table())
+            self.out.say(
+                f"namespace {self.ns}: {len(self.opts.services)} service(s) up in "
+                f"{time.monotonic() - t0:.1f} s; Ctrl-C or `tsnav down` stops them",
+                "bold green",
+            )
+            return self._watch()
+        finally:
+            self._shutdown()
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+
+    def _install_signals(self) -> dict:
+        def on_signal(_signum, _frame):
+            if self.stop.is_set():
+                self.force.set()  # a second Ctrl-C: no grace period
+            self.stop.set()
+
+        handlers = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+                if sig == signal.SIGHUP and signal.getsignal(sig) is signal.SIG_IGN:
+                    continue  # started under nohup: a hangup is not a request to stop
+                handlers[sig] = signal.signal(sig, on_signal)
+        return handlers
+
+    def _start_router(self, deadline: float) -> bool:
+        argv = router_argv(self.opts.config, self.opts.overrides)
+        router = self.launcher.start(ChildSpec(ROUTER, argv, ready_line=ROUTER_READY, stop_last=True))
+        self.save()
+        while not router.ready.is_set():
+            if self.stop.is_set():
+                return False
+            self.launcher.poll(restart=False)
+            if router.proc is None:
+                return self.fail(router, "it exited")
+            if time.monotonic() > deadline:
+                return self.fail(router, f"not listening within {self.cfg.up.ready_timeout_s:g} s")
+            router.ready.wait(0.05)
+        return True
+
+    def _watch_liveliness(self) -> bool:
+        import zenoh
+
+        from tsnav.bus import open_session
+
+        try:
+            self.session = open_session(self.cfg.bus, mode="client", connect=self.connect, listen=[])
+        except Exception as exc:  # zenoh.ZError: nothing answers there
+            self.out.say(
+                f"cannot reach the router at {', '.join(self.connect)}: {_zenoh_message(exc)}", "bold red"
+            )
+            return False
+
+        def on_sample(sample) -> None:  # runs on a Zenoh thread: hand over, never block
+            self.events.put((sample.kind == zenoh.SampleKind.DELETE, str(sample.key_expr)))
+
+        self.sub = self.session.liveliness().declare_subscriber(
+            protocol.live_selector(self.ns), on_sample, history=True
+        )
+        return True
+
+    def _wait_ready(self, deadline: float) -> bool:
+        while True:
+            self.drain(announce=False)
+            self.launcher.poll(restart=False)
+            for child in self.launcher.children.values():
+                if child.proc is None:
+                    return self.fail(child, "it exited before its liveliness token appeared")
+            pending = [c for c in self.launcher.children.values() if not c.ready.is_set()]
+            if not pending:
+                return True
+            if self.stop.is_set():
+                return False
+            if time.monotonic() > deadline:
+                return self.fail(pending[0], f"no liveliness token within {self.cfg.up.ready_timeout_s:g} s")
+            time.sleep(0.05)
+
+    def _watch(self) -> int:
+        """Restarts what dies, reports who leaves and joins, until asked to stop."""
+        pids = self._pids()
+        while not self.stop.is_set():
+            self.launcher.poll()
+            self.drain(announce=True)
+            if self._pids() != pids:
+                pids = self._pids()
+                self.save()
+            if not self.launcher.alive():
+                self.out.say("every child has been given up; stopping", "bold red")
+                return 1
+            self.stop.wait(0.1)
+        self.out.say("stopping", "bold")
+        return 0
+
+    def _shutdown(self) -> None:
+        if self.sub is not None:
+            with contextlib.suppress(Exception):
+                self.sub.undeclare()
+        if self.session is not None:
+            with contextlib.suppress(Exception):
+                self.session.close()
+        self.launcher.stop(force=self.force.is_set())
+        self.path.unlink(missing_ok=True)
+
+    # -- pieces
+    def _pids(self) -> dict[str, int | None]:
+        return {n: (c.pid if c.proc is not None else None) for n, c in self.launcher.children.items()}
+
+    def save(self) -> None:
+        self.state["children"] = self.launcher.snapshot()
+        write_state(self.path, self.state)
+
+    def ours(self, info: protocol.LiveInfo) -> Child | None:
+        child = self.launcher.children.get(info.service)
+        if child is not None and child.pid == info.pid and info.host == local_host():
+            return child
+        return None
+
+    def drain(self, announce: bool) -> None:
+        """Takes in the liveliness changes the subscriber queued."""
+        say = self.out.say if announce else (lambda *a, **k: None)
+        while True:
+            try:
+                deleted, key = self.events.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                info = protocol.LiveInfo.parse(key)
+            except ValueError:
+                continue
+            child = self.ours(info)
+            if deleted:
+                self.live.pop(key, None)
+                if child is not None:
+                    child.ready.clear()  # until its token is back (a restart, or a reconnect to the router)
+                    say(f"{info.service} (pid {info.pid}) left the bus", "bold yellow")
+                else:
+                    say(f"{info.service} {info.instance} on {info.host} left the bus", "yellow")
+                continue
+            self.live[key] = info
+            if child is None:
+                say(f"{info.service} {info.instance} joined from {info.host} (pid {info.pid})", "green")
+                continue
+            if not child.ready.is_set():
+                say(f"{info.service} (pid {info.pid}) is on the bus again", "bold green")
+            child.ready.set()
+
+    def fail(self, child: Child, why: str) -> bool:
+        state = (
+            "still running" if child.proc is not None else f"exited with {describe_exit(child.returncode)}"
+        )
+        self.out.say(
+            f"{child.name} did not come up: {why} ({state}, pid {child.pid}); last lines:",
+            "bold red",
+            child.last_lines(self.launcher.log_lines) or ("(no output)",),
+        )
+        self.out.say("stopping everything", "bold red")
+        return False
+
+    def report(self, event: Event) -> None:
+        c, say, limit = event.child, self.out.say, self.launcher.restart_limit
+        last = event.last_lines or ("(no output)",)
+        if event.kind == "exited" and event.restart_in is not None:
+            say(
+                f"{c.name} (pid {c.pid}) exited with {describe_exit(event.returncode)}; restarting "
+                f"(restart {c.restarts} of {limit}) in {event.restart_in:.1f} s; last lines:",
+                "bold red",
+                last,
+            )
+        elif event.kind == "gave_up":
+            say(
+                f"{c.name} (pid {c.pid}) exited with {describe_exit(event.returncode)} after {c.restarts} "
+                f"restart(s) in a row (up.restart_limit = {limit}): giving it up, the others keep running; "
+                f"last lines:",
+                "bold red",
+                last,
+            )
+        elif event.kind == "restarted":
+            say(f"{c.name} restarted as pid {c.pid}", "bold yellow")
+        elif event.kind == "stopped":
+            say(f"stopped {c.name} (exit {describe_exit(event.returncode)})", "dim")
+        # "exited" without a restart happens only during start-up, where fail() reports it
+
+    def table(self):
+        from rich.table import Table
+
+        table = Table(title=f"tsnav up: namespace {self.ns}")
+        for col in ("service", "instance", "host", "pid", "version", "endpoint"):
+            table.add_column(col, justify="right" if col == "pid" else "left")
+        if self.opts.start_router:
+            router = self.launcher.children[ROUTER]
+            listen = "listen " + ", ".join(self.cfg.bus.router_listen)
+            table.add_row(ROUTER, "-", local_host(), str(router.pid), __version__, listen)
+        for info in sorted(self.live.values(), key=lambda i: (i.service, i.instance)):
+            where = ", ".join(self.connect) if self.ours(info) else "(not started by this up)"
+            table.add_row(info.service, info.instance, info.host, str(info.pid), info.version, where)
+        return table
+
+
+def run_up(cfg, opts: UpOptions, console=None, stop: threading.Event | None = None) -> int:
+    """`tsnav up`: the router, then each service as a new process; watches, restarts, stops. Exit code."""
+    return Up(cfg, opts, console, stop).run()
+
+
+# ------------------------------------------------------------------------------------------ down
+@dataclass(frozen=True)
+class DownResult:
+    code: int
+    message: str
+
+
+def run_down(namespace: str, timeout: float = 20.0) -> DownResult:
+    """Stops the `tsnav up` of a namespace on this host, through its state file."""
+    path = state_path(namespace)
+    state = read_state(path)
+    if state is None:
+        return DownResult(0, f"nothing is running in namespace {namespace} (no {path})")
+    pid = state.get("pid")
+    children = [
+        c.get("pid") for c in (state.get("children") or {}).values() if isinstance(c, dict) and c.get("pid")
+    ]
+    if not is_tsnav_process(pid):
+        orphans = [p for p in children if is_tsnav_process(p)]
+        _kill_all(orphans)
+        path.unlink(missing_ok=True)
+        extra = (
+            f"; stopped {len(orphans)} orphaned children ({', '.join(map(str, orphans))})" if orphans else ""
+        )
+        return DownResult(
+            0,
+            f"nothing is running in namespace {namespace}: removed a stale state file (up pid {pid} is gone){extra}",
+        )
+    os.kill(pid, signal.SIGTERM)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not pid_alive(pid):
+            left = [p for p in children if is_tsnav_process(p)]
+            _kill_all(left)
+            path.unlink(missing_ok=True)
+            return DownResult(
+                0, f"stopped tsnav up (pid {pid}) and its {len(children)} children in namespace {namespace}"
+            )
+        time.sleep(0.05)
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.kill(pid, signal.SIGKILL)
+    _kill_all(children, grace=0.0)
+    path.unlink(missing_ok=True)
+    return DownResult(
+        1, f"tsnav up (pid {pid}) did not stop within {timeout:g} s: killed it and its children"
+    )
+
+
+def _kill_all(pids: list[int], grace: float = 5.0) -> None:
+    pids = [p for p in pids if is_tsnav_process(p)]
+    for p in pids:
+        signal_group(p, signal.SIGTERM if grace > 0 else signal.SIGKILL)
+    deadline = time.monotonic() + grace
+    while any(pid_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for p in pids:
+        if pid_alive(p):
+            signal_group(p, signal.SIGKILL)

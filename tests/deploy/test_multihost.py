@@ -1,0 +1,303 @@
+"""deploy/README.md's multi-host recipe on one machine, and the deploy files themselves.
+
+Every role is its own process and they meet only through the router's endpoint: the router alone
+(`python -m tsnav.router`), the sim joined with `tsnav serve sim --connect EP` (no listen endpoints, so
+nothing can reach it except through the router), a client doing reset/act/observe, and `tsnav status`
+from a fourth process.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import uuid
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from tsnav.config import load
+
+PY = sys.executable
+DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
+
+CLIENT = r"""
+import json, sys
+from tsnav import bus, config, protocol
+from tsnav.dataset.episodes import find_episode
+
+ns, endpoint = sys.argv[1], sys.argv[2]
+cfg = config.load(None, [f"bus.namespace={ns}", f'bus.connect=["{endpoint}"]', "bus.mode=client"], env={})
+e = find_episode("val_unseen:0")
+episode = {"episode_id": e.episode_id, "scene": e.scene, "start_position": list(e.start_position),
+           "start_heading": e.start_heading}
+with bus.open_session(cfg.bus, listen=[]) as s:
+    key = lambda op: protocol.sim_key(ns, 0, op)
+    reset = bus.request(s, key("reset"), 60, episode=episode, panorama=False)
+    act = bus.request(s, key("act"), 30, action="TURN_LEFT", panorama=False)
+    obs = bus.request(s, key("observe"), 30)
+    print(json.dumps({"episode": e.episode_id, "reset_episode": reset["episode_id"],
+                      "heading": [reset["pose"]["heading"], act["pose"]["heading"]],
+                      "views": obs["panorama"]["views"]}))
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def env_for(tmp: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.upper().startswith("TSNAV")}
+    env.update(XDG_RUNTIME_DIR=str(tmp), PYTHONUNBUFFERED="1", COLUMNS="200")
+    return env
+
+
+def listening_sockets(pid: int) -> int | None:
+    """How many TCP sockets a process listens on (None where /proc cannot tell)."""
+    inodes = set()
+    try:
+        fds = os.listdir(f"/proc/{pid}/fd")
+    except OSError:
+        return None
+    for fd in fds:
+        try:
+            target = os.readlink(f"/proc/{pid}/fd/{fd}")
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    count = 0
+    for table in ("tcp", "tcp6"):
+        try:
+            rows = Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]
+        except OSError:
+            continue
+        count += sum(1 for row in rows if row.split()[3] == "0A" and row.split()[9] in inodes)
+    return count
+
+
+class Lines:
+    """A process's stderr lines, read on a thread; wait_for() blocks until one contains a needle."""
+
+    def __init__(self, proc: subprocess.Popen):
+        self.proc, self.lines, self.cond = proc, [], threading.Condition()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:
+            with self.cond:
+                self.lines.append(line.rstrip("\n"))
+                self.cond.notify_all()
+
+    def wait_for(self, needle: str, timeout: float = 30) -> None:
+        with self.cond:
+            if not self.cond.wait_for(lambda: any(needle in x for x in self.lines), timeout):
+                raise AssertionError(
+                    f"no {needle!r} from {self.proc.args} (rc {self.proc.poll()}): {self.lines}"
+                )
+
+
+def stop(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            return proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return proc.wait(timeout=10)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["client", "peer"])
+def test_router_sim_client_and_status_meet_only_through_the_router(mode, tmp_path):
+    ns, port = f"m{uuid.uuid4().hex[:10]}", free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    env = env_for(tmp_path)
+    procs: list[subprocess.Popen] = []
+
+    def status() -> subprocess.CompletedProcess:  # "host D": knows nothing but the router's endpoint
+        return subprocess.run(
+            [PY, "-m", "tsnav", "status", "--connect", ep, "--namespace", ns, "--format", "json"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=60,
+        )
+
+    try:
+        # host A: the router on its own
+        router = subprocess.Popen(
+            [PY, "-m", "tsnav.router", "--listen", ep],
+            stderr=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            text=True,
+            env=env,
+        )
+        procs.append(router)
+        Lines(router).wait_for("router listening on")
+        empty = subprocess.run(
+            [PY, "-m", "tsnav", "status", "--connect", ep, "--namespace", ns],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=60,
+        )
+        assert empty.returncode == 0 and f"no services are alive in namespace {ns}" in empty.stdout
+        # host A (or any): the sim joins through the endpoint, listening on nothing itself
+        sim = subprocess.Popen(
+            [
+                PY,
+                "-m",
+                "tsnav",
+                "serve",
+                "sim",
+                "--connect",
+                ep,
+                "--instance",
+                "host-a-sim",
+                "--set",
+                f"bus.namespace={ns}",
+                "--set",
+                f"bus.mode={mode}",
+                "--set",
+                "bus.listen=[]",  # a peer that accepts no direct links: only the router reaches it
+                "--set",
+                "bus.shared_memory=false",
+            ],
+            stderr=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            text=True,
+            env=env,
+        )
+        procs.append(sim)
+        Lines(sim).wait_for("serving in namespace")
+        assert listening_sockets(router.pid) in (None, 1)
+        assert listening_sockets(sim.pid) in (None, 0)  # reachable only through its link to the router
+        # host B: a client drives an episode
+        out = subprocess.run([PY, "-c", CLIENT, ns, ep], capture_output=True, text=True, env=env, timeout=90)
+        assert out.returncode == 0, out.stderr
+        got = json.loads(out.stdout.strip().splitlines()[-1])
+        assert got["reset_episode"] == got["episode"] and got["views"] == 12
+        assert got["heading"][0] != got["heading"][1]
+        # host D: status lists the sim, with its pid and instance
+        listed = status()
+        assert listed.returncode == 0, listed.stderr
+        rows = json.loads(listed.stdout)
+        assert [(r["service"], r["instance"], r["pid"]) for r in rows] == [("sim", "host-a-sim", sim.pid)]
+        # the sim leaves cleanly on SIGTERM, and status sees it gone
+        assert stop(sim) == 0
+        assert json.loads(status().stdout) == []
+        assert stop(router) == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
+
+
+def test_serve_with_an_unreachable_router_is_a_one_line_error(tmp_path):
+    out = subprocess.run(
+        [
+            PY,
+            "-m",
+            "tsnav",
+            "serve",
+            "sim",
+            "--connect",
+            f"tcp/127.0.0.1:{free_port()}",
+            "--set",
+            "bus.mode=client",
+        ],
+        capture_output=True,
+        text=True,
+        env=env_for(tmp_path),
+        timeout=60,
+    )
+    assert out.returncode == 2 and "sim cannot join the bus at tcp/127.0.0.1:" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+JSON5 = sorted(DEPLOY.rglob("*.json5"))
+
+
+def test_the_deploy_folder_has_the_documented_files():
+    names = {str(p.relative_to(DEPLOY)) for p in DEPLOY.rglob("*") if p.is_file()}
+    assert {
+        "README.md",
+        "router-single-host.json5",
+        "router-multi-host.json5",
+        "tsnav-host-a.toml",
+        "tsnav-host-b.toml",
+        "tsnav-host-c.toml",
+        "tls/router-tls.json5",
+        "tls/client-tls.json5",
+        "tls/make-certs.sh",
+        "auth/router-usrpwd.json5",
+        "auth/client-usrpwd.json5",
+        "auth/credentials.txt",
+        "acl/router-acl.json5",
+    } <= names
+
+
+@pytest.mark.parametrize("path", JSON5, ids=[str(p.relative_to(DEPLOY)) for p in JSON5])
+def test_every_zenoh_config_loads(path):
+    conf = zenoh.Config.from_file(str(path))
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    mode = json.loads(conf.get_json("mode"))
+    assert mode == ("client" if "client" in path.name else "router")
+
+
+def test_the_acl_denies_by_default_and_names_every_role():
+    conf = zenoh.Config.from_file(str(DEPLOY / "acl" / "router-acl.json5"))
+    acl = json.loads(conf.get_json("access_control"))
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    assert {s["id"] for s in acl["subjects"]} == {
+        "sim",
+        "perception",
+        "planner",
+        "judge",
+        "navigator",
+        "operator",
+    }
+    rules = {r["id"] for r in acl["rules"]}
+    assert all(set(p["rules"]) <= rules for p in acl["policies"])
+    assert all(k.startswith("tsnav/") for r in acl["rules"] for k in r["key_exprs"])
+    users = {line.split(":")[0] for line in (DEPLOY / "auth" / "credentials.txt").read_text().split()}
+    assert {u for s in acl["subjects"] for u in s["usernames"]} <= users
+
+
+@pytest.mark.parametrize("host", ["a", "b", "c"])
+def test_the_host_configs_load(host):
+    cfg = load(DEPLOY / f"tsnav-host-{host}.toml", env={})
+    assert cfg.bus.namespace == "lab"
+    assert any(e.endswith(":7447") for e in cfg.bus.connect)
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")
+def test_make_certs_writes_a_ca_a_router_and_role_certificates(tmp_path):
+    out = subprocess.run(
+        ["sh", str(DEPLOY / "tls" / "make-certs.sh"), str(tmp_path / "certs"), "127.0.0.1", "router.lab"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 0, out.stderr
+    certs = tmp_path / "certs"
+    for name in ("ca", "router", "sim", "perception", "planner", "judge", "navigator", "operator"):
+        assert (certs / f"{name}.pem").exists()
+    text = subprocess.run(
+        ["openssl", "x509", "-in", str(certs / "router.pem"), "-noout", "-text"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    ).stdout
+    assert "IP Address:127.0.0.1" in text and "DNS:router.lab" in text
+    assert (certs / "sim-key.pem").stat().st_mode & 0o077 == 0
