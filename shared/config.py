@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from tsnav.errors import UserError
+from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.sim.config import SimConfig
 
 ENV_PREFIX = "TSNAV__"
@@ -54,7 +55,9 @@ class BusConfig:
 
 @dataclass(frozen=True)
 class UpConfig:
-    services: tuple[str, ...] = _help("services `tsnav up` starts (router always)", default=("sim",))
+    services: tuple[str, ...] = _help(
+        "services `tsnav up` starts (router always)", default=("sim", "perception")
+    )
     restart_limit: int = _help("restarts of a service that keeps dying before `up` gives it up", default=3)
     ready_timeout_s: float = _help("how long `up` waits for a service's liveliness token", default=60.0)
 
@@ -63,6 +66,7 @@ class UpConfig:
 class TsnavConfig:
     bus: BusConfig = field(default_factory=BusConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     up: UpConfig = field(default_factory=UpConfig)
 
 

@@ -9,7 +9,8 @@ import numpy as np
 
 from tsnav.errors import UserError
 from tsnav.services.sim.generator import MAX_SEED, generate_house
-from tsnav.services.sim.house import House
+from tsnav.services.sim.floorplan import extract_walls
+from tsnav.services.sim.house import Door, House, Rect, Room
 from tsnav.services.sim.world import World
 
 
@@ -56,3 +57,27 @@ def default_pose(world: World) -> tuple[float, float, float]:
     centre = np.array(rooms[0].rect.centre)
     x, y = free[np.argmin(np.linalg.norm(free - centre, axis=1))]
     return float(x), float(y), 0.0
+
+
+def hand_built_house(
+    rooms: list[tuple[str, Rect]], doors: list[tuple[int, int, float, float, str, float]], seed: int = 0
+) -> House:
+    """An unfurnished house from room rectangles and doors (rooms a, b, x, y, wall axis, width):
+    for tests and experiments that need a known layout."""
+    outline = Rect(
+        min(r.x0 for _, r in rooms),
+        min(r.y0 for _, r in rooms),
+        max(r.x1 for _, r in rooms),
+        max(r.y1 for _, r in rooms),
+    )
+    walls = extract_walls({i: r for i, (_, r) in enumerate(rooms)}, outline)
+    return House(
+        seed=seed,
+        generator_version="hand-built",
+        outline=outline,
+        wall_height=2.7,
+        rooms=[Room(i, t, r, "oak", (0.9, 0.9, 0.9)) for i, (t, r) in enumerate(rooms)],
+        walls=walls,
+        doors=[Door(i, (a, b), x, y, axis, w, 2.1, "door") for i, (a, b, x, y, axis, w) in enumerate(doors)],
+        objects=[],
+    )

@@ -129,9 +129,23 @@ class SimWorker:
             if pano.objects is not None:
                 body["objects"] = pano.objects
                 body["rooms"] = pano.rooms
+                body["labels"] = self.labels(pano.objects, pano.rooms)
             out["panorama"] = body
             self.last_panorama = {"episode_id": self.episode_id, "pose": out["pose"], **body}
         return out
+
+    def labels(self, objects, rooms) -> dict[str, dict]:
+        """What the segmentation sensor's ids mean, for the ids in view only (a semantic sensor's
+        annotations: category and colour word per object, type per room)."""
+        house = self.world.house
+        seen_objects = [int(i) for i in set(objects.ravel().tolist()) if i >= 0]
+        seen_rooms = [int(i) for i in set(rooms.ravel().tolist()) if i >= 0]
+        return {
+            "objects": {
+                str(i): [house.objects[i].colour, house.objects[i].category] for i in sorted(seen_objects)
+            },
+            "rooms": {str(i): house.rooms[i].type for i in sorted(seen_rooms)},
+        }
 
 
 class SimService(Service):

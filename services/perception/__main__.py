@@ -1,0 +1,7 @@
+"""`python -m tsnav.services.perception`: run the perception service (see `tsnav serve perception --help`)."""
+
+import sys
+
+from tsnav.serve import main
+
+sys.exit(main("perception"))

@@ -1,0 +1,19 @@
+"""Perception settings, the `[perception]` section of the configuration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+def _help(text: str, default: Any) -> Any:
+    return field(default=default, metadata={"help": text})
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    predictor: str = _help("waypoint predictor: geometric (no weights) or learned (CWP-style)", "geometric")
+    describer: str = _help("candidate descriptions: semantic (segmentation + depth), none", "semantic")
+    view_size: int = _help("width and height of each candidate's view, pixels", 224)
+    view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)
+    threads: int = _help("CPU threads a learned predictor may use", 2)

@@ -1,0 +1,137 @@
+"""The perception core, no Zenoh in it: a panorama in, up to five described candidates out.
+
+Request and reply maps are in docs/PROTOCOL.md (perception/candidates). The panorama is checked
+before anything runs: the number of views, shapes and dtypes, finite depth, the fields present. A
+bad one is a `malformed` error naming what is wrong.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from tsnav import protocol
+from tsnav.protocol import MALFORMED, ProtocolError
+from tsnav.services.perception.config import PerceptionConfig
+from tsnav.services.perception.describe import describe
+from tsnav.services.perception.views import candidate_view, heading_word
+from tsnav.services.perception.waypoints.base import WaypointPredictor
+from tsnav.services.perception.waypoints.geometric import GeometricPredictor
+
+VIEWS = 12
+
+
+def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
+    if name == "geometric":
+        return GeometricPredictor()
+    if name == "learned":
+        from tsnav.services.perception.waypoints.learned import LearnedPredictor
+
+        return LearnedPredictor(threads=threads)
+    raise ValueError(f"unknown waypoint predictor {name!r} (geometric, learned)")
+
+
+def _array(pano: dict, name: str, dtype, ndim: int) -> np.ndarray:
+    arr = pano.get(name)
+    if not isinstance(arr, np.ndarray):
+        raise ProtocolError(MALFORMED, f"panorama field {name!r} is missing or not an array")
+    if arr.dtype != np.dtype(dtype) or arr.ndim != ndim:
+        raise ProtocolError(
+            MALFORMED,
+            f"panorama {name!r} must be {np.dtype(dtype)} with {ndim} dims, got {arr.dtype} {arr.shape}",
+        )
+    if arr.shape[0] != VIEWS:
+        raise ProtocolError(
+            MALFORMED, f"panorama {name!r} has {arr.shape[0]} views; this service needs {VIEWS}"
+        )
+    return arr
+
+
+def read_panorama(msg: dict[str, Any]) -> dict[str, Any]:
+    """The checked panorama of a request: rgb (uint8), depth (float32 m), objects/rooms/labels or None."""
+    pano = protocol.field(msg, "panorama", dict)
+    if "rgb" in pano:
+        rgb = _array(pano, "rgb", np.uint8, 4)
+    elif "rgb_jpeg" in pano:
+        views = protocol.field(pano, "rgb_jpeg", list)
+        if len(views) != VIEWS:
+            raise ProtocolError(
+                MALFORMED, f"panorama has {len(views)} JPEG views; this service needs {VIEWS}"
+            )
+        rgb = protocol.unjpeg_views(views)
+    else:
+        raise ProtocolError(MALFORMED, "panorama has neither 'rgb' nor 'rgb_jpeg'")
+    if "depth_mm" in pano:
+        depth = protocol.mm_to_depth(_array(pano, "depth_mm", np.uint16, 3))
+    else:
+        depth = _array(pano, "depth", np.float32, 3)
+        if not np.isfinite(depth).all():
+            raise ProtocolError(MALFORMED, "panorama depth contains NaN or infinite values")
+    if rgb.shape[3] != 3:
+        raise ProtocolError(MALFORMED, f"panorama rgb must have 3 channels, got {rgb.shape[3]}")
+    hfov = protocol.field(pano, "hfov", float, 90.0)
+    out = {"rgb": rgb, "depth": depth, "hfov": hfov, "objects": None, "rooms": None, "labels": {}}
+    if "objects" in pano or "rooms" in pano:
+        out["objects"] = _array(pano, "objects", np.int16, 3)
+        out["rooms"] = _array(pano, "rooms", np.int16, 3)
+        if out["objects"].shape != out["rooms"].shape:
+            raise ProtocolError(MALFORMED, "panorama objects and rooms differ in shape")
+        out["labels"] = protocol.field(pano, "labels", dict, {})
+    return out
+
+
+class Perception:
+    """Stateless: every request carries the whole panorama."""
+
+    def __init__(self, cfg: PerceptionConfig | None = None):
+        self.cfg = cfg or PerceptionConfig()
+        self.predictor = make_predictor(self.cfg.predictor, self.cfg.threads)
+        if self.cfg.describer not in ("semantic", "none"):
+            raise ValueError(f"unknown describer {self.cfg.describer!r} (semantic, none)")
+
+    def candidates(self, msg: dict[str, Any]) -> dict[str, Any]:
+        pano = read_panorama(msg)
+        describer = protocol.field(msg, "describer", str, self.cfg.describer)
+        if describer not in ("semantic", "none"):
+            raise ProtocolError(protocol.BAD_REQUEST, f"unknown describer {describer!r} (semantic, none)")
+        if describer == "semantic" and pano["objects"] is None:
+            raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
+        waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
+        out = []
+        for k, w in enumerate(waypoints):
+            view = candidate_view(pano["rgb"], w.heading, pano["hfov"], self.cfg.view_size)
+            cand: dict[str, Any] = {
+                "index": k,
+                "heading": w.heading,
+                "heading_word": heading_word(w.heading),
+                "distance": w.distance,
+                "score": w.score,
+            }
+            if self.cfg.view_jpeg:
+                cand["view_jpeg"] = protocol.jpeg_views(view[None], 90)[0]
+            else:
+                cand["view"] = view
+            if describer == "semantic":
+                text, seen, here, leads = describe(
+                    w.heading,
+                    w.distance,
+                    pano["depth"],
+                    pano["objects"],
+                    pano["rooms"],
+                    pano["labels"],
+                    pano["hfov"],
+                )
+                cand.update(
+                    description=text,
+                    room=here,
+                    leads_to=leads,
+                    objects=[
+                        {"id": o.id, "name": o.name, "heading": o.heading, "distance": o.distance}
+                        for o in seen
+                    ],
+                )
+            else:
+                cand["description"] = ""
+            out.append(cand)
+        return {"candidates": out, "predictor": self.predictor.name, "describer": describer}

@@ -1,0 +1,59 @@
+"""A candidate's own view: a virtual camera centred on its heading, re-projected from the panorama.
+
+All views share the camera centre and differ by a yaw, so each output pixel's ray is looked up in the
+panorama view whose centre is nearest in azimuth (at most 15° away, well inside its 90° field) through
+the rotation between the two cameras: a pure homography, done for all pixels at once with one
+cv2.remap over the views laid side by side. This avoids the peers' shortcut of handing the nearest
+30° camera, up to 15° off-centre.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+
+def heading_word(heading: float) -> str:
+    """A clockwise-positive relative heading (radians) in words."""
+    deg = math.degrees((heading + math.pi) % (2 * math.pi) - math.pi)
+    a = abs(deg)
+    side = "right" if deg > 0 else "left"
+    if a < 15:
+        return "ahead"
+    if a < 45:
+        return f"slightly {side}"
+    if a < 135:
+        return side
+    if a < 165:
+        return f"behind {side}"
+    return "behind"
+
+
+def candidate_view(
+    panorama: np.ndarray, heading: float, hfov: float = 90.0, size: int | None = None
+) -> np.ndarray:
+    """The (size, size, C) image a camera with the panorama's field of view sees at `heading`.
+
+    panorama: (views, H, W, C) with view i at i * 360/views degrees clockwise; heading clockwise-positive.
+    """
+    views, h, w = panorama.shape[:3]
+    size = size or w
+    t = math.tan(math.radians(hfov) / 2)
+    xo = (2 * (np.arange(size) + 0.5) / size - 1) * t
+    yo = (1 - 2 * (np.arange(size) + 0.5) / size) * t
+    xx, yy = np.meshgrid(xo, yo)
+    step = 2 * math.pi / views
+    azimuth = heading + np.arctan(xx)
+    k = np.rint(azimuth / step).astype(int) % views
+    beta = heading - k * step  # how far the output camera is turned clockwise from view k's
+    xs = xx * np.cos(beta) + np.sin(beta)
+    zs = -xx * np.sin(beta) + np.cos(beta)
+    u = ((xs / zs) / t + 1) * w / 2 - 0.5
+    v = (1 - (yy / zs) / t) * h / 2 - 0.5
+    u = np.clip(u, 0, w - 1) + k * w
+    strip = np.concatenate(list(panorama), axis=1)
+    return cv2.remap(
+        strip, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )

@@ -1,0 +1,160 @@
+"""Perception's core: predictors, metrics, candidate views, descriptions and bad panoramas."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from tsnav import protocol
+from tsnav.services.perception.core import Perception, read_panorama
+from tsnav.services.perception.describe import describe
+from tsnav.services.perception.views import candidate_view, heading_word
+from tsnav.services.perception.waypoints.base import Waypoint, angle_bin, bin_heading, relative, to_world
+from tsnav.services.perception.waypoints.data import free_steps, ground_truth, is_open
+from tsnav.services.perception.waypoints.geometric import GeometricPredictor
+from tsnav.services.perception.waypoints.metrics import MAX_PENALTY, panorama_metrics
+
+
+def test_heading_conventions_round_trip():
+    agent, heading = np.array([1.0, 1.0]), math.pi / 2  # facing +y
+    rel, dist = relative(agent, heading, np.array([[2.0, 1.0], [1.0, 3.0], [0.0, 1.0]]))
+    assert rel == pytest.approx([math.pi / 2, 0.0, -math.pi / 2])  # +x is to the right: clockwise-positive
+    assert dist == pytest.approx([1.0, 2.0, 1.0])
+    assert to_world(agent, heading, math.pi / 2, 1.0) == pytest.approx([2.0, 1.0])
+    assert angle_bin(math.radians(3)) == 1 and angle_bin(math.radians(-3)) == 119
+    assert bin_heading(60) == pytest.approx(-math.pi)
+
+
+def test_heading_words():
+    cases = {
+        0: "ahead",
+        20: "slightly right",
+        -30: "slightly left",
+        90: "right",
+        -100: "left",
+        150: "behind right",
+        180: "behind",
+    }
+    for deg, word in cases.items():
+        assert heading_word(math.radians(deg)) == word
+
+
+def test_metrics_on_hand_worked_sets():
+    gt = np.array([[0.0, 2.0], [math.pi / 2, 1.0]])
+    same = [Waypoint(0.0, 2.0, 1.0), Waypoint(math.pi / 2, 1.0, 1.0)]
+    m = panorama_metrics(same, gt, [True, True])
+    assert m == {"delta": 0.0, "abs_delta": 0.0, "open": 1.0, "d_c": 0.0, "d_h": 0.0}
+    # one prediction, 1 m short of the first truth: pred->gt 1.0; gt->pred (1.0, sqrt(1+1))
+    m = panorama_metrics([Waypoint(0.0, 1.0, 1.0)], gt, [False])
+    assert m["delta"] == -1 and m["open"] == 0.0
+    assert m["d_c"] == pytest.approx(0.5 * (1.0 + (1.0 + math.sqrt(2)) / 2))
+    assert m["d_h"] == pytest.approx(math.sqrt(2))
+    assert panorama_metrics([], gt, [])["d_c"] == MAX_PENALTY
+
+
+def test_geometric_finds_the_door_and_not_the_walls(two_rooms_world):
+    w = two_rooms_world
+    w.reset(2.0, 1.5, 0.0)  # facing east, the door 2 m ahead
+    pano = w.panorama(segmentation=False)
+    wps = GeometricPredictor().predict(pano.depth)
+    assert 1 <= len(wps) <= 5
+    ahead = [p for p in wps if abs(p.heading) < math.radians(10)]
+    assert ahead and ahead[0].distance == pytest.approx(3.0)  # through the doorway, capped at 3 m
+    for p in wps:
+        assert 0.25 <= p.distance <= 3.0
+        assert is_open(w, np.array([2.0, 1.5]), 0.0, p), p
+    # headings within ±21° of each other are suppressed
+    hs = sorted(p.heading for p in wps)
+    assert all(b - a > math.radians(21) for a, b in itertools.pairwise(hs))
+
+
+def test_ground_truth_and_free_steps(two_rooms_world):
+    w = two_rooms_world
+    assert free_steps(w, np.array([2.0, 1.5]), 0.0) == 12  # through the door
+    assert free_steps(w, np.array([2.0, 1.5]), -math.pi / 2) == 5  # the south wall: 1.3 m of free floor
+    from tsnav.services.sim.navgraph import build_navgraph
+
+    graph = build_navgraph(w.house, w.grid, np.random.default_rng(0))
+    node = int(np.flatnonzero(graph.doorway >= 0)[0])
+    gt = ground_truth(graph, node, 0.0)
+    assert len(gt) >= 1 and (gt[:, 1] >= 0.25).all() and (gt[:, 1] < 3.25).all()
+
+
+def test_candidate_view_is_centred_on_its_heading(observation):
+    rgb = observation["panorama"]["rgb"].astype(np.int16)
+    v0 = candidate_view(rgb.astype(np.uint8), 0.0).astype(np.int16)
+    v30 = candidate_view(rgb.astype(np.uint8), math.radians(30)).astype(np.int16)
+    v15 = candidate_view(rgb.astype(np.uint8), math.radians(15)).astype(np.int16)
+    assert np.abs(v0 - rgb[0]).mean() < 3 and np.abs(v30 - rgb[1]).mean() < 3
+    assert np.abs(v15 - rgb[0]).mean() > 5 and np.abs(v15 - rgb[1]).mean() > 5  # really in between
+    # the new view's centre column is the ray 15° right of view 0's axis: column (tan 15° + 1) * 112
+    col = round((math.tan(math.radians(15)) + 1) * 112 - 0.5)
+    assert np.abs(v15[:, 111:113].mean(axis=1) - v0[:, col]).mean() < 10
+
+
+def test_description_names_the_next_room_through_the_door(two_rooms_world):
+    w = two_rooms_world
+    w.reset(2.0, 1.5, 0.0)
+    p = w.panorama()
+    labels = {"objects": {}, "rooms": {"0": "bedroom", "1": "kitchen"}}
+    text, seen, here, leads = describe(0.0, 2.5, p.depth, p.objects, p.rooms, labels)
+    assert here == "bedroom" and leads == "kitchen" and seen == []
+    assert text.startswith("a doorway into a kitchen 1.9 m ahead") or text.startswith(
+        "a doorway into a kitchen 2.0 m ahead"
+    )
+    text, _, here, leads = describe(math.pi, 1.5, p.depth, p.objects, p.rooms, labels)
+    assert leads is None and text == "1.5 m behind in the bedroom"
+
+
+def test_candidates_only_mention_what_is_in_view(observation):
+    out = Perception().candidates({"panorama": observation["panorama"]})
+    labels = observation["panorama"]["labels"]["objects"]
+    assert 1 <= len(out["candidates"]) <= 5 and out["predictor"] == "geometric"
+    for c in out["candidates"]:
+        assert c["view"].shape == (224, 224, 3) and c["description"]
+        for o in c["objects"]:
+            assert str(o["id"]) in labels  # only ids the segmentation view contained
+            assert " ".join(labels[str(o["id"])]) in c["description"]
+            assert abs((o["heading"] - c["heading"] + math.pi) % (2 * math.pi) - math.pi) <= math.radians(26)
+
+
+def _broken(observation, **changes):
+    pano = dict(observation["panorama"])
+    for k, v in changes.items():
+        if v is None:
+            pano.pop(k, None)
+        else:
+            pano[k] = v
+    return {"panorama": pano}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda p: {"rgb": p["rgb"][:8]}, "8 views"),
+        (lambda p: {"rgb": p["rgb"].astype(np.float32)}, "must be uint8"),
+        (lambda p: {"depth_mm": p["depth_mm"][:, :, :, None]}, "3 dims"),
+        (lambda p: {"depth_mm": None, "depth": np.full((12, 8, 8), np.nan, np.float32)}, "NaN"),
+        (lambda p: {"rgb": None}, "neither 'rgb' nor 'rgb_jpeg'"),
+        (lambda p: {"objects": None}, "objects"),
+    ],
+)
+def test_bad_panoramas_are_refused_by_name(observation, change, message):
+    msg = _broken(observation, **change(observation["panorama"]))
+    with pytest.raises(protocol.ProtocolError, match=message) as err:
+        Perception().candidates(msg)
+    assert err.value.code == protocol.MALFORMED
+
+
+def test_no_panorama_at_all():
+    with pytest.raises(protocol.ProtocolError, match="missing field 'panorama'"):
+        read_panorama({})
+
+
+def test_without_descriptions(observation):
+    pano = {k: v for k, v in observation["panorama"].items() if k not in ("objects", "rooms", "labels")}
+    out = Perception().candidates({"panorama": pano, "describer": "none"})
+    assert all(c["description"] == "" for c in out["candidates"])
