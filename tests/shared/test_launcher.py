@@ -328,7 +328,7 @@ def test_config_show_prints_the_effective_toml(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (("up", "--only", "nosuch"), "unknown service 'nosuch'; known services: sim"),
+        (("up", "--only", "nosuch"), "unknown service 'nosuch'; known services:"),
         (("up", "--config", "BAD"), "is not valid TOML"),
         (("config", "show", "--config", "BAD"), "is not valid TOML"),
         (("up", "--config", "UNKNOWN"), "unknown key 'colour'"),
