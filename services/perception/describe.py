@@ -37,6 +37,10 @@ def _pixel_geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.
     return (azimuth + math.pi) % (2 * math.pi) - math.pi, np.sqrt(1 + xx**2)[None], yy[None]
 
 
+def _article(name: str) -> str:
+    return "an" if name[:1].lower() in "aeiou" else "a"
+
+
 def describe(
     heading: float,
     distance: float,
@@ -84,12 +88,13 @@ def describe(
     parts = []
     if leads is not None and leads in room_names:
         d = float(np.min(dist[near & (rooms == leads)]))
-        parts.append(f"a doorway into a {room_names[leads]} {d:.1f} m {heading_word(heading)}")
+        room = room_names[leads]
+        parts.append(f"a doorway into {_article(room)} {room} {d:.1f} m {heading_word(heading)}")
     elif here is not None and here in room_names:
         parts.append(f"{distance:.1f} m {heading_word(heading)} in the {room_names[here]}")
     else:
         parts.append(f"{distance:.1f} m {heading_word(heading)}")
-    parts += [f"a {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
+    parts += [f"{_article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
     here_name = room_names.get(here) if here is not None else None
     leads_name = room_names.get(leads) if leads is not None else None
     return "; ".join(parts), seen, here_name, leads_name

@@ -57,3 +57,24 @@ def candidate_view(
     return cv2.remap(
         strip, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )
+
+
+def draw_candidates(rgb: np.ndarray, candidates: list[dict], hfov: float = 90.0) -> np.ndarray:
+    """The panorama strip (view 0 in the middle) with each candidate's heading marked and labelled."""
+    from tsnav.services.sim.topdown import panorama_strip
+
+    views, h, w = rgb.shape[:3]
+    strip = panorama_strip(rgb).copy()
+    gap = (strip.shape[1] - views * w) // max(views - 1, 1)
+    order = [(i + views // 2 + 1) % views for i in range(views)]  # as panorama_strip lays them out
+    step = 2 * math.pi / views
+    t = math.tan(math.radians(hfov) / 2)
+    for c in candidates:
+        k = int(round(c["heading"] / step)) % views
+        x = math.tan(c["heading"] - k * step if abs(c["heading"] - k * step) < math.pi else 0.0)
+        col = order.index(k) * (w + gap) + int((x / t + 1) * w / 2)
+        cv2.line(strip, (col, 0), (col, h - 1), (255, 40, 40), 2, cv2.LINE_AA)
+        label = f"{c['index']}: {c['distance']:.1f} m"
+        cv2.putText(strip, label, (col + 4, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 3, cv2.LINE_AA)
+        cv2.putText(strip, label, (col + 4, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (200, 20, 20), 1, cv2.LINE_AA)
+    return strip
