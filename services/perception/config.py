@@ -13,7 +13,9 @@ def _help(text: str, default: Any) -> Any:
 @dataclass(frozen=True)
 class PerceptionConfig:
     predictor: str = _help("waypoint predictor: geometric (no weights) or learned (CWP-style)", "geometric")
-    describer: str = _help("candidate descriptions: semantic (segmentation + depth), none", "semantic")
+    describer: str = _help(
+        "candidate descriptions: semantic (segmentation + depth), tagger (a model over the view), none", "semantic"
+    )
     view_size: int = _help("width and height of each candidate's view, pixels", 224)
     view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)
     threads: int = _help("CPU threads a learned predictor may use", 2)

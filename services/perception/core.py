@@ -20,6 +20,7 @@ from tsnav.services.perception.waypoints.base import WaypointPredictor
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
 
 VIEWS = 12
+DESCRIBERS = ("semantic", "tagger", "mllm", "none")  # mllm: the field is reserved for the planner issue
 
 
 def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
@@ -87,14 +88,26 @@ class Perception:
     def __init__(self, cfg: PerceptionConfig | None = None):
         self.cfg = cfg or PerceptionConfig()
         self.predictor = make_predictor(self.cfg.predictor, self.cfg.threads)
-        if self.cfg.describer not in ("semantic", "none"):
-            raise ValueError(f"unknown describer {self.cfg.describer!r} (semantic, none)")
+        if self.cfg.describer not in DESCRIBERS:
+            raise ValueError(f"unknown describer {self.cfg.describer!r} ({', '.join(DESCRIBERS)})")
+        self._tagger = None
+
+    @property
+    def tagger(self):
+        """The tagger model, loaded on first use (only the `tagger` describer needs it)."""
+        if self._tagger is None:
+            from tsnav.services.perception.tagger import Tagger
+
+            self._tagger = Tagger()
+        return self._tagger
 
     def candidates(self, msg: dict[str, Any]) -> dict[str, Any]:
         pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
-        if describer not in ("semantic", "none"):
-            raise ProtocolError(protocol.BAD_REQUEST, f"unknown describer {describer!r} (semantic, none)")
+        if describer not in DESCRIBERS:
+            raise ProtocolError(protocol.BAD_REQUEST, f"unknown describer {describer!r} ({', '.join(DESCRIBERS)})")
+        if describer == "mllm":
+            raise ProtocolError(protocol.BAD_REQUEST, "the mllm describer captions through the planner's backend, not served here yet")
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
         waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
@@ -131,6 +144,11 @@ class Perception:
                         for o in seen
                     ],
                 )
+            elif describer == "tagger":
+                from tsnav.services.perception.tagger import describe_with_tags
+
+                text, tags, room, leads = describe_with_tags(self.tagger, w.heading, w.distance, view)
+                cand.update(description=text, room=room, leads_to=leads, tags=[{"category": c, "p": p} for c, p in tags])
             else:
                 cand["description"] = ""
             out.append(cand)

@@ -158,3 +158,10 @@ def test_without_descriptions(observation):
     pano = {k: v for k, v in observation["panorama"].items() if k not in ("objects", "rooms", "labels")}
     out = Perception().candidates({"panorama": pano, "describer": "none"})
     assert all(c["description"] == "" for c in out["candidates"])
+
+
+@pytest.mark.parametrize(("describer", "message"), [("mllm", "planner's backend"), ("poetry", "unknown describer")])
+def test_unavailable_describers_are_bad_requests(observation, describer, message):
+    with pytest.raises(protocol.ProtocolError, match=message) as err:
+        Perception().candidates({"panorama": observation["panorama"], "describer": describer})
+    assert err.value.code == protocol.BAD_REQUEST
