@@ -165,3 +165,13 @@ def test_unavailable_describers_are_bad_requests(observation, describer, message
     with pytest.raises(protocol.ProtocolError, match=message) as err:
         Perception().candidates({"panorama": observation["panorama"], "describer": describer})
     assert err.value.code == protocol.BAD_REQUEST
+
+
+def test_the_tagger_describer_uses_only_the_view(observation):
+    pano = {k: v for k, v in observation["panorama"].items() if k not in ("objects", "rooms", "labels")}
+    out = Perception().candidates({"panorama": pano, "describer": "tagger"})
+    assert out["describer"] == "tagger"
+    for c in out["candidates"]:
+        assert c["description"].startswith(f"{c['distance']:.1f} m")
+        assert "_" not in c["description"]
+        assert all(0.0 <= t["p"] <= 1.0 for t in c["tags"])
