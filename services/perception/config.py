@@ -12,9 +12,12 @@ def _help(text: str, default: Any) -> Any:
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    predictor: str = _help("waypoint predictor: geometric (no weights) or learned (CWP-style)", "geometric")
+    predictor: str = _help(
+        "waypoint predictor: learned (CWP-style, shipped weights) or geometric (no weights)", "learned"
+    )
     describer: str = _help(
-        "candidate descriptions: semantic (segmentation + depth), tagger (a model over the view), none", "semantic"
+        "candidate descriptions: semantic (segmentation + depth), tagger (a model over the view), none",
+        "semantic",
     )
     view_size: int = _help("width and height of each candidate's view, pixels", 224)
     view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)

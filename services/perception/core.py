@@ -105,9 +105,14 @@ class Perception:
         pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
         if describer not in DESCRIBERS:
-            raise ProtocolError(protocol.BAD_REQUEST, f"unknown describer {describer!r} ({', '.join(DESCRIBERS)})")
+            raise ProtocolError(
+                protocol.BAD_REQUEST, f"unknown describer {describer!r} ({', '.join(DESCRIBERS)})"
+            )
         if describer == "mllm":
-            raise ProtocolError(protocol.BAD_REQUEST, "the mllm describer captions through the planner's backend, not served here yet")
+            raise ProtocolError(
+                protocol.BAD_REQUEST,
+                "the mllm describer captions through the planner's backend, not served here yet",
+            )
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
         waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
@@ -148,7 +153,12 @@ class Perception:
                 from tsnav.services.perception.tagger import describe_with_tags
 
                 text, tags, room, leads = describe_with_tags(self.tagger, w.heading, w.distance, view)
-                cand.update(description=text, room=room, leads_to=leads, tags=[{"category": c, "p": p} for c, p in tags])
+                cand.update(
+                    description=text,
+                    room=room,
+                    leads_to=leads,
+                    tags=[{"category": c, "p": p} for c, p in tags],
+                )
             else:
                 cand["description"] = ""
             out.append(cand)

@@ -59,7 +59,7 @@ def describe(
     azimuth, horiz, up = _pixel_geometry(views, size, hfov)
     dist = z * horiz
     names = {
-        int(k): " ".join(v) if isinstance(v, list | tuple) else str(v)
+        int(k): (" ".join(v) if isinstance(v, list | tuple) else str(v)).replace("_", " ")
         for k, v in labels.get("objects", {}).items()
     }
     room_names = {int(k): str(v).replace("_", " ") for k, v in labels.get("rooms", {}).items()}

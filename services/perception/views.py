@@ -75,6 +75,8 @@ def draw_candidates(rgb: np.ndarray, candidates: list[dict], hfov: float = 90.0)
         col = order.index(k) * (w + gap) + int((x / t + 1) * w / 2)
         cv2.line(strip, (col, 0), (col, h - 1), (255, 40, 40), 2, cv2.LINE_AA)
         label = f"{c['index']}: {c['distance']:.1f} m"
-        cv2.putText(strip, label, (col + 4, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 3, cv2.LINE_AA)
+        cv2.putText(
+            strip, label, (col + 4, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 3, cv2.LINE_AA
+        )
         cv2.putText(strip, label, (col + 4, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (200, 20, 20), 1, cv2.LINE_AA)
     return strip

@@ -127,7 +127,9 @@ def fabric(
 @app.command("waypoints")
 def waypoints(
     split: str = typer.Option("val_unseen", help="Split whose houses give the panoramas."),
-    predictor: list[str] = typer.Option(["geometric", "learned"], "--predictor", "-p", help="Predictors to score."),
+    predictor: list[str] = typer.Option(
+        ["geometric", "learned"], "--predictor", "-p", help="Predictors to score."
+    ),
     per_house: int = typer.Option(20, min=1, help="Panoramas per house (at distinct nav-graph nodes)."),
     threads: int = typer.Option(2, min=1, help="CPU threads for the learned predictor."),
     json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
@@ -142,15 +144,25 @@ def waypoints(
 
     predictors = {name: make_predictor(name, threads) for name in predictor}
     with console.status("rendering and scoring") as status:
-        result = evaluate(predictors, split, per_house,
-                          progress=lambda done, total: status.update(f"house {done}/{total}"))
+        result = evaluate(
+            predictors, split, per_house, progress=lambda done, total: status.update(f"house {done}/{total}")
+        )
     result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
-    table = Table(title=f"tsnav bench waypoints: {result['panoramas']} panoramas in {result['houses']} {split} houses")
+    table = Table(
+        title=f"tsnav bench waypoints: {result['panoramas']} panoramas in {result['houses']} {split} houses"
+    )
     for col in ("predictor", "Δ", "|Δ|", "%Open", "d_C (m)", "d_H (m)", "ms / panorama"):
         table.add_column(col, justify="right")
     for name, m in result["predictors"].items():
-        table.add_row(name, f"{m['delta']:+.2f}", f"{m['abs_delta']:.2f}", f"{100 * m['open']:.1f}",
-                      f"{m['d_c']:.2f}", f"{m['d_h']:.2f}", f"{m['latency_ms']:.1f}")
+        table.add_row(
+            name,
+            f"{m['delta']:+.2f}",
+            f"{m['abs_delta']:.2f}",
+            f"{100 * m['open']:.1f}",
+            f"{m['d_c']:.2f}",
+            f"{m['d_h']:.2f}",
+            f"{m['latency_ms']:.1f}",
+        )
     console.print(table)
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -7,13 +7,17 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-app = typer.Typer(help="Train the models tsnav ships (their weights live in the repository).", no_args_is_help=True)
+app = typer.Typer(
+    help="Train the models tsnav ships (their weights live in the repository).", no_args_is_help=True
+)
 console = Console()
 
 
 @app.command("waypoints")
 def waypoints(
-    out_dir: Path | None = typer.Option(None, "--out-dir", help="Where to write the weights (default: the package's)."),
+    out_dir: Path | None = typer.Option(
+        None, "--out-dir", help="Where to write the weights (default: the package's)."
+    ),
     epochs: int | None = typer.Option(None, help="Training epochs (default: the shipped recipe's)."),
     per_house: int | None = typer.Option(None, help="Panoramas per train house (default: the recipe's)."),
     threads: int = typer.Option(2, min=1, help="CPU threads."),
@@ -30,8 +34,12 @@ def waypoints(
 
     with console.status("training") as status:
         card = train_waypoints(
-            out_dir, epochs, per_house, threads,
+            out_dir,
+            epochs,
+            per_house,
+            threads,
             progress=lambda stage, done, total: status.update(f"{stage} {done}/{total}"),
-            use_rgb=rgb, command="tsnav train waypoints",
+            use_rgb=rgb,
+            command="tsnav train waypoints",
         )
     console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})

@@ -37,7 +37,9 @@ def evaluate(
             waypoints = predictor.predict(sample.depth, sample.rgb)
             latency[name].append((time.perf_counter() - t) * 1000)
             flags = [is_open(sample.world, sample.xy, sample.heading, w) for w in waypoints]
-            rows[name].append(panorama_metrics(waypoints, sample.gt, flags) | {"count": float(len(waypoints))})
+            rows[name].append(
+                panorama_metrics(waypoints, sample.gt, flags) | {"count": float(len(waypoints))}
+            )
     out = {"split": split, "houses": len(houses), "panoramas": panoramas, "seed": seed, "predictors": {}}
     for name in predictors:
         m = mean_metrics(rows[name])

@@ -112,13 +112,14 @@ def test_description_names_the_next_room_through_the_door(two_rooms_world):
 def test_candidates_only_mention_what_is_in_view(observation):
     out = Perception().candidates({"panorama": observation["panorama"]})
     labels = observation["panorama"]["labels"]["objects"]
-    assert 1 <= len(out["candidates"]) <= 5 and out["predictor"] == "geometric"
+    assert 1 <= len(out["candidates"]) <= 5 and out["predictor"] == "learned"  # the default
     for c in out["candidates"]:
         assert c["view"].shape == (224, 224, 3) and c["description"]
         for o in c["objects"]:
             assert str(o["id"]) in labels  # only ids the segmentation view contained
-            assert " ".join(labels[str(o["id"])]) in c["description"]
+            assert " ".join(labels[str(o["id"])]).replace("_", " ") in c["description"]
             assert abs((o["heading"] - c["heading"] + math.pi) % (2 * math.pi) - math.pi) <= math.radians(26)
+        assert "_" not in c["description"]
 
 
 def _broken(observation, **changes):
@@ -160,7 +161,9 @@ def test_without_descriptions(observation):
     assert all(c["description"] == "" for c in out["candidates"])
 
 
-@pytest.mark.parametrize(("describer", "message"), [("mllm", "planner's backend"), ("poetry", "unknown describer")])
+@pytest.mark.parametrize(
+    ("describer", "message"), [("mllm", "planner's backend"), ("poetry", "unknown describer")]
+)
 def test_unavailable_describers_are_bad_requests(observation, describer, message):
     with pytest.raises(protocol.ProtocolError, match=message) as err:
         Perception().candidates({"panorama": observation["panorama"], "describer": describer})

@@ -81,6 +81,8 @@ def test_two_instances_share_requests_and_bad_ones_get_errors(two_instances, obs
     replies = list(session.get(key, payload=b"nonsense", timeout=10))
     assert protocol.decode(replies[0].ok.payload.to_bytes())["error"]["code"] == protocol.MALFORMED
     # and both keep serving
-    again = collections.Counter(request(session, key, 30, panorama=observation["panorama"])["served_by"] for _ in range(20))
+    again = collections.Counter(
+        request(session, key, 30, panorama=observation["panorama"])["served_by"] for _ in range(20)
+    )
     assert set(again) == {"one", "two"}, again
     assert np.isfinite([c["distance"] for c in out["candidates"]]).all()
