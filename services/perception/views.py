@@ -70,7 +70,7 @@ def draw_candidates(rgb: np.ndarray, candidates: list[dict], hfov: float = 90.0)
     step = 2 * math.pi / views
     t = math.tan(math.radians(hfov) / 2)
     for c in candidates:
-        k = int(round(c["heading"] / step)) % views
+        k = round(c["heading"] / step) % views
         x = math.tan(c["heading"] - k * step if abs(c["heading"] - k * step) < math.pi else 0.0)
         col = order.index(k) * (w + gap) + int((x / t + 1) * w / 2)
         cv2.line(strip, (col, 0), (col, h - 1), (255, 40, 40), 2, cv2.LINE_AA)

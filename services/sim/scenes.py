@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from tsnav.errors import UserError
-from tsnav.services.sim.generator import MAX_SEED, generate_house
 from tsnav.services.sim.floorplan import extract_walls
+from tsnav.services.sim.generator import MAX_SEED, generate_house
 from tsnav.services.sim.house import Door, House, Rect, Room
 from tsnav.services.sim.world import World
 

@@ -48,7 +48,7 @@ def wrap(angle: float) -> float:
 
 def angle_bin(heading: float) -> int:
     """Nearest of the 120 angle bins for a clockwise-positive relative heading."""
-    return int(round((heading % (2 * math.pi)) / (2 * math.pi) * ANGLE_BINS)) % ANGLE_BINS
+    return round((heading % (2 * math.pi)) / (2 * math.pi) * ANGLE_BINS) % ANGLE_BINS
 
 
 def bin_heading(b: int) -> float:
