@@ -43,3 +43,24 @@ def waypoints(
             command="tsnav train waypoints",
         )
     console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})
+
+
+@app.command("tagger")
+def tagger(
+    out_dir: Path | None = typer.Option(None, "--out-dir", help="Where to write the weights (default: the package's)."),
+    epochs: int | None = typer.Option(None, help="Training epochs (default: the shipped recipe's)."),
+    per_house: int | None = typer.Option(None, help="Panoramas per train house (default: the recipe's)."),
+    threads: int = typer.Option(1, min=1, help="CPU threads."),
+) -> None:
+    """Render candidate views in the train houses and train the tagger describer's model.
+
+    With the defaults this reproduces services/perception/tagger_weights/ (card.json records the
+    recipe, the vocabulary and the figures).
+
+    Example: [bold]tsnav train tagger --out-dir runs/tagger[/]
+    """
+    from tsnav.services.perception.tagger import train_tagger
+
+    with console.status("training") as status:
+        card = train_tagger(out_dir, epochs, per_house, threads, progress=lambda msg: status.update(str(msg)))
+    console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})
