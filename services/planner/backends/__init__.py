@@ -1,0 +1,1 @@
+"""Planner backends, one per kind of reasoner, chosen by configuration."""

@@ -1,0 +1,176 @@
+"""The three stages' answers as typed values, validated from a reasoner's JSON.
+
+Every backend (the offline `rules` reasoner or an MLLM behind an OpenAI-compatible endpoint) answers
+with JSON; `parse_*` turn it into these values or raise SchemaError with a message precise enough to
+show the model on a retry ("field 'choice' must be an integer 0..3, got 'left'"). JSON_SCHEMAS holds
+the same shapes as JSON Schema, for servers that enforce a response format.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+DECISIONS = ("continue", "stay", "backtrack", "look_around")
+
+
+class SchemaError(ValueError):
+    """An answer that does not match its stage's schema."""
+
+
+@dataclass(frozen=True)
+class SubGoal:
+    text: str
+    landmarks: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ForwardAnswer:
+    sub_instructions: tuple[SubGoal, ...]
+
+
+@dataclass(frozen=True)
+class NowAnswer:
+    thought: str
+    distance_m: float  # estimated distance to the active sub-goal's landmark
+    choice: int  # index into the candidates
+    complete: bool  # the reasoner's estimate that the sub-goal is done
+
+
+@dataclass(frozen=True)
+class BackwardAnswer:
+    followed_in_order: str  # the answer to the paper's first question
+    missed: str  # the answer to its second question (an overlooked landmark or turn)
+    decision: str  # one of DECISIONS
+    confidence: int  # 0..10
+    reasoning: str
+
+
+def extract_json(text: str) -> dict[str, Any]:
+    """The first JSON object in a model's reply (models wrap JSON in prose or ``` fences)."""
+    if not isinstance(text, str) or not text.strip():
+        raise SchemaError("the answer is empty")
+    fenced = re.search(r"```(?:json)?\s*(\{.*?\})\s*```", text, re.S)
+    candidates = [fenced.group(1)] if fenced else []
+    start = text.find("{")
+    if start >= 0:
+        depth = 0
+        for i, ch in enumerate(text[start:], start):
+            depth += ch == "{"
+            depth -= ch == "}"
+            if depth == 0:
+                candidates.append(text[start : i + 1])
+                break
+    for c in candidates:
+        try:
+            value = json.loads(c)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(value, dict):
+            return value
+    raise SchemaError("the answer contains no JSON object")
+
+
+def _str(d: dict, name: str, allow_empty: bool = False) -> str:
+    v = d.get(name)
+    if not isinstance(v, str) or (not allow_empty and not v.strip()):
+        raise SchemaError(f"field {name!r} must be a non-empty string, got {v!r}")
+    return v.strip()
+
+
+def parse_forward(answer: dict[str, Any]) -> ForwardAnswer:
+    subs = answer.get("sub_instructions")
+    if not isinstance(subs, list) or not subs:
+        raise SchemaError("field 'sub_instructions' must be a non-empty list of {text, landmarks}")
+    out = []
+    for k, s in enumerate(subs):
+        if not isinstance(s, dict):
+            raise SchemaError(f"sub_instructions[{k}] must be an object with 'text' and 'landmarks'")
+        text = _str(s, "text")
+        marks = s.get("landmarks", [])
+        if not isinstance(marks, list) or not all(isinstance(m, str) for m in marks):
+            raise SchemaError(f"sub_instructions[{k}].landmarks must be a list of strings")
+        out.append(SubGoal(text, tuple(m.strip() for m in marks if m.strip())))
+    return ForwardAnswer(tuple(out))
+
+
+def parse_now(answer: dict[str, Any], candidates: int) -> NowAnswer:
+    if candidates < 1:
+        raise SchemaError("there are no candidates to choose from")
+    choice = answer.get("choice")
+    if isinstance(choice, bool) or not isinstance(choice, int) or not 0 <= choice < candidates:
+        raise SchemaError(f"field 'choice' must be an integer 0..{candidates - 1}, got {choice!r}")
+    distance = answer.get("distance_m")
+    if (
+        isinstance(distance, bool)
+        or not isinstance(distance, int | float)
+        or not math.isfinite(distance)
+        or distance < 0
+    ):
+        raise SchemaError(f"field 'distance_m' must be a non-negative number of metres, got {distance!r}")
+    complete = answer.get("complete")
+    if not isinstance(complete, bool):
+        raise SchemaError(f"field 'complete' must be true or false, got {complete!r}")
+    return NowAnswer(_str(answer, "thought", allow_empty=True), float(distance), choice, complete)
+
+
+def parse_backward(answer: dict[str, Any]) -> BackwardAnswer:
+    decision = answer.get("decision")
+    if decision not in DECISIONS:
+        raise SchemaError(f"field 'decision' must be one of {', '.join(DECISIONS)}, got {decision!r}")
+    confidence = answer.get("confidence")
+    if isinstance(confidence, bool) or not isinstance(confidence, int) or not 0 <= confidence <= 10:
+        raise SchemaError(f"field 'confidence' must be an integer 0..10, got {confidence!r}")
+    return BackwardAnswer(
+        _str(answer, "followed_in_order"),
+        _str(answer, "missed", allow_empty=True),
+        decision,
+        confidence,
+        _str(answer, "reasoning", allow_empty=True),
+    )
+
+
+JSON_SCHEMAS: dict[str, dict[str, Any]] = {
+    "forward": {
+        "type": "object",
+        "required": ["sub_instructions"],
+        "properties": {
+            "sub_instructions": {
+                "type": "array",
+                "minItems": 1,
+                "items": {
+                    "type": "object",
+                    "required": ["text", "landmarks"],
+                    "properties": {
+                        "text": {"type": "string"},
+                        "landmarks": {"type": "array", "items": {"type": "string"}},
+                    },
+                },
+            }
+        },
+    },
+    "now": {
+        "type": "object",
+        "required": ["thought", "distance_m", "choice", "complete"],
+        "properties": {
+            "thought": {"type": "string"},
+            "distance_m": {"type": "number", "minimum": 0},
+            "choice": {"type": "integer", "minimum": 0},
+            "complete": {"type": "boolean"},
+        },
+    },
+    "backward": {
+        "type": "object",
+        "required": ["followed_in_order", "missed", "decision", "confidence", "reasoning"],
+        "properties": {
+            "followed_in_order": {"type": "string"},
+            "missed": {"type": "string"},
+            "decision": {"enum": list(DECISIONS)},
+            "confidence": {"type": "integer", "minimum": 0, "maximum": 10},
+            "reasoning": {"type": "string"},
+        },
+    },
+}

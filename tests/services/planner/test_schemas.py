@@ -1,0 +1,65 @@
+import pytest
+
+from tsnav.services.planner.schemas import (
+    JSON_SCHEMAS,
+    SchemaError,
+    extract_json,
+    parse_backward,
+    parse_forward,
+    parse_now,
+)
+
+
+def test_json_is_found_in_prose_and_fences():
+    assert extract_json('Sure! ```json\n{"a": 1}\n``` done') == {"a": 1}
+    assert extract_json('Thought: go left. {"choice": 2, "x": {"y": 1}} trailing') == {
+        "choice": 2,
+        "x": {"y": 1},
+    }
+    for bad in ("", "no json here", "{broken", "[1, 2]"):
+        with pytest.raises(SchemaError):
+            extract_json(bad)
+
+
+def test_forward_answers():
+    a = parse_forward({"sub_instructions": [{"text": " Turn left. ", "landmarks": ["hallway", " "]}]})
+    assert a.sub_instructions[0].text == "Turn left." and a.sub_instructions[0].landmarks == ("hallway",)
+    with pytest.raises(SchemaError, match="non-empty list"):
+        parse_forward({"sub_instructions": []})
+    with pytest.raises(SchemaError, match=r"\[0\].landmarks"):
+        parse_forward({"sub_instructions": [{"text": "go", "landmarks": "door"}]})
+
+
+@pytest.mark.parametrize(
+    ("answer", "message"),
+    [
+        ({"thought": "", "distance_m": 1.0, "choice": "left", "complete": False}, "choice"),
+        ({"thought": "", "distance_m": 1.0, "choice": 4, "complete": False}, r"0\.\.3"),
+        ({"thought": "", "distance_m": -2, "choice": 0, "complete": False}, "distance_m"),
+        ({"thought": "", "distance_m": 1.0, "choice": 0, "complete": "yes"}, "complete"),
+        ({"thought": "", "distance_m": True, "choice": 0, "complete": True}, "distance_m"),
+    ],
+)
+def test_now_answers_are_checked(answer, message):
+    with pytest.raises(SchemaError, match=message):
+        parse_now(answer, candidates=4)
+
+
+def test_now_and_backward_good_answers():
+    n = parse_now({"thought": "the sofa is ahead", "distance_m": 2, "choice": 1, "complete": False}, 3)
+    assert (n.choice, n.distance_m, n.complete) == (1, 2.0, False)
+    b = parse_backward(
+        {
+            "followed_in_order": "yes",
+            "missed": "",
+            "decision": "look_around",
+            "confidence": 4,
+            "reasoning": "r",
+        }
+    )
+    assert b.decision == "look_around" and b.confidence == 4
+    with pytest.raises(SchemaError, match="decision"):
+        parse_backward(
+            {"followed_in_order": "yes", "missed": "", "decision": "fly", "confidence": 4, "reasoning": ""}
+        )
+    assert set(JSON_SCHEMAS) == {"forward", "now", "backward"}
