@@ -47,7 +47,9 @@ def waypoints(
 
 @app.command("tagger")
 def tagger(
-    out_dir: Path | None = typer.Option(None, "--out-dir", help="Where to write the weights (default: the package's)."),
+    out_dir: Path | None = typer.Option(
+        None, "--out-dir", help="Where to write the weights (default: the package's)."
+    ),
     epochs: int | None = typer.Option(None, help="Training epochs (default: the shipped recipe's)."),
     per_house: int | None = typer.Option(None, help="Panoramas per train house (default: the recipe's)."),
     threads: int = typer.Option(1, min=1, help="CPU threads."),

@@ -87,3 +87,20 @@ def test_bench_sim_reports_ratios(tmp_path):
     assert p["ms"]["tsnav"] > 0 and p["ms"]["bare"] > 0 and p["ratio_vs_bare"] > 0
     assert p["drawn_geoms_unmerged"] > p["drawn_geoms_rgb_pass"]
     assert result["actions"]["us_per_action"] > 0 and result["geodesic"]["us_per_query"] > 0
+
+
+def test_plan_prints_sub_instructions_and_reads_stdin():
+    out = tsnav("plan", "Walk out of the bedroom and turn left. Stop next to the fridge.", "--format", "json")
+    assert out.returncode == 0, out.stderr
+    subs = json.loads(out.stdout)["sub_instructions"]
+    assert len(subs) >= 2 and subs[-1]["landmarks"] == ["fridge"]
+    lines = subprocess.run(
+        [sys.executable, "-m", "tsnav", "plan", "-", "--format", "jsonl"],
+        input="Turn left. Go past the sofa.\n\nStop at the door.\n",
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stdout.splitlines()
+    assert [len(json.loads(x)["sub_instructions"]) for x in lines] == [2, 0, 1]
+    empty = tsnav("plan", "  ")
+    assert empty.returncode == 2 and "empty" in empty.stderr

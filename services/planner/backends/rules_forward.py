@@ -1,0 +1,484 @@
+"""Rules "look forward" backend: split a navigation instruction into atomic sub-instructions, offline.
+
+Three-Step Nav's look-forward stage turns an instruction into an ordered list of sub-instructions, each a
+complete clause with at least one action and the landmarks that ground it. This backend does it with a
+small deterministic grammar, no model and no lookups:
+
+1. Tokens are the whitespace-separated words of the instruction (punctuation stays attached), so every
+   sub-instruction is a run of the instruction's own words.
+2. Sentences end at ``.``, ``!``, ``?`` and ``;``.
+3. Inside a sentence a new clause starts
+   - before a coordinator ("and", "but", "or", "then", "so", "and then") that introduces an imperative
+     action verb (``CLAUSE_VERBS``), allowing a few adverbs in between ("and then immediately turn"),
+     once the clause so far already holds an action;
+   - after a comma / colon / dash when what follows (after coordinators and adverbs) is an action verb.
+   Prepositional and temporal connectives ("past", "between", "through", "until", "before", "once") do not
+   split: "go between the chairs", "walk past the couch" and "keep walking until you reach the door" are one
+   action each (the FG-R2R tune part keeps "until" clauses with their verb; ``_SPLIT_SUBORDINATORS`` is the
+   switch, empty).
+4. Short fragments stay attached:
+   - a bare orientation ("turn left", "walk straight", "turn around", "go upstairs", "stop") is not split
+     from the action it is chained to ("turn left and go down the hall" is one sub-instruction), unless a
+     lead clause anchors it ("Once at the top, turn left | and walk ...");
+   - a sentence-initial lead clause ("Once in the hallway, ...", "After exiting the bedroom, ...", "At the
+     end, ...", or any verbless one) joins the clause after it;
+   - any other clause without an action verb (``VERBS`` and their inflections, no tagger) joins the
+     previous one, so every sub-instruction holds an action, unless the whole instruction holds none: then
+     it is one sub-instruction.
+5. At most ``MAX_SUB_INSTRUCTIONS`` (40) sub-instructions: the tail beyond is merged into the last one.
+
+Everything is a single left-to-right pass over the tokens (linear time).
+
+Landmarks come from ``vocabulary.py``: room and object nouns, longest (multi-word) match first, with up to
+two preceding modifiers kept ("the big white table" -> "big white table"), in order, deduplicated.
+
+``python -m tsnav.services.planner.backends.rules_forward`` reads instructions from stdin, one per line, and
+prints one JSON object per line: ``{"sub_instructions": [{"text": ..., "landmarks": [...]}, ...]}`` (an
+empty line gives ``{"sub_instructions": []}`` so the line counts stay aligned).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from dataclasses import dataclass
+
+from tsnav.services.planner.backends.vocabulary import MODIFIERS, match_at, singular
+
+MAX_SUB_INSTRUCTIONS = 40
+
+# Navigation action verbs (base forms). Inflections are derived below for "does this clause act?".
+VERBS: frozenset[str] = frozenset(
+    [
+        "walk",
+        "go",
+        "turn",
+        "head",
+        "exit",
+        "enter",
+        "stop",
+        "wait",
+        "continue",
+        "proceed",
+        "take",
+        "make",
+        "climb",
+        "descend",
+        "pass",
+        "follow",
+        "move",
+        "step",
+        "cross",
+        "leave",
+        "keep",
+        "stand",
+        "travel",
+        "veer",
+        "bear",
+        "look",
+        "face",
+        "reach",
+        "get",
+        "come",
+        "start",
+        "begin",
+        "head",
+        "stay",
+        "curve",
+        "loop",
+        "hang",
+        "pause",
+        "remain",
+        "arrive",
+        "approach",
+        "ascend",
+        "navigate",
+        "jog",
+        "run",
+        "traverse",
+        "return",
+        "locate",
+        "find",
+        "pivot",
+        "rotate",
+        "spin",
+    ]
+)
+
+# Verbs that may open a new clause right after "and" / a comma (imperatives people chain).
+CLAUSE_VERBS: frozenset[str] = frozenset(
+    [
+        "walk",
+        "go",
+        "turn",
+        "head",
+        "exit",
+        "enter",
+        "stop",
+        "wait",
+        "continue",
+        "proceed",
+        "take",
+        "make",
+        "climb",
+        "descend",
+        "pass",
+        "follow",
+        "move",
+        "step",
+        "cross",
+        "leave",
+        "keep",
+        "stand",
+        "travel",
+        "veer",
+        "bear",
+        "look",
+        "face",
+        "stay",
+        "hang",
+        "pause",
+        "remain",
+        "ascend",
+        "jog",
+        "run",
+        "traverse",
+        "return",
+        "navigate",
+        "approach",
+        "start",
+        "begin",
+        "curve",
+        "pivot",
+        "rotate",
+        "spin",
+    ]
+)
+
+COORDINATORS = frozenset({"and", "but", "or", "then", "so", "&"})
+ADVERBS = frozenset(
+    [
+        "then",
+        "immediately",
+        "now",
+        "just",
+        "also",
+        "again",
+        "finally",
+        "carefully",
+        "slowly",
+        "quickly",
+        "simply",
+        "next",
+        "straight",
+        "afterwards",
+        "first",
+        "please",
+    ]
+)
+SUBORDINATORS = frozenset({"until", "once", "when", "after", "before", "till", "til", "whenever", "where"})
+SUBJECTS = frozenset({"you", "you're", "you've", "it", "there", "we", "i"})
+
+_SENT_END = re.compile(r"[.!?;]+[\"')\]]*$")
+_CLAUSE_PUNCT = re.compile(r"[,:]+[\"')\]]*$|^[-–—]+$")
+_CORE = re.compile(r"^[^a-z0-9']+|[^a-z0-9']+$")
+
+
+def _inflect(base: str) -> set[str]:
+    forms = {base, base + "s", base + "ed", base + "ing"}
+    if base.endswith("e"):
+        forms |= {base + "d", base[:-1] + "ing"}
+    if re.fullmatch(r"[^aeiou]*[aeiou][^aeiouwy]", base):  # stop -> stopped, stopping
+        forms |= {base + base[-1] + "ed", base + base[-1] + "ing"}
+    return forms
+
+
+_IRREGULAR_FORMS = {
+    "went",
+    "gone",
+    "took",
+    "taken",
+    "made",
+    "left",
+    "kept",
+    "stood",
+    "got",
+    "gotten",
+    "came",
+    "began",
+    "begun",
+    "ran",
+    "found",
+    "wound",
+    "goes",
+}
+ACTION_FORMS: frozenset[str] = frozenset(
+    {f for v in VERBS for f in _inflect(v)} | (_IRREGULAR_FORMS - {"left"})
+)
+
+
+@dataclass(frozen=True)
+class SubInstruction:
+    text: str
+    landmarks: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Tok:
+    raw: str
+    core: str  # lower case, surrounding punctuation stripped
+    sent_end: bool
+    clause_punct: bool
+
+
+_GLUED = re.compile(r"([A-Za-z])([.!?;,])([A-Za-z])")
+
+
+def _tokens(text: str) -> list[_Tok]:
+    out = []
+    # "turn.Go" / "paintings,walk": a missing space after punctuation (the word tokens are unchanged).
+    for raw in _GLUED.sub(r"\1\2 \3", text).split():
+        low = raw.lower()
+        out.append(
+            _Tok(
+                raw=raw,
+                core=_CORE.sub("", low),
+                sent_end=bool(_SENT_END.search(low)),
+                clause_punct=bool(_CLAUSE_PUNCT.search(low)),
+            )
+        )
+    return out
+
+
+def _skip_adverbs(toks: list[_Tok], j: int, end: int) -> int:
+    while j < end and (toks[j].core in ADVERBS or toks[j].core in COORDINATORS):
+        j += 1
+    return j
+
+
+def _opens_action(toks: list[_Tok], j: int, end: int) -> bool:
+    """Does an imperative action verb start at ``j`` (after coordinators / adverbs)?"""
+    j = _skip_adverbs(toks, j, end)
+    return j < end and toks[j].core in CLAUSE_VERBS
+
+
+def _opens_subclause(toks: list[_Tok], j: int, end: int) -> bool:
+    """'until you reach ...', 'once at the top', 'after passing ...': a temporal clause starts at j."""
+    if j >= end or toks[j].core not in SUBORDINATORS:
+        return False
+    k = j + 1
+    if k < end and toks[k].core in SUBJECTS:
+        return True
+    return k < end and toks[k].core in ACTION_FORMS
+
+
+def _has_action(toks: list[_Tok], a: int, b: int) -> bool:
+    return any(toks[k].core in ACTION_FORMS for k in range(a, b))
+
+
+def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
+    """Start indices of the clauses in the sentence ``toks[a:b]`` (always includes ``a``)."""
+    starts = [a]
+    seen_action = toks[a].core in ACTION_FORMS
+    for i in range(a + 1, b):
+        t, prev = toks[i], toks[i - 1]
+        split = False
+        if prev.clause_punct:
+            split = _opens_action(toks, i, b)
+        elif t.core in COORDINATORS and prev.core not in COORDINATORS:
+            split = seen_action and _opens_action(toks, i, b)
+        elif t.core in SUBORDINATORS:
+            split = seen_action and _opens_subclause(toks, i, b) and t.core in _SPLIT_SUBORDINATORS
+        if split:
+            starts.append(i)
+            seen_action = False
+        if t.core in ACTION_FORMS:
+            seen_action = True
+    # A bare orientation ("turn left", "walk straight", "make a right") stays with the action it is chained to.
+    # ... unless a lead clause ("Once at the top, turn left | and walk ...") already anchors it.
+    kept = [starts[0]]
+    for k in range(1, len(starts)):
+        after_lead = (
+            len(kept) == 2
+            and _is_lead(toks, kept[0], kept[1])
+            and any(t.core not in ADVERBS for t in toks[kept[0] : kept[1]])
+        )
+        if not after_lead and _is_orientation(toks, kept[-1], starts[k]):
+            continue
+        kept.append(starts[k])
+    return kept
+
+
+def _is_lead(toks: list[_Tok], a: int, b: int) -> bool:
+    """A sentence-initial clause that belongs to the next one: verbless, or "Once ..., " / "After ..., "."""
+    if not _has_action(toks, a, b):
+        return True
+    return toks[a].core in LEAD_SUBORDINATORS and toks[b - 1].clause_punct
+
+
+ORIENT_VERBS = frozenset(
+    [
+        "turn",
+        "head",
+        "go",
+        "walk",
+        "continue",
+        "proceed",
+        "veer",
+        "bear",
+        "move",
+        "keep",
+        "pivot",
+        "rotate",
+        "spin",
+        "step",
+        "look",
+        "stop",
+    ]
+)
+ORIENT_WORDS = frozenset(
+    [
+        "left",
+        "right",
+        "around",
+        "slightly",
+        "slight",
+        "straight",
+        "sharp",
+        "hard",
+        "a",
+        "an",
+        "the",
+        "immediately",
+        "ahead",
+        "forward",
+        "back",
+        "u-turn",
+        "u",
+        "quick",
+        "full",
+        "little",
+        "bit",
+        "then",
+        "and",
+        "yourself",
+        "again",
+        "upstairs",
+        "downstairs",
+        "outside",
+        "inside",
+        "backwards",
+    ]
+)
+
+
+def _is_orientation(toks: list[_Tok], a: int, b: int) -> bool:
+    """Is ``toks[a:b]`` only a verb plus direction words ("turn slightly left", "take a right")?"""
+    words = [t.core for t in toks[a:b] if t.core]
+    while words and (words[0] in COORDINATORS or words[0] in ADVERBS):
+        words.pop(0)
+    return bool(words) and words[0] in ORIENT_VERBS and all(w in ORIENT_WORDS for w in words[1:])
+
+
+_SPLIT_SUBORDINATORS: frozenset[str] = frozenset()  # tune scores: "keep walking until you reach X" is one
+LEAD_SUBORDINATORS = frozenset(
+    {"once", "when", "after", "before", "as", "if", "upon", "at", "whenever", "while"}
+)
+
+
+def _spans(toks: list[_Tok]) -> list[tuple[int, int]]:
+    """Clause spans over the whole token list, verbless clauses merged, capped."""
+    spans: list[tuple[int, int, bool]] = []  # (start, end, first clause of its sentence)
+    a = 0
+    n = len(toks)
+    for i in range(n):
+        if toks[i].sent_end or i == n - 1:
+            starts = _clause_starts(toks, a, i + 1)
+            ends = [*starts[1:], i + 1]
+            for k, (s, e) in enumerate(zip(starts, ends, strict=True)):
+                spans.append((s, e, k == 0 and len(starts) > 1))
+            a = i + 1
+    merged: list[tuple[int, int]] = []
+    pending: tuple[int, int] | None = None  # lead clause that waits for the next one
+    for s, e, lead in spans:
+        if pending is not None:
+            s = pending[0]
+            pending = None
+        acts = _has_action(toks, s, e)
+        if lead and _is_lead(toks, s, e):
+            pending = (s, e)  # "Once in the room, walk ..." / "After exiting the bedroom, take ..."
+        elif acts or not merged:
+            if not acts:
+                pending = (s, e)
+            else:
+                merged.append((s, e))
+        else:
+            merged[-1] = (merged[-1][0], e)
+    if pending is not None:  # no action anywhere
+        merged.append(pending)
+    if len(merged) > MAX_SUB_INSTRUCTIONS:
+        merged = [*merged[: MAX_SUB_INSTRUCTIONS - 1], (merged[MAX_SUB_INSTRUCTIONS - 1][0], merged[-1][1])]
+    return merged
+
+
+def _render(toks: list[_Tok], s: int, e: int) -> str:
+    text = " ".join(t.raw for t in toks[s:e])
+    text = text[0].upper() + text[1:]
+    text = re.sub(r"[,:;\-–—\s]+$", "", text)
+    if not re.search(r"[.!?]$", text):
+        text += "."
+    return text
+
+
+def landmarks(clause: str) -> tuple[str, ...]:
+    """Room and object nouns of a clause, multi-word first, modifiers kept, in order, deduplicated."""
+    toks = [t for t in (_CORE.sub("", w.lower()) for w in clause.split()) if t]
+    words = [singular(t) for t in toks]
+    out: list[str] = []
+    seen: set[str] = set()
+    i = 0
+    while i < len(words):
+        m = match_at(words, i)
+        if m is None:
+            i += 1
+            continue
+        n, canon = m
+        k = i
+        while k > 0 and i - k < 2 and toks[k - 1] in MODIFIERS:
+            k -= 1
+        phrase = " ".join(toks[k : i + n])
+        if canon not in seen:
+            seen.add(canon)
+            out.append(phrase)
+        i += n
+    return tuple(out)
+
+
+def split_instruction(text: str) -> list[SubInstruction]:
+    """Ordered atomic sub-instructions of ``text``; ``ValueError`` on an empty instruction."""
+    toks = [t for t in _tokens(text) if t.raw]
+    if not toks:
+        raise ValueError("empty instruction")
+    out = []
+    for s, e in _spans(toks):
+        clause = _render(toks, s, e)
+        out.append(SubInstruction(text=clause, landmarks=landmarks(clause)))
+    return out
+
+
+def _to_json(subs: list[SubInstruction]) -> str:
+    return json.dumps({"sub_instructions": [{"text": s.text, "landmarks": list(s.landmarks)} for s in subs]})
+
+
+def main() -> None:
+    for line in sys.stdin:
+        if not line.strip():
+            sys.stdout.write('{"sub_instructions": []}\n')
+            continue
+        sys.stdout.write(_to_json(split_instruction(line)) + "\n")
+    sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,397 @@
+"""Landmark vocabulary of the rules look-forward backend: indoor room and object nouns.
+
+The vocabulary is stated, not learned: the R2R / Matterport3D indoor nouns that human instructions name
+(rooms, structural elements people steer by, furniture and fixtures), plus every tsnav catalogue category
+and its synonyms from ``tsnav.dataset.speaker.SYNONYMS``. Matching is on singular forms (``singular()``) so
+that "stairs" and the lemmatised FG-R2R token "stair" meet, and multi-word nouns are matched first
+("living room" before "room", "dining table" before "table").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+
+from tsnav.dataset.speaker import SYNONYMS
+
+ROOMS: tuple[str, ...] = (
+    "room",
+    "bedroom",
+    "master bedroom",
+    "guest room",
+    "bathroom",
+    "restroom",
+    "washroom",
+    "toilet room",
+    "powder room",
+    "kitchen",
+    "hallway",
+    "hall",
+    "corridor",
+    "living room",
+    "living area",
+    "family room",
+    "dining room",
+    "dinning room",
+    "dining area",
+    "sitting room",
+    "sitting area",
+    "seating area",
+    "lounge",
+    "den",
+    "office",
+    "study",
+    "library",
+    "laundry room",
+    "laundry",
+    "utility room",
+    "closet",
+    "walk-in closet",
+    "pantry",
+    "foyer",
+    "entryway",
+    "entry",
+    "entrance",
+    "lobby",
+    "landing",
+    "balcony",
+    "patio",
+    "porch",
+    "deck",
+    "terrace",
+    "garage",
+    "basement",
+    "attic",
+    "gym",
+    "fitness room",
+    "exercise room",
+    "game room",
+    "media room",
+    "tv room",
+    "theater",
+    "theater room",
+    "theatre",
+    "locker room",
+    "massage room",
+    "wine room",
+    "wine cellar",
+    "spa",
+    "sauna",
+    "nursery",
+    "kids room",
+    "staircase",
+    "stairs",
+    "stairway",
+    "stairwell",
+    "flight of stairs",
+    "steps",
+    "courtyard",
+    "garden",
+    "yard",
+    "backyard",
+    "pool",
+    "swimming pool",
+    "bar",
+    "kitchenette",
+    "loft",
+    "mudroom",
+    "vestibule",
+    "alcove",
+    "walkway",
+    "elevator",
+    "chapel",
+    "altar",
+)
+
+OBJECTS: tuple[str, ...] = (
+    "door",
+    "doors",
+    "doorway",
+    "double doors",
+    "front door",
+    "glass door",
+    "glass doors",
+    "sliding door",
+    "sliding doors",
+    "french doors",
+    "archway",
+    "arch",
+    "opening",
+    "exit sign",
+    "window",
+    "windows",
+    "wall",
+    "railing",
+    "rail",
+    "banister",
+    "column",
+    "pillar",
+    "fireplace",
+    "mantle",
+    "table",
+    "dining table",
+    "kitchen table",
+    "coffee table",
+    "end table",
+    "side table",
+    "round table",
+    "glass table",
+    "pool table",
+    "ping pong table",
+    "massage table",
+    "console table",
+    "chair",
+    "chairs",
+    "armchair",
+    "couch",
+    "sofa",
+    "loveseat",
+    "love seat",
+    "ottoman",
+    "stool",
+    "stools",
+    "bench",
+    "bed",
+    "crib",
+    "dresser",
+    "nightstand",
+    "desk",
+    "cabinet",
+    "cabinets",
+    "counter",
+    "countertop",
+    "kitchen island",
+    "island",
+    "bookshelf",
+    "bookcase",
+    "shelf",
+    "shelves",
+    "rug",
+    "carpet",
+    "mat",
+    "doormat",
+    "plant",
+    "plants",
+    "potted plant",
+    "tree",
+    "christmas tree",
+    "flowers",
+    "vase",
+    "picture",
+    "pictures",
+    "painting",
+    "paintings",
+    "photo",
+    "art",
+    "artwork",
+    "poster",
+    "mirror",
+    "clock",
+    "grandfather clock",
+    "lamp",
+    "chandelier",
+    "fan",
+    "ceiling fan",
+    "tv",
+    "television",
+    "screen",
+    "piano",
+    "statue",
+    "sculpture",
+    "fountain",
+    "sink",
+    "toilet",
+    "bathtub",
+    "tub",
+    "bath",
+    "shower",
+    "towel",
+    "fridge",
+    "refrigerator",
+    "stove",
+    "oven",
+    "microwave",
+    "dishwasher",
+    "washer",
+    "dryer",
+    "washing machine",
+    "treadmill",
+    "bicycle",
+    "curtain",
+    "curtains",
+    "vanity",
+    "pew",
+    "pews",
+    "drum",
+    "drums",
+    "globe",
+    "suitcase",
+    "planter",
+    "pot",
+    "thermostat",
+    "divider",
+    "room divider",
+    "gate",
+    "fence",
+    "bookshelves",
+    "tile",
+    "hot tub",
+    "jacuzzi",
+    "trash can",
+    "bin",
+)
+
+# Words kept in front of a landmark noun ("the white table" -> "white table").
+MODIFIERS: frozenset[str] = frozenset(
+    [
+        "white",
+        "black",
+        "red",
+        "blue",
+        "green",
+        "yellow",
+        "brown",
+        "grey",
+        "gray",
+        "orange",
+        "pink",
+        "purple",
+        "beige",
+        "tan",
+        "gold",
+        "golden",
+        "silver",
+        "cream",
+        "dark",
+        "light",
+        "wooden",
+        "wood",
+        "glass",
+        "metal",
+        "marble",
+        "stone",
+        "brick",
+        "leather",
+        "tile",
+        "tiled",
+        "carpeted",
+        "large",
+        "big",
+        "small",
+        "little",
+        "long",
+        "short",
+        "tall",
+        "narrow",
+        "wide",
+        "huge",
+        "round",
+        "square",
+        "circular",
+        "rectangular",
+        "open",
+        "closed",
+        "double",
+        "single",
+        "first",
+        "second",
+        "third",
+        "fourth",
+        "last",
+        "next",
+        "other",
+        "main",
+        "front",
+        "back",
+        "left",
+        "right",
+        "middle",
+        "far",
+        "near",
+        "striped",
+        "floral",
+        "potted",
+        "framed",
+    ]
+)
+
+_IRREGULAR = {
+    "stairs": "stair",
+    "shelves": "shelf",
+    "bookshelves": "bookshelf",
+    "steps": "step",
+    "children": "child",
+    "men": "man",
+    "women": "woman",
+    "glasses": "glass",
+    "series": "series",
+}
+
+
+def singular(word: str) -> str:
+    """A plain English singular for matching ("stairs" -> "stair", "doors" -> "door")."""
+    w = word.lower()
+    if w in _IRREGULAR:
+        return _IRREGULAR[w]
+    if len(w) > 4 and w.endswith("ies"):
+        return w[:-3] + "y"
+    if len(w) > 4 and w.endswith(("ches", "shes", "xes", "sses")):
+        return w[:-2]
+    if len(w) > 3 and w.endswith("s") and not w.endswith(("ss", "us", "is")):
+        return w[:-1]
+    return w
+
+
+def _catalogue_terms() -> list[str]:
+    out = []
+    for key, syns in SYNONYMS.items():
+        out.append(key.replace("_", " "))
+        out.extend(s.lower() for s in syns)
+    return out
+
+
+@lru_cache(maxsize=1)
+def phrases() -> dict[tuple[str, ...], str]:
+    """Singular word tuple -> canonical (singular) phrase, for every vocabulary entry."""
+    table: dict[tuple[str, ...], str] = {}
+    for term in (*ROOMS, *OBJECTS, *_catalogue_terms()):
+        key = tuple(singular(w) for w in term.split())
+        table[key] = " ".join(key)
+    return table
+
+
+@lru_cache(maxsize=1)
+def max_len() -> int:
+    return max(len(k) for k in phrases())
+
+
+def vocabulary_size() -> int:
+    """Distinct canonical nouns (rooms + objects + catalogue synonyms)."""
+    return len(set(phrases().values()))
+
+
+def match_at(words: Sequence[str], i: int) -> tuple[int, str] | None:
+    """Longest vocabulary match starting at ``words[i]`` (words already singular, lower case)."""
+    table = phrases()
+    for n in range(min(max_len(), len(words) - i), 0, -1):
+        hit = table.get(tuple(words[i : i + n]))
+        if hit is not None:
+            return n, hit
+    return None
+
+
+def canonical_nouns_in_tokens(tokens: Sequence[str]) -> list[str]:
+    """Canonical vocabulary nouns in a token list (longest match first, left to right)."""
+    words = [singular(t) for t in tokens]
+    out: list[str] = []
+    i = 0
+    while i < len(words):
+        m = match_at(words, i)
+        if m is None:
+            i += 1
+            continue
+        n, canon = m
+        if canon not in out:
+            out.append(canon)
+        i += n
+    return out

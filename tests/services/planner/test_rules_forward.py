@@ -1,0 +1,159 @@
+"""The rules look-forward backend: clause grammar, landmarks, degenerate input, CLI and FG-R2R scores."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tsnav.services.planner.backends import fgr2r_eval
+from tsnav.services.planner.backends.rules_forward import (
+    ACTION_FORMS,
+    MAX_SUB_INSTRUCTIONS,
+    SubInstruction,
+    landmarks,
+    split_instruction,
+)
+
+SHARED = Path(__file__).resolve().parents[3].parent / "shared"
+DATA = SHARED / "data" / "fgr2r" / "FGR2R_val_seen.json"
+SCORER = SHARED / "tools" / "fgr2r_score.py"
+WORD = re.compile(r"[a-z0-9']+")
+
+
+def texts(subs: list[SubInstruction]) -> list[str]:
+    return [s.text for s in subs]
+
+
+def words(s: str) -> list[str]:
+    return WORD.findall(s.lower())
+
+
+def has_action(s: SubInstruction) -> bool:
+    return any(w in ACTION_FORMS for w in words(s.text))
+
+
+def test_paper_style_example() -> None:
+    ins = "Walk out of the bedroom and turn left. Go past the green sofa until you reach the kitchen. Stop next to the fridge."
+    subs = split_instruction(ins)
+    assert 4 <= len(subs) <= 5
+    assert all(has_action(s) for s in subs)
+    assert [w for s in subs for w in words(s.text)] == words(ins)  # same words, same order
+    assert subs[0].landmarks == ("bedroom",)
+    assert words(subs[1].text) == ["and", "turn", "left"]
+    found = [lm for s in subs for lm in s.landmarks]
+    assert found == ["bedroom", "green sofa", "kitchen", "fridge"]
+    assert subs[-1].text == "Stop next to the fridge."
+
+
+def test_connectives_split() -> None:
+    assert texts(split_instruction("walk past the couch and stop")) == ["Walk past the couch.", "And stop."]
+    subs = split_instruction("Exit the bathroom, walk down the hall, and then go into the kitchen")
+    assert [words(t)[:2] for t in texts(subs)] == [["exit", "the"], ["walk", "down"], ["and", "then"]]
+    assert (
+        len(split_instruction("Walk down the hallway. Enter the bedroom on the left; wait by the bed.")) == 3
+    )
+
+
+def test_prepositional_connectives_do_not_split() -> None:
+    assert len(split_instruction("go between the chairs")) == 1
+    assert len(split_instruction("Walk past the couch through the doorway into the kitchen.")) == 1
+    assert len(split_instruction("Keep walking until you reach the stairs.")) == 1
+
+
+def test_short_orientation_stays_with_its_action() -> None:
+    assert len(split_instruction("Turn left and go down the hall.")) == 1
+    assert len(split_instruction("Exit the bathroom, turn right, then head straight down the hallway.")) == 2
+    # a lead clause anchors the turn, so the chained action splits off
+    subs = split_instruction("Once at the top, turn left and walk into the bedroom.")
+    assert texts(subs) == ["Once at the top, turn left.", "And walk into the bedroom."]
+
+
+def test_verbless_fragments_merge() -> None:
+    subs = split_instruction("Walk down the hall and into the bedroom, near the bed.")
+    assert len(subs) == 1
+    subs = split_instruction("Near the stairs. Turn left and wait.")
+    assert len(subs) == 1 and has_action(subs[0])
+    subs = split_instruction("The big white table in the living room.")
+    assert len(subs) == 1 and words(subs[0].text) == words("The big white table in the living room.")
+
+
+def test_landmarks_colours_and_multiword() -> None:
+    assert landmarks("Stop by the white table in the living room next to the dining table.") == (
+        "white table",
+        "living room",
+        "dining table",
+    )
+    assert landmarks("Walk up the stairs past the potted plant and the red couches") == (
+        "stairs",
+        "potted plant",
+        "red couches",
+    )
+    assert landmarks("Go to the door, then through the door again.") == ("door",)
+    assert landmarks("turn left") == ()
+
+
+def test_deterministic() -> None:
+    ins = "Exit the room, turn left and walk past the table. Stop at the second door on the right."
+    assert split_instruction(ins) == split_instruction(ins)
+    assert isinstance(split_instruction(ins)[0], SubInstruction)
+
+
+@pytest.mark.parametrize("bad", ["", "   ", "\n\t "])
+def test_empty_raises(bad: str) -> None:
+    with pytest.raises(ValueError, match="empty instruction"):
+        split_instruction(bad)
+
+
+def test_long_instruction_bounded_and_quick() -> None:
+    ins = " ".join(["Walk past the table and turn right, then go into the kitchen."] * 417)  # ~5,000 words
+    assert len(ins.split()) >= 5000
+    t0 = time.perf_counter()
+    subs = split_instruction(ins)
+    assert time.perf_counter() - t0 < 2.0
+    assert len(subs) == MAX_SUB_INSTRUCTIONS
+    assert [w for s in subs for w in words(s.text)] == words(ins)
+
+
+def test_no_verb_is_one_sub_instruction() -> None:
+    subs = split_instruction("the kitchen, the hallway and the bedroom")
+    assert len(subs) == 1
+    assert subs[0].landmarks == ("kitchen", "hallway", "bedroom")
+
+
+def test_main_stdin_stdout() -> None:
+    lines = "Walk out of the bedroom and turn left.\n\nGo up the stairs, then stop.\n"
+    r = subprocess.run(
+        [sys.executable, "-m", "tsnav.services.planner.backends.rules_forward"],
+        input=lines,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    out = [json.loads(x) for x in r.stdout.splitlines()]
+    assert len(out) == 3
+    assert out[1] == {"sub_instructions": []}
+    assert [s["text"] for s in out[0]["sub_instructions"]] == ["Walk out of the bedroom.", "And turn left."]
+    assert out[0]["sub_instructions"][0]["landmarks"] == ["bedroom"]
+    assert len(out[2]["sub_instructions"]) == 2
+
+
+@pytest.mark.skipif(
+    not (DATA.exists() and SCORER.exists()), reason=f"FG-R2R data or scorer not found under {SHARED}"
+)
+def test_official_scorer_on_heldout_beats_baseline() -> None:
+    entries = fgr2r_eval.select(json.loads(DATA.read_text()), "heldout")
+    assert len(entries) == 81  # int(path_id) % 4 == 0
+    naive, rules = fgr2r_eval.score_part(entries, SCORER)
+    # measured on held-out: exact 0.794, within1 0.984, boundary F1 0.923 (naive 0.416 / 0.794 / 0.683)
+    assert rules["exact"] >= 0.75 and rules["exact"] >= naive["exact"] + 0.25
+    assert rules["within1"] >= 0.95
+    assert rules["boundary_f1"] >= 0.90 and rules["boundary_f1"] >= naive["boundary_f1"] + 0.15
+    recall = fgr2r_eval.landmark_recall(entries)
+    assert recall["micro_recall"] >= 0.95
