@@ -142,3 +142,42 @@ class Service(ABC):
             session.close()
         log.info("%s %s stopped", self.name, self.instance)
         return 0
+
+
+class QueuedService(Service):
+    """A stateless service whose requests are served in order by one worker thread.
+
+    Subclasses return {key expression: handler} from routes(); the Zenoh callbacks only queue the
+    queries, so a slow handler never blocks Zenoh's threads, and the worker replies and drops them.
+    """
+
+    @abstractmethod
+    def routes(self, session: zenoh.Session) -> dict[str, Handler]: ...
+
+    def start(self, session: zenoh.Session) -> None:
+        import queue
+
+        self._inbox: queue.Queue = queue.Queue()
+        self._handlers = self.routes(session)
+        self._queryables = [
+            session.declare_queryable(key, lambda q, k=key: self._inbox.put((k, q))) for key in self._handlers
+        ]
+        self._worker = threading.Thread(target=self._serve, name=f"{self.name}-worker", daemon=True)
+        self._worker.start()
+
+    def _serve(self) -> None:
+        import queue
+
+        while not self.stopping.is_set():
+            try:
+                key, query = self._inbox.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            handler = self._handlers[key]
+            handle_query(query, lambda msg, h=handler: {**h(msg), "served_by": self.instance})
+            del query  # finishes the request: see handle_query
+
+    def stop(self) -> None:
+        for q in self._queryables:
+            q.undeclare()
+        self._worker.join(timeout=5)

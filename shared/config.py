@@ -21,6 +21,7 @@ from typing import Any
 
 from tsnav.errors import UserError
 from tsnav.services.perception.config import PerceptionConfig
+from tsnav.services.planner.config import JudgeConfig, PlannerConfig
 from tsnav.services.sim.config import SimConfig
 
 ENV_PREFIX = "TSNAV__"
@@ -67,6 +68,8 @@ class TsnavConfig:
     bus: BusConfig = field(default_factory=BusConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    judge: JudgeConfig = field(default_factory=JudgeConfig)
     up: UpConfig = field(default_factory=UpConfig)
 
 

@@ -1,0 +1,1 @@
+"""The judge service: look backward (audit the trajectory, choose a meta-skill)."""

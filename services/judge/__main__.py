@@ -1,0 +1,7 @@
+"""`python -m tsnav.services.judge`: run the judge service (see `tsnav serve judge --help`)."""
+
+import sys
+
+from tsnav.serve import main
+
+sys.exit(main("judge"))

@@ -1,0 +1,7 @@
+"""`python -m tsnav.services.planner`: run the planner service (see `tsnav serve planner --help`)."""
+
+import sys
+
+from tsnav.serve import main
+
+sys.exit(main("planner"))

@@ -1,0 +1,40 @@
+"""The `rules` backend: a transparent, deterministic reasoner for offline runs and tests, not an LLM.
+
+Look forward splits the instruction with ``rules_forward.split_instruction``; look now scores the candidates
+with ``rules_now.decide_now``; look backward audits the replay with ``rules_backward.decide_backward``. Every
+input is what an MLLM would see (``base.py``): no simulator ground truth.
+"""
+
+from __future__ import annotations
+
+from tsnav.services.planner.backends.base import Backend, BackwardRequest, ForwardRequest, NowRequest
+from tsnav.services.planner.backends.rules_backward import decide_backward
+from tsnav.services.planner.backends.rules_forward import split_instruction
+from tsnav.services.planner.backends.rules_now import Similarity, decide_now, lexical_similarity
+from tsnav.services.planner.schemas import (
+    BackwardAnswer,
+    ForwardAnswer,
+    NowAnswer,
+    SchemaError,
+    SubGoal,
+)
+
+
+class RulesBackend(Backend):
+    name = "rules"
+
+    def __init__(self, similarity: Similarity = lexical_similarity) -> None:
+        self.similarity = similarity
+
+    def forward(self, request: ForwardRequest) -> ForwardAnswer:
+        try:
+            subs = split_instruction(request.instruction)
+        except ValueError as e:
+            raise SchemaError(str(e)) from e
+        return ForwardAnswer(tuple(SubGoal(s.text, s.landmarks) for s in subs))
+
+    def now(self, request: NowRequest) -> NowAnswer:
+        return decide_now(request, similarity=self.similarity)
+
+    def backward(self, request: BackwardRequest) -> BackwardAnswer:
+        return decide_backward(request, similarity=self.similarity)

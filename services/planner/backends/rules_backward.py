@@ -1,0 +1,197 @@
+"""Rules "look backward" backend: audit the replay against the sub-instructions, offline.
+
+A transparent, deterministic judge for offline runs and tests (not an LLM). It reads only the
+``BackwardRequest``: the finished sub-instructions, the current one and its landmarks, and the replay (what
+was described at each visited viewpoint, the room, the distance walked and the turn made). It answers the
+paper's two questions and picks one of the four meta-abilities:
+
+1. ``followed_in_order`` — for each finished sub-instruction with landmarks, the first replay step where one
+   of them was seen; the order holds when those steps never go down.
+2. ``missed`` — landmarks of finished sub-instructions never seen, and a required turn never made.
+
+Decision, first rule that fires:
+
+- backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
+  to leave, or the last step is in a room a finished one said to leave; the current landmark was seen and
+  then lost for ``LOST_STEPS`` steps (walked past it and away); the current sub-instruction's turn is opposite
+  to every clear turn of the last steps;
+- continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
+  ``NEAR_M`` (when the description gives a distance); a bare turn that was made;
+- stay — the landmark is in the last steps but farther than ``NEAR_M``;
+- look_around — the landmark was never seen and nothing contradicts (confidence at most 5).
+
+Confidence (0..10) rises with close, recent evidence and an in-order audit, and falls with missed landmarks.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+
+from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
+from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
+from tsnav.services.planner.backends.rules_now import (
+    Similarity,
+    all_landmarks,
+    colour_factor,
+    direction_of,
+    is_room,
+    lexical_similarity,
+    room_goals,
+)
+from tsnav.services.planner.schemas import BackwardAnswer
+
+RECENT_STEPS = 2
+LOST_STEPS = 3
+STUCK_STEPS = 3
+NEAR_M = 3.0
+TURN_MIN_DEG = 40.0
+
+_PART = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
+_DOOR = re.compile(r"doorway into (?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
+
+
+def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
+    """(name, distance or None) of what a replay step shows: its objects, rooms and description parts."""
+    out: list[tuple[str, float | None]] = []
+    for part in step.seen.lower().split(";"):
+        part = part.strip()
+        m = _DOOR.search(part)
+        if m:
+            out.append((m.group(1), float(m.group(2))))
+            continue
+        m = _PART.match(part)
+        if m:
+            out.append((m.group(1), float(m.group(2))))
+    named = {n for n, _ in out}
+    out += [(o.lower(), None) for o in step.objects if o.lower() not in named]
+    if step.room:
+        out.append((step.room.lower(), 0.0))
+    return out
+
+
+def _matches(mark: str, name: str, similarity: Similarity) -> bool:
+    return similarity(mark, name) >= 0.99 and colour_factor(mark, name) >= 1.0
+
+
+def _sightings(
+    marks: Sequence[str], replay: Sequence[ReplayStep], similarity: Similarity
+) -> list[tuple[int, float | None]]:
+    """(step index, distance or None) of every step where one of ``marks`` shows."""
+    out = []
+    for i, step in enumerate(replay):
+        hits = [d for n, d in _seen_names(step) for m in marks if _matches(m, n, similarity)]
+        if hits:
+            known = [d for d in hits if d is not None]
+            out.append((i, min(known) if known else None))
+    return out
+
+
+def _in_room(mark: str, step: ReplayStep, similarity: Similarity) -> bool:
+    return bool(step.room) and similarity(mark, step.room) >= 0.99  # type: ignore[arg-type]
+
+
+def _audit(
+    finished: Sequence[str], replay: Sequence[ReplayStep], similarity: Similarity
+) -> tuple[bool, str, list[str]]:
+    """(in order, the answer to question 1, what was missed)."""
+    firsts: list[tuple[str, int]] = []
+    missed: list[str] = []
+    for text in finished:
+        marks = list(text_landmarks(text))
+        if not marks:
+            continue
+        seen = _sightings(marks, replay, similarity)
+        if seen:
+            firsts.append((text, seen[0][0]))
+        else:
+            missed.append(f"'{marks[-1]}' of '{text}' never seen")
+    order = [i for _, i in firsts]
+    in_order = all(a <= b for a, b in zip(order, order[1:], strict=False))
+    if not finished:
+        answer = "Nothing is finished yet."
+    elif not firsts:
+        answer = "No landmark of the finished sub-instructions shows in the replay, so the order cannot be checked."
+    else:
+        steps = ", ".join(f"'{t}' at step {i}" for t, i in firsts)
+        answer = ("Yes, in order: " if in_order else "No, out of order: ") + steps + "."
+    return in_order, answer, missed
+
+
+def _turns(replay: Sequence[ReplayStep]) -> list[float]:
+    return [s.turn_deg for s in replay if abs(s.turn_deg) >= TURN_MIN_DEG]
+
+
+def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_similarity) -> BackwardAnswer:
+    """Audit ``request.replay`` and pick continue / stay / backtrack / look_around with a confidence."""
+    replay = request.replay
+    in_order, followed, missed = _audit(request.finished, replay, similarity)
+    marks = all_landmarks(request.current, request.current_landmarks)
+    enter, leave, _ = room_goals(request.current, marks)
+    objects = [m for m in marks if not is_room(m)]
+    targets = objects or [m for m in marks if m not in leave]
+    direction = direction_of(request.current)
+    recent = replay[-RECENT_STEPS:]
+    last = replay[-1] if replay else None
+    bonus = (1 if in_order else -2) - min(2, len(missed))
+
+    def answer(decision: str, confidence: int, reason: str) -> BackwardAnswer:
+        c = max(0, min(10, confidence))
+        if decision == "look_around":
+            c = min(c, 5)
+        return BackwardAnswer(followed, "; ".join(missed) or "nothing", decision, c, reason)
+
+    # --- contradictions: backtrack
+    for mark in leave:
+        tail = replay[-STUCK_STEPS:]
+        if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):
+            missed.append(f"still in the {mark} after {len(tail)} steps")
+            return answer("backtrack", 7 + bonus, f"Told to leave the {mark} but the last {len(tail)} steps are in it.")
+    if last is not None:
+        for text in request.finished:
+            _, left, _ = room_goals(text, all_landmarks(text, ()))
+            for mark in left:
+                if _in_room(mark, last, similarity) and not any(similarity(mark, e) >= 0.99 for e in enter):
+                    missed.append(f"back in the {mark} that '{text}' said to leave")
+                    return answer("backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave.")
+    seen = _sightings(targets, replay, similarity) if targets else []
+    if seen and seen[-1][0] <= len(replay) - 1 - LOST_STEPS:
+        missed.append(f"walked past the {targets[-1]}")
+        return answer(
+            "backtrack",
+            6 + bonus,
+            f"The {targets[-1]} was seen at step {seen[-1][0]} and lost for {len(replay) - 1 - seen[-1][0]} steps.",
+        )
+    if direction is not None and direction.word != "straight":
+        made = _turns(replay[-STUCK_STEPS:])
+        want = direction.target
+        if made and want != math.pi and all(t * want < 0 for t in made):
+            missed.append(f"a {direction.word} turn (turned the other way)")
+            return answer("backtrack", 6 + bonus, f"'{direction.word}' was asked but the last turns went the other way.")
+
+    # --- evidence for the current sub-goal
+    if last is not None:
+        for mark in enter:
+            if _in_room(mark, last, similarity) and not objects:
+                return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
+    recent_seen = [(i, d) for i, d in seen if i >= len(replay) - RECENT_STEPS]
+    if recent_seen:
+        i, d = recent_seen[-1]
+        if d is not None and d > NEAR_M:
+            return answer("stay", 5 + bonus, f"The {targets[-1]} shows at step {i} but {d:.1f} m away.")
+        near = 2 if d is not None and d <= 1.5 else 1
+        return answer("continue", 6 + near + bonus, f"The {targets[-1]} shows in the last steps (step {i}).")
+    if not targets and direction is not None:
+        made = _turns(recent)
+        if direction.target == math.pi and any(abs(t) >= 135 for t in made):
+            return answer("continue", 7 + bonus, "The agent turned around.")
+        if direction.word != "straight" and any(t * direction.target > 0 for t in made):
+            return answer("continue", 7 + bonus, f"The {direction.word} turn was made.")
+        if direction.word == "straight" and replay:
+            return answer("continue", 6 + bonus, "The agent walked on.")
+        return answer("stay", 4 + bonus, f"No clear '{direction.word}' turn in the last steps.")
+    if not targets:
+        return answer("continue", 5 + bonus, "Nothing to check in this sub-instruction; the agent moved on.")
+    missed.append(f"the {targets[-1]} not seen yet")
+    return answer("look_around", 4 + min(0, bonus), f"The {targets[-1]} was never seen; nothing contradicts.")

@@ -1,0 +1,419 @@
+"""Rules "look now" backend: pick the candidate that best advances the active sub-instruction, offline.
+
+A transparent, deterministic reasoner for offline runs and tests (not an LLM). It reads only what an MLLM
+would see (``NowRequest``): the sub-instruction and its landmarks, the candidates' headings, distances,
+described objects, room and the room they lead into, and the textual history. Each candidate gets a score:
+
+(a) landmarks — every landmark of the sub-instruction (given, plus the nouns of its text) against the
+    candidate's objects, room and ``leads_to``. Names meet through concepts: the phrasings of
+    ``tsnav.dataset.speaker.SYNONYMS`` ("fridge" ~ "refrigerator", "lounge" ~ "living room"), the vocabulary
+    nouns, and a shared head noun at a lower weight ("table" ~ "coffee table"). A shared colour word
+    multiplies the match by ``COLOUR_BONUS``, a clash by ``COLOUR_CLASH``. An object match is weighted by
+    ``cos`` of its bearing off the candidate's heading.
+(b) direction — the first direction phrase of the text ("turn left", "slightly right", "straight",
+    "turn around") against the candidate heading (clockwise-positive: left is negative); "on your left"
+    without a verb is a weak cue.
+(c) rooms — "enter / into / go to the X" favours ``leads_to == X``; "exit / leave / out of the X" favours
+    candidates that lead out of the current room X.
+(d) progress — a small bonus for a longer free distance, and a penalty for going straight back
+    (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
+
+``distance_m`` is the distance from the chosen waypoint to the matched landmark (law of cosines from the
+agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing
+is seen. ``complete`` is true for a stop / reach clause whose object is within ``REACH_RADIUS`` of the
+waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in), and a bare
+turn clause whose turn the choice makes.
+
+``similarity=`` takes any ``(landmark, object_name) -> 0..1`` matcher (an embedding model, say); the
+default is the lexical one here.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from functools import lru_cache
+
+from tsnav.dataset.speaker import SYNONYMS
+from tsnav.services.planner.backends.base import Candidate, NowRequest
+from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
+from tsnav.services.planner.backends.vocabulary import ROOMS, phrases, singular
+from tsnav.services.planner.schemas import NowAnswer, SchemaError
+
+Similarity = Callable[[str, str], float]
+
+DEFAULT_DISTANCE = 5.0
+REACH_RADIUS = 1.5
+LANDMARK_WEIGHT = 3.0
+ROOM_TRANSITION_WEIGHT = 3.0
+ROOM_MENTION_WEIGHT = 1.5
+DIRECTION_WEIGHT = 2.5
+WEAK_DIRECTION_WEIGHT = 0.6
+PROGRESS_WEIGHT = 0.3
+BACK_PENALTY = 2.0
+BACK_ANGLE = math.radians(150)
+COLOUR_BONUS = 1.3
+COLOUR_CLASH = 0.3
+HEAD_MATCH = 0.6
+
+COLOURS = frozenset(
+    "white black red blue green yellow brown grey gray orange pink purple beige tan gold golden silver cream".split()
+)
+_ARTICLES = frozenset({"the", "a", "an", "your", "this", "that"})
+_GENERIC_HEADS = frozenset({"room", "area"})
+ROOM_KEYS = frozenset(
+    {"living_room", "kitchen", "dining_room", "bedroom", "bathroom", "office", "hallway", "laundry"}
+)
+_WORD = re.compile(r"[a-z][a-z'-]*")
+
+STOP_WORDS = frozenset(
+    "stop stopping wait waiting halt halting stand standing pause remain stay rest end finish arrive".split()
+)
+REACH_WORDS = frozenset("reach reaching approach approaching".split())
+_ENTER_BEFORE = frozenset({"enter", "entering", "into", "inside", "to", "towards", "toward", "in"})
+_EXIT_BEFORE = frozenset({"exit", "exiting", "leave", "leaving", "of", "outside"})
+_TURN_VERBS = frozenset(
+    "turn turning go head take make veer bear hang walk keep move swing pivot rotate curve step".split()
+)
+
+
+def tokens(text: str) -> list[str]:
+    return _WORD.findall(text.lower())
+
+
+@lru_cache(maxsize=1)
+def _synonym_index() -> dict[tuple[str, ...], frozenset[str]]:
+    index: dict[tuple[str, ...], set[str]] = {}
+    for key, syns in SYNONYMS.items():
+        for phrase in (key.replace("_", " "), *syns):
+            words = tuple(singular(w) for w in tokens(phrase))
+            index.setdefault(words, set()).add(key)
+    return {k: frozenset(v) for k, v in index.items()}
+
+
+@lru_cache(maxsize=1)
+def _room_phrases() -> frozenset[tuple[str, ...]]:
+    return frozenset(tuple(singular(w) for w in r.split()) for r in ROOMS)
+
+
+@dataclass(frozen=True)
+class Concepts:
+    keys: frozenset[str]  # "syn:kitchen", "voc:door"
+    heads: frozenset[str]  # head nouns of the matched spans
+    colours: frozenset[str]
+    room: bool
+
+
+@lru_cache(maxsize=4096)
+def concepts(phrase: str) -> Concepts:
+    """What a name means, for matching: synonym keys, vocabulary nouns, head nouns, colours."""
+    raw = tokens(phrase)
+    colours = frozenset("grey" if w == "gray" else w for w in raw if w in COLOURS)
+    words = [singular(w) for w in raw if w not in COLOURS and w not in _ARTICLES]
+    syn, voc = _synonym_index(), phrases()
+    longest = max(len(k) for k in (*syn, *voc))
+    keys: set[str] = set()
+    heads: set[str] = set()
+    room = False
+    i = 0
+    while i < len(words):
+        for n in range(min(longest, len(words) - i), 0, -1):
+            span = tuple(words[i : i + n])
+            hit = False
+            if span in syn:
+                keys |= {f"syn:{k}" for k in syn[span]}
+                room = room or bool(syn[span] & ROOM_KEYS)
+                hit = True
+            if span in voc:
+                keys.add(f"voc:{voc[span]}")
+                room = room or span in _room_phrases()
+                hit = True
+            if hit:
+                if span[-1] not in _GENERIC_HEADS:
+                    heads.add(span[-1])
+                i += n
+                break
+        else:
+            i += 1
+    if not keys and words:
+        heads.add(words[-1])
+    return Concepts(frozenset(keys), frozenset(heads), colours, room)
+
+
+def lexical_similarity(landmark: str, name: str) -> float:
+    """1 for the same concept (synonyms included), HEAD_MATCH for a shared head noun, else 0."""
+    a, b = concepts(landmark), concepts(name)
+    if a.keys & b.keys:
+        return 1.0
+    if a.heads & b.heads:
+        return HEAD_MATCH
+    return 0.0
+
+
+def colour_factor(landmark: str, name: str) -> float:
+    a, b = concepts(landmark).colours, concepts(name).colours
+    if not a or not b:
+        return 1.0
+    return COLOUR_BONUS if a & b else COLOUR_CLASH
+
+
+def angle_diff(a: float, b: float) -> float:
+    """|a - b| wrapped into [0, pi]."""
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def is_room(landmark: str) -> bool:
+    return concepts(landmark).room
+
+
+def same_room(a: str | None, b: str | None, similarity: Similarity = lexical_similarity) -> bool:
+    return bool(a) and bool(b) and similarity(a, b) >= 1.0  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------------------------
+# Reading the sub-instruction
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Direction:
+    target: float  # radians, clockwise-positive
+    weight: float
+    word: str  # "left", "slightly right", "straight", "around"
+    bare: bool  # the clause is only the turn ("turn left")
+
+
+_DIR_RE = re.compile(
+    r"\b(?:(turn|turning|go|head|take|make|veer|bear|hang|walk|keep|move|swing|pivot|rotate|curve|step)\s+)?"
+    r"(?:(?:a|an|the|to|your|sharp|hard|quick)\s+)*"
+    r"(slight(?:ly)?\s+left|slight(?:ly)?\s+right|left|right|around|back|backwards|straight|ahead|forward|forwards|u-turn)\b"
+)
+
+
+def direction_of(text: str) -> Direction | None:
+    """The first direction phrase of a sub-instruction, or None."""
+    low = text.lower()
+    if re.search(r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b", low):
+        return Direction(math.pi, 1.0, "around", _is_bare(low))
+    for m in _DIR_RE.finditer(low):
+        verb, word = m.group(1), re.sub(r"\s+", " ", m.group(2))
+        before = low[: m.start(2)].split()[-2:]
+        weak = verb is None and bool({"on", "your", "the"} & set(before))
+        if word in ("around", "u-turn", "backwards"):
+            return Direction(math.pi, 1.0, "around", _is_bare(low))
+        if word == "back":
+            if verb is None:
+                continue  # "the back door", "back wall"
+            return Direction(math.pi, 1.0, "around", _is_bare(low))
+        if word in ("straight", "ahead", "forward", "forwards"):
+            return Direction(0.0, 0.6 if weak else 0.8, "straight", False)
+        side = -1.0 if word.endswith("left") else 1.0
+        slight = word.startswith("slight")
+        target = side * math.radians(35 if slight else 90)
+        weight = WEAK_DIRECTION_WEIGHT / DIRECTION_WEIGHT if weak else 1.0
+        return Direction(target, weight, word, _is_bare(low) and not weak)
+    return None
+
+
+def _is_bare(low: str) -> bool:
+    """Only a turn: no landmark and nothing but turn / direction words."""
+    filler = _TURN_VERBS | {
+        "and",
+        "then",
+        "now",
+        "a",
+        "an",
+        "the",
+        "to",
+        "your",
+        "left",
+        "right",
+        "around",
+        "back",
+        "slightly",
+        "slight",
+        "sharp",
+        "hard",
+        "yourself",
+        "immediately",
+        "u-turn",
+        "quick",
+        "full",
+    }
+    words = tokens(low)
+    return bool(words) and all(w in filler for w in words)
+
+
+def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], list[str]]:
+    """(rooms to enter, rooms to leave, rooms merely mentioned) among the landmarks."""
+    words = tokens(text)
+    enter, leave, other = [], [], []
+    for mark in marks:
+        if not is_room(mark):
+            continue
+        first = tokens(mark)[:1]
+        pos = next((i for i, w in enumerate(words) if first and w == first[0]), None)
+        before = set(words[max(0, (pos or 0) - 3) : pos or 0]) if pos is not None else set()
+        if before & {"exit", "exiting", "leave", "leaving", "outside"} or (
+            "of" in before and "out" in before
+        ):
+            leave.append(mark)
+        elif before & _ENTER_BEFORE:
+            enter.append(mark)
+        else:
+            other.append(mark)
+    return enter, leave, other
+
+
+def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
+    """The given landmarks plus the nouns of the text, deduplicated by meaning, in order."""
+    out: list[str] = []
+    for mark in (*given, *text_landmarks(sub_instruction)):
+        mark = mark.strip()
+        if not mark:
+            continue
+        c = concepts(mark)
+        dup = next((i for i, m in enumerate(out) if concepts(m).keys & c.keys or m == mark), None)
+        if dup is None:
+            out.append(mark)
+        elif len(tokens(mark)) > len(tokens(out[dup])):
+            out[dup] = mark  # keep the more specific phrasing ("red sofa" over "sofa")
+    return out
+
+
+_DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
+
+
+def doorway_distance(candidate: Candidate) -> float | None:
+    m = _DOOR_RE.search(candidate.description.lower())
+    return float(m.group(2)) if m else None
+
+
+def waypoint_to(candidate: Candidate, heading: float, distance: float) -> float:
+    """Distance from the candidate's waypoint to a point seen at (heading, distance) from the agent."""
+    d = candidate.distance
+    c = math.cos(angle_diff(heading, candidate.heading))
+    return math.sqrt(max(0.0, distance * distance + d * d - 2 * distance * d * c))
+
+
+# --------------------------------------------------------------------------------------------
+# Scoring
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Score:
+    total: float = 0.0
+    reasons: list[str] | None = None
+    landmark: str | None = None  # best matched object landmark
+    landmark_distance: float | None = None  # from the waypoint
+    room_reached: bool = False
+    room_distance: float | None = None
+
+    def add(self, value: float, reason: str | None = None) -> None:
+        self.total += value
+        if reason and value:
+            (self.reasons if self.reasons is not None else []).append(reason)
+
+
+def _score(
+    c: Candidate,
+    objects_marks: list[str],
+    enter: list[str],
+    leave: list[str],
+    mention: list[str],
+    direction: Direction | None,
+    back_penalty: float,
+    similarity: Similarity,
+) -> _Score:
+    s = _Score(reasons=[])
+    best = 0.0
+    for k, mark in enumerate(objects_marks):
+        weight = LANDMARK_WEIGHT * (1.0 if k == len(objects_marks) - 1 else 0.8)  # the last is the goal
+        for o in c.objects:
+            sim = similarity(mark, o.name)
+            if sim <= 0:
+                continue
+            align = max(0.0, math.cos(angle_diff(o.heading, c.heading)))
+            value = weight * sim * colour_factor(mark, o.name) * (0.3 + 0.7 * align)
+            if value > best:
+                best = value
+                s.landmark = mark
+                s.landmark_distance = waypoint_to(c, o.heading, o.distance)
+    s.add(best, f"sees the {s.landmark}" if s.landmark else None)
+    for mark in enter:
+        if same_room(mark, c.leads_to, similarity):
+            s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
+            door = doorway_distance(c)
+            s.room_distance = abs(door - c.distance) if door is not None else None
+            s.room_reached = door is None and c.distance <= 3.0 or (door is not None and c.distance >= door - 0.5)
+        elif c.leads_to is None and same_room(mark, c.room, similarity):
+            s.add(1.0, f"stays in the {c.room}")
+            s.room_reached = True
+            s.room_distance = 0.0
+    for mark in leave:
+        if c.leads_to is not None and not same_room(mark, c.leads_to, similarity):
+            here = c.room is None or same_room(mark, c.room, similarity)
+            s.add(ROOM_TRANSITION_WEIGHT if here else 2.0, f"leads out of the {mark} into the {c.leads_to}")
+            s.room_reached = True
+        elif c.room is not None and not same_room(mark, c.room, similarity):
+            s.add(1.0, f"already out of the {mark}")
+            s.room_reached = True
+    for mark in mention:
+        if same_room(mark, c.leads_to, similarity):
+            s.add(ROOM_MENTION_WEIGHT, f"leads into the {c.leads_to}")
+        elif same_room(mark, c.room, similarity):
+            s.add(0.5)
+    if direction is not None:
+        closeness = max(-1.0, 1.0 - angle_diff(c.heading, direction.target) / (math.pi / 2))
+        s.add(DIRECTION_WEIGHT * direction.weight * closeness, f"matches '{direction.word}'" if closeness > 0.5 else None)
+    if abs(c.heading) > BACK_ANGLE and (direction is None or direction.word != "around"):
+        s.add(-back_penalty)
+    s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
+    return s
+
+
+def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
+    """Choose the candidate that best advances ``request.sub_instruction``; SchemaError without candidates."""
+    cands = request.candidates
+    if not cands:
+        raise SchemaError("there are no candidates to choose from")
+    text = request.sub_instruction
+    marks = all_landmarks(text, request.landmarks)
+    enter, leave, mention = room_goals(text, marks)
+    object_marks = [m for m in marks if not is_room(m)]
+    direction = direction_of(text)
+    went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
+    back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
+    scores = [_score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity) for c in cands]
+    k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
+    chosen, s = cands[k], scores[k]
+    words = set(tokens(text))
+
+    if s.landmark is not None and s.landmark_distance is not None:
+        distance = s.landmark_distance
+    elif enter and s.room_reached and s.room_distance is not None:
+        distance = s.room_distance
+    elif enter and s.room_reached:
+        distance = 0.0 if chosen.leads_to is None else max(0.0, chosen.distance)
+    else:
+        distance = DEFAULT_DISTANCE
+
+    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
+    complete = False
+    if object_marks and s.landmark is not None and stop_like:
+        complete = distance <= REACH_RADIUS
+    elif (enter or leave) and not object_marks:
+        complete = s.room_reached
+    elif direction is not None and direction.bare:
+        complete = angle_diff(chosen.heading, direction.target) <= math.radians(45)
+
+    reasons = [r for r in (s.reasons or []) if r]
+    why = ", ".join(reasons) if reasons else "nothing in the text matches, so it keeps the longest free way"
+    thought = (
+        f"For '{text}' candidate {chosen.index} ({chosen.heading_word}, {chosen.distance:.1f} m) {why}"
+        f"; about {distance:.1f} m to the goal{', which this reaches' if complete else ''}."
+    )
+    return NowAnswer(thought=thought, distance_m=round(float(distance), 2), choice=k, complete=complete)

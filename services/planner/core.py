@@ -1,0 +1,120 @@
+"""The planner and judge cores, no Zenoh in them: a stage request map in, an answer map out.
+
+Each call runs its stage's backend, checks the answer against the stage's schema, and records the call
+(backend, model, prompt version, latency, tokens). A backend that fails or answers outside the schema
+gets a deterministic, logged fallback — never a random choice, never a crash:
+- forward: the `rules` decomposition of the instruction;
+- now: the candidate most straight ahead, not complete, the landmark assumed 5 m away;
+- backward: look_around with confidence 0 (it gathers evidence without committing to anything).
+Backends that can retry with the validation error shown to the model (the OpenAI-compatible one) do
+so themselves before giving up.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from typing import Any
+
+from tsnav.services.planner import wire
+from tsnav.services.planner.backends.base import Backend
+from tsnav.services.planner.config import JudgeConfig, PlannerConfig
+from tsnav.services.planner.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError, SubGoal
+
+log = logging.getLogger("tsnav.planner")
+
+
+def make_backend(name: str) -> Backend:
+    if name == "rules":
+        from tsnav.services.planner.backends.rules import RulesBackend
+
+        return RulesBackend()
+    raise ValueError(f"unknown backend {name!r} (rules)")
+
+
+def _call(
+    stage: str, backend: Backend, run: Callable[[], Any], fallback: Callable[[str], Any]
+) -> tuple[Any, dict]:
+    t = time.perf_counter()
+    error = None
+    try:
+        answer = run()
+    except (SchemaError, ValueError, RuntimeError, TimeoutError) as exc:
+        error = f"{type(exc).__name__}: {exc}"
+        log.warning("%s backend %s failed (%s); using the fallback", stage, backend.name, error)
+        answer = fallback(error)
+    record = {
+        "stage": stage,
+        "backend": backend.name,
+        "model": getattr(backend, "model", None),
+        "prompt": getattr(backend, "prompt_id", lambda s: None)(stage),
+        "latency_ms": round((time.perf_counter() - t) * 1000, 3),
+        "input_tokens": getattr(backend, "last_input_tokens", 0),
+        "output_tokens": getattr(backend, "last_output_tokens", 0),
+        "fallback": error is not None,
+        "error": error,
+    }
+    return answer, record
+
+
+class Planner:
+    def __init__(self, cfg: PlannerConfig | None = None):
+        self.cfg = cfg or PlannerConfig()
+        self.forward_backend = make_backend(self.cfg.forward_backend)
+        self.now_backend = make_backend(self.cfg.now_backend)
+
+    def forward(self, msg: dict[str, Any]) -> dict[str, Any]:
+        req = wire.forward_request(msg, self.cfg.max_instruction_words)
+
+        def fallback(_error: str) -> ForwardAnswer:
+            from tsnav.services.planner.backends.rules_forward import split_instruction
+
+            return ForwardAnswer(
+                tuple(SubGoal(s.text, s.landmarks) for s in split_instruction(req.instruction))
+            )
+
+        answer, record = _call(
+            "forward", self.forward_backend, lambda: self.forward_backend.forward(req), fallback
+        )
+        return {**wire.answer_map(answer), "call": record}
+
+    def now(self, msg: dict[str, Any]) -> dict[str, Any]:
+        req = wire.now_request(msg, self.cfg.max_candidates)
+
+        def fallback(error: str) -> NowAnswer:
+            ahead = min(req.candidates, key=lambda c: (abs(c.heading), c.index))
+            return NowAnswer(
+                f"fallback ({error}): the candidate most straight ahead",
+                5.0,
+                req.candidates.index(ahead),
+                False,
+            )
+
+        answer, record = _call("now", self.now_backend, lambda: self.now_backend.now(req), fallback)
+        if not 0 <= answer.choice < len(req.candidates):  # a backend bug must not reach the sim
+            answer, record["fallback"], record["error"] = (
+                fallback("choice out of range"),
+                True,
+                "choice out of range",
+            )
+        return {**wire.answer_map(answer), "call": record}
+
+
+class Judge:
+    def __init__(self, cfg: JudgeConfig | None = None):
+        self.cfg = cfg or JudgeConfig()
+        self.backend = make_backend(self.cfg.backend)
+
+    def backward(self, msg: dict[str, Any]) -> dict[str, Any]:
+        req, dropped = wire.backward_request(msg, self.cfg.max_replay)
+        if dropped:
+            log.info(
+                "judge: kept the last %d replay steps, dropped %d older ones", self.cfg.max_replay, dropped
+            )
+
+        def fallback(error: str) -> BackwardAnswer:
+            return BackwardAnswer("unknown", "unknown", "look_around", 0, f"fallback ({error})")
+
+        answer, record = _call("backward", self.backend, lambda: self.backend.backward(req), fallback)
+        return {**wire.answer_map(answer), "call": record, "replay_dropped": dropped}

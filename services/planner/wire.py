@@ -1,0 +1,121 @@
+"""Stage requests and answers to and from protocol maps (docs/PROTOCOL.md, planner and judge)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from tsnav import protocol
+from tsnav.protocol import MALFORMED, ProtocolError
+from tsnav.services.planner.backends.base import (
+    BackwardRequest,
+    Candidate,
+    ForwardRequest,
+    NowRequest,
+    ReplayStep,
+    SeenObject,
+)
+
+
+def _strings(msg: dict, name: str, default=...) -> tuple[str, ...]:
+    value = protocol.field(msg, name, list, default)
+    if not all(isinstance(v, str) for v in value):
+        raise ProtocolError(MALFORMED, f"field {name!r} must be a list of strings")
+    return tuple(value)
+
+
+def candidate_from(msg: Any, k: int) -> Candidate:
+    if not isinstance(msg, dict):
+        raise ProtocolError(MALFORMED, f"candidates[{k}] must be a map")
+    objects = []
+    for j, o in enumerate(protocol.field(msg, "objects", list, [])):
+        if not isinstance(o, dict):
+            raise ProtocolError(MALFORMED, f"candidates[{k}].objects[{j}] must be a map")
+        objects.append(
+            SeenObject(
+                protocol.field(o, "name", str),
+                protocol.field(o, "heading", float),
+                protocol.field(o, "distance", float),
+            )
+        )
+    image = msg.get("view")
+    if image is not None and not (
+        isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3
+    ):
+        raise ProtocolError(MALFORMED, f"candidates[{k}].view must be a uint8 (H, W, 3) array")
+    return Candidate(
+        index=protocol.field(msg, "index", int, k),
+        heading=protocol.field(msg, "heading", float),
+        heading_word=protocol.field(msg, "heading_word", str, ""),
+        distance=protocol.field(msg, "distance", float),
+        description=protocol.field(msg, "description", str, ""),
+        objects=tuple(objects),
+        room=protocol.field(msg, "room", str, None),
+        leads_to=protocol.field(msg, "leads_to", str, None),
+        image=image,
+    )
+
+
+def forward_request(msg: dict, max_words: int) -> ForwardRequest:
+    text = protocol.field(msg, "instruction", str)
+    words = len(text.split())
+    if words == 0:
+        raise ProtocolError(protocol.BAD_REQUEST, "the instruction is empty")
+    if words > max_words:
+        raise ProtocolError(
+            protocol.BAD_REQUEST, f"the instruction has {words} words; at most {max_words} are served"
+        )
+    cands = protocol.field(msg, "candidates", list, [])
+    return ForwardRequest(text, tuple(candidate_from(c, k) for k, c in enumerate(cands)))
+
+
+def now_request(msg: dict, max_candidates: int) -> NowRequest:
+    cands = protocol.field(msg, "candidates", list)
+    if not cands:
+        raise ProtocolError(protocol.BAD_REQUEST, "there are no candidates to choose from")
+    if len(cands) > max_candidates:
+        raise ProtocolError(
+            protocol.BAD_REQUEST, f"{len(cands)} candidates; at most {max_candidates} are served"
+        )
+    return NowRequest(
+        sub_instruction=protocol.field(msg, "sub_instruction", str),
+        landmarks=_strings(msg, "landmarks", []),
+        candidates=tuple(candidate_from(c, k) for k, c in enumerate(cands)),
+        history=_strings(msg, "history", []),
+        next_sub_instruction=protocol.field(msg, "next_sub_instruction", str, None),
+    )
+
+
+def backward_request(msg: dict, max_replay: int) -> tuple[BackwardRequest, int]:
+    """The request, and how many old replay steps were dropped to keep the most recent max_replay."""
+    steps = []
+    for k, s in enumerate(protocol.field(msg, "replay", list)):
+        if not isinstance(s, dict):
+            raise ProtocolError(MALFORMED, f"replay[{k}] must be a map")
+        steps.append(
+            ReplayStep(
+                seen=protocol.field(s, "seen", str, ""),
+                room=protocol.field(s, "room", str, None),
+                distance_m=protocol.field(s, "distance_m", float, 0.0),
+                turn_deg=protocol.field(s, "turn_deg", float, 0.0),
+                objects=_strings(s, "objects", []),
+            )
+        )
+    dropped = max(0, len(steps) - max_replay)
+    return BackwardRequest(
+        finished=_strings(msg, "finished", []),
+        current=protocol.field(msg, "current", str),
+        current_landmarks=_strings(msg, "current_landmarks", []),
+        replay=tuple(steps[dropped:]),
+    ), dropped
+
+
+def answer_map(answer: Any) -> dict[str, Any]:
+    d = asdict(answer)
+    if "sub_instructions" in d:
+        d["sub_instructions"] = [
+            {"text": s["text"], "landmarks": list(s["landmarks"])} for s in d["sub_instructions"]
+        ]
+    return d

@@ -1,0 +1,104 @@
+"""The planner/judge cores: request checks, call records, and the fallbacks when a backend fails."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tsnav import protocol
+from tsnav.services.planner import core
+from tsnav.services.planner.backends.base import Backend
+from tsnav.services.planner.schemas import SchemaError
+
+
+class BrokenBackend(Backend):
+    """A test double for a model that answers garbage on every stage (what a weak LLM can do)."""
+
+    name = "broken"
+
+    def forward(self, request):
+        raise SchemaError("the answer contains no JSON object")
+
+    def now(self, request):
+        raise SchemaError("field 'choice' must be an integer 0..2, got 'left'")
+
+    def backward(self, request):
+        raise SchemaError(
+            "field 'decision' must be one of continue, stay, backtrack, look_around, got 'maybe'"
+        )
+
+
+def candidates(n=3):
+    return [
+        {"index": k, "heading": h, "distance": 2.0, "description": f"candidate {k}", "heading_word": "x"}
+        for k, h in zip(range(n), [-1.2, 0.1, 2.5], strict=False)
+    ]
+
+
+@pytest.fixture
+def broken(monkeypatch):
+    monkeypatch.setattr(core, "make_backend", lambda name: BrokenBackend())
+
+
+def test_failing_backends_get_deterministic_fallbacks(broken):
+    planner, judge = core.Planner(), core.Judge()
+    fwd = planner.forward({"instruction": "Walk out of the bedroom and turn left. Stop next to the fridge."})
+    assert fwd["call"]["fallback"] and "no JSON" in fwd["call"]["error"]
+    assert len(fwd["sub_instructions"]) >= 2  # the rules decomposition
+    now = planner.now({"sub_instruction": "Turn left.", "landmarks": [], "candidates": candidates()})
+    assert now["choice"] == 1 and now["complete"] is False and now["call"]["fallback"]  # most straight ahead
+    back = judge.backward({"current": "Turn left.", "replay": [{"seen": "a hallway", "distance_m": 2.0}]})
+    assert back["decision"] == "look_around" and back["confidence"] == 0 and back["call"]["fallback"]
+    again = core.Planner().now({"sub_instruction": "Turn left.", "landmarks": [], "candidates": candidates()})
+    assert {k: v for k, v in again.items() if k != "call"} == {k: v for k, v in now.items() if k != "call"}
+
+
+@pytest.mark.parametrize(
+    ("stage", "msg", "code", "message"),
+    [
+        ("forward", {"instruction": "   "}, protocol.BAD_REQUEST, "empty"),
+        ("forward", {"instruction": "go " * 5001}, protocol.BAD_REQUEST, "5001 words"),
+        ("forward", {}, protocol.MALFORMED, "instruction"),
+        ("now", {"sub_instruction": "go", "candidates": []}, protocol.BAD_REQUEST, "no candidates"),
+        (
+            "now",
+            {"sub_instruction": "go", "candidates": candidates(1) * 40},
+            protocol.BAD_REQUEST,
+            "40 candidates",
+        ),
+        (
+            "now",
+            {"sub_instruction": "go", "candidates": [{"heading": "left"}]},
+            protocol.MALFORMED,
+            "heading",
+        ),
+        (
+            "now",
+            {"sub_instruction": "go", "candidates": candidates(), "history": "went left"},
+            protocol.MALFORMED,
+            "history",
+        ),
+        (
+            "now",
+            {
+                "sub_instruction": "go",
+                "candidates": [dict(candidates(1)[0], view=np.zeros((4, 4), np.uint8))],
+            },
+            protocol.MALFORMED,
+            "view",
+        ),
+    ],
+)
+def test_bad_requests_are_named(broken, stage, msg, code, message):
+    with pytest.raises(protocol.ProtocolError, match=message) as err:
+        getattr(core.Planner(), stage)(msg)
+    assert err.value.code == code
+
+
+def test_long_replays_keep_the_recent_steps(broken):
+    judge = core.Judge()
+    replay = [{"seen": f"step {k}", "distance_m": 1.0} for k in range(250)]
+    out = judge.backward({"current": "Stop.", "replay": replay})
+    assert out["replay_dropped"] == 50
+    with pytest.raises(protocol.ProtocolError, match=r"replay\[0\]"):
+        judge.backward({"current": "Stop.", "replay": ["not a map"]})
