@@ -25,6 +25,7 @@ Confidence (0..10) rises with close, recent evidence and an in-order audit, and 
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 from collections.abc import Sequence
@@ -108,7 +109,7 @@ def _audit(
         else:
             missed.append(f"'{marks[-1]}' of '{text}' never seen")
     order = [i for _, i in firsts]
-    in_order = all(a <= b for a, b in zip(order, order[1:], strict=False))
+    in_order = all(a <= b for a, b in itertools.pairwise(order))
     if not finished:
         answer = "Nothing is finished yet."
     elif not firsts:
@@ -147,14 +148,18 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         tail = replay[-STUCK_STEPS:]
         if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):
             missed.append(f"still in the {mark} after {len(tail)} steps")
-            return answer("backtrack", 7 + bonus, f"Told to leave the {mark} but the last {len(tail)} steps are in it.")
+            return answer(
+                "backtrack", 7 + bonus, f"Told to leave the {mark} but the last {len(tail)} steps are in it."
+            )
     if last is not None:
         for text in request.finished:
             _, left, _ = room_goals(text, all_landmarks(text, ()))
             for mark in left:
                 if _in_room(mark, last, similarity) and not any(similarity(mark, e) >= 0.99 for e in enter):
                     missed.append(f"back in the {mark} that '{text}' said to leave")
-                    return answer("backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave.")
+                    return answer(
+                        "backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave."
+                    )
     seen = _sightings(targets, replay, similarity) if targets else []
     if seen and seen[-1][0] <= len(replay) - 1 - LOST_STEPS:
         missed.append(f"walked past the {targets[-1]}")
@@ -168,7 +173,9 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         want = direction.target
         if made and want != math.pi and all(t * want < 0 for t in made):
             missed.append(f"a {direction.word} turn (turned the other way)")
-            return answer("backtrack", 6 + bonus, f"'{direction.word}' was asked but the last turns went the other way.")
+            return answer(
+                "backtrack", 6 + bonus, f"'{direction.word}' was asked but the last turns went the other way."
+            )
 
     # --- evidence for the current sub-goal
     if last is not None:

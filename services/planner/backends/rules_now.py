@@ -59,7 +59,26 @@ COLOUR_CLASH = 0.3
 HEAD_MATCH = 0.6
 
 COLOURS = frozenset(
-    "white black red blue green yellow brown grey gray orange pink purple beige tan gold golden silver cream".split()
+    [
+        "white",
+        "black",
+        "red",
+        "blue",
+        "green",
+        "yellow",
+        "brown",
+        "grey",
+        "gray",
+        "orange",
+        "pink",
+        "purple",
+        "beige",
+        "tan",
+        "gold",
+        "golden",
+        "silver",
+        "cream",
+    ]
 )
 _ARTICLES = frozenset({"the", "a", "an", "your", "this", "that"})
 _GENERIC_HEADS = frozenset({"room", "area"})
@@ -69,13 +88,47 @@ ROOM_KEYS = frozenset(
 _WORD = re.compile(r"[a-z][a-z'-]*")
 
 STOP_WORDS = frozenset(
-    "stop stopping wait waiting halt halting stand standing pause remain stay rest end finish arrive".split()
+    [
+        "stop",
+        "stopping",
+        "wait",
+        "waiting",
+        "halt",
+        "halting",
+        "stand",
+        "standing",
+        "pause",
+        "remain",
+        "stay",
+        "rest",
+        "end",
+        "finish",
+        "arrive",
+    ]
 )
-REACH_WORDS = frozenset("reach reaching approach approaching".split())
+REACH_WORDS = frozenset(["reach", "reaching", "approach", "approaching"])
 _ENTER_BEFORE = frozenset({"enter", "entering", "into", "inside", "to", "towards", "toward", "in"})
 _EXIT_BEFORE = frozenset({"exit", "exiting", "leave", "leaving", "of", "outside"})
 _TURN_VERBS = frozenset(
-    "turn turning go head take make veer bear hang walk keep move swing pivot rotate curve step".split()
+    [
+        "turn",
+        "turning",
+        "go",
+        "head",
+        "take",
+        "make",
+        "veer",
+        "bear",
+        "hang",
+        "walk",
+        "keep",
+        "move",
+        "swing",
+        "pivot",
+        "rotate",
+        "curve",
+        "step",
+    ]
 )
 
 
@@ -195,7 +248,9 @@ _DIR_RE = re.compile(
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None."""
     low = text.lower()
-    if re.search(r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b", low):
+    if re.search(
+        r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b", low
+    ):
         return Direction(math.pi, 1.0, "around", _is_bare(low))
     for m in _DIR_RE.finditer(low):
         verb, word = m.group(1), re.sub(r"\s+", " ", m.group(2))
@@ -348,7 +403,9 @@ def _score(
             s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
             door = doorway_distance(c)
             s.room_distance = abs(door - c.distance) if door is not None else None
-            s.room_reached = door is None and c.distance <= 3.0 or (door is not None and c.distance >= door - 0.5)
+            s.room_reached = (door is None and c.distance <= 3.0) or (
+                door is not None and c.distance >= door - 0.5
+            )
         elif c.leads_to is None and same_room(mark, c.room, similarity):
             s.add(1.0, f"stays in the {c.room}")
             s.room_reached = True
@@ -368,7 +425,10 @@ def _score(
             s.add(0.5)
     if direction is not None:
         closeness = max(-1.0, 1.0 - angle_diff(c.heading, direction.target) / (math.pi / 2))
-        s.add(DIRECTION_WEIGHT * direction.weight * closeness, f"matches '{direction.word}'" if closeness > 0.5 else None)
+        s.add(
+            DIRECTION_WEIGHT * direction.weight * closeness,
+            f"matches '{direction.word}'" if closeness > 0.5 else None,
+        )
     if abs(c.heading) > BACK_ANGLE and (direction is None or direction.word != "around"):
         s.add(-back_penalty)
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
@@ -387,7 +447,9 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     direction = direction_of(text)
     went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
-    scores = [_score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity) for c in cands]
+    scores = [
+        _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity) for c in cands
+    ]
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
     chosen, s = cands[k], scores[k]
     words = set(tokens(text))
