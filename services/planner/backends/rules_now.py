@@ -107,8 +107,22 @@ STOP_WORDS = frozenset(
     ]
 )
 REACH_WORDS = frozenset(["reach", "reaching", "approach", "approaching"])
-_ENTER_BEFORE = frozenset({"enter", "entering", "into", "inside", "to", "towards", "toward", "in"})
-_EXIT_BEFORE = frozenset({"exit", "exiting", "leave", "leaving", "of", "outside"})
+_ENTER_BEFORE = frozenset(
+    {
+        "enter",
+        "entering",
+        "into",
+        "inside",
+        "to",
+        "towards",
+        "toward",
+        "in",
+        "till",
+        "until",
+        "reach",
+        "reaching",
+    }
+)
 _TURN_VERBS = frozenset(
     [
         "turn",

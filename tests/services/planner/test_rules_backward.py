@@ -1,0 +1,119 @@
+"""The rules look-backward judge, and RulesBackend's three stages giving schema-valid answers."""
+
+from __future__ import annotations
+
+import math
+
+from tsnav.services.planner.backends.base import (
+    BackwardRequest,
+    Candidate,
+    ForwardRequest,
+    NowRequest,
+    ReplayStep,
+    SeenObject,
+)
+from tsnav.services.planner.backends.rules import RulesBackend
+from tsnav.services.planner.backends.rules_backward import decide_backward
+from tsnav.services.planner.schemas import DECISIONS, BackwardAnswer, parse_backward, parse_forward, parse_now
+
+
+def step(seen, room="hallway", dist=2.0, turn=0.0, objects=()):
+    return ReplayStep(seen, room, dist, turn, tuple(objects))
+
+
+def judge(finished, current, marks, replay) -> BackwardAnswer:
+    ans = decide_backward(BackwardRequest(tuple(finished), current, tuple(marks), tuple(replay)))
+    assert ans.decision in DECISIONS and 0 <= ans.confidence <= 10
+    parse_backward(ans.__dict__)
+    return ans
+
+
+def test_continue_when_landmark_in_last_step() -> None:
+    replay = [
+        step("2.0 m ahead in the bedroom", room="bedroom"),
+        step("a doorway into a hallway 1.0 m ahead", room="bedroom"),
+        step(
+            "2.0 m ahead in the kitchen; a white refrigerator 1.2 m ahead",
+            room="kitchen",
+            objects=["white refrigerator"],
+        ),
+    ]
+    ans = judge(["Exit the bedroom."], "Stop next to the fridge.", ["fridge"], replay)
+    assert ans.decision == "continue" and ans.confidence >= 7
+    assert ans.followed_in_order.startswith("Yes")
+
+
+def test_look_around_when_never_seen() -> None:
+    replay = [step("2.0 m ahead in the hallway"), step("1.5 m slightly left in the hallway", turn=-30)]
+    ans = judge([], "Stop by the piano.", ["piano"], replay)
+    assert ans.decision == "look_around" and ans.confidence <= 5
+    assert "piano" in ans.missed
+
+
+def test_backtrack_still_in_room_to_leave() -> None:
+    replay = [step("2.0 m ahead in the bedroom", room="bedroom") for _ in range(4)]
+    ans = judge([], "Exit the bedroom.", ["bedroom"], replay)
+    assert ans.decision == "backtrack"
+
+
+def test_backtrack_walked_past() -> None:
+    replay = [step("a red sofa 2.0 m ahead", objects=["red sofa"])] + [step("2.0 m ahead") for _ in range(4)]
+    assert judge([], "Stop at the couch.", ["couch"], replay).decision == "backtrack"
+
+
+def test_backtrack_opposite_turn() -> None:
+    replay = [step("2.0 m ahead"), step("2.0 m right", turn=90)]
+    assert judge([], "Turn left.", [], replay).decision == "backtrack"
+    assert judge([], "Turn right.", [], replay).decision == "continue"
+
+
+def test_stay_for_far_landmark() -> None:
+    replay = [step("2.0 m ahead"), step("2.0 m ahead; a bed 4.5 m ahead", objects=["bed"])]
+    ans = judge([], "Stop next to the bed.", ["bed"], replay)
+    assert ans.decision == "stay"
+
+
+def test_order_audit() -> None:
+    replay = [
+        step("a piano 2.0 m ahead", objects=["piano"]),
+        step("a sofa 2.0 m ahead", objects=["sofa"]),
+        step("a bed 1.0 m ahead", objects=["bed"]),
+    ]
+    ok = judge(["Walk past the sofa.", "Go past the piano."], "Stop at the bed.", ["bed"], replay)
+    assert ok.followed_in_order.startswith("No")
+    assert 0 <= ok.confidence <= 10
+
+
+def test_backend_three_stages() -> None:
+    b = RulesBackend()
+    assert b.name == "rules"
+    fwd = b.forward(ForwardRequest("Exit the bedroom and turn left. Stop next to the fridge."))
+    parse_forward(
+        {"sub_instructions": [{"text": s.text, "landmarks": list(s.landmarks)} for s in fwd.sub_instructions]}
+    )
+    assert fwd.sub_instructions[-1].landmarks == ("fridge",)
+    cands = (
+        Candidate(0, math.radians(-90), "left", 2.0, "2.0 m left in the hallway", (), "hallway"),
+        Candidate(
+            1,
+            0.0,
+            "ahead",
+            2.0,
+            "a white refrigerator 3.0 m ahead",
+            (SeenObject("white refrigerator", 0.0, 3.0),),
+            "kitchen",
+        ),
+    )
+    now = b.now(NowRequest("Stop next to the fridge.", ("fridge",), cands))
+    parse_now(now.__dict__, len(cands))
+    assert now.choice == 1
+    back = b.backward(
+        BackwardRequest(
+            ("Exit the bedroom.",),
+            "Stop next to the fridge.",
+            ("fridge",),
+            (step("a white refrigerator 1.0 m ahead", objects=["white refrigerator"]),),
+        )
+    )
+    parse_backward(back.__dict__)
+    assert back.decision == "continue"

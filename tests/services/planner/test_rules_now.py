@@ -1,0 +1,116 @@
+"""The rules look-now reasoner: landmarks with synonyms and colours, directions, rooms, progress, errors."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tsnav.services.planner.backends.base import Candidate, NowRequest, SeenObject
+from tsnav.services.planner.backends.rules_now import decide_now, lexical_similarity
+from tsnav.services.planner.schemas import SchemaError, parse_now
+
+R = math.radians
+
+
+def cand(i, deg, dist=2.0, objects=(), room="hallway", leads_to=None, desc=""):
+    objs = tuple(SeenObject(n, R(h), d) for n, h, d in objects)
+    return Candidate(i, R(deg), "", dist, desc or f"{dist} m", objs, room, leads_to)
+
+
+def ask(text, cands, landmarks=(), history=()):
+    ans = decide_now(NowRequest(text, tuple(landmarks), tuple(cands), tuple(history)))
+    # schema-valid as a parsed answer
+    parse_now(
+        {
+            "thought": ans.thought,
+            "distance_m": ans.distance_m,
+            "choice": ans.choice,
+            "complete": ans.complete,
+        },
+        len(cands),
+    )
+    return ans
+
+
+def test_synonyms() -> None:
+    assert lexical_similarity("fridge", "white refrigerator") == 1.0
+    assert lexical_similarity("couch", "blue sofa") == 1.0
+    assert lexical_similarity("lounge", "living room") == 1.0
+    assert lexical_similarity("living room", "dining room") == 0.0
+
+
+def test_stop_next_to_fridge_synonym_and_complete() -> None:
+    cands = [
+        cand(0, -60, 2.0, [("wooden chair", -60, 3.0)]),
+        cand(1, 10, 2.0, [("white refrigerator", 12, 3.0)], room="kitchen"),
+        cand(2, 90, 3.0, [("potted plant", 90, 3.5)]),
+    ]
+    ans = ask("Stop next to the fridge.", cands, ["fridge"])
+    assert ans.choice == 1 and ans.complete
+    assert ans.distance_m == pytest.approx(1.0, abs=0.05)
+    assert "fridge" in ans.thought
+    far = [cand(0, 0, 1.0, [("white refrigerator", 0, 5.0)]), cand(1, 90, 2.0)]
+    ans = ask("Stop next to the fridge.", far, ["fridge"])
+    assert ans.choice == 0 and not ans.complete
+    assert ans.distance_m == pytest.approx(4.0, abs=0.05)
+
+
+def test_turn_left() -> None:
+    cands = [cand(0, 0, 3.0), cand(1, -90, 2.0), cand(2, 90, 2.0)]
+    ans = ask("Turn left.", cands)
+    assert ans.choice == 1 and ans.complete
+    assert ask("Turn right.", cands).choice == 2
+    assert ask("Walk straight ahead.", cands).choice == 0
+
+
+def test_enter_kitchen() -> None:
+    cands = [
+        cand(0, 0, 3.0, desc="3.0 m ahead in the hallway"),
+        cand(1, 45, 2.0, leads_to="kitchen", desc="a doorway into a kitchen 2.1 m slightly right"),
+        cand(2, -45, 2.0, leads_to="bedroom", desc="a doorway into a bedroom 2.0 m slightly left"),
+    ]
+    ans = ask("Go into the kitchen.", cands, ["kitchen"])
+    assert ans.choice == 1 and ans.complete
+    assert ans.distance_m < 0.5
+
+
+def test_exit_room() -> None:
+    cands = [
+        cand(0, 0, 3.0, room="bedroom"),
+        cand(1, 60, 2.0, room="bedroom", leads_to="hallway"),
+    ]
+    assert ask("Exit the bedroom.", cands, ["bedroom"]).choice == 1
+
+
+def test_colour_clash() -> None:
+    cands = [
+        cand(0, -30, 2.0, [("blue sofa", -30, 2.5)]),
+        cand(1, 30, 2.0, [("red sofa", 30, 2.5)]),
+    ]
+    assert ask("Walk to the red sofa.", cands, ["red sofa"]).choice == 1
+    flipped = [cand(0, -30, 2.0, [("red sofa", -30, 2.5)]), cand(1, 30, 2.0, [("blue sofa", 30, 2.5)])]
+    assert ask("Walk to the red sofa.", flipped, ["red sofa"]).choice == 0
+
+
+def test_no_going_back_without_turn_around() -> None:
+    cands = [cand(0, 175, 4.0), cand(1, 20, 1.5)]
+    assert ask("Walk down the hallway.", cands).choice == 1
+    assert ask("Turn around.", cands).choice == 0
+
+
+def test_single_and_none() -> None:
+    ans = ask("Go past the piano.", [cand(3, 170, 1.0)])
+    assert ans.choice == 0 and ans.distance_m == 5.0 and not ans.complete
+    with pytest.raises(SchemaError):
+        decide_now(NowRequest("Turn left.", (), ()))
+
+
+def test_deterministic() -> None:
+    cands = [cand(0, -30, 2.0), cand(1, 30, 2.0), cand(2, 0, 2.0, [("bed", 0, 3.0)])]
+    req = NowRequest("Walk to the bed and stop.", ("bed",), tuple(cands))
+    first = decide_now(req)
+    assert all(decide_now(req) == first for _ in range(5))
+    assert first.choice == 2
+    # equal scores: the lower index wins
+    assert ask("Go forward.", [cand(0, -5, 2.0), cand(1, 5, 2.0)]).choice == 0
