@@ -57,7 +57,7 @@ class BusConfig:
 @dataclass(frozen=True)
 class UpConfig:
     services: tuple[str, ...] = _help(
-        "services `tsnav up` starts (router always)", default=("sim", "perception")
+        "services `tsnav up` starts (router always)", default=("sim", "perception", "planner", "judge")
     )
     restart_limit: int = _help("restarts of a service that keeps dying before `up` gives it up", default=3)
     ready_timeout_s: float = _help("how long `up` waits for a service's liveliness token", default=60.0)
