@@ -21,7 +21,7 @@ from typing import Any
 
 from tsnav.errors import UserError
 from tsnav.services.perception.config import PerceptionConfig
-from tsnav.services.planner.config import JudgeConfig, PlannerConfig
+from tsnav.services.planner.config import JudgeConfig, LLMConfig, PlannerConfig
 from tsnav.services.sim.config import SimConfig
 
 ENV_PREFIX = "TSNAV__"
@@ -70,6 +70,7 @@ class TsnavConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     judge: JudgeConfig = field(default_factory=JudgeConfig)
+    llm: LLMConfig = field(default_factory=LLMConfig)
     up: UpConfig = field(default_factory=UpConfig)
 
 

@@ -14,5 +14,5 @@ class JudgeService(QueuedService):
     name = "judge"
 
     def routes(self, session: zenoh.Session) -> dict[str, object]:
-        core = Judge(self.cfg.judge)
+        core = Judge(self.cfg.judge, self.cfg.llm)
         return {protocol.service_key(self.cfg.bus.namespace, "judge", "backward"): core.backward}

@@ -19,18 +19,41 @@ from typing import Any
 
 from tsnav.services.planner import wire
 from tsnav.services.planner.backends.base import Backend
-from tsnav.services.planner.config import JudgeConfig, PlannerConfig
+from tsnav.services.planner.config import JudgeConfig, LLMConfig, PlannerConfig
 from tsnav.services.planner.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError, SubGoal
 
 log = logging.getLogger("tsnav.planner")
 
 
-def make_backend(name: str) -> Backend:
+def make_backend(name: str, llm: LLMConfig | None = None) -> Backend:
     if name == "rules":
         from tsnav.services.planner.backends.rules import RulesBackend
 
         return RulesBackend()
-    raise ValueError(f"unknown backend {name!r} (rules)")
+    if name == "openai":
+        import os
+        from pathlib import Path
+
+        from tsnav.services.planner.backends.cache import ResponseCache
+        from tsnav.services.planner.backends.openai_backend import OpenAIBackend
+
+        llm = llm or LLMConfig()
+        cache = None if llm.cache == "off" else ResponseCache(Path(llm.cache_dir).expanduser(), llm.cache)
+        return OpenAIBackend(
+            llm.model or None,
+            llm.base_url or None,
+            os.environ.get(llm.api_key_env),
+            timeout=llm.timeout_s,
+            max_retries=llm.max_retries,
+            json_mode=llm.json_mode,
+            images=llm.images,
+            image_size=llm.image_size,
+            image_detail=llm.image_detail,
+            max_tokens=llm.max_tokens,
+            temperature=llm.temperature,
+            cache=cache,
+        )
+    raise ValueError(f"unknown backend {name!r} (rules, openai)")
 
 
 def _call(
@@ -59,10 +82,10 @@ def _call(
 
 
 class Planner:
-    def __init__(self, cfg: PlannerConfig | None = None):
+    def __init__(self, cfg: PlannerConfig | None = None, llm: LLMConfig | None = None):
         self.cfg = cfg or PlannerConfig()
-        self.forward_backend = make_backend(self.cfg.forward_backend)
-        self.now_backend = make_backend(self.cfg.now_backend)
+        self.forward_backend = make_backend(self.cfg.forward_backend, llm)
+        self.now_backend = make_backend(self.cfg.now_backend, llm)
 
     def forward(self, msg: dict[str, Any]) -> dict[str, Any]:
         req = wire.forward_request(msg, self.cfg.max_instruction_words)
@@ -102,9 +125,9 @@ class Planner:
 
 
 class Judge:
-    def __init__(self, cfg: JudgeConfig | None = None):
+    def __init__(self, cfg: JudgeConfig | None = None, llm: LLMConfig | None = None):
         self.cfg = cfg or JudgeConfig()
-        self.backend = make_backend(self.cfg.backend)
+        self.backend = make_backend(self.cfg.backend, llm)
 
     def backward(self, msg: dict[str, Any]) -> dict[str, Any]:
         req, dropped = wire.backward_request(msg, self.cfg.max_replay)

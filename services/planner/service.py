@@ -13,7 +13,7 @@ class PlannerService(QueuedService):
     name = "planner"
 
     def routes(self, session: zenoh.Session) -> dict[str, object]:
-        core = Planner(self.cfg.planner)
+        core = Planner(self.cfg.planner, self.cfg.llm)
         ns = self.cfg.bus.namespace
         return {
             protocol.service_key(ns, "planner", "forward"): core.forward,

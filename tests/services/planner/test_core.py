@@ -37,7 +37,7 @@ def candidates(n=3):
 
 @pytest.fixture
 def broken(monkeypatch):
-    monkeypatch.setattr(core, "make_backend", lambda name: BrokenBackend())
+    monkeypatch.setattr(core, "make_backend", lambda name, llm=None: BrokenBackend())
 
 
 def test_failing_backends_get_deterministic_fallbacks(broken):
@@ -102,3 +102,17 @@ def test_long_replays_keep_the_recent_steps(broken):
     assert out["replay_dropped"] == 50
     with pytest.raises(protocol.ProtocolError, match=r"replay\[0\]"):
         judge.backward({"current": "Stop.", "replay": ["not a map"]})
+
+
+def test_the_openai_backend_is_built_from_the_llm_section(tmp_path):
+    from tsnav.services.planner.config import LLMConfig
+
+    backend = core.make_backend(
+        "openai",
+        LLMConfig(
+            model="gemma-3-270m", base_url="http://127.0.0.1:9/v1", cache="record", cache_dir=str(tmp_path)
+        ),
+    )
+    assert backend.name == "openai" and backend.model == "gemma-3-270m"
+    with pytest.raises(ValueError, match="unknown backend"):
+        core.make_backend("oracle")

@@ -187,7 +187,7 @@ def test_each_stage_answers_in_schema_or_raises_after_one_retry(server, stage, r
 @pytest.mark.slow
 def test_the_planner_core_never_crashes_on_the_real_model(server, monkeypatch):
     backend = make(server)
-    monkeypatch.setattr(core, "make_backend", lambda name: backend)
+    monkeypatch.setattr(core, "make_backend", lambda name, llm=None: backend)
     planner, judge = core.Planner(), core.Judge()
     fwd = planner.forward({"instruction": FORWARD.instruction})
     assert fwd["sub_instructions"] and all(isinstance(s["text"], str) for s in fwd["sub_instructions"])
