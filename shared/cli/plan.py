@@ -21,31 +21,37 @@ class PlanFormat(StrEnum):
 
 def plan(
     instruction: str = typer.Argument(..., help='The instruction, or "-" to read one per line from stdin.'),
-    backend: str = typer.Option(
-        "rules", help="Reasoner for the forward stage (rules: offline, deterministic)."
-    ),
-    fmt: PlanFormat = typer.Option(
-        PlanFormat.table, "--format", "-f", help="table, json, or jsonl (one per line)."
-    ),
+    backend: str = typer.Option("rules", help="Reasoner: rules (offline, deterministic) or openai (the [llm] endpoint)."),
+    fmt: PlanFormat = typer.Option(PlanFormat.table, "--format", "-f", help="table, json, or jsonl (one per line)."),
+    config: str | None = typer.Option(None, "--config", help="TOML configuration file (its [llm] section)."),
+    overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. llm.cache=replay."),
 ) -> None:
     """Split an instruction into sub-instructions with their landmarks (the look-forward stage).
 
     Example: [bold]tsnav plan "Walk out of the bedroom and turn left. Stop next to the fridge."[/]
     """
+    from tsnav import protocol
+    from tsnav.config import load
     from tsnav.errors import UserError
-    from tsnav.services.planner.backends.rules_forward import split_instruction
+    from tsnav.services.planner.config import PlannerConfig
+    from tsnav.services.planner.core import Planner
 
-    if backend != "rules":
-        raise UserError(f"backend {backend!r} is not available for `tsnav plan` yet; use rules")
+    cfg = load(config, overrides)
+    try:
+        planner = Planner(PlannerConfig(forward_backend=backend, now_backend="rules"), cfg.llm)
+    except ValueError as exc:
+        raise UserError(str(exc)) from exc
 
     def as_json(text: str) -> dict:
         if not text.strip():
             return {"sub_instructions": []}
-        return {
-            "sub_instructions": [
-                {"text": s.text, "landmarks": list(s.landmarks)} for s in split_instruction(text)
-            ]
-        }
+        try:
+            out = planner.forward({"instruction": text})
+        except protocol.ProtocolError as exc:
+            raise UserError(exc.message) from exc
+        if backend == "rules":
+            return {"sub_instructions": out["sub_instructions"]}
+        return {"sub_instructions": out["sub_instructions"], "call": out["call"]}
 
     if instruction == "-":
         for line in sys.stdin:
