@@ -55,8 +55,8 @@ def test_metrics_on_hand_worked_sets():
     assert panorama_metrics([], gt, [])["d_c"] == MAX_PENALTY
 
 
-def test_geometric_finds_the_door_and_not_the_walls(two_rooms_world):
-    w = two_rooms_world
+def test_geometric_finds_the_door_and_not_the_walls(two_rooms):
+    w = two_rooms
     w.reset(2.0, 1.5, 0.0)  # facing east, the door 2 m ahead
     pano = w.panorama(segmentation=False)
     wps = GeometricPredictor().predict(pano.depth)
@@ -71,8 +71,8 @@ def test_geometric_finds_the_door_and_not_the_walls(two_rooms_world):
     assert all(b - a > math.radians(21) for a, b in itertools.pairwise(hs))
 
 
-def test_ground_truth_and_free_steps(two_rooms_world):
-    w = two_rooms_world
+def test_ground_truth_and_free_steps(two_rooms):
+    w = two_rooms
     assert free_steps(w, np.array([2.0, 1.5]), 0.0) == 12  # through the door
     assert free_steps(w, np.array([2.0, 1.5]), -math.pi / 2) == 5  # the south wall: 1.3 m of free floor
     from tsnav.services.sim.navgraph import build_navgraph
@@ -95,8 +95,8 @@ def test_candidate_view_is_centred_on_its_heading(observation):
     assert np.abs(v15[:, 111:113].mean(axis=1) - v0[:, col]).mean() < 10
 
 
-def test_description_names_the_next_room_through_the_door(two_rooms_world):
-    w = two_rooms_world
+def test_description_names_the_next_room_through_the_door(two_rooms):
+    w = two_rooms
     w.reset(2.0, 1.5, 0.0)
     p = w.panorama()
     labels = {"objects": {}, "rooms": {"0": "bedroom", "1": "kitchen"}}

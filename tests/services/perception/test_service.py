@@ -3,63 +3,18 @@
 from __future__ import annotations
 
 import collections
-import os
-import socket
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
 
 from tsnav import protocol
-from tsnav.bus import RemoteError, open_session, request
-from tsnav.config import load
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tsnav.bus import RemoteError, request
 
 
 @pytest.fixture(scope="module")
-def two_instances():
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    ns = f"p{os.getpid()}"
-    env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.DEVNULL
-        )
-    ]
-    time.sleep(0.3)
-    for name in ("one", "two"):
-        procs.append(
-            subprocess.Popen(
-                [sys.executable, "-m", "tsnav.services.perception", "--connect", ep, "--instance", name],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
-    session = open_session(load(flags={"bus.connect": (ep,), "bus.namespace": ns}, env={}).bus)
-    try:
-        deadline = time.time() + 60
-        while len(list(session.liveliness().get(protocol.live_selector(ns), timeout=1.0))) < 2:
-            if time.time() > deadline:
-                pytest.fail("the perception services did not come up")
-            time.sleep(0.2)
-        time.sleep(0.5)
-        yield session, ns
-    finally:
-        session.close()
-        for p in procs[::-1]:
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+def two_instances(bus_system):
+    system = bus_system([("perception", ["--instance", "one"]), ("perception", ["--instance", "two"])], "p")
+    return system.session, system.namespace
 
 
 def test_two_instances_share_requests_and_bad_ones_get_errors(two_instances, observation):

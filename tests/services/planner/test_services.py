@@ -2,62 +2,16 @@
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
-import time
-
 import pytest
 
 from tsnav import protocol
-from tsnav.bus import RemoteError, open_session, request
-from tsnav.config import load
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tsnav.bus import RemoteError, request
 
 
 @pytest.fixture(scope="module")
-def system():
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    ns = f"pl{os.getpid()}"
-    env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.DEVNULL
-        )
-    ]
-    time.sleep(0.3)
-    for name in ("planner", "judge"):
-        procs.append(
-            subprocess.Popen(
-                [sys.executable, "-m", f"tsnav.services.{name}", "--connect", ep],
-                env=env,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.DEVNULL,
-            )
-        )
-    session = open_session(load(flags={"bus.connect": (ep,), "bus.namespace": ns}, env={}).bus)
-    try:
-        deadline = time.time() + 60
-        while len(list(session.liveliness().get(protocol.live_selector(ns), timeout=1.0))) < 2:
-            if time.time() > deadline:
-                pytest.fail("planner and judge did not come up")
-            time.sleep(0.2)
-        time.sleep(0.3)
-        yield session, ns
-    finally:
-        session.close()
-        for p in procs[::-1]:
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+def system(bus_system):
+    started = bus_system([("planner", []), ("judge", [])], "pl")
+    return started.session, started.namespace
 
 
 def test_three_stages_over_zenoh(system):

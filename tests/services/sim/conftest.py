@@ -1,25 +1,11 @@
-"""Shared fixtures: one generated house compiled once per session, and small hand-made houses."""
+"""Sim fixtures: one generated house compiled once per session (the hand-made one is in tests/conftest.py)."""
 
 from __future__ import annotations
 
 import pytest
 
 from tsnav.services.sim.generator import generate_house
-from tsnav.services.sim.house import Rect
-from tsnav.services.sim.scenes import hand_built_house
 from tsnav.services.sim.world import World
-
-
-@pytest.fixture(scope="session")
-def two_rooms() -> World:
-    """Two 4 x 3 m rooms side by side, joined by a 0.9 m door in the middle of the shared wall."""
-    house = hand_built_house(
-        [("bedroom", Rect(0.0, 0.0, 4.0, 3.0)), ("kitchen", Rect(4.0, 0.0, 8.0, 3.0))],
-        [(0, 1, 4.0, 1.5, "y", 0.9)],
-    )
-    world = World(house)
-    yield world
-    world.close()
 
 
 @pytest.fixture(scope="session")

@@ -5,9 +5,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
 
@@ -15,8 +12,7 @@ import numpy as np
 import pytest
 
 from tsnav import protocol
-from tsnav.bus import NoReply, RemoteError, open_session, request
-from tsnav.config import load
+from tsnav.bus import NoReply, RemoteError, request
 from tsnav.dataset.episodes import find_episode
 from tsnav.services.sim.config import SimConfig
 from tsnav.services.sim.generator import generate_house
@@ -101,49 +97,16 @@ def test_core_needs_a_reset_first():
 
 
 # ----------------------------------------------------------------------------------- the process
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
-def system():
+def system(bus_system):
     """A router and a 2-worker sim service, each its own process, meeting only at the router."""
-    port = free_port()
-    ep = f"tcp/127.0.0.1:{port}"
-    ns = f"t{os.getpid()}"
-    env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
-    router = subprocess.Popen(
-        [sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.PIPE
-    )
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", "2"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    cfg = load(flags={"bus.connect": (ep,), "bus.namespace": ns, "bus.mode": "client"}, env={})
-    time.sleep(0.5)
-    session = open_session(cfg.bus)
-    try:
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            if list(session.liveliness().get(protocol.live_selector(ns), timeout=1.0)):
-                break
-            time.sleep(0.2)
-        else:
-            pytest.fail("the sim service did not come up")
-        yield {"session": session, "ns": ns, "sim": sim, "endpoint": ep}
-    finally:
-        session.close()
-        for p in (sim, router):
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
+    started = bus_system([("sim", ["--workers", "2"])], "t")
+    return {
+        "session": started.session,
+        "ns": started.namespace,
+        "sim": started.procs["sim0"],
+        "endpoint": started.endpoint,
+    }
 
 
 def test_status_sees_the_service(system):
