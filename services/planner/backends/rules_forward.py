@@ -107,54 +107,8 @@ VERBS: frozenset[str] = frozenset(
 )
 
 # Verbs that may open a new clause right after "and" / a comma (imperatives people chain).
-CLAUSE_VERBS: frozenset[str] = frozenset(
-    [
-        "walk",
-        "go",
-        "turn",
-        "head",
-        "exit",
-        "enter",
-        "stop",
-        "wait",
-        "continue",
-        "proceed",
-        "take",
-        "make",
-        "climb",
-        "descend",
-        "pass",
-        "follow",
-        "move",
-        "step",
-        "cross",
-        "leave",
-        "keep",
-        "stand",
-        "travel",
-        "veer",
-        "bear",
-        "look",
-        "face",
-        "stay",
-        "hang",
-        "pause",
-        "remain",
-        "ascend",
-        "jog",
-        "run",
-        "traverse",
-        "return",
-        "navigate",
-        "approach",
-        "start",
-        "begin",
-        "curve",
-        "pivot",
-        "rotate",
-        "spin",
-    ]
-)
+# Goal verbs ("reach", "find", "arrive") rarely start one, so they are left out.
+CLAUSE_VERBS: frozenset[str] = VERBS - {"arrive", "come", "find", "get", "locate", "loop", "reach"}
 
 COORDINATORS = frozenset({"and", "but", "or", "then", "so", "&"})
 ADVERBS = frozenset(

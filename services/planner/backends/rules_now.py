@@ -39,7 +39,7 @@ from functools import lru_cache
 from tsnav.dataset.speaker import SYNONYMS
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
-from tsnav.services.planner.backends.vocabulary import ROOMS, phrases, singular
+from tsnav.services.planner.backends.vocabulary import COLOURS, ROOMS, phrases, singular
 from tsnav.services.planner.schemas import NowAnswer, SchemaError
 
 Similarity = Callable[[str, str], float]
@@ -58,28 +58,6 @@ COLOUR_BONUS = 1.3
 COLOUR_CLASH = 0.3
 HEAD_MATCH = 0.6
 
-COLOURS = frozenset(
-    [
-        "white",
-        "black",
-        "red",
-        "blue",
-        "green",
-        "yellow",
-        "brown",
-        "grey",
-        "gray",
-        "orange",
-        "pink",
-        "purple",
-        "beige",
-        "tan",
-        "gold",
-        "golden",
-        "silver",
-        "cream",
-    ]
-)
 _ARTICLES = frozenset({"the", "a", "an", "your", "this", "that"})
 _GENERIC_HEADS = frozenset({"room", "area"})
 ROOM_KEYS = frozenset(

@@ -242,8 +242,8 @@ OBJECTS: tuple[str, ...] = (
 )
 
 # Words kept in front of a landmark noun ("the white table" -> "white table").
-MODIFIERS: frozenset[str] = frozenset(
-    [
+COLOURS: frozenset[str] = frozenset(
+    {
         "white",
         "black",
         "red",
@@ -262,6 +262,11 @@ MODIFIERS: frozenset[str] = frozenset(
         "golden",
         "silver",
         "cream",
+    }
+)
+# words kept in front of a landmark noun: colours, sizes, materials, positions
+MODIFIERS: frozenset[str] = COLOURS | frozenset(
+    {
         "dark",
         "light",
         "wooden",
@@ -312,7 +317,7 @@ MODIFIERS: frozenset[str] = frozenset(
         "floral",
         "potted",
         "framed",
-    ]
+    }
 )
 
 _IRREGULAR = {
