@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 from pathlib import Path
 
@@ -12,6 +13,26 @@ from rich.table import Table
 
 app = typer.Typer(help="Measure performance (figures for docs/BENCHMARKS.md).", no_args_is_help=True)
 console = Console()
+
+
+def _machine() -> dict:
+    return {"cpu_count": os.cpu_count(), "platform": platform.platform()}
+
+
+def _figures(title: str) -> Table:
+    """A figure / value / same-run baseline table, the shape every benchmark reports in."""
+    table = Table(title=title)
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_column("baseline / note")
+    return table
+
+
+def _write(result: dict, path: Path | None) -> None:
+    if path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=2))
+        console.print(f"wrote {path}")
 
 
 @app.command("sim")
@@ -30,12 +51,9 @@ def sim(
 
     with console.status("benchmarking") as status:
         result = run_sim_bench(scene, rounds, progress=lambda stage: status.update(f"benchmarking {stage}"))
-    result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
+    result["machine"] = _machine()
     p, a, g, h = result["panorama"], result["actions"], result["geodesic"], result["generation"]
-    table = Table(title=f"tsnav bench sim (house {p['house']}: {p['rooms']} rooms, {p['objects']} objects)")
-    table.add_column("figure")
-    table.add_column("value", justify="right")
-    table.add_column("baseline / note")
+    table = _figures(f"tsnav bench sim (house {p['house']}: {p['rooms']} rooms, {p['objects']} objects)")
     ms = p["ms"]
     table.add_row(
         "panorama, 12 RGB + 12 depth + segmentation",
@@ -71,10 +89,7 @@ def sim(
         f"grid {h['ms_grid_median']:.0f} ms",
     )
     console.print(table)
-    if json_out:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(result, indent=2))
-        console.print(f"wrote {json_out}")
+    _write(result, json_out)
 
 
 @app.command("fabric")
@@ -94,12 +109,9 @@ def fabric(
         result = run_fabric_bench(
             episode, rounds, progress=lambda stage: status.update(f"benchmarking {stage}")
         )
-    result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
+    result["machine"] = _machine()
     p, q, t = result["panorama"], result["protocol"], result["tap"]
-    table = Table(title="tsnav bench fabric (one host, loopback)")
-    table.add_column("figure")
-    table.add_column("value", justify="right")
-    table.add_column("baseline / note")
+    table = _figures("tsnav bench fabric (one host, loopback)")
     table.add_row(
         "panorama observation through the sim service",
         f"{p['ms_through_sim_service']:.1f} ms",
@@ -118,10 +130,7 @@ def fabric(
         f"without the tap {t['ms_step_alone']:.3f} ms (ratio {t['ratio']:.2f})",
     )
     console.print(table)
-    if json_out:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(result, indent=2))
-        console.print(f"wrote {json_out}")
+    _write(result, json_out)
 
 
 @app.command("waypoints")
@@ -147,7 +156,7 @@ def waypoints(
         result = evaluate(
             predictors, split, per_house, progress=lambda done, total: status.update(f"house {done}/{total}")
         )
-    result["machine"] = {"cpu_count": __import__("os").cpu_count(), "platform": platform.platform()}
+    result["machine"] = _machine()
     table = Table(
         title=f"tsnav bench waypoints: {result['panoramas']} panoramas in {result['houses']} {split} houses"
     )
@@ -164,7 +173,4 @@ def waypoints(
             f"{m['latency_ms']:.1f}",
         )
     console.print(table)
-    if json_out:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(result, indent=2))
-        console.print(f"wrote {json_out}")
+    _write(result, json_out)
