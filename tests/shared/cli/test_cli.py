@@ -104,3 +104,24 @@ def test_plan_prints_sub_instructions_and_reads_stdin():
     assert [len(json.loads(x)["sub_instructions"]) for x in lines] == [2, 0, 1]
     empty = tsnav("plan", "  ")
     assert empty.returncode == 2 and "empty" in empty.stderr
+
+
+@pytest.mark.slow
+def test_bench_waypoints_scores_both_predictors(tmp_path):
+    out = tsnav("bench", "waypoints", "--per-house", "1", "--json", str(tmp_path / "w.json"))
+    assert out.returncode == 0, out.stderr
+    result = json.loads((tmp_path / "w.json").read_text())
+    assert result["panoramas"] == 10 and set(result["predictors"]) == {"geometric", "learned"}
+    for m in result["predictors"].values():
+        assert 0.0 <= m["open"] <= 1.0 and m["d_c"] >= 0 and m["latency_ms"] > 0
+
+
+@pytest.mark.slow
+def test_bench_fabric_reports_its_three_figures(tmp_path):
+    out = tsnav("bench", "fabric", "--rounds", "3", "--json", str(tmp_path / "f.json"))
+    assert out.returncode == 0, out.stderr
+    result = json.loads((tmp_path / "f.json").read_text())
+    assert (
+        result["panorama"]["ms_through_sim_service"] > 0 and result["protocol"]["payload_bytes"] > 1_000_000
+    )
+    assert result["tap"]["ms_step_alone"] > 0
