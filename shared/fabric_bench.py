@@ -12,16 +12,14 @@ Everything runs as separate processes meeting at a router on free local ports, t
 from __future__ import annotations
 
 import os
-import socket
 import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from pathlib import Path
 
-from tsnav import protocol
+from tsnav import local, protocol
 from tsnav.bus import open_session, request
 from tsnav.config import load
 from tsnav.dataset.episodes import find_episode
@@ -50,12 +48,6 @@ def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     session.close()
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _median_ms(fn: Callable[[], object], rounds: int) -> float:
     fn()
     samples = []
@@ -64,46 +56,6 @@ def _median_ms(fn: Callable[[], object], rounds: int) -> float:
         fn()
         samples.append((time.perf_counter() - t) * 1000)
     return statistics.median(samples)
-
-
-@contextmanager
-def _system(workers: int = 1):
-    port = _free_port()
-    ep = f"tcp/127.0.0.1:{port}"
-    ns = f"bench{os.getpid()}"
-    env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "tsnav.router", "--listen", ep], env=env, stderr=subprocess.DEVNULL
-        )
-    ]
-    time.sleep(0.3)
-    procs.append(
-        subprocess.Popen(
-            [sys.executable, "-m", "tsnav.services.sim", "--connect", ep, "--workers", str(workers)],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-    )
-    cfg = load(flags={"bus.connect": (ep,), "bus.namespace": ns}, env={})
-    session = open_session(cfg.bus)
-    try:
-        deadline = time.time() + 60
-        while not list(session.liveliness().get(protocol.live_selector(ns), timeout=1.0)):
-            if time.time() > deadline:
-                raise RuntimeError("the sim service did not come up for the benchmark")
-            time.sleep(0.2)
-        yield session, ns, ep, env, procs
-    finally:
-        session.close()
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-                try:
-                    p.wait(10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
 
 
 def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=lambda _: None) -> dict:
@@ -120,7 +72,8 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
     world = World(generate_house(e.scene))
     world.reset(*e.start_position, e.start_heading)
     out: dict = {"episode": episode, "rounds": rounds}
-    with _system() as (session, ns, endpoint, env, _procs):
+    with local.running([("sim", [])], "bench") as system:
+        session, ns, endpoint, env = system.session, system.namespace, system.endpoint, system.env
         progress("panorama round trip")
         request(session, protocol.sim_key(ns, 0, "reset"), 60, episode=ep_map)
         observe = protocol.sim_key(ns, 0, "observe")
@@ -134,11 +87,11 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
             t = time.perf_counter()
             world.panorama()
             samples["local"].append((time.perf_counter() - t) * 1000)
-        remote, local = statistics.median(samples["remote"]), statistics.median(samples["local"])
+        remote, in_process = statistics.median(samples["remote"]), statistics.median(samples["local"])
         out["panorama"] = {
             "ms_through_sim_service": round(remote, 2),
-            "ms_rendered_in_process": round(local, 2),
-            "transport_overhead": round(remote / local - 1, 3),
+            "ms_rendered_in_process": round(in_process, 2),
+            "transport_overhead": round(remote / in_process - 1, 3),
         }
 
         progress("protocol vs raw zenoh")

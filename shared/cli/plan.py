@@ -21,8 +21,12 @@ class PlanFormat(StrEnum):
 
 def plan(
     instruction: str = typer.Argument(..., help='The instruction, or "-" to read one per line from stdin.'),
-    backend: str = typer.Option("rules", help="Reasoner: rules (offline, deterministic) or openai (the [llm] endpoint)."),
-    fmt: PlanFormat = typer.Option(PlanFormat.table, "--format", "-f", help="table, json, or jsonl (one per line)."),
+    backend: str = typer.Option(
+        "rules", help="Reasoner: rules (offline, deterministic) or openai (the [llm] endpoint)."
+    ),
+    fmt: PlanFormat = typer.Option(
+        PlanFormat.table, "--format", "-f", help="table, json, or jsonl (one per line)."
+    ),
     config: str | None = typer.Option(None, "--config", help="TOML configuration file (its [llm] section)."),
     overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. llm.cache=replay."),
 ) -> None:

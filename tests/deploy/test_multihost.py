@@ -12,7 +12,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,6 +22,7 @@ import pytest
 import zenoh
 
 from tsnav.config import load
+from tsnav.local import free_port
 
 PY = sys.executable
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
@@ -46,12 +46,6 @@ with bus.open_session(cfg.bus, listen=[]) as s:
                       "heading": [reset["pose"]["heading"], act["pose"]["heading"]],
                       "views": obs["panorama"]["views"]}))
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def env_for(tmp: Path) -> dict[str, str]:

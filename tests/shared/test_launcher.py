@@ -22,17 +22,12 @@ from pathlib import Path
 import pytest
 
 from tsnav import launcher as L
+from tsnav.local import free_port
 
 PY = sys.executable
 
 
 # ------------------------------------------------------------------------------------------ helpers
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def clean_env(state_dir: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.upper().startswith("TSNAV")}
     env.update(XDG_RUNTIME_DIR=str(state_dir), PYTHONUNBUFFERED="1", COLUMNS="200")

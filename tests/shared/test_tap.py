@@ -11,7 +11,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -24,6 +23,7 @@ from mcap.reader import make_reader
 
 from tsnav import protocol
 from tsnav.errors import UserError
+from tsnav.local import free_port
 from tsnav.tap import (
     BandwidthMeter,
     McapRecorder,
@@ -68,12 +68,6 @@ with open_session(load(flags={"bus.connect": [ep]}, env={}).bus) as s:
 
 
 # ------------------------------------------------------------------------------------------ helpers
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def clean_env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if not k.upper().startswith("TSNAV")}
 

@@ -44,7 +44,7 @@ import re
 import sys
 from dataclasses import dataclass
 
-from tsnav.services.planner.backends.vocabulary import MODIFIERS, match_at, singular
+from tsnav.services.planner.backends.vocabulary import MODIFIERS, matches, singular
 
 MAX_SUB_INSTRUCTIONS = 40
 
@@ -388,24 +388,15 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
 def landmarks(clause: str) -> tuple[str, ...]:
     """Room and object nouns of a clause, multi-word first, modifiers kept, in order, deduplicated."""
     toks = [t for t in (_CORE.sub("", w.lower()) for w in clause.split()) if t]
-    words = [singular(t) for t in toks]
     out: list[str] = []
     seen: set[str] = set()
-    i = 0
-    while i < len(words):
-        m = match_at(words, i)
-        if m is None:
-            i += 1
-            continue
-        n, canon = m
+    for i, n, canon in matches([singular(t) for t in toks]):
         k = i
         while k > 0 and i - k < 2 and toks[k - 1] in MODIFIERS:
             k -= 1
-        phrase = " ".join(toks[k : i + n])
         if canon not in seen:
             seen.add(canon)
-            out.append(phrase)
-        i += n
+            out.append(" ".join(toks[k : i + n]))
     return tuple(out)
 
 

@@ -385,18 +385,23 @@ def match_at(words: Sequence[str], i: int) -> tuple[int, str] | None:
     return None
 
 
-def canonical_nouns_in_tokens(tokens: Sequence[str]) -> list[str]:
-    """Canonical vocabulary nouns in a token list (longest match first, left to right)."""
-    words = [singular(t) for t in tokens]
-    out: list[str] = []
+def matches(words: Sequence[str]):
+    """(start, length, canonical noun) of each vocabulary noun in singular words, longest match
+    first, left to right, without overlaps."""
     i = 0
     while i < len(words):
         m = match_at(words, i)
         if m is None:
             i += 1
             continue
-        n, canon = m
+        yield i, m[0], m[1]
+        i += m[0]
+
+
+def canonical_nouns_in_tokens(tokens: Sequence[str]) -> list[str]:
+    """Canonical vocabulary nouns in a token list, in order, each once."""
+    out: list[str] = []
+    for _, _, canon in matches([singular(t) for t in tokens]):
         if canon not in out:
             out.append(canon)
-        i += n
     return out

@@ -11,7 +11,6 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -22,6 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from tsnav.local import free_port
 from tsnav.services.planner import core
 from tsnav.services.planner.backends.base import (
     BackwardRequest,
@@ -78,12 +78,6 @@ NOW_MSG = {
         for c in CANDIDATES
     ],
 }
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def gguf_path() -> Path:
