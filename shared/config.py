@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from tsnav.errors import UserError
+from tsnav.navigator.config import NavConfig
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.planner.config import JudgeConfig, LLMConfig, PlannerConfig
 from tsnav.services.sim.config import SimConfig
@@ -71,6 +72,7 @@ class TsnavConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     judge: JudgeConfig = field(default_factory=JudgeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
+    nav: NavConfig = field(default_factory=NavConfig)
     up: UpConfig = field(default_factory=UpConfig)
 
 

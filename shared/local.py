@@ -14,6 +14,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import zenoh
 
@@ -49,12 +50,21 @@ def stop(system: LocalSystem) -> None:
                 p.kill()
 
 
-def start(services: list[tuple[str, list[str]]], tag: str = "local", timeout: float = 60.0) -> LocalSystem:
+def start(
+    services: list[tuple[str, list[str]]],
+    tag: str = "local",
+    timeout: float = 60.0,
+    env: dict[str, str] | None = None,
+    log_dir: Path | None = None,
+) -> LocalSystem:
     """Starts `python -m tsnav.router` and `python -m tsnav.services.<name> ARGS…` for each service
-    (named `<name><k>` in `procs`), and waits for every liveliness token; RuntimeError if they don't come."""
+    (named `<name><k>` in `procs`), and waits for every liveliness token; RuntimeError if they don't come.
+    `env` adds to the environment (a `TSNAV_CONFIG` file, say); `log_dir` keeps each service's output."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     ns = f"{tag}{os.getpid()}"
-    env = {**os.environ, "TSNAV__BUS__NAMESPACE": ns}
+    env = {**os.environ, **(env or {}), "TSNAV__BUS__NAMESPACE": ns}
+    if log_dir is not None:
+        log_dir.mkdir(parents=True, exist_ok=True)
     procs = {
         "router": subprocess.Popen(
             [sys.executable, "-m", "tsnav.router", "--listen", endpoint], env=env, stderr=subprocess.DEVNULL
@@ -62,11 +72,12 @@ def start(services: list[tuple[str, list[str]]], tag: str = "local", timeout: fl
     }
     time.sleep(0.3)
     for k, (name, args) in enumerate(services):
+        out = (log_dir / f"{name}{k}.log").open("wb") if log_dir is not None else subprocess.DEVNULL
         procs[f"{name}{k}"] = subprocess.Popen(
             [sys.executable, "-m", f"tsnav.services.{name}", "--connect", endpoint, *args],
             env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            stdout=out,
+            stderr=subprocess.STDOUT if log_dir is not None else subprocess.DEVNULL,
         )
     session = open_session(load(flags={"bus.connect": (endpoint,), "bus.namespace": ns}, env={}).bus)
     system = LocalSystem(session, ns, endpoint, env, procs)

@@ -14,13 +14,14 @@ import queue
 import threading
 from typing import Any
 
+import numpy as np
 import zenoh
 
 from tsnav import protocol
 from tsnav.bus import Service, handle_query
 from tsnav.errors import UserError
 from tsnav.services.sim.config import SimConfig
-from tsnav.services.sim.scenes import load_scene
+from tsnav.services.sim.scenes import default_pose, load_scene
 from tsnav.services.sim.world import Action, Pose, World
 
 log = logging.getLogger("tsnav.sim")
@@ -58,16 +59,23 @@ class SimWorker:
             return self.act(msg)
         if op == "observe":
             return self.observation(msg)
+        if op == "trajectory":
+            return self.trajectory()
+        if op == "geodesic":
+            return self.geodesic(msg)
         raise protocol.ProtocolError(
-            protocol.BAD_REQUEST, f"unknown sim operation {op!r} (reset, act, observe)"
+            protocol.BAD_REQUEST,
+            f"unknown sim operation {op!r} (reset, act, observe, trajectory, geodesic)",
         )
 
     def reset(self, msg: dict[str, Any]) -> dict[str, Any]:
         ep = protocol.field(msg, "episode", dict)
         scene = protocol.field(ep, "scene", (int, str))
-        start = protocol.field(ep, "start_position", list)
-        heading = protocol.field(ep, "start_heading", float)
-        if len(start) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in start):
+        start = protocol.field(ep, "start_position", list, None)
+        heading = protocol.field(ep, "start_heading", float, 0.0)
+        if start is not None and (
+            len(start) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in start)
+        ):
             raise protocol.ProtocolError(protocol.MALFORMED, "start_position must be [x, y] in metres")
         try:
             if self.world is None or str(self.world.house.seed) != str(scene):
@@ -75,6 +83,9 @@ class SimWorker:
                 self.close()
                 self.world = World(house, self.cfg)
             self.world.on_step = self.on_step
+            if start is None:  # the house's default spot (near the living room's centre), facing +x
+                x, y, _ = default_pose(self.world)
+                start = [x, y]
             self.world.reset(float(start[0]), float(start[1]), heading)
         except UserError as exc:
             raise protocol.ProtocolError(protocol.BAD_REQUEST, str(exc)) from exc
@@ -103,6 +114,31 @@ class SimWorker:
         out = self.observation(msg)
         out.update(collided=collided, steps=steps)
         return out
+
+    def trajectory(self) -> dict[str, Any]:
+        """Every position since reset, one per low-level action: the executed path the evaluator scores."""
+        return {
+            "episode_id": self.episode_id,
+            "positions": np.asarray(self.world.trajectory, dtype=np.float64).reshape(-1, 2),
+            "stopped": self.world.stopped,
+        }
+
+    def geodesic(self, msg: dict[str, Any]) -> dict[str, Any]:
+        """Geodesic metres from positions (default: the trajectory) to a goal. For evaluators and named
+        oracle baselines only: the navigator's reasoning never asks (docs/ARCHITECTURE.md)."""
+        goal = protocol.field(msg, "goal", list)
+        if len(goal) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in goal):
+            raise protocol.ProtocolError(protocol.MALFORMED, "goal must be [x, y] in metres")
+        positions = msg.get("positions")
+        if positions is None:
+            positions = np.asarray(self.world.trajectory, dtype=np.float64)
+        elif not (isinstance(positions, np.ndarray) and positions.ndim == 2 and positions.shape[1] == 2):
+            raise protocol.ProtocolError(protocol.MALFORMED, "positions must be a float (N, 2) array")
+        try:
+            field = self.world.grid.field(np.asarray(goal, dtype=np.float64))
+        except ValueError as exc:
+            raise protocol.ProtocolError(protocol.BAD_REQUEST, str(exc)) from exc
+        return {"distances": field.distance(np.asarray(positions, dtype=np.float64))}
 
     def observation(self, msg: dict[str, Any]) -> dict[str, Any]:
         world = self.world

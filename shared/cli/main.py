@@ -8,7 +8,7 @@ import typer
 from rich.console import Console
 
 from tsnav import __version__
-from tsnav.cli import bench, dataset, plan, scene, system, train
+from tsnav.cli import bench, dataset, nav, plan, scene, system, train
 from tsnav.cli import tap as tap_cli
 from tsnav.errors import UserError
 
@@ -24,6 +24,8 @@ app.add_typer(dataset.app, name="dataset")
 app.add_typer(bench.app, name="bench")
 app.add_typer(train.app, name="train")
 app.command("plan")(plan.plan)
+app.command("nav")(nav.nav)
+app.command("eval")(nav.evaluate)
 app.command("up")(system.up)
 app.command("down")(system.down)
 app.command("serve")(system.serve)

@@ -27,15 +27,16 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
 from collections.abc import Sequence
 
 from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
+    BEYOND,
     Similarity,
     all_landmarks,
     colour_factor,
+    described_names,
     direction_of,
     is_room,
     lexical_similarity,
@@ -49,22 +50,10 @@ STUCK_STEPS = 3
 NEAR_M = 3.0
 TURN_MIN_DEG = 40.0
 
-_PART = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
-_DOOR = re.compile(r"doorway into (?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
-
 
 def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
     """(name, distance or None) of what a replay step shows: its objects, rooms and description parts."""
-    out: list[tuple[str, float | None]] = []
-    for part in step.seen.lower().split(";"):
-        part = part.strip()
-        m = _DOOR.search(part)
-        if m:
-            out.append((m.group(1), float(m.group(2))))
-            continue
-        m = _PART.match(part)
-        if m:
-            out.append((m.group(1), float(m.group(2))))
+    out = described_names(step.seen.split(BEYOND, 1)[0])
     named = {n for n, _ in out}
     out += [(o.lower(), None) for o in step.objects if o.lower() not in named]
     if step.room:

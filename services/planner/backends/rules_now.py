@@ -331,6 +331,23 @@ def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
 
 
 _DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
+_PART_RE = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
+BEYOND = "beyond it:"
+TRIED = "not this way"
+BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
+TRIED_PENALTY = 2.5
+
+
+def described_names(text: str) -> list[tuple[str, float | None]]:
+    """(name, metres) of each part of a description ("a white sofa 2.1 m ahead; a doorway into a
+    kitchen 3.0 m slightly left" -> white sofa 2.1, kitchen 3.0)."""
+    out: list[tuple[str, float | None]] = []
+    for part in text.lower().split(";"):
+        part = part.strip()
+        m = _DOOR_RE.search(part) or _PART_RE.match(part)
+        if m:
+            out.append((m.group(1).strip(), float(m.group(2))))
+    return out
 
 
 def doorway_distance(candidate: Candidate) -> float | None:
@@ -390,6 +407,17 @@ def _score(
                 s.landmark = mark
                 s.landmark_distance = waypoint_to(c, o.heading, o.distance)
     s.add(best, f"sees the {s.landmark}" if s.landmark else None)
+    low = c.description.lower()
+    if BEYOND in low:
+        past = described_names(low.split(BEYOND, 1)[1])
+        hits = [
+            LANDMARK_WEIGHT * BEYOND_WEIGHT * similarity(m, n) * colour_factor(m, n)
+            for m in objects_marks + enter
+            for n, _ in past
+        ]
+        s.add(max(hits, default=0.0), "shows a landmark beyond it")
+    if TRIED in low:
+        s.add(-TRIED_PENALTY, "was tried before")
     for mark in enter:
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")

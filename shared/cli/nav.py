@@ -1,0 +1,325 @@
+"""`tsnav nav` (one episode, narrated) and `tsnav eval` (a split, scored): the navigator's commands."""
+
+from __future__ import annotations
+
+import functools
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from tsnav.errors import UserError
+
+console = Console()
+
+STAGES_HELP = "now | forward,now | forward,now,backward (the full protocol)."
+BACKEND_HELP = "Reasoner for all three stages when this command starts the system: rules or openai."
+CACHE_HELP = "MLLM response cache: off, record, or replay (rerun with zero model calls)."
+
+
+def _config(
+    config: str | None,
+    overrides: list[str],
+    stages: str | None,
+    backend: str | None,
+    cache: str | None,
+    describer: str | None = None,
+):
+    from tsnav.config import load
+
+    flags: dict[str, Any] = {}
+    if stages is not None:
+        flags["nav.stages"] = stages
+    if backend is not None:
+        if backend not in ("rules", "openai"):
+            raise UserError(f"unknown backend {backend!r} (rules, openai)")
+        flags.update(
+            {"planner.forward_backend": backend, "planner.now_backend": backend, "judge.backend": backend}
+        )
+    if cache is not None:
+        if cache not in ("off", "record", "replay"):
+            raise UserError(f"unknown cache mode {cache!r} (off, record, replay)")
+        flags["llm.cache"] = cache
+    if describer is not None:
+        flags["nav.describer"] = describer
+    cfg = load(config, overrides, flags=flags)
+    try:
+        cfg.nav.stage_set()
+    except ValueError as exc:
+        raise UserError(f"--stages {cfg.nav.stages!r}: {exc}") from exc
+    return cfg
+
+
+def _check_backends(cfg, record_calls: list[dict]) -> None:
+    """A running system answers with its own backends: refuse results that would be mislabelled."""
+    want = {
+        "forward": cfg.planner.forward_backend,
+        "now": cfg.planner.now_backend,
+        "backward": cfg.judge.backend,
+    }
+    for call in record_calls:
+        stage, got = call.get("stage"), call.get("backend")
+        if stage in want and got != want[stage]:
+            raise UserError(
+                f"the running {'judge' if stage == 'backward' else 'planner'} answers {stage} with the "
+                f"{got!r} backend, not {want[stage]!r}: restart it with that backend, or drop --backend"
+            )
+
+
+def _say(text: str) -> None:
+    console.print(f"[dim]{text}[/]")
+
+
+def _metrics_table(rows: list[tuple[str, dict[str, Any]]], title: str) -> Table:
+    table = Table(title=title)
+    table.add_column("run")
+    for name in ("episodes", "TL", "NE", "nDTW", "OSR", "SR", "SPL", "SDTW"):
+        table.add_column(name, justify="right")
+    for label, s in rows:
+        if not s.get("episodes"):
+            table.add_row(label, "0", *["-"] * 7)
+            continue
+        table.add_row(
+            label,
+            str(s["episodes"]),
+            f"{s['TL']:.2f}",
+            f"{s['NE']:.2f}",
+            *(f"{100 * s[k]:.1f}" for k in ("nDTW", "OSR", "SR", "SPL", "SDTW")),
+        )
+    return table
+
+
+# ---------------------------------------------------------------------------------------------- nav
+def _narrate(event: dict[str, Any]) -> None:
+    kind = event["type"]
+    if kind == "plan":
+        console.print("[bold]plan[/]")
+        for i, s in enumerate(event["sub_instructions"]):
+            marks = f"  [dim]({', '.join(s['landmarks'])})[/]" if s["landmarks"] else ""
+            console.print(f"  {i + 1}. {s['text']}{marks}")
+    elif kind == "decision":
+        console.print(f"[cyan]now[/] sub-goal {event['sub_goal'] + 1}: {event['thought']}")
+    elif kind == "verdict":
+        applied = (
+            event["applied"]
+            if event["applied"] == event["decision"]
+            else f"{event['decision']} -> {event['applied']}"
+        )
+        console.print(
+            f"[magenta]backward[/] {applied} (confidence {event['confidence']}): {event['reasoning']}"
+        )
+    elif kind == "skill" and event["skill"] in ("backtrack", "look_around"):
+        console.print(f"[yellow]{event['skill']}[/]")
+    elif kind == "escalation":
+        console.print(f"[yellow]{event['skill']} budget spent: {event['to']}[/]")
+    elif kind == "result":
+        console.print(f"[bold]{event['end']}[/] after {event['decisions']} decisions")
+
+
+def nav(
+    instruction: str | None = typer.Argument(None, help="The instruction (omit with --episode)."),
+    scene: str | None = typer.Option(None, "--scene", help="House seed (or house file) for an instruction."),
+    start: str | None = typer.Option(
+        None, "--start", help="X,Y,HEADING (m, m, degrees anticlockwise from +x); default: the living room."
+    ),
+    episode: str | None = typer.Option(
+        None, "--episode", help="A benchmark episode, SPLIT:ID (id or index)."
+    ),
+    stages: str | None = typer.Option(None, "--stages", help=STAGES_HELP),
+    backend: str | None = typer.Option(None, "--backend", help=BACKEND_HELP),
+    cache: str | None = typer.Option(None, "--cache", help=CACHE_HELP),
+    out: Path | None = typer.Option(
+        None, "--out", help="Folder for the episode's files (default runs/nav-ID)."
+    ),
+    config: str | None = typer.Option(None, "--config", help="TOML configuration file."),
+    overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. nav.max_steps=30."),
+) -> None:
+    """Navigate one episode, printing the plan, each decision and verdict, and the metrics.
+
+    Examples: [bold]tsnav nav --episode val_unseen:3[/] ·
+    [bold]tsnav nav "Walk into the kitchen and stop at the fridge." --scene 2003[/]
+    """
+    from tsnav.dataset.episodes import find_episode
+    from tsnav.navigator.episode import FAULTS, score, spec_of
+    from tsnav.navigator.loop import EpisodeSpec, Navigator
+    from tsnav.navigator.system import system_for_run
+    from tsnav.services.sim.scenes import parse_pose
+
+    if (instruction is None) == (episode is None):
+        raise UserError("give an instruction with --scene, or --episode SPLIT:ID (not both)")
+    cfg = _config(config, overrides, stages, backend, cache)
+    ep = None
+    if episode is not None:
+        ep = find_episode(episode)
+        spec = spec_of(ep)
+    else:
+        if scene is None:
+            raise UserError("an instruction needs --scene SEED (a house seed, e.g. 2003)")
+        spec = EpisodeSpec(f"nav-{int(time.time())}", scene, None, 0.0, instruction)
+        if start is not None:
+            x, y, h = parse_pose(start)
+            spec = replace(spec, start_position=(x, y), start_heading=h)
+    folder = out or Path("runs") / f"nav-{spec.episode_id}"
+    folder.mkdir(parents=True, exist_ok=True)
+    console.print(f"[bold]{spec.episode_id}[/] in scene {spec.scene}: {spec.instruction}")
+    events: list[dict[str, Any]] = []
+    with system_for_run(cfg, 1, _say, log_dir=folder / "services") as client:
+
+        def sink(event: dict[str, Any]) -> None:
+            events.append(event)
+            client.publish(spec.episode_id, event)
+            _narrate(event)
+
+        navigator = Navigator(client, cfg.nav, 0, sink)
+        try:
+            result = navigator.run(spec)
+            _check_backends(cfg, result.calls)
+            record: dict[str, Any] = {"episode_id": spec.episode_id, "end": result.end, **result.usage()}
+            path = client.trajectory(0)["positions"]
+            if ep is not None:
+                scored, path = score(client, 0, ep, result.stopped)
+                record["metrics"] = scored
+        except FAULTS as exc:
+            raise UserError(f"the episode ended with an error: {exc}") from exc
+    with (folder / "events.jsonl").open("w") as f:
+        for e in events:
+            f.write(json.dumps(e, default=str) + "\n")
+    (folder / "record.json").write_text(json.dumps(record, indent=2, default=str) + "\n")
+    _draw_map(folder / "map.png", spec.scene, path, ep)
+    if ep is not None:
+        console.print(_metrics_table([(spec.episode_id, {"episodes": 1, **record["metrics"]})], "metrics"))
+    console.print(f"files in {folder}: events.jsonl, record.json, map.png")
+
+
+def _draw_map(path: Path, scene, executed, ep) -> None:
+    import cv2
+    import numpy as np
+
+    from tsnav.services.sim.scenes import load_scene
+    from tsnav.services.sim.topdown import draw_house
+
+    canvas = draw_house(load_scene(scene), ppm=50)
+    if ep is not None:
+        canvas.polyline(np.asarray(ep.reference_path), (60, 170, 60), 4)
+        gx, gy = ep.goal_position
+        u, v = canvas.px(gx, gy)
+        cv2.circle(canvas.image, (u, v), int(3.0 * canvas.ppm), (60, 170, 60), 1, cv2.LINE_AA)
+    pts = np.asarray(executed, dtype=float)
+    canvas.polyline(pts, (220, 60, 40), 2)
+    if len(pts):
+        canvas.agent(pts[-1, 0], pts[-1, 1], 0.0, (220, 60, 40))
+    cv2.imwrite(str(path), canvas.bgr())
+
+
+# ---------------------------------------------------------------------------------------------- eval
+def evaluate(
+    split: str = typer.Option(..., "--split", help="val_seen, val_unseen, test, rxr_val_unseen or train."),
+    episodes: int | None = typer.Option(None, "--episodes", help="Only the first N episodes of the split."),
+    stages: str | None = typer.Option(None, "--stages", help=STAGES_HELP),
+    backend: str | None = typer.Option(None, "--backend", help=BACKEND_HELP),
+    cache: str | None = typer.Option(None, "--cache", help=CACHE_HELP),
+    agent: str = typer.Option(
+        "three-step", "--agent", help="three-step (the method), or the baselines random and oracle."
+    ),
+    out: Path | None = typer.Option(None, "--out", help="Output folder (default runs/SPLIT-STAGES-BACKEND)."),
+    parallel: int = typer.Option(
+        1, "--parallel", min=1, max=16, help="Episodes at once, one sim worker each."
+    ),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue the run in --out, skipping finished episodes."
+    ),
+    config: str | None = typer.Option(None, "--config", help="TOML configuration file."),
+    overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. nav.max_steps=30."),
+) -> None:
+    """Evaluate the navigator on a split with VLN-CE metrics: episodes.jsonl, stats.json, a table.
+
+    Example: [bold]tsnav eval --split val_unseen --stages forward,now,backward --out runs/full[/]
+    """
+    from tsnav.dataset.episodes import dataset_id, load_split
+    from tsnav.navigator import baselines
+    from tsnav.navigator.episode import run_episode
+    from tsnav.navigator.evaluate import RunFolder
+    from tsnav.navigator.evaluate import evaluate as run_eval
+    from tsnav.navigator.system import system_for_run
+
+    cfg = _config(config, overrides, stages, backend, cache)
+    if agent not in baselines.AGENTS:
+        raise UserError(f"unknown agent {agent!r} ({', '.join(baselines.AGENTS)})")
+    eps = load_split(split)
+    if episodes is not None:
+        if episodes < 1:
+            raise UserError("--episodes must be at least 1")
+        eps = eps[:episodes]
+    backends = {
+        "forward": cfg.planner.forward_backend,
+        "now": cfg.planner.now_backend,
+        "backward": cfg.judge.backend,
+    }
+    label = "-".join(
+        ["rules" if set(backends.values()) == {"rules"} else "mixed", cfg.nav.stages.replace(",", "+")]
+    )
+    if agent != "three-step":
+        label = agent
+    folder_path = out or Path("runs") / f"{split}-{label}"
+    run = {
+        "split": split,
+        "dataset": dataset_id(split),
+        "episodes": [e.episode_id for e in eps],
+        "agent": agent,
+        "stages": cfg.nav.stages if agent == "three-step" else None,
+        "backends": backends if agent == "three-step" else None,
+        "model": cfg.llm.model or None,
+        "describer": cfg.nav.describer or cfg.perception.describer,
+        "predictor": cfg.perception.predictor,
+        "nav": {k: v for k, v in vars(cfg.nav).items() if k not in ("stages", "describer")},
+        "oracle": agent == "oracle",
+    }
+    folder = RunFolder(folder_path, run, resume)
+    done = folder.done()
+    todo = len([e for e in eps if e.episode_id not in done])
+    console.print(
+        f"[bold]{agent}[/] on {run['dataset']}: {len(eps)} episodes ({len(eps) - todo} done), "
+        f"stages {run['stages']}, backends {backends}, out {folder_path}"
+    )
+    runner = functools.partial(run_episode, agent=agent)
+    t0 = time.monotonic()
+    with (
+        system_for_run(cfg, parallel, _say, log_dir=folder_path / "services") as client,
+        Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("SR {task.fields[sr]}  SPL {task.fields[spl]}  errors {task.fields[errors]}"),
+            TimeElapsedColumn(),
+            console=console,
+        ) as progress,
+    ):
+        task = progress.add_task(split, total=len(eps), completed=len(eps) - todo, sr="-", spl="-", errors=0)
+
+        def on_record(record: dict[str, Any]) -> None:
+            if agent == "three-step" and record.get("status") == "ok":
+                _check_backends(cfg, [{"stage": k, "backend": v} for k, v in record["backends"].items()])
+            s = folder.stats(run["episodes"])
+            progress.update(
+                task,
+                advance=1,
+                sr=f"{100 * s['SR']:.1f}" if s.get("episodes") else "-",
+                spl=f"{100 * s['SPL']:.1f}" if s.get("episodes") else "-",
+                errors=s["errors"],
+            )
+
+        stats = run_eval(
+            client, eps, folder, cfg.nav, parallel, publish=client.publish, on_record=on_record, runner=runner
+        )
+    console.print(_metrics_table([(label, stats)], f"{split} ({run['dataset']})"))
+    if stats["errors"]:
+        console.print(
+            f"[red]{stats['errors']} episode(s) ended with an error[/]: {', '.join(stats['error_episodes'])}"
+        )
+    console.print(f"{time.monotonic() - t0:.0f} s · results in {folder_path}/stats.json and episodes.jsonl")

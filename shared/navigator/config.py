@@ -1,0 +1,49 @@
+"""Navigator settings, the `[nav]` section: stages, budgets and thresholds of the three-step loop."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+STAGES = ("forward", "now", "backward")
+
+
+def _help(text: str, default: Any) -> Any:
+    return field(default=default, metadata={"help": text})
+
+
+@dataclass(frozen=True)
+class NavConfig:
+    stages: str = _help(
+        "stages run: now (one sub-goal, no audit), forward,now (no audit) or forward,now,backward",
+        "forward,now,backward",
+    )
+    max_steps: int = _help("look-now decisions per episode; when spent the episode ends without STOP", 40)
+    max_subgoal_steps: int = _help(
+        "decisions on one sub-goal before it is taken as tentatively reached and audited", 8
+    )
+    distance_threshold_m: float = _help(
+        "a sub-goal is ready for the audit when look now estimates its landmark closer than this", 1.0
+    )
+    max_stays: int = _help("stay verdicts per sub-goal; the next one escalates to look-around", 2)
+    max_backtracks: int = _help("backtracks per episode; beyond, a backtrack verdict escalates", 3)
+    max_look_arounds: int = _help("look-arounds per episode; beyond, a look-around verdict continues", 3)
+    look_around_confidence: int = _help(
+        "a continue verdict with a confidence below this becomes a look-around (while any are left)", 3
+    )
+    send_views: bool = _help(
+        "send candidate view images to the planner (set with llm.images for multimodal models)", False
+    )
+    describer: str = _help("candidate describer asked of perception; empty: the service's default", "")
+
+    def stage_set(self) -> frozenset[str]:
+        """The stages as a set; ValueError for an unknown stage or a combination the method lacks."""
+        parts = frozenset(p.strip() for p in self.stages.split(",") if p.strip())
+        unknown = parts - set(STAGES)
+        if unknown:
+            raise ValueError(f"unknown stage(s) {', '.join(sorted(unknown))} (forward, now, backward)")
+        if "now" not in parts:
+            raise ValueError("the stages must include now (look now moves the agent)")
+        if "backward" in parts and "forward" not in parts:
+            raise ValueError("backward audits sub-goals, so it needs forward: use forward,now,backward")
+        return parts

@@ -1,0 +1,197 @@
+"""An evaluation over a split: episodes on N sim workers, results that survive a crash, resumable.
+
+The output folder holds
+- `run.json`: what the run is (split, dataset id, stages, backends, budgets); a folder holding another
+  run is refused, and `--resume` continues only the same run;
+- `episodes.jsonl`: one line per finished episode, flushed and fsynced as it finishes; a line cut by a
+  crash is dropped on resume; the newest line of an episode wins, so an episode that ended as `error`
+  and was rerun counts once;
+- `logs/<episode>.jsonl`: the episode's events;
+- `stats.json`: the VLN-CE aggregate over the episodes that ran (`status: ok`), episodes sorted by id, so
+  a resumed run ends with the same numbers as an uninterrupted one; errors are counted, not scored.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import threading
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from tsnav import metrics
+from tsnav.dataset.episodes import Episode
+from tsnav.errors import UserError
+from tsnav.navigator.client import ServiceGone
+from tsnav.navigator.config import NavConfig
+from tsnav.navigator.episode import run_episode
+
+REQUIRED = ("sim", "perception", "planner", "judge")
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+
+
+class RunFolder:
+    """The output folder of one evaluation run."""
+
+    def __init__(self, out: Path, run: dict[str, Any], resume: bool):
+        self.out = Path(out)
+        self.episodes_file = self.out / "episodes.jsonl"
+        self.logs = self.out / "logs"
+        self._lock = threading.Lock()
+        run_file = self.out / "run.json"
+        if run_file.exists() or self.episodes_file.exists():
+            if not resume:
+                raise UserError(
+                    f"{self.out} holds another run's results; pass --resume to continue that run, "
+                    "or choose another --out"
+                )
+            try:
+                before = json.loads(run_file.read_text())
+            except (OSError, json.JSONDecodeError) as exc:
+                raise UserError(f"{run_file} cannot be read ({exc}); it is not a tsnav run folder") from exc
+            differ = sorted(k for k in set(before) | set(run) if before.get(k) != run.get(k))
+            if differ:
+                raise UserError(
+                    f"--resume: {self.out} holds a different run (it differs in {', '.join(differ)}); "
+                    "choose another --out"
+                )
+        self.logs.mkdir(parents=True, exist_ok=True)
+        run_file.write_text(json.dumps(run, indent=2, sort_keys=True) + "\n")
+        self.records = self._read()
+
+    def _read(self) -> dict[str, dict[str, Any]]:
+        """The newest record of each episode; a partial last line (a crash mid-write) is cut off."""
+        if not self.episodes_file.exists():
+            return {}
+        raw = self.episodes_file.read_bytes()
+        lines = raw.split(b"\n")
+        good, records = 0, {}
+        for line in lines:
+            if not line.strip():
+                good += len(line) + 1
+                continue
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                break
+            records[rec["episode_id"]] = rec
+            good += len(line) + 1
+        if good < len(raw):
+            with self.episodes_file.open("r+b") as f:
+                f.truncate(good)
+        return records
+
+    def done(self) -> set[str]:
+        return {i for i, r in self.records.items() if r.get("status") == "ok"}
+
+    def append(self, record: dict[str, Any]) -> None:
+        line = (_json(record) + "\n").encode()
+        with self._lock:
+            with self.episodes_file.open("ab") as f:
+                f.write(line)
+                f.flush()
+                os.fsync(f.fileno())
+            self.records[record["episode_id"]] = record
+
+    def event_log(self, episode_id: str):
+        return (self.logs / f"{episode_id}.jsonl").open("w")
+
+    def stats(self, episode_ids: list[str]) -> dict[str, Any]:
+        return summarise([self.records[i] for i in sorted(episode_ids) if i in self.records])
+
+    def write_stats(self, episode_ids: list[str]) -> dict[str, Any]:
+        stats = self.stats(episode_ids)
+        tmp = self.out / "stats.json.tmp"
+        tmp.write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        tmp.replace(self.out / "stats.json")
+        return stats
+
+
+def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """VLN-CE aggregate of the ok records (rates as fractions 0-1), plus usage per episode and errors."""
+    ok = [r for r in records if r.get("status") == "ok"]
+    errors = [r["episode_id"] for r in records if r.get("status") != "ok"]
+    out: dict[str, Any] = {"episodes": len(ok), "errors": len(errors), "error_episodes": errors}
+    if ok:
+        out.update(metrics.aggregate([r["metrics"] for r in ok]))
+        n = len(ok)
+        for key in ("calls", "input_tokens", "output_tokens", "decisions", "fallbacks"):
+            out[f"{key}_per_episode"] = sum(r.get(key, 0) for r in ok) / n
+        out["latency_ms_per_episode"] = sum(r.get("latency_ms", 0.0) for r in ok) / n
+        out["wall_s_per_episode"] = sum(r.get("wall_s", 0.0) for r in ok) / n
+    return out
+
+
+def evaluate(
+    services,
+    episodes: list[Episode],
+    folder: RunFolder,
+    cfg: NavConfig,
+    parallel: int = 1,
+    publish: Callable[[str, dict], None] | None = None,
+    on_record: Callable[[dict[str, Any]], None] | None = None,
+    wait_back_s: float = 120.0,
+    runner: Callable[..., tuple[dict, Any]] = run_episode,
+) -> dict[str, Any]:
+    """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1; returns stats.
+
+    An episode whose service vanishes ends as `error`; its worker then waits up to `wait_back_s` for
+    every service to be back before taking the next episode, and stops if they do not come back (the
+    rest can be run later with --resume).
+    """
+    ids = [e.episode_id for e in episodes]
+    todo: queue.Queue[Episode] = queue.Queue()
+    done = folder.done()
+    for ep in episodes:
+        if ep.episode_id not in done:
+            todo.put(ep)
+    failures: list[BaseException] = []
+
+    def work(worker: int) -> None:
+        while not failures:
+            try:
+                ep = todo.get_nowait()
+            except queue.Empty:
+                return
+            with folder.event_log(ep.episode_id) as log:
+
+                def sink(event: dict[str, Any], log=log, ep=ep) -> None:
+                    log.write(_json(event) + "\n")
+                    if publish is not None:
+                        publish(ep.episode_id, event)
+
+                try:
+                    record, _ = runner(services, cfg, ep, worker=worker, sink=sink)
+                except Exception as exc:  # a bug in this episode: say so in its record and go on
+                    log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
+                    record = {
+                        "episode_id": ep.episode_id,
+                        "scene": ep.scene,
+                        "worker": worker,
+                        "status": "error",
+                        "error": f"internal {type(exc).__name__}: {exc} (traceback in logs/{ep.episode_id}.jsonl)",
+                    }
+            folder.append(record)
+            if on_record is not None:
+                on_record(record)
+            if record["status"] != "ok" and hasattr(services, "wait_for"):
+                missing = services.wait_for(list(REQUIRED), wait_back_s)
+                if missing:
+                    failures.append(ServiceGone(missing[0], f"not back after {wait_back_s:.0f} s"))
+                    return
+
+    threads = [threading.Thread(target=work, args=(w,), name=f"eval-{w}") for w in range(parallel)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    stats = folder.write_stats(ids)
+    if failures:
+        raise failures[0]
+    return stats

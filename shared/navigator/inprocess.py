@@ -1,0 +1,68 @@
+"""The services' cores called directly in this process, with the same methods as `SystemClient`.
+
+For unit tests of the loop and for profiling it: the same SimWorker, Perception, Planner and Judge that
+the services run, minus the transport. Evaluations (`tsnav nav`, `tsnav eval`) always go over Zenoh.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from tsnav.config import TsnavConfig
+
+
+class InProcessServices:
+    def __init__(self, cfg: TsnavConfig | None = None, workers: int = 1):
+        from tsnav.services.perception.core import Perception
+        from tsnav.services.planner.core import Judge, Planner
+        from tsnav.services.sim.service import SimWorker
+
+        cfg = cfg or TsnavConfig()
+        self.sims = [SimWorker(w, cfg.sim) for w in range(workers)]
+        self.perception = Perception(cfg.perception)
+        self.planner = Planner(cfg.planner, cfg.llm)
+        self.judge = Judge(cfg.judge, cfg.llm)
+        self.events: list[dict[str, Any]] = []
+
+    def close(self) -> None:
+        for s in self.sims:
+            s.close()
+
+    def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
+        return self.sims[worker].handle("reset", {"episode": episode, "panorama": panorama})
+
+    def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict[str, Any]:
+        msg = {"move_to": {"heading": float(heading), "distance": float(distance)}, "panorama": panorama}
+        return self.sims[worker].handle("act", msg)
+
+    def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]:
+        return self.sims[worker].handle("act", {"action": name, "panorama": panorama})
+
+    def trajectory(self, worker: int) -> dict[str, Any]:
+        return self.sims[worker].handle("trajectory", {})
+
+    def geodesic(self, worker: int, goal, positions: np.ndarray | None = None) -> np.ndarray:
+        msg: dict[str, Any] = {"goal": [float(goal[0]), float(goal[1])]}
+        if positions is not None:
+            msg["positions"] = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+        return self.sims[worker].handle("geodesic", msg)["distances"]
+
+    def candidates(self, panorama: dict[str, Any], describer: str = "") -> list[dict[str, Any]]:
+        msg: dict[str, Any] = {"panorama": panorama}
+        if describer:
+            msg["describer"] = describer
+        return self.perception.candidates(msg)["candidates"]
+
+    def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+        return self.planner.forward({"instruction": instruction, "candidates": candidates or []})
+
+    def now(self, **fields: Any) -> dict[str, Any]:
+        return self.planner.now(fields)
+
+    def backward(self, **fields: Any) -> dict[str, Any]:
+        return self.judge.backward(fields)
+
+    def publish(self, episode_id: str, event: dict[str, Any]) -> None:
+        self.events.append(event)

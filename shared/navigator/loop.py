@@ -1,0 +1,393 @@
+"""The three-step loop (paper section 3, DESIGN.md's navigator loop) over the services, one episode.
+
+    obs <- sim.reset; plan <- planner.forward (or the whole instruction in `now` mode)
+    for each sub-goal: look now until complete / closer than the threshold / its step budget,
+                       then judge.backward -> continue | stay | backtrack | look_around
+
+The navigator knows only what an agent may: the instruction, its observations, the candidates'
+descriptions and its own moves. Every move is real low-level driving in the sim (15-degree turns and
+0.25 m steps with collisions), so backtracking and looking around count in TL and nDTW, as for a robot.
+
+Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
+- continue: the sub-goal is confirmed here; this pose becomes the last reliable waypoint x_r; the next
+  sub-goal starts (after the last one: STOP).
+- stay: remain at x_t and query look now again for the same sub-goal, trajectory unchanged. After
+  `max_stays` stays on one sub-goal the next stay escalates to look-around (or continue when none left).
+- backtrack: drive back through the visited waypoints to x_r, truncate the remembered trajectory to
+  tau[0:r], and resume the sub-goal, telling look now which way from x_r led astray. Beyond
+  `max_backtracks`, or with nothing to undo, it escalates to look-around (or continue).
+- look_around: drive to each candidate around x_t, take its observation and description, drive back
+  to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
+  `max_look_arounds` it continues.
+A continue with confidence below `look_around_confidence` becomes a look-around while any are left.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from tsnav.navigator.config import NavConfig
+
+EventSink = Callable[[dict[str, Any]], None]
+
+
+class Services(Protocol):
+    """What the loop needs of a system (navigator.client.SystemClient is the Zenoh one)."""
+
+    def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]: ...
+    def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict: ...
+    def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]: ...
+    def candidates(self, panorama: dict[str, Any], describer: str = "") -> list[dict[str, Any]]: ...
+    def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict: ...
+    def now(self, **fields: Any) -> dict[str, Any]: ...
+    def backward(self, **fields: Any) -> dict[str, Any]: ...
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What the navigator is told: where it starts and what to do (never the goal)."""
+
+    episode_id: str
+    scene: int | str
+    start_position: tuple[float, float] | None  # None: the house's default spot
+    start_heading: float
+    instruction: str
+
+    def reset_map(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "scene": self.scene,
+            "start_heading": float(self.start_heading),
+            "episode_id": self.episode_id,
+        }
+        if self.start_position is not None:
+            out["start_position"] = [float(v) for v in self.start_position]
+        return out
+
+
+@dataclass
+class Visit:
+    """One pose of the remembered trajectory tau and how the agent got there."""
+
+    x: float
+    y: float
+    heading: float
+    seen: str = ""  # the description of the candidate walked to
+    room: str | None = None  # the room the agent is in here, as described
+    objects: tuple[str, ...] = ()
+    distance_m: float = 0.0
+    turn_deg: float = 0.0
+
+    def replay(self) -> dict[str, Any]:
+        return {
+            "seen": self.seen,
+            "room": self.room,
+            "distance_m": round(self.distance_m, 2),
+            "turn_deg": round(self.turn_deg, 1),
+            "objects": list(self.objects),
+        }
+
+
+@dataclass
+class NavResult:
+    episode_id: str
+    stopped: bool
+    end: str  # why the episode ended: stopped, step budget, no way
+    decisions: int = 0
+    sub_goals: int = 0
+    sub_goals_done: int = 0
+    stays: int = 0
+    backtracks: int = 0
+    look_arounds: int = 0
+    calls: list[dict[str, Any]] = field(default_factory=list)
+    plan: list[dict[str, Any]] = field(default_factory=list)
+
+    def usage(self) -> dict[str, Any]:
+        """MLLM calls, tokens, latency and fallbacks of the episode."""
+        return {
+            "calls": len(self.calls),
+            "input_tokens": sum(c.get("input_tokens", 0) for c in self.calls),
+            "output_tokens": sum(c.get("output_tokens", 0) for c in self.calls),
+            "latency_ms": round(sum(c.get("latency_ms", 0.0) for c in self.calls), 1),
+            "fallbacks": sum(bool(c.get("fallback")) for c in self.calls),
+        }
+
+
+def wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def clockwise_to(pose: dict[str, float], x: float, y: float) -> tuple[float, float]:
+    """(relative heading clockwise-positive, distance) from a pose to a point."""
+    dx, dy = x - pose["x"], y - pose["y"]
+    return wrap(pose["heading"] - math.atan2(dy, dx)), math.hypot(dx, dy)
+
+
+class Navigator:
+    """Runs episodes on one sim worker through `services`; each event also goes to `sink`."""
+
+    def __init__(self, services: Services, cfg: NavConfig, worker: int = 0, sink: EventSink | None = None):
+        self.s = services
+        self.cfg = cfg
+        self.stages = cfg.stage_set()
+        self.worker = worker
+        self.sink = sink
+
+    # ------------------------------------------------------------------ plumbing
+    def _emit(self, kind: str, **fields: Any) -> None:
+        if self.sink is not None:
+            self.sink({"type": kind, "episode_id": self._ep, "t": round(time.time(), 3), **fields})
+
+    def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
+        return self.s.candidates(obs["panorama"], self.cfg.describer)
+
+    def _for_planner(self, cands: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        keep = ("view", "view_jpeg") if self.cfg.send_views else ()
+        return [{k: v for k, v in c.items() if k not in ("view", "view_jpeg") or k in keep} for c in cands]
+
+    def _drive_to(self, x: float, y: float, panorama: bool) -> dict[str, Any]:
+        heading, distance = clockwise_to(self._pose, x, y)
+        obs = self.s.move_to(self.worker, heading, distance, panorama=panorama)
+        self._pose = obs["pose"]
+        self._emit("move", to=[round(x, 3), round(y, 3)], pose=self._pose, collided=obs.get("collided"))
+        return obs
+
+    def _retrace(self, visits: list[Visit]) -> dict[str, Any]:
+        """Drives back through `visits` (newest first given), observing only at the last one."""
+        obs: dict[str, Any] = {}
+        for k, v in enumerate(visits):
+            obs = self._drive_to(v.x, v.y, panorama=k == len(visits) - 1)
+        return obs
+
+    # ------------------------------------------------------------------ the loop
+    def run(self, spec: EpisodeSpec) -> NavResult:
+        self._ep = spec.episode_id
+        cfg = self.cfg
+        obs = self.s.reset(self.worker, spec.reset_map())
+        self._pose = obs["pose"]
+        cands = self._perceive(obs)
+        result = NavResult(spec.episode_id, stopped=False, end="step budget")
+
+        if "forward" in self.stages:
+            fw = self.s.forward(spec.instruction, self._for_planner(cands) if cfg.send_views else None)
+            result.calls.append(fw["call"])
+            plan = [{"text": s["text"], "landmarks": list(s["landmarks"])} for s in fw["sub_instructions"]]
+        else:
+            plan = [{"text": spec.instruction, "landmarks": []}]
+        result.plan, result.sub_goals = plan, len(plan)
+        self._emit("plan", sub_instructions=plan, call=result.calls[-1] if result.calls else None)
+
+        tau: list[Visit] = [Visit(self._pose["x"], self._pose["y"], self._pose["heading"])]
+        reliable = 0  # index r of x_r in tau
+        history: list[str] = []
+        k = 0
+        notes: dict[
+            int, str
+        ] = {}  # what the agent learnt about candidates of this pose (look-around, backtrack)
+        while k < len(plan) and result.decisions < cfg.max_steps:
+            goal = plan[k]
+            stays = 0
+            steps_here = 0
+            while result.decisions < cfg.max_steps:
+                if not cands:
+                    obs = self.s.move_to(self.worker, math.pi, 0.0)  # a dead end: turn around and look
+                    self._pose = obs["pose"]
+                    result.decisions += 1
+                    cands = self._perceive(obs)
+                    history.append(f"step {result.decisions}: no way on; turned around")
+                    self._emit("decision", sub_goal=k, choice=None, thought="no candidates: turned around")
+                    if not cands:
+                        result.end = "no way"
+                        break
+                    continue
+                shown = self._annotated(cands, notes)
+                d = self.s.now(
+                    sub_instruction=goal["text"],
+                    landmarks=goal["landmarks"],
+                    next_sub_instruction=plan[k + 1]["text"] if k + 1 < len(plan) else None,
+                    history=history[-12:],
+                    candidates=self._for_planner(shown),
+                )
+                result.calls.append(d["call"])
+                result.decisions += 1
+                steps_here += 1
+                chosen = cands[d["choice"]]
+                self._emit(
+                    "decision",
+                    sub_goal=k,
+                    choice=d["choice"],
+                    thought=d["thought"],
+                    distance_m=d["distance_m"],
+                    complete=d["complete"],
+                    heading=chosen["heading"],
+                    call=d["call"],
+                )
+                before = dict(self._pose)
+                obs = self.s.move_to(self.worker, chosen["heading"], chosen["distance"])
+                self._pose = obs["pose"]
+                notes = {}
+                cands = self._perceive(obs)
+                moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
+                here = cands[0].get("room") if cands else None
+                tau.append(
+                    Visit(
+                        self._pose["x"],
+                        self._pose["y"],
+                        self._pose["heading"],
+                        seen=chosen.get("description", ""),
+                        room=here,
+                        objects=tuple(o["name"] for o in chosen.get("objects", [])),
+                        distance_m=moved,
+                        turn_deg=math.degrees(chosen["heading"]),
+                    )
+                )
+                history.append(
+                    f"step {result.decisions}: went {chosen.get('heading_word') or 'on'} {moved:.1f} m"
+                    f" towards {chosen.get('description') or 'the open way'}"
+                    + (" (blocked on the way)" if obs.get("collided") else "")
+                )
+                self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
+                reached = d["complete"] or d["distance_m"] < cfg.distance_threshold_m
+                if not reached and steps_here < cfg.max_subgoal_steps:
+                    continue
+                if "backward" not in self.stages:
+                    k += 1
+                    break
+                verdict = self._audit(plan, k, tau, reliable, result)
+                if verdict == "stay" and stays >= cfg.max_stays:
+                    verdict = self._escalate("stay", result)
+                if verdict == "backtrack":
+                    if result.backtracks >= cfg.max_backtracks or len(tau) - 1 <= reliable:
+                        verdict = self._escalate("backtrack", result)
+                    else:
+                        result.backtracks += 1
+                        steps_here = 0
+                        origin, first = tau[reliable], tau[reliable + 1]
+                        wrong_yaw = math.atan2(first.y - origin.y, first.x - origin.x)
+                        obs = self._retrace(list(reversed(tau[reliable:-1])))
+                        del tau[reliable + 1 :]
+                        cands = self._perceive(obs)
+                        notes = self._near_yaw(cands, wrong_yaw, "tried before and went back: not this way")
+                        history.append(
+                            f"went back to where step {reliable} ended: the way taken from there was wrong"
+                        )
+                        self._emit("skill", skill="backtrack", to=reliable, pose=self._pose)
+                        continue
+                if verdict == "look_around":
+                    if result.look_arounds >= cfg.max_look_arounds:
+                        verdict = "continue"
+                    else:
+                        result.look_arounds += 1
+                        sightings, cands = self._look_around(cands)
+                        history.append(
+                            f"looked around from step {result.decisions}: "
+                            + ("; ".join(f"beyond {w}: {t}" for w, t in sightings.values()) or "nothing")
+                        )
+                        notes = {i: f"beyond it: {t}" for i, (_, t) in sightings.items()}
+                        self._emit("skill", skill="look_around", seen={str(i): t for i, t in notes.items()})
+                        steps_here = 0
+                        continue
+                if verdict == "stay":
+                    stays += 1
+                    result.stays += 1
+                    steps_here = 0
+                    self._emit("skill", skill="stay")
+                    continue
+                # continue
+                self._emit("skill", skill="continue", sub_goal=k)
+                reliable = len(tau) - 1
+                k += 1
+                break
+            if result.end == "no way":
+                break
+        result.sub_goals_done = k
+        if k >= len(plan):
+            self.s.action(self.worker, "STOP")
+            result.stopped, result.end = True, "stopped"
+        self._emit("result", stopped=result.stopped, end=result.end, decisions=result.decisions)
+        return result
+
+    # ------------------------------------------------------------------ meta-skills
+    def _audit(self, plan: list[dict], k: int, tau: list[Visit], reliable: int, result: NavResult) -> str:
+        v = self.s.backward(
+            finished=[p["text"] for p in plan[:k]],
+            current=plan[k]["text"],
+            current_landmarks=plan[k]["landmarks"],
+            replay=[t.replay() for t in tau[1:]],
+        )
+        result.calls.append(v["call"])
+        decision = v["decision"]
+        if (
+            decision == "continue"
+            and v["confidence"] < self.cfg.look_around_confidence
+            and result.look_arounds < self.cfg.max_look_arounds
+        ):
+            decision = "look_around"
+        self._emit(
+            "verdict",
+            sub_goal=k,
+            decision=v["decision"],
+            applied=decision,
+            confidence=v["confidence"],
+            followed_in_order=v["followed_in_order"],
+            missed=v["missed"],
+            reasoning=v["reasoning"],
+            call=v["call"],
+        )
+        return decision
+
+    def _escalate(self, skill: str, result: NavResult) -> str:
+        """A stay or backtrack beyond its budget: look around while any are left, else continue."""
+        out = "look_around" if result.look_arounds < self.cfg.max_look_arounds else "continue"
+        self._emit("escalation", skill=skill, to=out)
+        return out
+
+    def _look_around(self, cands: list[dict[str, Any]]) -> tuple[dict[int, tuple[str, str]], list[dict]]:
+        """Visits each candidate, describes what lies beyond it, drives back to x_t and looks again.
+
+        Returns the sightings keyed by the index of the matching candidate of the new look at x_t (the
+        agent's heading differs after the round trips, so candidates are matched by world direction).
+        """
+        home = dict(self._pose)
+        seen: list[tuple[float, str, str]] = []  # (world yaw, heading word, what lies beyond)
+        obs: dict[str, Any] = {}
+        for i, c in enumerate(cands):
+            yaw = home["heading"] - c["heading"]
+            obs = self.s.move_to(self.worker, wrap(self._pose["heading"] - yaw), c["distance"])
+            self._pose = obs["pose"]
+            self._emit("move", pose=self._pose, collided=obs.get("collided"), look_around=i)
+            ahead = sorted(self._perceive(obs), key=lambda t: abs(t["heading"]))[:2]
+            text = "; ".join(t["description"] for t in ahead if t.get("description")) or "nothing new"
+            seen.append((yaw, c.get("heading_word", ""), text))
+            obs = self._drive_to(home["x"], home["y"], panorama=i == len(cands) - 1)
+        again = self._perceive(obs) if obs else cands
+        out: dict[int, tuple[str, str]] = {}
+        for yaw, word, text in seen:
+            if not again:
+                break
+            rel = [abs(wrap(self._pose["heading"] - yaw - a["heading"])) for a in again]
+            j = min(range(len(again)), key=rel.__getitem__)
+            if rel[j] < math.radians(30) and j not in out:
+                out[j] = (again[j].get("heading_word") or word, text)
+        return out, again
+
+    def _near_yaw(self, cands: list[dict[str, Any]], yaw: float, note: str) -> dict[int, str]:
+        """{index: note} for the candidate pointing along world yaw `yaw` (within 30 degrees), if any."""
+        off = [abs(wrap(self._pose["heading"] - yaw - c["heading"])) for c in cands]
+        j = min(range(len(cands)), key=off.__getitem__) if cands else None
+        return {j: note} if j is not None and off[j] < math.radians(30) else {}
+
+    @staticmethod
+    def _annotated(cands: list[dict[str, Any]], notes: dict[int, str]) -> list[dict[str, Any]]:
+        """Candidates with what the agent learnt about them appended to their descriptions."""
+        if not notes:
+            return cands
+        return [
+            {**c, "description": "; ".join(p for p in (c.get("description", ""), notes[i]) if p)}
+            if i in notes
+            else c
+            for i, c in enumerate(cands)
+        ]
