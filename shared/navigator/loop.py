@@ -16,8 +16,8 @@ Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
 - backtrack: drive back through the visited waypoints to x_r, truncate the remembered trajectory to
   tau[0:r], and resume the sub-goal, telling look now which way from x_r led astray. Beyond
   `max_backtracks`, or with nothing to undo, it escalates to look-around (or continue).
-- look_around: drive to each candidate around x_t, take its observation and description, drive back
-  to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
+- look_around: drive to each candidate around x_t (up to `look_around_candidates`, those nearest the
+  agent's heading first), take its observation and description, drive back to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
   `max_look_arounds` it continues.
 A continue with confidence below `look_around_confidence` becomes a look-around while any are left.
 """
@@ -354,7 +354,8 @@ class Navigator:
         home = dict(self._pose)
         seen: list[tuple[float, str, str]] = []  # (world yaw, heading word, what lies beyond)
         obs: dict[str, Any] = {}
-        for i, c in enumerate(cands):
+        visit = sorted(cands, key=lambda c: abs(c["heading"]))[: self.cfg.look_around_candidates]
+        for i, c in enumerate(visit):
             yaw = home["heading"] - c["heading"]
             obs = self.s.move_to(self.worker, wrap(self._pose["heading"] - yaw), c["distance"])
             self._pose = obs["pose"]
@@ -362,7 +363,7 @@ class Navigator:
             ahead = sorted(self._perceive(obs), key=lambda t: abs(t["heading"]))[:2]
             text = "; ".join(t["description"] for t in ahead if t.get("description")) or "nothing new"
             seen.append((yaw, c.get("heading_word", ""), text))
-            obs = self._drive_to(home["x"], home["y"], panorama=i == len(cands) - 1)
+            obs = self._drive_to(home["x"], home["y"], panorama=i == len(visit) - 1)
         again = self._perceive(obs) if obs else cands
         out: dict[int, tuple[str, str]] = {}
         for yaw, word, text in seen:

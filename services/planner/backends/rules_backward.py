@@ -39,6 +39,7 @@ from tsnav.services.planner.backends.rules_now import (
     described_names,
     direction_of,
     is_room,
+    is_structure,
     lexical_similarity,
     room_goals,
 )
@@ -119,7 +120,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     in_order, followed, missed = _audit(request.finished, replay, similarity)
     marks = all_landmarks(request.current, request.current_landmarks)
     enter, leave, _ = room_goals(request.current, marks)
-    objects = [m for m in marks if not is_room(m)]
+    objects = [m for m in marks if not is_room(m) and not is_structure(m)]
     targets = objects or [m for m in marks if m not in leave]
     direction = direction_of(request.current)
     recent = replay[-RECENT_STEPS:]

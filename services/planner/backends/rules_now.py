@@ -213,6 +213,15 @@ def is_room(landmark: str) -> bool:
     return concepts(landmark).room
 
 
+STRUCTURE = frozenset({"door", "doorway", "entrance", "entryway", "opening", "archway", "exit", "threshold"})
+
+
+def is_structure(landmark: str) -> bool:
+    """A doorway-like landmark: what a description shows as "a doorway into …", not as an object."""
+    words = tokens(landmark)
+    return bool(words) and singular(words[-1]) in STRUCTURE
+
+
 def same_room(a: str | None, b: str | None, similarity: Similarity = lexical_similarity) -> bool:
     return bool(a) and bool(b) and similarity(a, b) >= 1.0  # type: ignore[arg-type]
 
@@ -334,8 +343,26 @@ _DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
 _PART_RE = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
 BEYOND = "beyond it:"
 TRIED = "not this way"
+AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
+DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
 TRIED_PENALTY = 2.5
+
+
+def _standing_at(cands: Iterable[Candidate], marks: list[str], similarity: Similarity) -> str | None:
+    """The sub-instruction's last object landmark if some candidate sees it within AT_RADIUS of the agent."""
+    if not marks:
+        return None
+    goal = marks[-1]
+    for c in cands:
+        for o in c.objects:
+            if (
+                o.distance <= AT_RADIUS
+                and similarity(goal, o.name) >= 0.99
+                and colour_factor(goal, o.name) >= 1
+            ):
+                return goal
+    return None
 
 
 def described_names(text: str) -> list[tuple[str, float | None]]:
@@ -391,8 +418,11 @@ def _score(
     direction: Direction | None,
     back_penalty: float,
     similarity: Similarity,
+    doorway: bool = False,
 ) -> _Score:
     s = _Score(reasons=[])
+    if doorway and c.leads_to is not None:
+        s.add(DOORWAY_WEIGHT, f"goes through a doorway into the {c.leads_to}")
     best = 0.0
     for k, mark in enumerate(objects_marks):
         weight = LANDMARK_WEIGHT * (1.0 if k == len(objects_marks) - 1 else 0.8)  # the last is the goal
@@ -463,16 +493,31 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     text = request.sub_instruction
     marks = all_landmarks(text, request.landmarks)
     enter, leave, mention = room_goals(text, marks)
-    object_marks = [m for m in marks if not is_room(m)]
+    object_marks = [m for m in marks if not is_room(m) and not is_structure(m)]
+    doorway = any(is_structure(m) for m in marks)
     direction = direction_of(text)
     went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
+    words = set(tokens(text))
+    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
+    at = None if stop_like else _standing_at(cands, object_marks, similarity)
+    if at is not None and direction is not None:
+        # "turn left at the painting", the painting within reach: the turn is what is left to do
+        k = min(range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
+        c = cands[k]
+        return NowAnswer(
+            thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m, so the '{direction.word}' turn is due: "
+            f"candidate {c.index} ({c.heading_word}, {c.distance:.1f} m).",
+            distance_m=0.0,
+            choice=k,
+            complete=True,
+        )
     scores = [
-        _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity) for c in cands
+        _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway)
+        for c in cands
     ]
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
     chosen, s = cands[k], scores[k]
-    words = set(tokens(text))
 
     if s.landmark is not None and s.landmark_distance is not None:
         distance = s.landmark_distance
@@ -483,10 +528,11 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     else:
         distance = DEFAULT_DISTANCE
 
-    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
     complete = False
     if object_marks and s.landmark is not None and stop_like:
         complete = distance <= REACH_RADIUS
+    elif object_marks and at is not None and not enter:
+        complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
     elif (enter or leave) and not object_marks:
         complete = s.room_reached
     elif direction is not None and direction.bare:

@@ -1,0 +1,175 @@
+"""The three-step loop on real cores (MuJoCo sim, learned waypoints, rules planner): each meta-skill's
+driving, the stage switches, and the information boundary of what the navigator sends."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tsnav.dataset.episodes import find_episode
+from tsnav.navigator.config import NavConfig
+from tsnav.navigator.episode import run_episode, spec_of
+from tsnav.navigator.inprocess import InProcessServices
+from tsnav.navigator.loop import Navigator
+
+EPISODE = "val_unseen:val_unseen_0003"
+
+
+class Recording:
+    """Real in-process services that record every request; `verdicts` scripts the judge (a test double
+    for the judge only, so a meta-skill can be forced): each backward call pops the next decision."""
+
+    def __init__(self, services: InProcessServices, verdicts: list[str] | None = None):
+        self.inner = services
+        self.verdicts = list(verdicts) if verdicts is not None else None
+        self.log: list[tuple[str, dict]] = []
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def reset(self, worker, episode, panorama=True):
+        self.log.append(("reset", {"episode": episode}))
+        return self.inner.reset(worker, episode, panorama)
+
+    def move_to(self, worker, heading, distance, panorama=True):
+        self.log.append(("move_to", {"heading": heading, "distance": distance}))
+        return self.inner.move_to(worker, heading, distance, panorama)
+
+    def forward(self, instruction, candidates=None):
+        self.log.append(("forward", {"instruction": instruction}))
+        return self.inner.forward(instruction, candidates)
+
+    def now(self, **fields):
+        self.log.append(("now", fields))
+        return self.inner.now(**fields)
+
+    def backward(self, **fields):
+        self.log.append(("backward", fields))
+        answer = self.inner.backward(**fields)
+        if self.verdicts:
+            answer = {**answer, "decision": self.verdicts.pop(0), "confidence": 9}
+        return answer
+
+    def pose(self) -> np.ndarray:
+        p = self.inner.sims[0].world.pose
+        return np.array([p.x, p.y])
+
+    def calls(self, op: str) -> list[dict]:
+        return [f for o, f in self.log if o == op]
+
+
+@pytest.fixture(scope="module")
+def services():
+    s = InProcessServices()
+    yield s
+    s.close()
+
+
+@pytest.fixture(scope="module")
+def episode():
+    return find_episode(EPISODE)
+
+
+def run(services, episode, verdicts=None, **cfg):
+    rec = Recording(services, verdicts)
+    events: list[dict] = []
+    result = Navigator(rec, NavConfig(**cfg), 0, events.append).run(spec_of(episode))
+    return rec, result, events
+
+
+def test_the_full_protocol_plans_decides_audits_and_stops(services, episode):
+    rec, result, events = run(services, episode)
+    kinds = [e["type"] for e in events]
+    assert kinds[0] == "plan" and kinds[-1] == "result"
+    assert {"decision", "verdict", "move", "skill"} <= set(kinds)
+    assert len(rec.calls("forward")) == 1 and rec.calls("backward")
+    assert result.stopped == services.sims[0].world.stopped
+    assert result.decisions == len(rec.calls("now")) <= NavConfig().max_steps
+    assert all(e["episode_id"] == episode.episode_id for e in events)
+
+
+def test_requests_carry_nothing_of_the_goal_or_reference_path(services, episode):
+    rec, _, _ = run(services, episode, max_steps=4)
+    text = repr(rec.log)
+    assert "goal" not in text and "reference" not in text and "geodesic" not in text
+    assert "start_position" in text  # the reset is the only place positions go
+
+
+def test_now_only_treats_the_instruction_as_one_sub_goal_without_audit(services, episode):
+    rec, result, events = run(services, episode, stages="now")
+    assert not rec.calls("forward") and not rec.calls("backward")
+    assert {c["sub_instruction"] for c in rec.calls("now")} == {episode.instruction}
+    assert result.sub_goals == 1 and events[0]["sub_instructions"][0]["text"] == episode.instruction
+
+
+def test_forward_now_advances_on_the_completion_estimate_without_audit(services, episode):
+    rec, result, _ = run(services, episode, stages="forward,now")
+    assert rec.calls("forward") and not rec.calls("backward")
+    assert (
+        len({c["sub_instruction"] for c in rec.calls("now")}) == result.sub_goals_done or not result.stopped
+    )
+
+
+def test_unknown_or_impossible_stages_are_refused():
+    for bad in ("sideways,now", "forward", "now,backward"):
+        with pytest.raises(ValueError):
+            NavConfig(stages=bad).stage_set()
+
+
+def test_stay_requeries_at_the_same_pose_and_escalates_after_its_budget(services, episode):
+    rec, result, events = run(services, episode, verdicts=["stay"] * 3, max_stays=2, max_steps=12)
+    # after each stay, the next look-now request is made before any move
+    ops = [o for o, _ in rec.log if o in ("backward", "now", "move_to")]
+    first = ops.index("backward")
+    assert ops[first + 1] == "now"
+    assert result.stays == 2
+    assert any(e["type"] == "escalation" and e["skill"] == "stay" for e in events)
+
+
+def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(services, episode):
+    rec, result, events = run(services, episode, verdicts=["continue", "backtrack"], max_steps=14)
+    assert result.backtracks == 1
+    confirmed = next(k for k, e in enumerate(events) if e["type"] == "skill" and e["skill"] == "continue")
+    x_r = [e for e in events[:confirmed] if e["type"] == "move"][-1]["pose"]
+    k = next(k for k, e in enumerate(events) if e["type"] == "skill" and e["skill"] == "backtrack")
+    backward = rec.calls("backward")
+    assert events[k]["to"] == len(backward[0]["replay"])  # r: the steps of tau when x_r was confirmed
+    retrace = [e for e in events[confirmed:k] if e["type"] == "move" and "to" in e]
+    assert retrace, "backtracking is driven, step by step"
+    pose = events[k]["pose"]  # within a forward step of x_r after turns and 0.25 m steps
+    assert math.hypot(pose["x"] - x_r["x"], pose["y"] - x_r["y"]) < 0.3
+    assert any("went back" in h for c in rec.calls("now") for h in c["history"])
+    if len(backward) >= 3:  # the audit after backtracking sees tau[0:r] plus what followed
+        assert len(backward[2]["replay"]) < len(backward[1]["replay"]) + result.decisions
+
+
+def test_look_around_visits_candidates_returns_and_tells_look_now(services, episode):
+    rec, result, events = run(services, episode, verdicts=["look_around"], max_steps=6)
+    assert result.look_arounds == 1
+    i = next(k for k, e in enumerate(events) if e["type"] == "skill" and e["skill"] == "look_around")
+    verdict = max(k for k in range(i) if events[k]["type"] == "verdict")
+    home = [e for e in events[:verdict] if e["type"] == "move"][-1]["pose"]
+    visits = [e for e in events[verdict:i] if e["type"] == "move" and "look_around" in e]
+    back = [e for e in events[verdict:i] if e["type"] == "move" and "to" in e]
+    assert visits and len(back) == len(visits) <= NavConfig().look_around_candidates
+    for v in visits:  # each visit really went somewhere
+        assert math.hypot(v["pose"]["x"] - home["x"], v["pose"]["y"] - home["y"]) > 0.5
+    last = back[-1]["pose"]
+    assert math.hypot(last["x"] - home["x"], last["y"] - home["y"]) < 0.3
+    nows = rec.calls("now")
+    asked = sum(e["type"] == "decision" for e in events[:i])  # the look-now requests before it
+    assert len(nows) > asked
+    later = nows[asked]
+    assert any("beyond it:" in c["description"] for c in later["candidates"])
+    assert any(h.startswith("looked around") for h in later["history"])
+
+
+def test_backtracking_and_looking_around_count_in_the_path_length(services, episode):
+    plain, _ = run_episode(services, NavConfig(max_steps=6, stages="forward,now"), episode)
+    rec = Recording(services, ["look_around"])
+    looked, _ = run_episode(rec, NavConfig(max_steps=6), episode)
+    steps = services.trajectory(0)["positions"]
+    assert looked["look_arounds"] == 1 and looked["low_level_steps"] == len(steps) - 1
+    assert looked["metrics"]["TL"] > plain["metrics"]["TL"] or looked["decisions"] < plain["decisions"]
