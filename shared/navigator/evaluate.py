@@ -154,7 +154,7 @@ def evaluate(
     failures: list[BaseException] = []
 
     def work(worker: int) -> None:
-        while not failures:
+        while not failures:  # after a failure, each worker stops once its episode is written
             try:
                 ep = todo.get_nowait()
             except queue.Empty:
@@ -168,7 +168,11 @@ def evaluate(
 
                 try:
                     record, _ = runner(services, cfg, ep, worker=worker, sink=sink)
-                except Exception as exc:  # a bug in this episode: say so in its record and go on
+                except BaseException as exc:
+                    if not isinstance(exc, Exception):  # interrupted or killed: stop, keep what is written
+                        failures.append(exc)
+                        return
+                    # a bug in this episode: say so in its record and go on
                     log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
                     record = {
                         "episode_id": ep.episode_id,
@@ -186,11 +190,19 @@ def evaluate(
                     failures.append(ServiceGone(missing[0], f"not back after {wait_back_s:.0f} s"))
                     return
 
-    threads = [threading.Thread(target=work, args=(w,), name=f"eval-{w}") for w in range(parallel)]
+    threads = [
+        threading.Thread(target=work, args=(w,), name=f"eval-{w}", daemon=True) for w in range(parallel)
+    ]
     for t in threads:
         t.start()
-    for t in threads:
-        t.join()
+    try:
+        for t in threads:
+            while t.is_alive():
+                t.join(0.2)
+    except KeyboardInterrupt as exc:  # Ctrl-C: the episodes running now finish, then the run stops
+        failures.append(exc)
+        for t in threads:
+            t.join()
     stats = folder.write_stats(ids)
     if failures:
         raise failures[0]

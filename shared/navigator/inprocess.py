@@ -6,6 +6,7 @@ the services run, minus the transport. Evaluations (`tsnav nav`, `tsnav eval`) a
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -21,33 +22,39 @@ class InProcessServices:
 
         cfg = cfg or TsnavConfig()
         self.sims = [SimWorker(w, cfg.sim) for w in range(workers)]
+        # one thread per worker, as in the sim service: an EGL context works only on its own thread
+        self._threads = [ThreadPoolExecutor(1, f"sim-worker-{w}") for w in range(workers)]
         self.perception = Perception(cfg.perception)
         self.planner = Planner(cfg.planner, cfg.llm)
         self.judge = Judge(cfg.judge, cfg.llm)
         self.events: list[dict[str, Any]] = []
 
     def close(self) -> None:
-        for s in self.sims:
-            s.close()
+        for sim, thread in zip(self.sims, self._threads, strict=True):
+            thread.submit(sim.close).result()
+            thread.shutdown()
+
+    def _sim(self, worker: int, op: str, msg: dict[str, Any]) -> dict[str, Any]:
+        return self._threads[worker].submit(self.sims[worker].handle, op, msg).result()
 
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
-        return self.sims[worker].handle("reset", {"episode": episode, "panorama": panorama})
+        return self._sim(worker, "reset", {"episode": episode, "panorama": panorama})
 
     def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict[str, Any]:
         msg = {"move_to": {"heading": float(heading), "distance": float(distance)}, "panorama": panorama}
-        return self.sims[worker].handle("act", msg)
+        return self._sim(worker, "act", msg)
 
     def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]:
-        return self.sims[worker].handle("act", {"action": name, "panorama": panorama})
+        return self._sim(worker, "act", {"action": name, "panorama": panorama})
 
     def trajectory(self, worker: int) -> dict[str, Any]:
-        return self.sims[worker].handle("trajectory", {})
+        return self._sim(worker, "trajectory", {})
 
     def geodesic(self, worker: int, goal, positions: np.ndarray | None = None) -> np.ndarray:
         msg: dict[str, Any] = {"goal": [float(goal[0]), float(goal[1])]}
         if positions is not None:
             msg["positions"] = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
-        return self.sims[worker].handle("geodesic", msg)["distances"]
+        return self._sim(worker, "geodesic", msg)["distances"]
 
     def candidates(self, panorama: dict[str, Any], describer: str = "") -> list[dict[str, Any]]:
         msg: dict[str, Any] = {"panorama": panorama}

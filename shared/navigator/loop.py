@@ -33,6 +33,7 @@ from typing import Any, Protocol
 from tsnav.navigator.config import NavConfig
 
 EventSink = Callable[[dict[str, Any]], None]
+BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 
 
 class Services(Protocol):
@@ -228,9 +229,14 @@ class Navigator:
                 before = dict(self._pose)
                 obs = self.s.move_to(self.worker, chosen["heading"], chosen["distance"])
                 self._pose = obs["pose"]
-                notes = {}
                 cands = self._perceive(obs)
                 moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
+                notes = {}
+                if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
+                    # hardly moved: tell look now that this way is blocked (the sim's collision feedback)
+                    notes = self._near_yaw(
+                        cands, before["heading"] - chosen["heading"], "blocked: not this way"
+                    )
                 here = cands[0].get("room") if cands else None
                 tau.append(
                     Visit(

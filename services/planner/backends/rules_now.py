@@ -253,6 +253,9 @@ def direction_of(text: str) -> Direction | None:
         r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b", low
     ):
         return Direction(math.pi, 1.0, "around", _is_bare(low))
+    turns = re.findall(r"\bturn(?:ing)?\s+(?:to\s+(?:the|your)\s+)?(left|right)\b", low)
+    if len(turns) >= 2 and len(set(turns)) == 1:  # "turn right, turn right": two quarter turns
+        return Direction(math.pi, 1.0, "around", _is_bare(low))
     for m in _DIR_RE.finditer(low):
         verb, word = m.group(1), re.sub(r"\s+", " ", m.group(2))
         before = low[: m.start(2)].split()[-2:]
