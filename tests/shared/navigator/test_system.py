@@ -1,0 +1,138 @@
+"""The navigator over real Zenoh: every service its own process, meeting at a router.
+
+Parallel episodes on two sim workers, events on `tsnav/<ns>/episode/<id>/events`, a service that
+vanishes mid-episode (that episode ends as `error`, the run goes on once it is back), and the checks a
+running system gets before a run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from tsnav import protocol
+from tsnav.config import load
+from tsnav.dataset.episodes import load_split
+from tsnav.errors import UserError
+from tsnav.navigator.client import ServiceGone, SystemClient
+from tsnav.navigator.config import NavConfig
+from tsnav.navigator.evaluate import RunFolder, evaluate
+from tsnav.navigator.system import system_for_run
+
+pytestmark = pytest.mark.slow
+CFG = NavConfig(max_steps=5)
+
+
+@pytest.fixture(scope="module")
+def system(bus_system):
+    return bus_system(
+        [("sim", ["--workers", "2"]), ("perception", []), ("planner", []), ("judge", [])], "navsys"
+    )
+
+
+@pytest.fixture(scope="module")
+def client(system):
+    c = SystemClient(system.session, system.namespace, 30.0)
+    assert not c.wait_for(["sim", "perception", "planner", "judge"], 10)
+    yield c
+    c.close()
+
+
+def run_of(episodes):
+    return {"split": "val_unseen", "episodes": [e.episode_id for e in episodes]}
+
+
+def test_parallel_episodes_over_zenoh_publish_their_events(system, client, tmp_path):
+    episodes = load_split("val_unseen")[:2]
+    seen: list[dict] = []
+    sub = system.session.declare_subscriber(
+        f"tsnav/{system.namespace}/episode/*/events",
+        lambda s: seen.append(protocol.decode(s.payload.to_bytes())),
+    )
+    try:
+        folder = RunFolder(tmp_path, run_of(episodes), False)
+        stats = evaluate(client, episodes, folder, CFG, parallel=2, publish=client.publish)
+        time.sleep(0.5)
+    finally:
+        sub.undeclare()
+    assert stats["episodes"] == 2 and stats["errors"] == 0
+    assert {r["worker"] for r in folder.records.values()} == {0, 1}
+    assert {e["episode_id"] for e in seen} == {e.episode_id for e in episodes}
+    for ep in episodes:
+        kinds = [e["type"] for e in seen if e["episode_id"] == ep.episode_id]
+        assert kinds[0] == "plan" and kinds[-1] == "result" and "decision" in kinds
+        logged = (tmp_path / "logs" / f"{ep.episode_id}.jsonl").read_text().splitlines()
+        assert len(logged) == len(kinds)
+
+
+def test_a_service_vanishing_mid_episode_ends_it_as_error_and_the_run_goes_on(system, client, tmp_path):
+    episodes = load_split("val_unseen")[2:4]
+    victim = system.procs["perception1"]
+    restarted: list[subprocess.Popen] = []
+
+    def kill_then_restart(episode_id: str, event: dict) -> None:
+        if event["type"] == "move" and not restarted and episode_id == episodes[0].episode_id:
+            victim.kill()
+            victim.wait()
+            while client.alive("perception"):
+                time.sleep(0.01)
+
+            def restart():
+                time.sleep(1.0)
+                restarted.append(
+                    subprocess.Popen(
+                        [sys.executable, "-m", "tsnav.services.perception", "--connect", system.endpoint],
+                        env=system.env,
+                        stdout=subprocess.DEVNULL,
+                        stderr=subprocess.DEVNULL,
+                    )
+                )
+                system.procs["perception1"] = restarted[-1]  # stopped with the system
+
+            threading.Thread(target=restart, daemon=True).start()
+
+    folder = RunFolder(tmp_path, run_of(episodes), False)
+    stats = evaluate(client, episodes, folder, CFG, publish=kill_then_restart, wait_back_s=60)
+    first, second = (folder.records[e.episode_id] for e in episodes)
+    assert first["status"] == "error" and "perception" in first["error"] and "metrics" not in first
+    assert second["status"] == "ok"
+    assert stats["episodes"] == 1 and stats["errors"] == 1
+
+
+def test_a_request_to_a_service_with_no_live_instance_fails_at_once(system):
+    c = SystemClient(system.session, "nobody-here", 30.0)
+    try:
+        t = time.monotonic()
+        with pytest.raises(ServiceGone, match=r"perception service is not running.*tsnav up"):
+            c.candidates({})
+        assert time.monotonic() - t < 5
+    finally:
+        c.close()
+
+
+def cfg_for(system, **flags):
+    return load(flags={"bus.connect": (system.endpoint,), "bus.namespace": system.namespace, **flags}, env={})
+
+
+def test_a_running_system_is_used_and_checked_for_workers(system):
+    said: list[str] = []
+    with system_for_run(cfg_for(system), 2, said.append) as c:
+        assert c.alive("sim")
+    assert said == [f"using the running tsnav system at {system.endpoint}"]
+    with (
+        pytest.raises(UserError, match=r"worker 2 does not answer.*--workers 3"),
+        system_for_run(cfg_for(system), 3, said.append),
+    ):
+        pass
+
+
+def test_a_running_system_lacking_a_service_names_it(system):
+    cfg = load(flags={"bus.connect": (system.endpoint,), "bus.namespace": "lonely"}, env={})
+    with (
+        pytest.raises(UserError, match=r"has no sim, perception, planner, judge service.*tsnav up"),
+        system_for_run(cfg, 1, lambda _: None),
+    ):
+        pass
