@@ -16,9 +16,13 @@ class PerceptionConfig:
         "waypoint predictor: learned (CWP-style, shipped weights) or geometric (no weights)", "learned"
     )
     describer: str = _help(
-        "candidate descriptions: semantic (segmentation + depth), tagger (a model over the view), none",
+        "candidate descriptions: semantic (segmentation + depth), tagger (a model over the view), "
+        "mllm (view captions from the [llm] endpoint), none",
         "semantic",
     )
     view_size: int = _help("width and height of each candidate's view, pixels", 224)
     view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)
     threads: int = _help("CPU threads a learned predictor may use", 2)
+    caption_max_tokens: int = _help(
+        "answer length limit of one mllm caption (llm.max_tokens is for the planner's JSON answers)", 96
+    )

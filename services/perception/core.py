@@ -3,11 +3,17 @@
 Request and reply maps are in docs/PROTOCOL.md (perception/candidates). The panorama is checked
 before anything runs: the number of views, shapes and dtypes, finite depth, the fields present. A
 bad one is a `malformed` error naming what is wrong.
+
+The `mllm` describer captions each candidate's view through the planner's OpenAI-compatible backend
+(the `[llm]` section). A caption that fails (endpoint down, timeout, refused, empty) never fails the
+request: the candidate keeps the `semantic` description when the panorama has segmentation, else an
+empty one, and says why in `caption_error`.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import logging
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -18,9 +24,16 @@ from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
 from tsnav.services.perception.waypoints.base import WaypointPredictor
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
+from tsnav.services.planner.config import LLMConfig
+from tsnav.services.planner.core import call_stage, make_backend
+
+if TYPE_CHECKING:
+    from tsnav.services.planner.backends.openai_backend import OpenAIBackend
+
+log = logging.getLogger("tsnav.perception")
 
 VIEWS = 12
-DESCRIBERS = ("semantic", "tagger", "mllm", "none")  # mllm: the field is reserved for the planner issue
+DESCRIBERS = ("semantic", "tagger", "mllm", "none")
 
 
 def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
@@ -85,12 +98,16 @@ def read_panorama(msg: dict[str, Any]) -> dict[str, Any]:
 class Perception:
     """Stateless: every request carries the whole panorama."""
 
-    def __init__(self, cfg: PerceptionConfig | None = None):
+    def __init__(self, cfg: PerceptionConfig | None = None, llm: LLMConfig | None = None):
         self.cfg = cfg or PerceptionConfig()
+        self.llm = llm or LLMConfig()
         self.predictor = make_predictor(self.cfg.predictor, self.cfg.threads)
         if self.cfg.describer not in DESCRIBERS:
             raise ValueError(f"unknown describer {self.cfg.describer!r} ({', '.join(DESCRIBERS)})")
         self._tagger = None
+        self._captioner: OpenAIBackend | None = None
+        if self.cfg.describer == "mllm":  # a missing model is a configuration error: refuse to start
+            self._captioner = cast("OpenAIBackend", make_backend("openai", self.llm))
 
     @property
     def tagger(self):
@@ -101,17 +118,37 @@ class Perception:
             self._tagger = Tagger()
         return self._tagger
 
+    @property
+    def captioner(self) -> OpenAIBackend:
+        """The OpenAI-compatible backend, built on first use (only the `mllm` describer needs it)."""
+        if self._captioner is None:
+            try:
+                self._captioner = cast("OpenAIBackend", make_backend("openai", self.llm))
+            except ValueError as exc:
+                raise ProtocolError(protocol.BAD_REQUEST, f"the mllm describer cannot run: {exc}") from exc
+        return self._captioner
+
+    def caption(self, view: np.ndarray, word: str, distance: float, fallback: str) -> dict[str, Any]:
+        """{description, caption_call} from the backend, or the fallback text plus caption_error."""
+        backend = self.captioner
+        text, record = call_stage(
+            "describe",
+            backend,
+            lambda: backend.describe(view, word, distance, self.cfg.caption_max_tokens),
+            lambda _error: fallback,
+            log,
+        )
+        out = {"description": text, "caption_call": record}
+        if record["error"] is not None:
+            out["caption_error"] = record["error"]
+        return out
+
     def candidates(self, msg: dict[str, Any]) -> dict[str, Any]:
         pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
         if describer not in DESCRIBERS:
             raise ProtocolError(
                 protocol.BAD_REQUEST, f"unknown describer {describer!r} ({', '.join(DESCRIBERS)})"
-            )
-        if describer == "mllm":
-            raise ProtocolError(
-                protocol.BAD_REQUEST,
-                "the mllm describer captions through the planner's backend, not served here yet",
             )
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
@@ -130,7 +167,7 @@ class Perception:
                 cand["view_jpeg"] = protocol.jpeg_views(view[None], 90)[0]
             else:
                 cand["view"] = view
-            if describer == "semantic":
+            if describer in ("semantic", "mllm") and pano["objects"] is not None:
                 text, seen, here, leads = describe(
                     w.heading,
                     w.distance,
@@ -149,6 +186,8 @@ class Perception:
                         for o in seen
                     ],
                 )
+            if describer == "mllm":
+                cand.update(self.caption(view, cand["heading_word"], w.distance, cand.get("description", "")))
             elif describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags
 
@@ -159,7 +198,7 @@ class Perception:
                     leads_to=leads,
                     tags=[{"category": c, "p": p} for c, p in tags],
                 )
-            else:
+            elif describer == "none":
                 cand["description"] = ""
             out.append(cand)
         return {"candidates": out, "predictor": self.predictor.name, "describer": describer}

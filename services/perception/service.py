@@ -18,5 +18,5 @@ class PerceptionService(QueuedService):
     name = "perception"
 
     def routes(self, session: zenoh.Session) -> dict[str, object]:
-        core = Perception(self.cfg.perception)
+        core = Perception(self.cfg.perception, self.cfg.llm)
         return {protocol.service_key(self.cfg.bus.namespace, "perception", "candidates"): core.candidates}

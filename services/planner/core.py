@@ -56,16 +56,24 @@ def make_backend(name: str, llm: LLMConfig | None = None) -> Backend:
     raise ValueError(f"unknown backend {name!r} (rules, openai)")
 
 
-def _call(
-    stage: str, backend: Backend, run: Callable[[], Any], fallback: Callable[[str], Any]
+def call_stage(
+    stage: str,
+    backend: Backend,
+    run: Callable[[], Any],
+    fallback: Callable[[str], Any],
+    logger: logging.Logger = log,
 ) -> tuple[Any, dict]:
+    """(answer, call record): run() timed and recorded, or fallback(error) when the backend fails.
+
+    Shared with the perception service's captions, so every model call is recorded the same way.
+    """
     t = time.perf_counter()
     error = None
     try:
         answer = run()
     except (SchemaError, ValueError, RuntimeError, TimeoutError) as exc:
         error = f"{type(exc).__name__}: {exc}"
-        log.warning("%s backend %s failed (%s); using the fallback", stage, backend.name, error)
+        logger.warning("%s backend %s failed (%s); using the fallback", stage, backend.name, error)
         answer = fallback(error)
     record = {
         "stage": stage,
@@ -97,7 +105,7 @@ class Planner:
                 tuple(SubGoal(s.text, s.landmarks) for s in split_instruction(req.instruction))
             )
 
-        answer, record = _call(
+        answer, record = call_stage(
             "forward", self.forward_backend, lambda: self.forward_backend.forward(req), fallback
         )
         return {**wire.answer_map(answer), "call": record}
@@ -114,7 +122,7 @@ class Planner:
                 False,
             )
 
-        answer, record = _call("now", self.now_backend, lambda: self.now_backend.now(req), fallback)
+        answer, record = call_stage("now", self.now_backend, lambda: self.now_backend.now(req), fallback)
         if not 0 <= answer.choice < len(req.candidates):  # a backend bug must not reach the sim
             answer, record["fallback"], record["error"] = (
                 fallback("choice out of range"),
@@ -139,5 +147,5 @@ class Judge:
         def fallback(error: str) -> BackwardAnswer:
             return BackwardAnswer("unknown", "unknown", "look_around", 0, f"fallback ({error})")
 
-        answer, record = _call("backward", self.backend, lambda: self.backend.backward(req), fallback)
+        answer, record = call_stage("backward", self.backend, lambda: self.backend.backward(req), fallback)
         return {**wire.answer_map(answer), "call": record, "replay_dropped": dropped}

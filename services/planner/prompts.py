@@ -1,4 +1,5 @@
-"""Versioned prompt templates, one per stage (services/planner/prompts/*.md).
+"""Versioned prompt templates, one per stage (services/planner/prompts/*.md), and the perception
+service's caption prompt (`describe`, plain text, no schema).
 
 A template file has a front matter (`stage`, `version`) and two sections, `## system` and `## user`,
 with `{placeholders}` filled by `render`. The prompt's identity for caches and results is
@@ -16,7 +17,8 @@ from importlib import resources
 
 from tsnav.services.planner.schemas import JSON_SCHEMAS
 
-STAGES = ("forward", "now", "backward")
+STAGES = ("forward", "now", "backward")  # the reasoning stages, each answering JSON in its schema
+PROMPTS = (*STAGES, "describe")
 
 
 @dataclass(frozen=True)
@@ -33,7 +35,8 @@ class Prompt:
 
     def render(self, **values: str) -> tuple[str, str]:
         """(system, user) messages with the placeholders filled; a missing value is an error."""
-        values = {"schema": json.dumps(JSON_SCHEMAS[self.stage]), **values}
+        if self.stage in JSON_SCHEMAS:
+            values = {"schema": json.dumps(JSON_SCHEMAS[self.stage]), **values}
         try:
             return self.system.format(**values).strip(), self.user.format(**values).strip()
         except KeyError as exc:
@@ -41,8 +44,8 @@ class Prompt:
 
 
 def load_prompt(stage: str) -> Prompt:
-    if stage not in STAGES:
-        raise ValueError(f"unknown stage {stage!r} ({', '.join(STAGES)})")
+    if stage not in PROMPTS:
+        raise ValueError(f"unknown stage {stage!r} ({', '.join(PROMPTS)})")
     text = (resources.files("tsnav.services.planner") / "prompts" / f"{stage}.md").read_text()
     m = re.match(r"---\n(.*?)\n---\n(.*)", text, re.S)
     if not m:

@@ -1,4 +1,5 @@
-"""The `openai` backend: the three stages answered by a model behind any OpenAI-compatible endpoint.
+"""The `openai` backend: the three stages answered by a model behind any OpenAI-compatible endpoint,
+and the perception service's `mllm` captions of candidate views through the same client.
 
 It uses the official ``openai`` SDK's chat completions, so it talks to OpenAI itself or to a local
 server (llama.cpp's ``python -m llama_cpp.server``, vLLM, Ollama...). Each stage renders its versioned
@@ -6,7 +7,8 @@ prompt (prompts/*.md) with the request written out as readable text lines, calls
 parses the first JSON object of the reply with the stage's schema. An answer outside the schema gets
 ONE retry with the validation error shown to the model; a second bad answer raises SchemaError, so the
 planner core's deterministic fallback applies. Transport failures are raised as RuntimeError (and
-timeouts as TimeoutError) for the same reason.
+timeouts as TimeoutError) for the same reason. A caption (`describe`) is plain text, never JSON mode;
+an empty one raises SchemaError, so the perception service degrades it the same way.
 
 Configuration comes from the arguments or the environment: ``OPENAI_BASE_URL``, ``TSNAV_OPENAI_MODEL``,
 ``OPENAI_API_KEY`` (a local server needs no real key; a placeholder is sent). Images of the candidates
@@ -33,7 +35,7 @@ from tsnav.services.planner.backends.base import (
     NowRequest,
 )
 from tsnav.services.planner.backends.cache import ResponseCache
-from tsnav.services.planner.prompts import STAGES, Prompt, load_prompt
+from tsnav.services.planner.prompts import PROMPTS, Prompt, load_prompt
 from tsnav.services.planner.schemas import (
     BackwardAnswer,
     ForwardAnswer,
@@ -134,7 +136,7 @@ class OpenAIBackend(Backend):
         self.last_cost_usd: float | None = None
         self.last_text: str | None = None  # the latest raw reply
         self._json_ok = json_mode  # turned off once if the server rejects response_format
-        self._prompts: dict[str, Prompt] = {s: load_prompt(s) for s in STAGES}
+        self._prompts: dict[str, Prompt] = {s: load_prompt(s) for s in PROMPTS}
         if client is None:
             try:
                 import openai
@@ -197,7 +199,38 @@ class OpenAIBackend(Backend):
         }
         return self._ask("backward", values, (), parse_backward)
 
+    def describe(
+        self, image: np.ndarray, heading_word: str, distance: float, max_tokens: int | None = None
+    ) -> str:
+        """A short caption of one candidate's (H, W, 3) uint8 view: objects, colours, room, doorways.
+
+        The image is sent only with ``images=True``, as for the stages. Whitespace is collapsed; an
+        empty caption raises SchemaError (the caller degrades to another description).
+        """
+        prompt = self._prompts["describe"]
+        system, user = prompt.render(heading_word=heading_word, distance=f"{distance:.1f}")
+        content: str | list[dict[str, Any]] = user
+        if self.images:
+            content = [{"type": "text", "text": user}, self._image_part(image)]
+        self._start_stage()
+        text = self._chat(
+            prompt.id,
+            [{"role": "system", "content": system}, {"role": "user", "content": content}],
+            json_mode=False,
+            max_tokens=max_tokens,
+        )
+        caption = " ".join(text.split())
+        if not caption:
+            raise SchemaError("the caption is empty")
+        return caption
+
     # -- the calls ---------------------------------------------------------------------------------
+
+    def _image_part(self, image: np.ndarray) -> dict[str, Any]:
+        return {
+            "type": "image_url",
+            "image_url": {"url": encode_jpeg(image, self.image_size), "detail": self.image_detail},
+        }
 
     def _user_content(self, user: str, cands: tuple[Candidate, ...]) -> str | list[dict[str, Any]]:
         with_images = [(k, c) for k, c in enumerate(cands) if c.image is not None] if self.images else []
@@ -206,13 +239,12 @@ class OpenAIBackend(Backend):
         content: list[dict[str, Any]] = [{"type": "text", "text": user}]
         for k, c in with_images:
             content.append({"type": "text", "text": f"The view towards candidate {k}:"})
-            content.append(
-                {
-                    "type": "image_url",
-                    "image_url": {"url": encode_jpeg(c.image, self.image_size), "detail": self.image_detail},
-                }
-            )
+            content.append(self._image_part(c.image))
         return content
+
+    def _start_stage(self) -> None:
+        self.last_calls = self.last_input_tokens = self.last_output_tokens = 0
+        self.last_cost_usd = 0.0 if self.model in self.prices else None
 
     def _ask(self, stage: str, values: dict[str, str], cands, parse: Callable[[dict], Any]):
         prompt = self._prompts[stage]
@@ -221,8 +253,7 @@ class OpenAIBackend(Backend):
             {"role": "system", "content": system},
             {"role": "user", "content": self._user_content(user, cands)},
         ]
-        self.last_calls = self.last_input_tokens = self.last_output_tokens = 0
-        self.last_cost_usd = 0.0 if self.model in self.prices else None
+        self._start_stage()
         text = self._chat(prompt.id, messages)
         try:
             return parse(extract_json(text))
@@ -235,13 +266,19 @@ class OpenAIBackend(Backend):
         text = self._chat(prompt.id, messages)
         return parse(extract_json(text))  # a second bad answer raises SchemaError: the core falls back
 
-    def _chat(self, prompt_id: str, messages: list[dict[str, Any]]) -> str:
+    def _chat(
+        self,
+        prompt_id: str,
+        messages: list[dict[str, Any]],
+        json_mode: bool = True,
+        max_tokens: int | None = None,
+    ) -> str:
         fresh = False
 
         def call() -> dict[str, Any]:
             nonlocal fresh
             fresh = True
-            return self._raw_chat(messages)
+            return self._raw_chat(messages, json_mode, max_tokens or self.max_tokens)
 
         if self.cache is not None:
             response = self.cache.fetch(self.name, self.model, prompt_id, messages, call)
@@ -257,20 +294,20 @@ class OpenAIBackend(Backend):
         self.last_text = response.get("text") or ""
         return self.last_text
 
-    def _raw_chat(self, messages: list[dict[str, Any]]) -> dict[str, Any]:
+    def _raw_chat(self, messages: list[dict[str, Any]], json_mode: bool, max_tokens: int) -> dict[str, Any]:
         """One chat completion: {"text", "input_tokens", "output_tokens"}, or RuntimeError/TimeoutError."""
         import openai
 
         kwargs: dict[str, Any] = {
             "model": self.model,
             "messages": messages,
-            "max_tokens": self.max_tokens,
+            "max_tokens": max_tokens,
             "temperature": self.temperature,
         }
         if self.seed is not None:
             kwargs["seed"] = self.seed
         while True:
-            if self._json_ok:
+            if json_mode and self._json_ok:
                 kwargs["response_format"] = {"type": "json_object"}
             else:
                 kwargs.pop("response_format", None)
@@ -280,7 +317,7 @@ class OpenAIBackend(Backend):
                 resp = self.client.chat.completions.create(**kwargs)
                 break
             except openai.BadRequestError as exc:
-                if self._json_ok:  # the server may not know response_format: plain text from now on
+                if "response_format" in kwargs:  # the server may not know it: plain text from now on
                     self._json_ok = False
                     continue
                 raise RuntimeError(f"the model endpoint refused the request: {exc}") from exc

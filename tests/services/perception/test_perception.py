@@ -161,12 +161,9 @@ def test_without_descriptions(observation):
     assert all(c["description"] == "" for c in out["candidates"])
 
 
-@pytest.mark.parametrize(
-    ("describer", "message"), [("mllm", "planner's backend"), ("poetry", "unknown describer")]
-)
-def test_unavailable_describers_are_bad_requests(observation, describer, message):
-    with pytest.raises(protocol.ProtocolError, match=message) as err:
-        Perception().candidates({"panorama": observation["panorama"], "describer": describer})
+def test_an_unknown_describer_is_a_bad_request(observation):
+    with pytest.raises(protocol.ProtocolError, match="unknown describer") as err:
+        Perception().candidates({"panorama": observation["panorama"], "describer": "poetry"})
     assert err.value.code == protocol.BAD_REQUEST
 
 

@@ -2,7 +2,7 @@ import json
 
 import pytest
 
-from tsnav.services.planner.prompts import STAGES, load_prompt
+from tsnav.services.planner.prompts import PROMPTS, STAGES, load_prompt
 from tsnav.services.planner.schemas import JSON_SCHEMAS
 
 VALUES = {
@@ -26,6 +26,16 @@ def test_templates_render_with_their_schema(stage):
     assert json.dumps(JSON_SCHEMAS[stage]) in system
     assert "{" not in user.replace(json.dumps(JSON_SCHEMAS[stage]), "")  # every placeholder filled
     assert "JSON" in system
+
+
+def test_the_caption_template_asks_for_plain_text_without_a_schema():
+    prompt = load_prompt("describe")
+    assert "describe" in PROMPTS and "describe" not in STAGES
+    system, user = prompt.render(heading_word="slightly left", distance="2.4")
+    assert "plain text" in system and "no JSON" in system and "{" not in system + user
+    assert "slightly left" in user and "2.4 m" in user
+    with pytest.raises(ValueError, match="distance"):
+        prompt.render(heading_word="ahead")
 
 
 def test_a_missing_value_is_named():
