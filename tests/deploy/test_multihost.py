@@ -3,7 +3,8 @@
 Every role is its own process and they meet only through the router's endpoint: the router alone
 (`python -m tsnav.router`), the sim joined with `tsnav serve sim --connect EP` (no listen endpoints, so
 nothing can reach it except through the router), a client doing reset/act/observe, and `tsnav status`
-from a fourth process.
+from a fourth process. The planner and judge run the same way as `python -m tsnav.services.<name>`, each
+with its own configuration file, as they would on hosts of their own.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import zenoh
 
 from tsnav.config import load
 from tsnav.local import free_port
+from tsnav.services.planner.schemas import parse_backward, parse_forward, parse_now
 
 PY = sys.executable
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
@@ -45,6 +47,35 @@ with bus.open_session(cfg.bus, listen=[]) as s:
     print(json.dumps({"episode": e.episode_id, "reset_episode": reset["episode_id"],
                       "heading": [reset["pose"]["heading"], act["pose"]["heading"]],
                       "views": obs["panorama"]["views"]}))
+"""
+
+
+REASONER_CLIENT = r"""
+import json, sys
+from tsnav import bus, config, protocol
+
+ns, endpoint = sys.argv[1], sys.argv[2]
+cfg = config.load(None, [f"bus.namespace={ns}", f'bus.connect=["{endpoint}"]', "bus.mode=client"], env={})
+door = {"index": 0, "heading": -1.5, "heading_word": "left", "distance": 2.0,
+        "description": "a doorway into a hallway", "room": "bedroom", "leads_to": "hallway", "objects": []}
+fridge = {"index": 1, "heading": 0.2, "heading_word": "ahead", "distance": 1.2,
+          "description": "a white refrigerator 1.8 m ahead", "room": "kitchen",
+          "objects": [{"name": "white refrigerator", "heading": 0.2, "distance": 1.8}]}
+step = {"seen": "a white refrigerator 0.6 m ahead", "room": "kitchen", "distance_m": 1.2, "turn_deg": 10.0}
+with bus.open_session(cfg.bus, listen=[]) as s:
+    key = lambda service, op: protocol.service_key(ns, service, op)
+    out = {"forward": bus.request(s, key("planner", "forward"), 30,
+                                  instruction="Walk out of the bedroom and turn left. Stop next to the fridge.")}
+    last = out["forward"]["sub_instructions"][-1]
+    out["now"] = bus.request(s, key("planner", "now"), 30, sub_instruction=last["text"],
+                             landmarks=last["landmarks"], candidates=[door, fridge], history=[])
+    out["backward"] = bus.request(s, key("judge", "backward"), 30, finished=["Walk out of the bedroom."],
+                                  current=last["text"], current_landmarks=last["landmarks"], replay=[step] * 3)
+    try:
+        bus.request(s, key("planner", "now"), 30, sub_instruction="Go.", candidates=[door, fridge, door])
+    except bus.RemoteError as exc:
+        out["refused"] = [exc.code, exc.message]
+    print(json.dumps(out))
 """
 
 
@@ -189,6 +220,86 @@ def test_router_sim_client_and_status_meet_only_through_the_router(mode, tmp_pat
         # the sim leaves cleanly on SIGTERM, and status sees it gone
         assert stop(sim) == 0
         assert json.loads(status().stdout) == []
+        assert stop(router) == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=10)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["client", "peer"])
+def test_planner_and_judge_on_hosts_of_their_own_answer_through_the_router(mode, tmp_path):
+    ns, port = f"r{uuid.uuid4().hex[:10]}", free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    env = env_for(tmp_path)
+    bus = f'[bus]\nnamespace = "{ns}"\nmode = "{mode}"\nlisten = []\nshared_memory = false\n'
+    # each host's own file; the limits are not the defaults, so the answers show which file was read
+    configs = {
+        "planner": bus + "[planner]\nmax_candidates = 2\n",
+        "judge": bus + "[judge]\nmax_replay = 2\n",
+    }
+    procs: list[subprocess.Popen] = []
+
+    def status() -> list[dict]:
+        out = subprocess.run(
+            [PY, "-m", "tsnav", "status", "--connect", ep, "--namespace", ns, "--format", "json"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=60,
+        )
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    try:
+        router = subprocess.Popen(
+            [PY, "-m", "tsnav.router", "--listen", ep],
+            stderr=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            text=True,
+            env=env,
+        )
+        procs.append(router)
+        Lines(router).wait_for("router listening on")
+        started = {}
+        for name, text in configs.items():
+            path = tmp_path / f"{name}.toml"
+            path.write_text(text)
+            cmd = [PY, "-m", f"tsnav.services.{name}", "--connect", ep, "--config", str(path)]
+            started[name] = subprocess.Popen(
+                [*cmd, "--instance", f"{name}-host"],
+                stderr=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                text=True,
+                env=env,
+            )
+            procs.append(started[name])
+        for proc in started.values():
+            Lines(proc).wait_for("serving in namespace")
+            assert listening_sockets(proc.pid) in (None, 0)  # reachable only through the router
+        out = subprocess.run(
+            [PY, "-c", REASONER_CLIENT, ns, ep], capture_output=True, text=True, env=env, timeout=90
+        )
+        assert out.returncode == 0, out.stderr
+        got = json.loads(out.stdout.strip().splitlines()[-1])
+        # schema-valid answers, from the rules reasoner, served by the processes started above
+        assert len(parse_forward(got["forward"]).sub_instructions) >= 2
+        assert parse_now(got["now"], 2).choice == 1
+        parse_backward(got["backward"])
+        for stage, served_by in (("forward", "planner"), ("now", "planner"), ("backward", "judge")):
+            call = got[stage]["call"]
+            assert (call["stage"], call["backend"], call["fallback"]) == (stage, "rules", False)
+            assert got[stage]["served_by"] == f"{served_by}-host"
+        # each process read its own file: the judge kept 2 of 3 replay steps, the planner takes 2 candidates
+        assert got["backward"]["replay_dropped"] == 1
+        assert got["refused"] == ["bad_request", "3 candidates; at most 2 are served"]
+        rows = {(r["service"], r["instance"], r["pid"]) for r in status()}
+        assert rows == {(name, f"{name}-host", p.pid) for name, p in started.items()}
+        for proc in started.values():
+            assert stop(proc) == 0
+        assert status() == []
         assert stop(router) == 0
     finally:
         for p in procs:
