@@ -323,3 +323,25 @@ def evaluate(
             f"[red]{stats['errors']} episode(s) ended with an error[/]: {', '.join(stats['error_episodes'])}"
         )
     console.print(f"{time.monotonic() - t0:.0f} s · results in {folder_path}/stats.json and episodes.jsonl")
+
+
+# ---------------------------------------------------------------------------------------------- report
+def report(
+    folders: list[Path] = typer.Argument(..., help="Run folders written by tsnav eval."),
+    out: Path | None = typer.Option(None, "--out", help="Also write the markdown table to this file."),
+    plot: Path | None = typer.Option(None, "--plot", help="Write a bar chart of SR, SPL and nDTW (PNG)."),
+) -> None:
+    """Several evaluation runs side by side: a markdown table (like the paper's) and a chart.
+
+    Example: [bold]tsnav report runs/now runs/forward-now runs/full --plot docs/images/ablation.png[/]
+    """
+    from tsnav.navigator.report import bar_chart, markdown, read_run
+
+    runs = [read_run(f) for f in folders]
+    text = markdown(runs)
+    print(text, end="")
+    if out is not None:
+        out.write_text(text)
+    if plot is not None:
+        bar_chart(runs, plot)
+        console.print(f"[dim]chart: {plot}[/]")
