@@ -154,6 +154,7 @@ class Perception:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
         waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
         out = []
+        unreachable = ""
         for k, w in enumerate(waypoints):
             view = candidate_view(pano["rgb"], w.heading, pano["hfov"], self.cfg.view_size)
             cand: dict[str, Any] = {
@@ -186,8 +187,16 @@ class Perception:
                         for o in seen
                     ],
                 )
-            if describer == "mllm":
+            if describer == "mllm" and unreachable:
+                # an endpoint that timed out once is not asked again in this request: each try costs
+                # llm.timeout_s, and the whole request must stay within the caller's bus.timeout_s
+                cand.setdefault("description", "")
+                cand["caption_error"] = f"skipped: {unreachable}"
+            elif describer == "mllm":
                 cand.update(self.caption(view, cand["heading_word"], w.distance, cand.get("description", "")))
+                error = cand.get("caption_error") or ""
+                if "Timeout" in error or "Connection" in error:
+                    unreachable = f"an earlier caption of this request failed ({error})"
             elif describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags
 

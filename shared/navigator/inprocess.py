@@ -24,7 +24,7 @@ class InProcessServices:
         self.sims = [SimWorker(w, cfg.sim) for w in range(workers)]
         # one thread per worker, as in the sim service: an EGL context works only on its own thread
         self._threads = [ThreadPoolExecutor(1, f"sim-worker-{w}") for w in range(workers)]
-        self.perception = Perception(cfg.perception)
+        self.perception = Perception(cfg.perception, cfg.llm)
         self.planner = Planner(cfg.planner, cfg.llm)
         self.judge = Judge(cfg.judge, cfg.llm)
         self.events: list[dict[str, Any]] = []

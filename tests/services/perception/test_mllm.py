@@ -54,12 +54,15 @@ def test_a_dead_endpoint_degrades_every_caption_quickly(observation, semantic):
     out = perception.candidates({"panorama": observation["panorama"]})
     assert time.monotonic() - t < 10
     assert out["describer"] == "mllm" and len(out["candidates"]) == len(semantic) >= 1
+    first, *rest = out["candidates"]
+    assert first["caption_error"].startswith("RuntimeError: the model endpoint failed")
+    call = first["caption_call"]
+    assert call["stage"] == "describe" and call["fallback"] is True and call["model"] == "any-model"
+    for got in rest:  # the endpoint is not asked again within the request
+        assert got["caption_error"].startswith("skipped: an earlier caption") and "caption_call" not in got
     for got, sem in zip(out["candidates"], semantic, strict=True):
-        assert got["caption_error"].startswith("RuntimeError: the model endpoint failed")
         assert got["description"] == sem["description"] and got["description"]
         assert {k: got[k] for k in SEMANTIC_FIELDS} == {k: sem[k] for k in SEMANTIC_FIELDS}
-        call = got["caption_call"]
-        assert call["stage"] == "describe" and call["fallback"] is True and call["model"] == "any-model"
     # without segmentation there is nothing to fall back on: an empty description, still marked
     bare = perception.candidates({"panorama": without_segmentation(observation["panorama"])})
     for got in bare["candidates"]:
