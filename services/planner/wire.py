@@ -101,6 +101,7 @@ def backward_request(msg: dict, max_replay: int) -> tuple[BackwardRequest, int]:
                 distance_m=protocol.field(s, "distance_m", float, 0.0),
                 turn_deg=protocol.field(s, "turn_deg", float, 0.0),
                 objects=_strings(s, "objects", []),
+                sub_goal=protocol.field(s, "sub_goal", int, None),
             )
         )
     dropped = max(0, len(steps) - max_replay)

@@ -81,9 +81,11 @@ class Visit:
     objects: tuple[str, ...] = ()
     distance_m: float = 0.0
     turn_deg: float = 0.0
+    sub_goal: int = 0  # the sub-instruction being followed when the agent came here
 
     def replay(self) -> dict[str, Any]:
         return {
+            "sub_goal": self.sub_goal,
             "seen": self.seen,
             "room": self.room,
             "distance_m": round(self.distance_m, 2),
@@ -248,6 +250,7 @@ class Navigator:
                         objects=tuple(o["name"] for o in chosen.get("objects", [])),
                         distance_m=moved,
                         turn_deg=math.degrees(chosen["heading"]),
+                        sub_goal=k,
                     )
                 )
                 history.append(

@@ -60,6 +60,7 @@ class ReplayStep:
     distance_m: float  # walked to get there
     turn_deg: float  # turned before walking, clockwise-positive
     objects: tuple[str, ...] = ()
+    sub_goal: int | None = None  # which sub-instruction (0-based) the agent was following there
 
 
 @dataclass(frozen=True)

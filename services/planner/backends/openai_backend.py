@@ -186,6 +186,8 @@ class OpenAIBackend(Backend):
         steps = []
         for k, s in enumerate(request.replay, 1):
             line = f"{k}. turned {s.turn_deg:+.0f}°, walked {s.distance_m:.1f} m"
+            if s.sub_goal is not None:
+                line += f" (following sub-instruction {s.sub_goal + 1})"
             if s.room:
                 line += f", in the {s.room}"
             line += f": {s.seen or 'nothing described'}"

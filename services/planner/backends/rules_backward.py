@@ -151,12 +151,14 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                         "backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave."
                     )
     seen = _sightings(targets, replay, similarity) if targets else []
-    if seen and seen[-1][0] <= len(replay) - 1 - LOST_STEPS:
+    current = len(request.finished)
+    own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
+    if own and own[-1] <= len(replay) - 1 - LOST_STEPS:
         missed.append(f"walked past the {targets[-1]}")
         return answer(
             "backtrack",
             6 + bonus,
-            f"The {targets[-1]} was seen at step {seen[-1][0]} and lost for {len(replay) - 1 - seen[-1][0]} steps.",
+            f"The {targets[-1]} was seen at step {own[-1]} and lost for {len(replay) - 1 - own[-1]} steps.",
         )
     if direction is not None and direction.word != "straight":
         made = _turns(replay[-STUCK_STEPS:])

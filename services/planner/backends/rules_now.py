@@ -8,7 +8,8 @@ described objects, room and the room they lead into, and the textual history. Ea
     candidate's objects, room and ``leads_to``. Names meet through concepts: the phrasings of
     ``tsnav.dataset.speaker.SYNONYMS`` ("fridge" ~ "refrigerator", "lounge" ~ "living room"), the vocabulary
     nouns, and a shared head noun at a lower weight ("table" ~ "coffee table"). A shared colour word
-    multiplies the match by ``COLOUR_BONUS``, a clash by ``COLOUR_CLASH``. An object match is weighted by
+    multiplies the match by ``COLOUR_BONUS``; a clash rules the object out (a green painting is not the
+    brown one). An object match is weighted by
     ``cos`` of its bearing off the candidate's heading.
 (b) direction — the first direction phrase of the text ("turn left", "slightly right", "straight",
     "turn around") against the candidate heading (clockwise-positive: left is negative); "on your left"
@@ -52,6 +53,7 @@ ROOM_MENTION_WEIGHT = 1.5
 DIRECTION_WEIGHT = 2.5
 WEAK_DIRECTION_WEIGHT = 0.6
 PROGRESS_WEIGHT = 0.3
+AHEAD_WEIGHT = 0.4
 BACK_PENALTY = 2.0
 BACK_ANGLE = math.radians(150)
 COLOUR_BONUS = 1.3
@@ -99,6 +101,11 @@ _ENTER_BEFORE = frozenset(
         "until",
         "reach",
         "reaching",
+        "down",
+        "along",
+        "through",
+        "across",
+        "via",
     }
 )
 _TURN_VERBS = frozenset(
@@ -346,6 +353,8 @@ _DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
 _PART_RE = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
 BEYOND = "beyond it:"
 TRIED = "not this way"
+_DEFERRED_RE = re.compile(r"\b(?:left|right|around)\b.*?\b(?:at|by|after|past|once|when|near)\b")
+DEFERRED_FACTOR = 0.2
 AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
@@ -431,7 +440,7 @@ def _score(
         weight = LANDMARK_WEIGHT * (1.0 if k == len(objects_marks) - 1 else 0.8)  # the last is the goal
         for o in c.objects:
             sim = similarity(mark, o.name)
-            if sim <= 0:
+            if sim <= 0 or colour_factor(mark, o.name) < 1.0:  # a green painting is not the brown one
                 continue
             align = max(0.0, math.cos(angle_diff(o.heading, c.heading)))
             value = weight * sim * colour_factor(mark, o.name) * (0.3 + 0.7 * align)
@@ -485,6 +494,7 @@ def _score(
     if abs(c.heading) > BACK_ANGLE and (direction is None or direction.word != "around"):
         s.add(-back_penalty)
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
+    s.add(AHEAD_WEIGHT * math.cos(c.heading))  # keep going the way the agent faces when all else is equal
     return s
 
 
@@ -515,6 +525,9 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=k,
             complete=True,
         )
+    if direction is not None and object_marks and _DEFERRED_RE.search(text.lower()):
+        # "turn right at the painting" before the painting: the turn waits, the landmark leads
+        direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
     scores = [
         _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway)
         for c in cands

@@ -89,6 +89,32 @@ def test_core_sends_jpeg_when_configured():
     w.close()
 
 
+def test_core_trajectory_and_geodesics_score_the_executed_path(worker):
+    ep = find_episode("val_unseen:1")
+    worker.handle("reset", {"episode": episode_map("val_unseen:1"), "panorama": False})
+    worker.handle("act", {"move_to": {"heading": 0.6, "distance": 1.0}, "panorama": False})
+    traj = worker.handle("trajectory", {})
+    assert traj["positions"].shape == (len(worker.world.trajectory), 2)
+    assert np.allclose(traj["positions"][0], ep.start_position) and not traj["stopped"]
+    own = worker.handle("geodesic", {"goal": list(ep.goal_position)})["distances"]
+    given = worker.handle("geodesic", {"goal": list(ep.goal_position), "positions": traj["positions"][:1]})
+    assert own.shape == (len(traj["positions"]),)
+    assert given["distances"][0] == pytest.approx(ep.geodesic_distance, abs=0.15)
+    with pytest.raises(protocol.ProtocolError, match="goal must be"):
+        worker.handle("geodesic", {"goal": [1.0]})
+    with pytest.raises(protocol.ProtocolError) as err:
+        worker.handle("geodesic", {"goal": [-50.0, -50.0]})
+    assert err.value.code == protocol.BAD_REQUEST
+
+
+def test_core_reset_without_a_start_uses_the_house_default(worker):
+    out = worker.handle("reset", {"episode": {"scene": 2003}, "panorama": False})
+    from tsnav.services.sim.scenes import default_pose
+
+    x, y, _ = default_pose(worker.world)
+    assert (out["pose"]["x"], out["pose"]["y"]) == pytest.approx((x, y))
+
+
 def test_core_needs_a_reset_first():
     w = SimWorker(3, SimConfig())
     with pytest.raises(protocol.ProtocolError) as err:
