@@ -17,6 +17,7 @@ import zenoh
 from tsnav import protocol
 from tsnav.bus import NoReply, RemoteError, request
 
+TOKEN_GRACE_S = 1.0  # a fresh client learns the live tokens asynchronously: give them this long
 HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another host)"
 
 
@@ -70,7 +71,7 @@ class SystemClient:
             return [s for s in services if not self._live[s]]
 
     def _call(self, service: str, key: str, timeout: float | None = None, **fields: Any) -> dict[str, Any]:
-        if not self.alive(service):
+        if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
             raise ServiceGone(service)
         try:
             return request(self.session, key, timeout or self.timeout, **fields)

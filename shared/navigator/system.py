@@ -95,6 +95,7 @@ def system_for_run(
             raise UserError(f"could not start a local system: {exc}{logs}") from exc
         say(f"system up in {time.monotonic() - t0:.1f} s")
         client = SystemClient(system.session, system.namespace, cfg.bus.timeout_s)
+        client.wait_for(list(REQUIRED), ARRIVAL_S)
         try:
             yield client
         finally:

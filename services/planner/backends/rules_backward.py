@@ -32,6 +32,7 @@ from collections.abc import Sequence
 from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
+    _DEFERRED_RE,
     BEYOND,
     Similarity,
     all_landmarks,
@@ -110,6 +111,19 @@ def _audit(
     return in_order, answer, missed
 
 
+def _turned(replay: Sequence[ReplayStep], target: float) -> bool:
+    """Whether one of the steps turned the way `target` (radians, clockwise-positive) asks."""
+    want = math.degrees(target)
+    return any(
+        (
+            abs(s.turn_deg) >= 135
+            if abs(want) > 135
+            else s.turn_deg * want > 0 and abs(s.turn_deg) >= TURN_MIN_DEG
+        )
+        for s in replay
+    )
+
+
 def _turns(replay: Sequence[ReplayStep]) -> list[float]:
     return [s.turn_deg for s in replay if abs(s.turn_deg) >= TURN_MIN_DEG]
 
@@ -179,6 +193,11 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         i, d = recent_seen[-1]
         if d is not None and d > NEAR_M:
             return answer("stay", 5 + bonus, f"The {targets[-1]} shows at step {i} but {d:.1f} m away.")
+        pending = direction is not None and objects and _DEFERRED_RE.search(request.current.lower())
+        if pending and direction.word != "straight" and not _turned(replay[-1:], direction.target):
+            return answer(
+                "stay", 6 + bonus, f"At the {targets[-1]}, but the '{direction.word}' turn is still to make."
+            )
         near = 2 if d is not None and d <= 1.5 else 1
         return answer("continue", 6 + near + bonus, f"The {targets[-1]} shows in the last steps (step {i}).")
     if not targets and direction is not None:
