@@ -551,7 +551,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
     elif (enter or leave) and not object_marks:
         complete = s.room_reached
-    elif direction is not None and direction.bare:
+    elif direction is not None and (direction.bare or not (marks or enter or leave)):
+        # a turn with nothing else to find ("turn all the way around"): done once the choice makes it
         complete = angle_diff(chosen.heading, direction.target) <= math.radians(45)
 
     reasons = [r for r in (s.reasons or []) if r]
