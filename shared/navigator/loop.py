@@ -187,9 +187,9 @@ class Navigator:
         reliable = 0  # index r of x_r in tau
         history: list[str] = []
         k = 0
-        notes: dict[
-            int, str
-        ] = {}  # what the agent learnt about candidates of this pose (look-around, backtrack)
+        blocked: list[float] = []  # world yaws found blocked at about this position
+        # what the agent learnt about the candidates of this pose (look-around, backtrack, blocked)
+        notes: dict[int, str] = {}
         while k < len(plan) and result.decisions < cfg.max_steps:
             goal = plan[k]
             stays = 0
@@ -233,12 +233,15 @@ class Navigator:
                 self._pose = obs["pose"]
                 cands = self._perceive(obs)
                 moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
-                notes = {}
                 if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
-                    # hardly moved: tell look now that this way is blocked (the sim's collision feedback)
-                    notes = self._near_yaw(
-                        cands, before["heading"] - chosen["heading"], "blocked: not this way"
-                    )
+                    # hardly moved: this way is blocked (the sim's collision feedback); remembered
+                    # for as long as the agent stays about here
+                    blocked.append(before["heading"] - chosen["heading"])
+                elif moved > BLOCKED_FRACTION:
+                    blocked = []
+                notes = {}
+                for yaw in blocked:
+                    notes.update(self._near_yaw(cands, yaw, "blocked: not this way"))
                 here = cands[0].get("room") if cands else None
                 tau.append(
                     Visit(
@@ -385,10 +388,9 @@ class Navigator:
         return out, again
 
     def _near_yaw(self, cands: list[dict[str, Any]], yaw: float, note: str) -> dict[int, str]:
-        """{index: note} for the candidate pointing along world yaw `yaw` (within 30 degrees), if any."""
+        """{index: note} for every candidate pointing within 30 degrees of world yaw `yaw`."""
         off = [abs(wrap(self._pose["heading"] - yaw - c["heading"])) for c in cands]
-        j = min(range(len(cands)), key=off.__getitem__) if cands else None
-        return {j: note} if j is not None and off[j] < math.radians(30) else {}
+        return {j: note for j, o in enumerate(off) if o < math.radians(30)}
 
     @staticmethod
     def _annotated(cands: list[dict[str, Any]], notes: dict[int, str]) -> list[dict[str, Any]]:

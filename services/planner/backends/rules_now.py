@@ -359,6 +359,8 @@ AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn 
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
 TRIED_PENALTY = 2.5
+BLOCKED = "blocked:"
+BLOCKED_PENALTY = 6.0  # a way the agent could not move along loses to any open one
 
 
 def _standing_at(cands: Iterable[Candidate], marks: list[str], similarity: Similarity) -> str | None:
@@ -458,7 +460,9 @@ def _score(
             for n, _ in past
         ]
         s.add(max(hits, default=0.0), "shows a landmark beyond it")
-    if TRIED in low:
+    if BLOCKED in low:
+        s.add(-BLOCKED_PENALTY, "was blocked when tried")
+    elif TRIED in low:
         s.add(-TRIED_PENALTY, "was tried before")
     for mark in enter:
         if same_room(mark, c.leads_to, similarity):
