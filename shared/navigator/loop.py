@@ -33,6 +33,8 @@ from typing import Any, Protocol
 from tsnav.navigator.config import NavConfig
 
 EventSink = Callable[[dict[str, Any]], None]
+AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
+AROUND_MAX = 8
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 
 
@@ -196,12 +198,19 @@ class Navigator:
             steps_here = 0
             while result.decisions < cfg.max_steps:
                 if not cands:
-                    obs = self.s.move_to(self.worker, math.pi, 0.0)  # a dead end: turn around and look
-                    self._pose = obs["pose"]
+                    # a dead end (pressed against furniture, say): turn around and look, then walk
+                    # back to the previous viewpoint; with no way from there either, give up
                     result.decisions += 1
+                    obs = self.s.move_to(self.worker, math.pi, 0.0)
+                    self._pose = obs["pose"]
                     cands = self._perceive(obs)
-                    history.append(f"step {result.decisions}: no way on; turned around")
-                    self._emit("decision", sub_goal=k, choice=None, thought="no candidates: turned around")
+                    what = "turned around"
+                    if not cands and len(tau) > 1:
+                        obs = self._drive_to(tau[-2].x, tau[-2].y, panorama=True)
+                        cands = self._perceive(obs)
+                        what = "turned around and walked back to the previous viewpoint"
+                    history.append(f"step {result.decisions}: no way on; {what}")
+                    self._emit("decision", sub_goal=k, choice=None, thought=f"no candidates: {what}")
                     if not cands:
                         result.end = "no way"
                         break
@@ -250,7 +259,7 @@ class Navigator:
                         self._pose["heading"],
                         seen=chosen.get("description", ""),
                         room=here,
-                        objects=tuple(o["name"] for o in chosen.get("objects", [])),
+                        objects=self._around(cands),
                         distance_m=moved,
                         turn_deg=math.degrees(chosen["heading"]),
                         sub_goal=k,
@@ -386,6 +395,17 @@ class Navigator:
             if rel[j] < math.radians(30) and j not in out:
                 out[j] = (again[j].get("heading_word") or word, text)
         return out, again
+
+    @staticmethod
+    def _around(cands: list[dict[str, Any]]) -> tuple[str, ...]:
+        """What the agent sees close around it at a viewpoint, nearest first ("a white sofa 1.2 m"):
+        the replay's record of the whole view, not only of the way it then took."""
+        near: dict[str, float] = {}
+        for c in cands:
+            for o in c.get("objects", []):
+                if o["distance"] <= AROUND_M:
+                    near[o["name"]] = min(near.get(o["name"], math.inf), o["distance"])
+        return tuple(f"{n} {d:.1f} m" for n, d in sorted(near.items(), key=lambda kv: kv[1])[:AROUND_MAX])
 
     def _near_yaw(self, cands: list[dict[str, Any]], yaw: float, note: str) -> dict[int, str]:
         """{index: note} for every candidate pointing within 30 degrees of world yaw `yaw`."""

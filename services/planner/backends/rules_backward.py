@@ -18,7 +18,9 @@ Decision, first rule that fires:
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance); a bare turn that was made;
 - stay — the landmark is in the last steps but farther than ``NEAR_M``;
-- look_around — the landmark was never seen and nothing contradicts (confidence at most 5).
+- backtrack — the landmark was never seen in ``WANDER_STEPS`` or more steps on this sub-goal (this is
+  not the way: go back to the last confirmed viewpoint and try another);
+- look_around — the landmark was never seen in fewer steps and nothing contradicts (confidence at most 5).
 
 Confidence (0..10) rises with close, recent evidence and an in-order audit, and falls with missed landmarks.
 """
@@ -51,13 +53,16 @@ LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
 TURN_MIN_DEG = 40.0
+WANDER_STEPS = 4  # steps on a sub-goal without ever seeing its landmark: the way is wrong
 
 
 def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
     """(name, distance or None) of what a replay step shows: its objects, rooms and description parts."""
     out = described_names(step.seen.split(BEYOND, 1)[0])
     named = {n for n, _ in out}
-    out += [(o.lower(), None) for o in step.objects if o.lower() not in named]
+    for o in step.objects:  # "a white sofa 1.2 m" (what was around), or a bare name
+        parsed = described_names(o) or [(o.lower(), None)]
+        out += [p for p in parsed if p[0] not in named]
     if step.room:
         out.append((step.room.lower(), 0.0))
     return out
@@ -174,7 +179,8 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             6 + bonus,
             f"The {targets[-1]} was seen at step {own[-1]} and lost for {len(replay) - 1 - own[-1]} steps.",
         )
-    if direction is not None and direction.word != "straight":
+    deferred = bool(objects) and bool(_DEFERRED_RE.search(request.current.lower()))  # "turn left at X"
+    if direction is not None and direction.word != "straight" and not deferred:
         made = _turns(replay[-STUCK_STEPS:])
         want = direction.target
         if made and want != math.pi and all(t * want < 0 for t in made):
@@ -193,8 +199,12 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         i, d = recent_seen[-1]
         if d is not None and d > NEAR_M:
             return answer("stay", 5 + bonus, f"The {targets[-1]} shows at step {i} but {d:.1f} m away.")
-        pending = direction is not None and objects and _DEFERRED_RE.search(request.current.lower())
-        if pending and direction.word != "straight" and not _turned(replay[-1:], direction.target):
+        if (
+            deferred
+            and direction is not None
+            and direction.word != "straight"
+            and not _turned(replay[-1:], direction.target)
+        ):
             return answer(
                 "stay", 6 + bonus, f"At the {targets[-1]}, but the '{direction.word}' turn is still to make."
             )
@@ -212,4 +222,9 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     if not targets:
         return answer("continue", 5 + bonus, "Nothing to check in this sub-instruction; the agent moved on.")
     missed.append(f"the {targets[-1]} not seen yet")
+    walked = sum(1 for s in replay if s.sub_goal == current)
+    if walked >= WANDER_STEPS:
+        return answer(
+            "backtrack", 5 + min(0, bonus), f"The {targets[-1]} was never seen in {walked} steps: not this way."
+        )
     return answer("look_around", 4 + min(0, bonus), f"The {targets[-1]} was never seen; nothing contradicts.")

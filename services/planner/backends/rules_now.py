@@ -257,7 +257,9 @@ def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None."""
     low = text.lower()
     if re.search(
-        r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b", low
+        r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"
+        r"|\bopposite (?:direction|way)\b|\bthe other way\b|\babout[- ]face\b|\b180\b",
+        low,
     ):
         return Direction(math.pi, 1.0, "around", _is_bare(low))
     turns = re.findall(r"\bturn(?:ing)?\s+(?:to\s+(?:the|your)\s+)?(left|right)\b", low)
@@ -515,7 +517,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     direction = direction_of(text)
     went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
-    words = set(tokens(text))
+    words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
     at = None if stop_like else _standing_at(cands, object_marks, similarity)
     if at is not None and direction is not None:
@@ -555,6 +557,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
     elif (enter or leave) and not object_marks:
         complete = s.room_reached
+    elif direction is None and not (marks or enter or leave):
+        complete = True  # nothing to find or turn ("Proceed."): one step does it
     elif direction is not None and (direction.bare or not (marks or enter or leave)):
         # a turn with nothing else to find ("turn all the way around"): done once the choice makes it
         complete = angle_diff(chosen.heading, direction.target) <= math.radians(45)

@@ -117,3 +117,29 @@ def test_backend_three_stages() -> None:
     )
     parse_backward(back.__dict__)
     assert back.decision == "continue"
+
+
+def test_a_turn_at_a_landmark_is_done_only_with_the_turn() -> None:
+    at_lamp = step("a standing lamp 1.0 m ahead", turn=0.0, objects=["standing lamp 1.0 m"])
+    ans = judge(["Walk out of the bedroom."], "Turn left at the standing lamp.", ["standing lamp"], [at_lamp])
+    assert ans.decision == "stay" and "turn" in ans.reasoning
+    turned = step("2.0 m left in the hallway", turn=-90.0, objects=["standing lamp 1.5 m"])
+    ans = judge(
+        ["Walk out of the bedroom."], "Turn left at the standing lamp.", ["standing lamp"], [at_lamp, turned]
+    )
+    assert ans.decision == "continue"
+
+
+def test_a_landmark_never_seen_after_several_steps_means_the_way_is_wrong() -> None:
+    wander = [ReplayStep(f"{d} m ahead", "hallway", 2.0, 0.0, (), 1) for d in (2, 3, 2, 2)]
+    ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander)
+    assert ans.decision == "backtrack" and "never seen in 4 steps" in ans.reasoning
+    ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander[:2])
+    assert ans.decision == "look_around"
+
+
+def test_walking_past_counts_only_sightings_on_the_current_sub_goal() -> None:
+    earlier = ReplayStep("a black piano 5.0 m ahead", "living room", 2.0, 0.0, ("black piano 5.0 m",), 0)
+    later = [ReplayStep("2.0 m ahead", "hallway", 2.0, 0.0, (), 1) for _ in range(3)]
+    ans = judge(["Go into the living room."], "Walk to the piano.", ["piano"], [earlier, *later])
+    assert "lost" not in ans.reasoning

@@ -114,3 +114,36 @@ def test_deterministic() -> None:
     assert first.choice == 2
     # equal scores: the lower index wins
     assert ask("Go forward.", [cand(0, -5, 2.0), cand(1, 5, 2.0)]).choice == 0
+
+
+def test_what_the_navigator_learnt_steers_the_choice() -> None:
+    blocked = cand(0, 0, 2.5, desc="2.5 m ahead in the hallway; blocked: not this way")
+    open_way = cand(1, 60, 1.5)
+    assert ask("Walk down the hallway.", [blocked, open_way]).choice == 1
+    tried = cand(0, 0, 2.5, desc="2.5 m ahead; tried before and went back: not this way")
+    assert ask("Walk down the hallway.", [tried, open_way]).choice == 1
+    beyond = cand(0, -70, 1.5, desc="1.5 m left; beyond it: a white toilet 2.0 m ahead")
+    assert ask("Stop in front of the toilet.", [cand(1, 0, 2.0), beyond]).choice == 1
+
+
+def test_turns_that_read_as_turning_around() -> None:
+    behind, right = cand(0, 180, 1.5), cand(1, 90, 1.5)
+    for text in ("Turn right, turn right.", "Turn to face the opposite direction."):
+        ans = ask(text, [right, behind])
+        assert ans.choice == 1 and ans.complete
+
+
+def test_a_turn_at_a_landmark_waits_for_the_landmark_then_turns() -> None:
+    lamp_ahead = cand(0, 0, 2.5, objects=[("standing lamp", 0, 3.5)])
+    left = cand(1, -90, 2.0)
+    first = ask("Turn left at the standing lamp.", [lamp_ahead, left])
+    assert first.choice == 0 and not first.complete  # walk to the lamp first
+    at_lamp = cand(0, 0, 2.0, objects=[("standing lamp", 10, 1.0)])
+    then = ask("Turn left at the standing lamp.", [at_lamp, left])
+    assert then.choice == 1 and then.complete and then.distance_m == 0.0
+
+
+def test_a_colour_clash_is_not_the_landmark() -> None:
+    green = cand(0, 0, 2.0, objects=[("green painting", 0, 1.0)])
+    ans = ask("Stop in front of the brown painting.", [green, cand(1, 90, 2.0)])
+    assert not ans.complete and ans.distance_m == 5.0
