@@ -1,0 +1,74 @@
+"""`tsnav report`: run folders side by side, as they were measured."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import pytest
+
+from tsnav.errors import UserError
+from tsnav.navigator.report import bar_chart, markdown, read_run
+
+STATS = {
+    "episodes": 100,
+    "errors": 1,
+    "TL": 12.345,
+    "NE": 4.5,
+    "nDTW": 0.612,
+    "OSR": 0.7,
+    "SR": 0.615,
+    "SPL": 0.5,
+    "SDTW": 0.4,
+    "calls_per_episode": 21.0,
+    "input_tokens_per_episode": 0,
+    "output_tokens_per_episode": 0,
+}
+
+
+def folder(tmp_path, name, run, stats):
+    d = tmp_path / name
+    d.mkdir()
+    (d / "run.json").write_text(json.dumps(run))
+    (d / "stats.json").write_text(json.dumps(stats))
+    return d
+
+
+def test_rows_label_stages_backends_and_flag_the_oracle(tmp_path):
+    full = folder(
+        tmp_path,
+        "full",
+        {
+            "split": "val_unseen",
+            "dataset": "tsnav-r2r-1.0/val_unseen@x",
+            "agent": "three-step",
+            "stages": "forward,now,backward",
+            "backends": {"forward": "rules", "now": "rules", "backward": "rules"},
+        },
+        STATS,
+    )
+    oracle = folder(
+        tmp_path,
+        "oracle",
+        {"split": "val_unseen", "dataset": "tsnav-r2r-1.0/val_unseen@x", "agent": "oracle", "oracle": True},
+        {**STATS, "SR": 0.9},
+    )
+    text = markdown([read_run(full), read_run(oracle)])
+    rows = text.splitlines()
+    assert rows[2] == (
+        "| forward,now,backward (rules) | val_unseen | 100 | 1 | 12.35 | 4.50 | 61.2 | 70.0 | 61.5 "
+        "| 50.0 | 40.0 | 21.0 | 0 |"
+    )
+    assert "oracle baseline (oracle: reads ground truth)" in rows[3] and "| 90.0 |" in rows[3]
+    assert "tsnav-r2r-1.0/val_unseen@x" in text
+    bar_chart([read_run(full), read_run(oracle)], tmp_path / "chart.png")
+    img = cv2.imread(str(tmp_path / "chart.png"))
+    assert img is not None and img.shape[1] > 200
+
+
+def test_an_unfinished_folder_is_refused(tmp_path):
+    d = tmp_path / "half"
+    d.mkdir()
+    (d / "run.json").write_text("{}")
+    with pytest.raises(UserError, match=r"stats\.json is missing"):
+        read_run(d)
