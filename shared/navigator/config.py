@@ -20,7 +20,7 @@ class NavConfig:
     )
     max_steps: int = _help("look-now decisions per episode; when spent the episode ends without STOP", 40)
     max_subgoal_steps: int = _help(
-        "decisions on one sub-goal before it is taken as tentatively reached and audited", 6
+        "decisions on one sub-goal before it is taken as tentatively reached and audited", 8
     )
     distance_threshold_m: float = _help(
         "a sub-goal is ready for the audit when look now estimates its landmark closer than this", 1.5

@@ -121,7 +121,16 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     if ok:
         out.update(metrics.aggregate([r["metrics"] for r in ok]))
         n = len(ok)
-        for key in ("calls", "input_tokens", "output_tokens", "decisions", "fallbacks"):
+        for key in (
+            "calls",
+            "input_tokens",
+            "output_tokens",
+            "decisions",
+            "fallbacks",
+            "stays",
+            "backtracks",
+            "look_arounds",
+        ):
             out[f"{key}_per_episode"] = sum(r.get(key, 0) for r in ok) / n
         out["latency_ms_per_episode"] = sum(r.get("latency_ms", 0.0) for r in ok) / n
         out["wall_s_per_episode"] = sum(r.get("wall_s", 0.0) for r in ok) / n

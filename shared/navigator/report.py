@@ -51,13 +51,14 @@ def read_run(folder: Path) -> Run:
 def markdown(runs: list[Run]) -> str:
     """One row per run: the seven VLN-CE metrics (rates in %), errors and model usage per episode."""
     head = (
-        "| run | split | episodes | errors | TL | NE | nDTW | OSR | SR | SPL | SDTW | calls/ep | tokens/ep |"
+        "| run | split | episodes | errors | TL | NE | nDTW | OSR | SR | SPL | SDTW | calls/ep | tokens/ep "
+        "| stay · backtrack · look-around /ep |"
     )
-    lines = [head, "|" + "|".join(["---"] * 13) + "|"]
+    lines = [head, "|" + "|".join(["---"] * 14) + "|"]
     for r in runs:
         s = r.stats
         if not s.get("episodes"):
-            lines.append(f"| {r.label} | {r.run.get('split')} | 0 | {s.get('errors', 0)} |" + " - |" * 9)
+            lines.append(f"| {r.label} | {r.run.get('split')} | 0 | {s.get('errors', 0)} |" + " - |" * 10)
             continue
         tokens = s.get("input_tokens_per_episode", 0) + s.get("output_tokens_per_episode", 0)
         cells = [
@@ -70,6 +71,9 @@ def markdown(runs: list[Run]) -> str:
             *(f"{100 * s[k]:.1f}" for k in RATES),
             f"{s.get('calls_per_episode', 0):.1f}",
             f"{tokens:.0f}",
+            " · ".join(
+                f"{s.get(f'{k}_per_episode', 0):.2f}" for k in ("stays", "backtracks", "look_arounds")
+            ),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     datasets = sorted({str(r.run.get("dataset")) for r in runs})

@@ -194,6 +194,9 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         for mark in enter:
             if _in_room(mark, last, similarity) and not objects:
                 return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
+        if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in enter):
+            missed.append(f"not in the {enter[-1]} yet")
+            return answer("stay", 5 + bonus, f"The agent is in the {last.room}, not yet in the {enter[-1]}.")
     recent_seen = [(i, d) for i, d in seen if i >= len(replay) - RECENT_STEPS]
     if recent_seen:
         i, d = recent_seen[-1]

@@ -482,10 +482,10 @@ def _score(
         if c.leads_to is not None and not same_room(mark, c.leads_to, similarity):
             here = c.room is None or same_room(mark, c.room, similarity)
             s.add(ROOM_TRANSITION_WEIGHT if here else 2.0, f"leads out of the {mark} into the {c.leads_to}")
-            s.room_reached = True
+            s.room_reached |= not enter  # "out of the lounge into the hall": the hall must be reached
         elif c.room is not None and not same_room(mark, c.room, similarity):
             s.add(1.0, f"already out of the {mark}")
-            s.room_reached = True
+            s.room_reached |= not enter
     for mark in mention:
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_MENTION_WEIGHT, f"leads into the {c.leads_to}")

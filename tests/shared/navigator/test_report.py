@@ -57,7 +57,7 @@ def test_rows_label_stages_backends_and_flag_the_oracle(tmp_path):
     rows = text.splitlines()
     assert rows[2] == (
         "| forward,now,backward (rules) | val_unseen | 100 | 1 | 12.35 | 4.50 | 61.2 | 70.0 | 61.5 "
-        "| 50.0 | 40.0 | 21.0 | 0 |"
+        "| 50.0 | 40.0 | 21.0 | 0 | 0.00 · 0.00 · 0.00 |"
     )
     assert "oracle baseline (oracle: reads ground truth)" in rows[3] and "| 90.0 |" in rows[3]
     assert "tsnav-r2r-1.0/val_unseen@x" in text
