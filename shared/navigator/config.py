@@ -23,13 +23,13 @@ class NavConfig:
         "decisions on one sub-goal before it is taken as tentatively reached and audited", 8
     )
     distance_threshold_m: float = _help(
-        "a sub-goal is ready for the audit when look now estimates its landmark closer than this", 1.5
+        "a sub-goal of a plan is ready (for the audit) when look now puts its landmark closer than this", 1.5
     )
     max_stays: int = _help("stay verdicts per sub-goal; the next one escalates to look-around", 2)
     max_backtracks: int = _help("backtracks per episode; beyond, a backtrack verdict escalates", 3)
     max_look_arounds: int = _help("look-arounds per episode; beyond, a look-around verdict continues", 3)
     look_around_candidates: int = _help(
-        "candidates a look-around visits (nearest the agent's heading first; the way back last)", 3
+        "candidates a look-around visits (nearest the agent's heading first; the way back last)", 2
     )
     look_around_confidence: int = _help(
         "a continue verdict with a confidence below this becomes a look-around (while any are left)", 3

@@ -271,7 +271,10 @@ class Navigator:
                     + (" (blocked on the way)" if obs.get("collided") else "")
                 )
                 self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
-                reached = d["complete"] or d["distance_m"] < cfg.distance_threshold_m
+                # `now` mode stops when the model says complete; with a plan, a sub-goal is also ready
+                # when its landmark is estimated closer than the threshold (paper section 3.4)
+                near = "forward" in self.stages and d["distance_m"] < cfg.distance_threshold_m
+                reached = d["complete"] or near
                 if not reached and steps_here < cfg.max_subgoal_steps:
                     continue
                 if "backward" not in self.stages:

@@ -416,6 +416,7 @@ class _Score:
     reasons: list[str] | None = None
     landmark: str | None = None  # best matched object landmark
     landmark_distance: float | None = None  # from the waypoint
+    is_goal: bool = False  # the matched landmark is the sub-instruction's last (its goal)
     room_reached: bool = False
     room_distance: float | None = None
 
@@ -452,6 +453,7 @@ def _score(
                 best = value
                 s.landmark = mark
                 s.landmark_distance = waypoint_to(c, o.heading, o.distance)
+                s.is_goal = k == len(objects_marks) - 1
     s.add(best, f"sees the {s.landmark}" if s.landmark else None)
     low = c.description.lower()
     if BEYOND in low:
@@ -541,8 +543,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
     chosen, s = cands[k], scores[k]
 
-    if s.landmark is not None and s.landmark_distance is not None:
-        distance = s.landmark_distance
+    if s.landmark is not None and s.landmark_distance is not None and s.is_goal:
+        distance = s.landmark_distance  # an earlier landmark on the way says nothing of the goal's distance
     elif enter and s.room_reached and s.room_distance is not None:
         distance = s.room_distance
     elif enter and s.room_reached:
@@ -552,7 +554,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
 
     complete = False
     if object_marks and s.landmark is not None and stop_like:
-        complete = distance <= REACH_RADIUS
+        complete = s.is_goal and distance <= REACH_RADIUS
     elif object_marks and at is not None and not enter:
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
     elif (enter or leave) and not object_marks:
