@@ -161,14 +161,17 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 "backtrack", 7 + bonus, f"Told to leave the {mark} but the last {len(tail)} steps are in it."
             )
     if last is not None:
-        for text in request.finished:
-            _, left, _ = room_goals(text, all_landmarks(text, ()))
-            for mark in left:
-                if _in_room(mark, last, similarity) and not any(similarity(mark, e) >= 0.99 for e in enter):
-                    missed.append(f"back in the {mark} that '{text}' said to leave")
-                    return answer(
-                        "backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave."
-                    )
+        left_behind: dict[str, str] = {}  # rooms the plan left and did not enter again: room -> why
+        for text in (*request.finished, request.current):
+            entered, left, _ = room_goals(text, all_landmarks(text, ()))
+            for e in entered:  # "enter the other bedroom" brings a bedroom back into the route
+                left_behind = {m: t for m, t in left_behind.items() if similarity(m, e) < 0.99}
+            if text is not request.current:
+                left_behind.update({m: text for m in left})
+        for mark, text in left_behind.items():
+            if _in_room(mark, last, similarity):
+                missed.append(f"back in the {mark} that '{text}' said to leave")
+                return answer("backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave.")
     seen = _sightings(targets, replay, similarity) if targets else []
     current = len(request.finished)
     own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
@@ -206,7 +209,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             deferred
             and direction is not None
             and direction.word != "straight"
-            and not _turned(replay[-1:], direction.target)
+            and not _turned(replay[-RECENT_STEPS:], direction.target)
         ):
             return answer(
                 "stay", 6 + bonus, f"At the {targets[-1]}, but the '{direction.word}' turn is still to make."

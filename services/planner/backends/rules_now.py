@@ -357,6 +357,7 @@ BEYOND = "beyond it:"
 TRIED = "not this way"
 _DEFERRED_RE = re.compile(r"\b(?:left|right|around)\b.*?\b(?:at|by|after|past|once|when|near)\b")
 DEFERRED_FACTOR = 0.2
+TURN_TOLERANCE = math.radians(60)  # a candidate this close to the asked direction makes the turn
 AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
@@ -526,12 +527,14 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         k = min(range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
         c = cands[k]
+        turns = angle_diff(c.heading, direction.target) <= TURN_TOLERANCE
         return NowAnswer(
             thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m, so the '{direction.word}' turn is due: "
-            f"candidate {c.index} ({c.heading_word}, {c.distance:.1f} m).",
-            distance_m=0.0,
+            f"candidate {c.index} ({c.heading_word}, {c.distance:.1f} m)"
+            + ("." if turns else f", though no way leads {direction.word} from here yet."),
+            distance_m=0.0 if turns else DEFAULT_DISTANCE,
             choice=k,
-            complete=True,
+            complete=turns,
         )
     if direction is not None and object_marks and _DEFERRED_RE.search(text.lower()):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
