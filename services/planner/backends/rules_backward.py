@@ -53,6 +53,7 @@ LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
 TURN_MIN_DEG = 40.0
+AT_LANDMARK_TRIES = 3  # steps at a landmark on its sub-goal after which a turn not seen is let go
 WANDER_STEPS = 4  # steps on a sub-goal without ever seeing its landmark: the way is wrong
 
 
@@ -210,6 +211,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             and direction is not None
             and direction.word != "straight"
             and not _turned(replay[-RECENT_STEPS:], direction.target)
+            and len(own) < AT_LANDMARK_TRIES  # it has tried the turn there often enough: accept
         ):
             return answer(
                 "stay", 6 + bonus, f"At the {targets[-1]}, but the '{direction.word}' turn is still to make."
