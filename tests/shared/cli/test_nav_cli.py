@@ -96,3 +96,22 @@ def test_nav_narrates_an_episode_and_writes_its_files(tmp_path):
     events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
     assert events[0]["type"] == "plan" and events[-1]["type"] == "result"
     assert (tmp_path / "map.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_nav_follows_a_free_instruction_in_a_house_from_its_default_spot(tmp_path):
+    out = tsnav(
+        "nav",
+        "Walk into the kitchen and stop at the fridge.",
+        "--scene",
+        "2003",
+        "--out",
+        str(tmp_path),
+        "--set",
+        "nav.max_steps=3",
+    )
+    assert out.returncode == 0, out.stderr + out.stdout
+    record = json.loads((tmp_path / "record.json").read_text())
+    assert "metrics" not in record  # no goal to score against
+    assert record["end"] in ("stopped", "step budget", "no way")
+    assert (tmp_path / "map.png").stat().st_size > 1000
