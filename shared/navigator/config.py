@@ -18,7 +18,13 @@ class NavConfig:
         "stages run: now (one sub-goal, no audit), forward,now (no audit) or forward,now,backward",
         "forward,now,backward",
     )
-    max_steps: int = _help("look-now decisions per episode; when spent the episode ends without STOP", 40)
+    max_steps: int = _help(
+        "look-now decisions per episode (at least; see steps_per_sub_goal); when spent it ends without STOP",
+        40,
+    )
+    steps_per_sub_goal: int = _help(
+        "a plan of n sub-goals gets max(max_steps, n x this) decisions: long instructions need more", 4
+    )
     max_subgoal_steps: int = _help(
         "decisions on one sub-goal before it is taken as tentatively reached and audited", 8
     )

@@ -183,6 +183,7 @@ class Navigator:
         else:
             plan = [{"text": spec.instruction, "landmarks": []}]
         result.plan, result.sub_goals = plan, len(plan)
+        budget = max(cfg.max_steps, cfg.steps_per_sub_goal * len(plan))
         self._emit("plan", sub_instructions=plan, call=result.calls[-1] if result.calls else None)
 
         tau: list[Visit] = [Visit(self._pose["x"], self._pose["y"], self._pose["heading"])]
@@ -192,11 +193,11 @@ class Navigator:
         blocked: list[float] = []  # world yaws found blocked at about this position
         # what the agent learnt about the candidates of this pose (look-around, backtrack, blocked)
         notes: dict[int, str] = {}
-        while k < len(plan) and result.decisions < cfg.max_steps:
+        while k < len(plan) and result.decisions < budget:
             goal = plan[k]
             stays = 0
             steps_here = 0
-            while result.decisions < cfg.max_steps:
+            while result.decisions < budget:
                 if not cands:
                     # a dead end (pressed against furniture, say): turn around and look, then walk
                     # back to the previous viewpoint; with no way from there either, give up

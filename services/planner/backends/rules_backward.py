@@ -12,9 +12,10 @@ paper's two questions and picks one of the four meta-abilities:
 Decision, first rule that fires:
 
 - backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
-  to leave, or the last step is in a room a finished one said to leave; the current landmark was seen and
-  then lost for ``LOST_STEPS`` steps (walked past it and away); the current sub-instruction's turn is opposite
-  to every clear turn of the last steps;
+  to leave, or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
+  one entered again); the current landmark was seen on this sub-goal and then lost for ``LOST_STEPS`` steps
+  (walked past it and away); the current sub-instruction's one turn (not "left … right", not "turn left at
+  X") is opposite to every clear turn of the last steps;
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance); a bare turn that was made;
 - stay — the landmark is in the last steps but farther than ``NEAR_M``;
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from collections.abc import Sequence
 
 from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
@@ -54,7 +56,8 @@ STUCK_STEPS = 3
 NEAR_M = 3.0
 TURN_MIN_DEG = 40.0
 AT_LANDMARK_TRIES = 3  # steps at a landmark on its sub-goal after which a turn not seen is let go
-WANDER_STEPS = 4  # steps on a sub-goal without ever seeing its landmark: the way is wrong
+WANDER_STEPS = 4
+BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a return there  # steps on a sub-goal without ever seeing its landmark: the way is wrong
 
 
 def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
@@ -169,8 +172,9 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 left_behind = {m: t for m, t in left_behind.items() if similarity(m, e) < 0.99}
             if text is not request.current:
                 left_behind.update({m: text for m in left})
+        tail = replay[-BACK_IN_STEPS:]
         for mark, text in left_behind.items():
-            if _in_room(mark, last, similarity):
+            if len(tail) == BACK_IN_STEPS and all(_in_room(mark, s, similarity) for s in tail):
                 missed.append(f"back in the {mark} that '{text}' said to leave")
                 return answer("backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave.")
     seen = _sightings(targets, replay, similarity) if targets else []
@@ -184,7 +188,8 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             f"The {targets[-1]} was seen at step {own[-1]} and lost for {len(replay) - 1 - own[-1]} steps.",
         )
     deferred = bool(objects) and bool(_DEFERRED_RE.search(request.current.lower()))  # "turn left at X"
-    if direction is not None and direction.word != "straight" and not deferred:
+    both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", request.current.lower()))
+    if direction is not None and direction.word != "straight" and not deferred and not both_ways:
         made = _turns(replay[-STUCK_STEPS:])
         want = direction.target
         if made and want != math.pi and all(t * want < 0 for t in made):
