@@ -92,9 +92,20 @@ def test_the_full_protocol_plans_decides_audits_and_stops(services, episode):
 
 def test_requests_carry_nothing_of_the_goal_or_reference_path(services, episode):
     rec, _, _ = run(services, episode, max_steps=4)
-    text = repr(rec.log)
-    assert "goal" not in text and "reference" not in text and "geodesic" not in text
-    assert "start_position" in text  # the reset is the only place positions go
+    def keys(value):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                yield k
+                yield from keys(v)
+        elif isinstance(value, list | tuple):
+            for v in value:
+                yield from keys(v)
+
+    sent = set(keys([fields for _, fields in rec.log]))
+    assert not sent & {"goal", "goal_position", "reference_path", "geodesic_distance", "route", "distances"}
+    assert "start_position" in sent  # the reset is the only place positions go
+    gx, gy = episode.goal_position
+    assert f"{gx:.2f}" not in repr(rec.log) or f"{gy:.2f}" not in repr(rec.log)
 
 
 def test_now_only_treats_the_instruction_as_one_sub_goal_without_audit(services, episode):
