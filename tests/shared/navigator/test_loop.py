@@ -135,8 +135,9 @@ def test_stay_requeries_at_the_same_pose_and_escalates_after_its_budget(services
     ops = [o for o, _ in rec.log if o in ("backward", "now", "move_to")]
     first = ops.index("backward")
     assert ops[first + 1] == "now"
-    assert result.stays == 2
-    assert any(e["type"] == "escalation" and e["skill"] == "stay" for e in events)
+    esc = next(k for k, e in enumerate(events) if e["type"] == "escalation" and e["skill"] == "stay")
+    assert sum(e["type"] == "skill" and e["skill"] == "stay" for e in events[:esc]) == 2  # max_stays
+    assert result.stays >= 2
 
 
 def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(services, episode):
