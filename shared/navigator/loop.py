@@ -150,8 +150,10 @@ class Navigator:
         return self.s.candidates(obs["panorama"], self.cfg.describer)
 
     def _for_planner(self, cands: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        keep = ("view", "view_jpeg") if self.cfg.send_views else ()
-        return [{k: v for k, v in c.items() if k not in ("view", "view_jpeg") or k in keep} for c in cands]
+        """The candidates as the planner gets them: views only when configured (they are the bulk)."""
+        if self.cfg.send_views:
+            return cands
+        return [{k: v for k, v in c.items() if k not in ("view", "view_jpeg")} for c in cands]
 
     def _drive_to(self, x: float, y: float, panorama: bool) -> dict[str, Any]:
         heading, distance = clockwise_to(self._pose, x, y)

@@ -140,6 +140,20 @@ def stop(proc: subprocess.Popen) -> int:
     return proc.wait(timeout=10)
 
 
+def start_router(ep: str, env: dict, procs: list) -> subprocess.Popen:
+    """Host A: `python -m tsnav.router` on its own, waited for until it listens."""
+    router = subprocess.Popen(
+        [PY, "-m", "tsnav.router", "--listen", ep],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+        env=env,
+    )
+    procs.append(router)
+    Lines(router).wait_for("router listening on")
+    return router
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["client", "peer"])
 def test_router_sim_client_and_status_meet_only_through_the_router(mode, tmp_path):
@@ -159,15 +173,7 @@ def test_router_sim_client_and_status_meet_only_through_the_router(mode, tmp_pat
 
     try:
         # host A: the router on its own
-        router = subprocess.Popen(
-            [PY, "-m", "tsnav.router", "--listen", ep],
-            stderr=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
-            text=True,
-            env=env,
-        )
-        procs.append(router)
-        Lines(router).wait_for("router listening on")
+        router = start_router(ep, env, procs)
         empty = subprocess.run(
             [PY, "-m", "tsnav", "status", "--connect", ep, "--namespace", ns],
             capture_output=True,
@@ -254,15 +260,7 @@ def test_planner_and_judge_on_hosts_of_their_own_answer_through_the_router(mode,
         return json.loads(out.stdout)
 
     try:
-        router = subprocess.Popen(
-            [PY, "-m", "tsnav.router", "--listen", ep],
-            stderr=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
-            text=True,
-            env=env,
-        )
-        procs.append(router)
-        Lines(router).wait_for("router listening on")
+        router = start_router(ep, env, procs)
         started = {}
         for name, text in configs.items():
             path = tmp_path / f"{name}.toml"

@@ -23,7 +23,9 @@ TIMING = ("wall_s", "latency_ms")
 def run(cfg: TsnavConfig):
     services = InProcessServices(cfg)
     try:
-        return run_episode(services, NavConfig(max_steps=2, max_subgoal_steps=1), find_episode("val_unseen:3"))
+        return run_episode(
+            services, NavConfig(max_steps=2, max_subgoal_steps=1), find_episode("val_unseen:3")
+        )
     finally:
         services.close()
 

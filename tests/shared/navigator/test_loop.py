@@ -92,6 +92,7 @@ def test_the_full_protocol_plans_decides_audits_and_stops(services, episode):
 
 def test_requests_carry_nothing_of_the_goal_or_reference_path(services, episode):
     rec, _, _ = run(services, episode, max_steps=4)
+
     def keys(value):
         if isinstance(value, dict):
             for k, v in value.items():
