@@ -30,6 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from tsnav.history import began, turn_phrase
 from tsnav.navigator.config import NavConfig
 
 EventSink = Callable[[dict[str, Any]], None]
@@ -162,6 +163,12 @@ class Navigator:
         self._emit("move", to=[round(x, 3), round(y, 3)], pose=self._pose, collided=obs.get("collided"))
         return obs
 
+    def _face(self, world_heading: float) -> dict[str, Any]:
+        """Turns in place to a world heading (no distance, so nothing added to TL) and looks."""
+        obs = self.s.move_to(self.worker, wrap(self._pose["heading"] - world_heading), 0.0, panorama=True)
+        self._pose = obs["pose"]
+        return obs
+
     def _retrace(self, visits: list[Visit]) -> dict[str, Any]:
         """Drives back through `visits` (newest first given), observing only at the last one."""
         obs: dict[str, Any] = {}
@@ -199,6 +206,7 @@ class Navigator:
             goal = plan[k]
             stays = 0
             steps_here = 0
+            history.append(began(k + 1, goal["text"]))
             while result.decisions < budget:
                 if not cands:
                     # a dead end (pressed against furniture, say): turn around and look, then walk
@@ -207,7 +215,7 @@ class Navigator:
                     obs = self.s.move_to(self.worker, math.pi, 0.0)
                     self._pose = obs["pose"]
                     cands = self._perceive(obs)
-                    what = "turned around"
+                    what = "turned 180° around"
                     if not cands and len(tau) > 1:
                         obs = self._drive_to(tau[-2].x, tau[-2].y, panorama=True)
                         cands = self._perceive(obs)
@@ -269,7 +277,7 @@ class Navigator:
                     )
                 )
                 history.append(
-                    f"step {result.decisions}: went {chosen.get('heading_word') or 'on'} {moved:.1f} m"
+                    f"step {result.decisions}: {turn_phrase(chosen['heading'])} {moved:.1f} m"
                     f" towards {chosen.get('description') or 'the open way'}"
                     + (" (blocked on the way)" if obs.get("collided") else "")
                 )
@@ -295,12 +303,14 @@ class Navigator:
                         origin, first = tau[reliable], tau[reliable + 1]
                         wrong_yaw = math.atan2(first.y - origin.y, first.x - origin.x)
                         obs = self._retrace(list(reversed(tau[reliable:-1])))
+                        obs = self._face(origin.heading)  # as it stood there: the sub-goal's turns hold again
                         del tau[reliable + 1 :]
                         cands = self._perceive(obs)
                         notes = self._near_yaw(cands, wrong_yaw, "tried before and went back: not this way")
                         history.append(
                             f"went back to where step {reliable} ended: the way taken from there was wrong"
                         )
+                        history.append(began(k + 1, goal["text"], again=True))
                         self._emit("skill", skill="backtrack", to=reliable, pose=self._pose)
                         continue
                 if verdict == "look_around":
@@ -390,7 +400,9 @@ class Navigator:
             ahead = sorted(self._perceive(obs), key=lambda t: abs(t["heading"]))[:2]
             text = "; ".join(t["description"] for t in ahead if t.get("description")) or "nothing new"
             seen.append((yaw, c.get("heading_word", ""), text))
-            obs = self._drive_to(home["x"], home["y"], panorama=i == len(visit) - 1)
+            obs = self._drive_to(home["x"], home["y"], panorama=False)
+        if obs:
+            obs = self._face(home["heading"])  # facing as before, so the history's turns still add up
         again = self._perceive(obs) if obs else cands
         out: dict[int, tuple[str, str]] = {}
         for yaw, word, text in seen:

@@ -38,9 +38,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from tsnav.dataset.speaker import SYNONYMS
+from tsnav.history import BEGAN, turns_since_began
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
-from tsnav.services.planner.backends.vocabulary import COLOURS, ROOMS, phrases, singular
+from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
 from tsnav.services.planner.schemas import NowAnswer, SchemaError
 
 Similarity = Callable[[str, str], float]
@@ -285,6 +286,16 @@ def direction_of(text: str) -> Direction | None:
     return None
 
 
+def _still_to_turn(direction: Direction | None, turns: list[float] | None) -> Direction | None:
+    """The asked turn, or walking on once a step since the sub-instruction began has made it: a turn
+    made is not made again ("turn right and stop at the sink" is one right turn, not a circle)."""
+    if direction is None or direction.word == "straight" or not turns:
+        return direction
+    if any(angle_diff(t, direction.target) <= TURN_MADE for t in turns):
+        return Direction(0.0, 0.6, "straight", False)
+    return direction
+
+
 def _is_bare(low: str) -> bool:
     """Only a turn: no landmark and nothing but turn / direction words."""
     filler = _TURN_VERBS | {
@@ -355,8 +366,15 @@ _DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
 _PART_RE = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
 BEYOND = "beyond it:"
 TRIED = "not this way"
-_DEFERRED_RE = re.compile(r"\b(?:left|right|around)\b.*?\b(?:at|by|after|past|once|when|near)\b")
+# "turn right at the lamp", "take a left just after the sofa" (not "turn right and stop at the sink")
+_DEFERRED_RE = re.compile(
+    r"\b(?:left|right|around)\s+(?:(?!and\b|then\b)[a-z]+\s+)?(?:at|by|after|past|once|when|near)\b"
+)
 DEFERRED_FACTOR = 0.2
+ROOM_HINT_WEIGHT = 1.5  # objects typical of the room to enter, seen that way
+ROOM_LEFT_PENALTY = 2.0  # a doorway back into a room the route left
+_BEGAN_RE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
+TURN_MADE = math.radians(45)  # a step this close to the asked turn made it
 TURN_TOLERANCE = math.radians(60)  # a candidate this close to the asked direction makes the turn
 AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
 DOORWAY_WEIGHT = 1.0
@@ -437,6 +455,7 @@ def _score(
     back_penalty: float,
     similarity: Similarity,
     doorway: bool = False,
+    left_rooms: Iterable[str] = (),
 ) -> _Score:
     s = _Score(reasons=[])
     if doorway and c.leads_to is not None:
@@ -489,6 +508,11 @@ def _score(
         elif c.room is not None and not same_room(mark, c.room, similarity):
             s.add(1.0, f"already out of the {mark}")
             s.room_reached |= not enter
+    hint = max((_room_hint(c, mark) for mark in (*enter, *mention)), default=(0.0, ""))
+    s.add(hint[0], hint[1])
+    for mark in left_rooms:
+        if same_room(mark, c.leads_to, similarity):
+            s.add(-ROOM_LEFT_PENALTY, f"goes back into the {c.leads_to} the route left")
     for mark in mention:
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_MENTION_WEIGHT, f"leads into the {c.leads_to}")
@@ -505,6 +529,37 @@ def _score(
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
     s.add(AHEAD_WEIGHT * math.cos(c.heading))  # keep going the way the agent faces when all else is equal
     return s
+
+
+def _room_hint(c: Candidate, room: str) -> tuple[float, str]:
+    """(score, reason) for a candidate that shows objects typical of `room` while not yet leading into it
+    ("a refrigerator ahead": the kitchen is that way)."""
+    keys = {k[4:] for k in concepts(room).keys if k.startswith("syn:")}
+    if not keys or (c.leads_to is not None and keys & {k[4:] for k in concepts(c.leads_to).keys}):
+        return 0.0, ""
+    if c.room is not None and keys & {k[4:] for k in concepts(c.room).keys}:
+        return 0.0, ""  # already in it
+    typical = frozenset().union(*(ROOM_OBJECTS.get(k, frozenset()) for k in keys))
+    best, why = 0.0, ""
+    for o in c.objects:
+        if any(k.startswith("syn:") and k[4:] in typical for k in concepts(o.name).keys):
+            align = max(0.0, math.cos(angle_diff(o.heading, c.heading)))
+            value = ROOM_HINT_WEIGHT * align / (1.0 + o.distance / 4.0)
+            if value > best:
+                best, why = value, f"shows a {o.name}, as {room}s have"
+    return best, why
+
+
+def rooms_left(history: Iterable[str], text: str) -> list[str]:
+    """Rooms the route has said to leave (earlier sub-instructions in the history, and this one) that it
+    does not enter again: look now should not walk back into them."""
+    texts = [m.group(1) for h in history if (m := _BEGAN_RE.match(h))]
+    left: list[str] = []
+    for t in (*texts, text):
+        entered, gone, _ = room_goals(t, all_landmarks(t, ()))
+        left = [m for m in left if not any(same_room(m, e) for e in entered)]
+        left += gone
+    return left
 
 
 def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
@@ -536,11 +591,13 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=k,
             complete=turns,
         )
+    direction = _still_to_turn(direction, turns_since_began(request.history))
     if direction is not None and object_marks and _DEFERRED_RE.search(text.lower()):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
+    away = [m for m in rooms_left(request.history, text) if not any(same_room(m, e) for e in enter + mention)]
     scores = [
-        _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway)
+        _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway, away)
         for c in cands
     ]
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))

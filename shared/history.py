@@ -1,0 +1,52 @@
+"""The history lines the navigator writes for look now, and what a reasoner may read back from them.
+
+The history is text because an MLLM reads it as text; this module is its grammar, so the writer (the
+navigator loop) and the readers (the rules reasoner) agree. docs/PROTOCOL.md lists the line forms:
+
+    began sub-instruction 3: 'Turn right and stop at the sink.'      (again, after a backtrack)
+    step 7: turned 90° right and went 1.5 m towards <description>
+    step 8: went straight 2.0 m towards <description>
+    step 9: no way on; turned 180° around
+
+A sub-instruction's turn ("turn right and stop at the sink") is made once: the turns logged since its
+`began` line say whether it has been.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Sequence
+
+BEGAN = "began sub-instruction"
+_TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
+
+
+def began(number: int, text: str, again: bool = False) -> str:
+    """The line that opens sub-instruction `number` (1-based)."""
+    return f"{BEGAN} {number}{' again' if again else ''}: '{text}'"
+
+
+def turn_phrase(heading: float) -> str:
+    """How a move towards `heading` (radians, clockwise-positive) reads: 'turned 35° left and went'."""
+    deg = math.degrees(heading)
+    if abs(deg) < 10:
+        return "went straight"
+    return f"turned {abs(deg):.0f}° {'right' if deg > 0 else 'left'} and went"
+
+
+def turns_since_began(history: Sequence[str]) -> list[float] | None:
+    """The turns (radians, clockwise-positive, oldest first) of the steps since the last `began` line;
+    None when the history holds no `began` line (it may have been cut)."""
+    turns: list[float] = []
+    for line in reversed(history):
+        if line.startswith(BEGAN):
+            return turns[::-1]
+        if line.startswith("step "):
+            found = _TURNED.search(line)
+            if found is None:
+                turns.append(0.0)
+            else:
+                side = {"left": -1.0, "right": 1.0, "around": 1.0}[found.group(2)]
+                turns.append(side * math.radians(float(found.group(1))))
+    return None
