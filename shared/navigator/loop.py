@@ -36,6 +36,8 @@ from tsnav.navigator.config import NavConfig
 EventSink = Callable[[dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
+REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
+VISITED = "been here before"
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 
 
@@ -202,6 +204,7 @@ class Navigator:
         blocked: list[float] = []  # world yaws found blocked at about this position
         # what the agent learnt about the candidates of this pose (look-around, backtrack, blocked)
         notes: dict[int, str] = {}
+        been: list[tuple[float, float]] = []  # every viewpoint stood at, kept through backtracks
         while k < len(plan) and result.decisions < budget:
             goal = plan[k]
             stays = 0
@@ -226,7 +229,7 @@ class Navigator:
                         result.end = "no way"
                         break
                     continue
-                shown = self._annotated(cands, notes)
+                shown = self._annotated(cands, {**self._revisits(cands, tau, been), **notes})
                 d = self.s.now(
                     sub_instruction=goal["text"],
                     landmarks=goal["landmarks"],
@@ -262,6 +265,7 @@ class Navigator:
                 notes = {}
                 for yaw in blocked:
                     notes.update(self._near_yaw(cands, yaw, "blocked: not this way"))
+                been.append((before["x"], before["y"]))
                 here = cands[0].get("room") if cands else None
                 tau.append(
                     Visit(
@@ -429,6 +433,19 @@ class Navigator:
         """{index: note} for every candidate pointing within 30 degrees of world yaw `yaw`."""
         off = [abs(wrap(self._pose["heading"] - yaw - c["heading"])) for c in cands]
         return {j: note for j, o in enumerate(off) if o < math.radians(30)}
+
+    def _revisits(self, cands: list[dict[str, Any]], tau: list[Visit], been: list[tuple[float, float]]) -> dict:
+        """{index: note} for candidates whose waypoint is a viewpoint the agent has stood at (odometry, as
+        any robot keeps): a loop costs path length, so look now should know it is one."""
+        spots = [*been, *((v.x, v.y) for v in tau)]
+        out: dict[int, str] = {}
+        for i, c in enumerate(cands):
+            yaw = self._pose["heading"] - c["heading"]
+            x = self._pose["x"] + c["distance"] * math.cos(yaw)
+            y = self._pose["y"] + c["distance"] * math.sin(yaw)
+            if any(math.hypot(x - a, y - b) < REVISIT_M for a, b in spots):
+                out[i] = VISITED
+        return out
 
     @staticmethod
     def _annotated(cands: list[dict[str, Any]], notes: dict[int, str]) -> list[dict[str, Any]]:

@@ -380,6 +380,8 @@ AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn 
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
 TRIED_PENALTY = 2.5
+VISITED = "been here before"
+VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at
 BLOCKED = "blocked:"
 BLOCKED_PENALTY = 6.0  # a way the agent could not move along loses to any open one
 
@@ -484,6 +486,8 @@ def _score(
             for n, _ in past
         ]
         s.add(max(hits, default=0.0), "shows a landmark beyond it")
+    if VISITED in low:
+        s.add(-VISITED_PENALTY, "goes back to where the agent has been")
     if BLOCKED in low:
         s.add(-BLOCKED_PENALTY, "was blocked when tried")
     elif TRIED in low:
