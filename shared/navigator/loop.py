@@ -25,6 +25,7 @@ A continue with confidence below `look_around_confidence` becomes a look-around 
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,6 +39,8 @@ AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
 VISITED = "been here before"
+REMEMBERED = "towards the doorway"
+_DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 
 
@@ -150,7 +153,40 @@ class Navigator:
             self.sink({"type": kind, "episode_id": self._ep, "t": round(time.time(), 3), **fields})
 
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
-        return self.s.candidates(obs["panorama"], self.cfg.describer)
+        cands = self.s.candidates(obs["panorama"], self.cfg.describer)
+        self._remember_doors(cands)
+        return cands
+
+    def _remember_doors(self, cands: list[dict[str, Any]]) -> None:
+        """Keeps where each doorway described from here is (pose + its bearing and distance): the agent's
+        own map of the rooms it has glimpsed, for when the route asks for one no longer in view."""
+        for c in cands:
+            found = _DOOR_RE.search(c.get("description", "").lower())
+            if found is None or not c.get("leads_to"):
+                continue
+            yaw = self._pose["heading"] - c["heading"]
+            d = float(found.group(1))
+            x, y = self._pose["x"] + d * math.cos(yaw), self._pose["y"] + d * math.sin(yaw)
+            if not any(r == c["leads_to"] and math.hypot(x - a, y - b) < 1.0 for r, a, b in self._doors):
+                self._doors.append((c["leads_to"], x, y))
+
+    def _door_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
+        """{index: note} for the candidate pointing at a remembered doorway into a room none of the
+        candidates here leads into."""
+        here = cands[0].get("room") if cands else None
+        shown = {c.get("leads_to") for c in cands}
+        out: dict[int, str] = {}
+        for room, x, y in self._doors:
+            if room in shown or room == here:
+                continue
+            rel, dist = clockwise_to(self._pose, x, y)
+            off = [abs(wrap(c["heading"] - rel)) for c in cands]
+            j = min(range(len(cands)), key=off.__getitem__)
+            if off[j] < math.radians(35) and j not in out and dist > 1.0:
+                out[j] = (
+                    f"{REMEMBERED} into {'an' if room[0] in 'aeiou' else 'a'} {room} seen before, {dist:.1f} m"
+                )
+        return out
 
     def _for_planner(self, cands: list[dict[str, Any]]) -> list[dict[str, Any]]:
         """The candidates as the planner gets them: views only when configured (they are the bulk)."""
@@ -181,6 +217,7 @@ class Navigator:
     # ------------------------------------------------------------------ the loop
     def run(self, spec: EpisodeSpec) -> NavResult:
         self._ep = spec.episode_id
+        self._doors: list[tuple[str, float, float]] = []  # (room, x, y) of every doorway described
         cfg = self.cfg
         obs = self.s.reset(self.worker, spec.reset_map())
         self._pose = obs["pose"]
@@ -229,7 +266,9 @@ class Navigator:
                         result.end = "no way"
                         break
                     continue
-                shown = self._annotated(cands, {**self._revisits(cands, tau, been), **notes})
+                shown = self._annotated(
+                    cands, {**self._door_notes(cands), **self._revisits(cands, tau, been), **notes}
+                )
                 d = self.s.now(
                     sub_instruction=goal["text"],
                     landmarks=goal["landmarks"],
@@ -434,7 +473,9 @@ class Navigator:
         off = [abs(wrap(self._pose["heading"] - yaw - c["heading"])) for c in cands]
         return {j: note for j, o in enumerate(off) if o < math.radians(30)}
 
-    def _revisits(self, cands: list[dict[str, Any]], tau: list[Visit], been: list[tuple[float, float]]) -> dict:
+    def _revisits(
+        self, cands: list[dict[str, Any]], tau: list[Visit], been: list[tuple[float, float]]
+    ) -> dict:
         """{index: note} for candidates whose waypoint is a viewpoint the agent has stood at (odometry, as
         any robot keeps): a loop costs path length, so look now should know it is one."""
         spots = [*been, *((v.x, v.y) for v in tau)]

@@ -381,6 +381,8 @@ DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
 TRIED_PENALTY = 2.5
 VISITED = "been here before"
+_REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
+REMEMBERED_FACTOR = 0.7  # a doorway remembered from earlier counts a little less than one in view
 VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at
 BLOCKED = "blocked:"
 BLOCKED_PENALTY = 6.0  # a way the agent could not move along loses to any open one
@@ -486,6 +488,12 @@ def _score(
             for n, _ in past
         ]
         s.add(max(hits, default=0.0), "shows a landmark beyond it")
+    remembered = _REMEMBERED_RE.search(low)
+    if remembered is not None and any(same_room(m, remembered.group(1), similarity) for m in enter + mention):
+        s.add(
+            ROOM_TRANSITION_WEIGHT * REMEMBERED_FACTOR,
+            f"heads for the doorway into the {remembered.group(1)} seen before",
+        )
     if VISITED in low:
         s.add(-VISITED_PENALTY, "goes back to where the agent has been")
     if BLOCKED in low:
