@@ -14,13 +14,15 @@ Decision, first rule that fires:
 - backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
   to leave, or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
   one entered again); the current landmark was seen on this sub-goal and then lost for ``LOST_STEPS`` steps
-  (walked past it and away); the current sub-instruction's one turn (not "left … right", not "turn left at
+  (walked past it and away) — unless it is a landmark to walk by ("head past the sofa"): then walking
+  on past it is what was asked, and the answer is continue; the current sub-instruction's one turn
+  (not "left … right", not "turn left at
   X") is opposite to every clear turn of the last steps;
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance); a bare turn that was made;
 - stay — the landmark is in the last steps but farther than ``NEAR_M``;
-- backtrack — the landmark was never seen in ``WANDER_STEPS`` or more steps on this sub-goal (this is
-  not the way: go back to the last confirmed viewpoint and try another);
+- continue, with a low confidence — the landmark was never seen in ``WANDER_STEPS`` or more steps on
+  this sub-goal (going back would only spend more path: the look-around it may turn into is cheaper);
 - look_around — the landmark was never seen in fewer steps and nothing contradicts (confidence at most 5).
 
 Confidence (0..10) rises with close, recent evidence and an in-order audit, and falls with missed landmarks.
@@ -51,6 +53,7 @@ from tsnav.services.planner.backends.rules_now import (
 from tsnav.services.planner.schemas import BackwardAnswer
 
 RECENT_STEPS = 2
+_PAST_RE = re.compile(r"\b(?:past|by|beyond|alongside)\b")  # a landmark to walk by, not to reach
 LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
@@ -176,10 +179,15 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         for mark, text in left_behind.items():
             if len(tail) == BACK_IN_STEPS and all(_in_room(mark, s, similarity) for s in tail):
                 missed.append(f"back in the {mark} that '{text}' said to leave")
-                return answer("backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave.")
+                return answer(
+                    "backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave."
+                )
     seen = _sightings(targets, replay, similarity) if targets else []
     current = len(request.finished)
     own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
+    passing = bool(objects) and bool(_PAST_RE.search(request.current.lower()))  # "head past the sofa"
+    if own and passing:
+        return answer("continue", 6 + bonus, f"The {targets[-1]} was passed at step {own[-1]}.")
     if own and own[-1] <= len(replay) - 1 - LOST_STEPS:
         missed.append(f"walked past the {targets[-1]}")
         return answer(
@@ -238,6 +246,6 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     walked = sum(1 for s in replay if s.sub_goal == current)
     if walked >= WANDER_STEPS:
         return answer(
-            "backtrack", 5 + min(0, bonus), f"The {targets[-1]} was never seen in {walked} steps: not this way."
+            "continue", 3 + min(0, bonus), f"The {targets[-1]} was never seen in {walked} steps; going on."
         )
     return answer("look_around", 4 + min(0, bonus), f"The {targets[-1]} was never seen; nothing contradicts.")
