@@ -130,10 +130,11 @@ def test_a_turn_at_a_landmark_is_done_only_with_the_turn() -> None:
     assert ans.decision == "continue"
 
 
-def test_a_landmark_never_seen_after_several_steps_means_the_way_is_wrong() -> None:
+def test_a_landmark_never_seen_after_several_steps_goes_on_with_low_confidence() -> None:
     wander = [ReplayStep(f"{d} m ahead", "hallway", 2.0, 0.0, (), 1) for d in (2, 3, 2, 2)]
     ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander)
-    assert ans.decision == "backtrack" and "never seen in 4 steps" in ans.reasoning
+    assert ans.decision == "continue" and "never seen in 4 steps" in ans.reasoning
+    assert ans.confidence <= 3
     ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander[:2])
     assert ans.decision == "look_around"
 
@@ -143,3 +144,12 @@ def test_walking_past_counts_only_sightings_on_the_current_sub_goal() -> None:
     later = [ReplayStep("2.0 m ahead", "hallway", 2.0, 0.0, (), 1) for _ in range(3)]
     ans = judge(["Go into the living room."], "Walk to the piano.", ["piano"], [earlier, *later])
     assert "lost" not in ans.reasoning
+
+
+def test_a_landmark_to_walk_by_is_passed_not_lost() -> None:
+    sofa = ReplayStep("2.0 m ahead; a red sofa 1.0 m left", "living room", 2.0, 0.0, ("red sofa 1.0 m",), 1)
+    on = [ReplayStep(f"{d} m ahead", "living room", 2.0, 0.0, (), 1) for d in (2, 3, 2)]
+    ans = judge(["Enter the living room."], "Head past the red sofa.", ["red sofa"], [sofa, *on])
+    assert ans.decision == "continue" and "passed" in ans.reasoning
+    ans = judge(["Enter the living room."], "Stop at the red sofa.", ["red sofa"], [sofa, *on])
+    assert ans.decision == "backtrack"  # to reach, not to pass: walking away is wrong

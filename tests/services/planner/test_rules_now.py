@@ -7,7 +7,7 @@ import math
 import pytest
 
 from tsnav.services.planner.backends.base import Candidate, NowRequest, SeenObject
-from tsnav.services.planner.backends.rules_now import decide_now, lexical_similarity
+from tsnav.services.planner.backends.rules_now import _DEFERRED_RE, decide_now, lexical_similarity
 from tsnav.services.planner.schemas import SchemaError, parse_now
 
 R = math.radians
@@ -147,3 +147,50 @@ def test_a_colour_clash_is_not_the_landmark() -> None:
     green = cand(0, 0, 2.0, objects=[("green painting", 0, 1.0)])
     ans = ask("Stop in front of the brown painting.", [green, cand(1, 90, 2.0)])
     assert not ans.complete and ans.distance_m == 5.0
+
+
+def test_a_turn_made_since_the_sub_goal_began_is_not_made_again() -> None:
+    text = "Turn right and stop at the washbasin."
+    cands = [cand(0, 90, 2.0), cand(1, 0, 2.0)]
+    began = "began sub-instruction 3: 'Turn right and stop at the washbasin.'"
+    assert ask(text, cands, history=[began]).choice == 0
+    made = [began, "step 5: turned 90° right and went 1.5 m towards 1.5 m right in the bathroom"]
+    assert ask(text, cands, history=made).choice == 1  # turned already: walk on, not in a circle
+    wrong = [began, "step 5: turned 90° left and went 1.5 m towards 1.5 m left in the bathroom"]
+    assert ask(text, cands, history=wrong).choice == 0  # the turn is still to make
+
+
+def test_a_turn_then_a_stop_is_not_a_turn_at_a_landmark() -> None:
+    assert _DEFERRED_RE.search("take a right at the brown closet")
+    assert _DEFERRED_RE.search("turn left just after the sofa")
+    assert not _DEFERRED_RE.search("turn right and stop at the washbasin")
+
+
+def test_objects_typical_of_the_room_to_enter_point_to_it() -> None:
+    cands = [
+        cand(0, 0, 2.0, [("green sofa", 0, 2.0)], room="living room"),
+        cand(1, -60, 2.0, [("silver refrigerator", -60, 5.0)], room="living room"),
+    ]
+    ans = ask("Enter the kitchen.", cands)
+    assert ans.choice == 1 and "refrigerator" in ans.thought
+    inside = [cand(0, 0, 2.0, room="kitchen"), cand(1, -60, 2.0, [("white stove", -60, 3.0)], room="kitchen")]
+    assert ask("Enter the kitchen.", inside).choice == 0  # already in it: no hint needed
+
+
+def test_no_walking_back_into_a_room_the_route_left() -> None:
+    cands = [cand(0, 90, 2.0, leads_to="bathroom"), cand(1, 60, 2.0)]
+    assert ask("Turn right.", cands).choice == 0
+    history = ["began sub-instruction 1: 'Leave the bathroom for the hallway.'", "step 1: went straight 2.0 m"]
+    ans = ask("Turn right.", cands, history=[*history, "began sub-instruction 2: 'Turn right.'"])
+    assert ans.choice == 1
+    back = ["began sub-instruction 1: 'Leave the bathroom.'", "began sub-instruction 2: 'Enter the bathroom.'"]
+    assert ask("Enter the bathroom.", cands, history=back).choice == 0  # the route goes back in
+
+
+def test_what_the_agent_remembers_steers_the_choice() -> None:
+    cands = [cand(0, 0, 2.0, desc="2.0 m ahead; been here before"), cand(1, 20, 2.0)]
+    assert ask("Walk forward.", cands).choice == 1  # a loop back to where it stood loses
+    remembered = "2.0 m behind left; towards the doorway into a bathroom seen before, 4.0 m"
+    cands = [cand(0, 0, 2.0), cand(1, -150, 2.0, desc=remembered)]
+    ans = ask("Go into the bathroom.", cands)
+    assert ans.choice == 1 and "seen before" in ans.thought

@@ -12,7 +12,7 @@ from tsnav.dataset.episodes import find_episode
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
-from tsnav.navigator.loop import Navigator
+from tsnav.navigator.loop import VISITED, Navigator, Visit
 
 EPISODE = "val_unseen:val_unseen_0003"
 
@@ -153,6 +153,9 @@ def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(servi
     assert retrace, "backtracking is driven, step by step"
     pose = events[k]["pose"]  # within a forward step of x_r after turns and 0.25 m steps
     assert math.hypot(pose["x"] - x_r["x"], pose["y"] - x_r["y"]) < 0.3
+    # and facing as it did there, so the sub-goal's turns mean what they meant
+    assert abs(math.remainder(pose["heading"] - x_r["heading"], 2 * math.pi)) <= math.radians(8)
+    assert any(h.startswith("began sub-instruction") and " again: " in h for c in rec.calls("now") for h in c["history"])
     assert any("went back" in h for c in rec.calls("now") for h in c["history"])
     if len(backward) >= 3:  # the audit after backtracking sees tau[0:r] plus what followed
         assert len(backward[2]["replay"]) < len(backward[1]["replay"]) + result.decisions
@@ -186,3 +189,27 @@ def test_backtracking_and_looking_around_count_in_the_path_length(services, epis
     steps = services.trajectory(0)["positions"]
     assert looked["look_arounds"] == 1 and looked["low_level_steps"] == len(steps) - 1
     assert looked["metrics"]["TL"] > plain["metrics"]["TL"] or looked["decisions"] < plain["decisions"]
+
+
+def test_the_history_says_where_each_sub_goal_began_and_how_the_agent_turned(services, episode):
+    rec, _, _ = run(services, episode, stages="forward,now", max_steps=5)
+    nows = rec.calls("now")
+    assert nows[0]["history"][0].startswith("began sub-instruction 1: '")
+    steps = [h for h in nows[-1]["history"] if h.startswith("step ")]
+    assert steps and all(("turned " in h and "° " in h) or "went straight" in h for h in steps)
+
+
+def test_look_now_is_told_of_loops_and_of_doorways_out_of_view():
+    nav = Navigator(None, NavConfig())  # the notes need no services: only the agent's own odometry
+    nav._pose = {"x": 0.0, "y": 0.0, "heading": 0.0}
+    cands = [  # clockwise-positive headings: 0 ahead (+x), -pi/2 left (+y)
+        {"heading": 0.0, "distance": 2.0, "room": "hallway", "leads_to": None},
+        {"heading": -math.pi / 2, "distance": 2.0, "room": "hallway", "leads_to": None},
+    ]
+    notes = nav._revisits(cands, [Visit(2.1, 0.2, 0.0)], [])
+    assert notes == {0: VISITED}
+    nav._doors = [("bathroom", 0.1, 4.0), ("hallway", 3.0, 0.0)]
+    notes = nav._door_notes(cands)
+    assert list(notes) == [1] and "doorway into a bathroom seen before, 4.0 m" in notes[1]
+    nav._remember_doors([{**cands[0], "leads_to": "kitchen", "description": "a doorway into a kitchen 1.5 m ahead"}])
+    assert nav._doors[-1] == ("kitchen", 1.5, 0.0)

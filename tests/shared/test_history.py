@@ -1,0 +1,30 @@
+"""The history grammar the navigator writes and the rules reasoner reads back."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from tsnav.history import began, turn_phrase, turns_since_began
+
+
+def test_moves_read_with_their_turn() -> None:
+    assert turn_phrase(math.radians(4)) == "went straight"
+    assert turn_phrase(math.radians(90)) == "turned 90° right and went"
+    assert turn_phrase(math.radians(-35)) == "turned 35° left and went"
+
+
+def test_turns_count_from_the_last_began_line() -> None:
+    history = [
+        began(1, "Turn left."),
+        "step 1: turned 90° left and went 1.5 m towards 1.5 m left",
+        began(2, "Turn right and stop at the sink."),
+        "step 2: went straight 2.0 m towards 2.0 m ahead",
+        "step 3: turned 45° right and went 1.5 m towards a sink 1.0 m",
+        "step 4: no way on; turned 180° around",
+    ]
+    assert turns_since_began(history) == pytest.approx([0.0, math.radians(45), math.pi])
+    assert turns_since_began(history[:3]) == []
+    assert turns_since_began(history[3:]) is None  # the began line was cut off: unknown
+    assert began(2, "Go.", again=True) == "began sub-instruction 2 again: 'Go.'"
