@@ -411,12 +411,22 @@ def canonical_nouns_in_tokens(tokens: Sequence[str]) -> list[str]:
 # objects that tell a room before its doorway is in view, by the room keys of SYNONYMS.
 ROOM_OBJECTS: dict[str, frozenset[str]] = {
     "kitchen": frozenset(
-        {"refrigerator", "stove", "kitchen_sink", "kitchen_counter", "dishwasher", "kitchen_island", "microwave"}
+        {
+            "refrigerator",
+            "stove",
+            "kitchen_sink",
+            "kitchen_counter",
+            "dishwasher",
+            "kitchen_island",
+            "microwave",
+        }
         | {"toaster", "coffee_machine"}
     ),
     "bathroom": frozenset({"toilet", "bathroom_sink", "bathtub", "shower", "towel_rack", "bath_mat"}),
     "bedroom": frozenset({"bed", "nightstand", "wardrobe", "dresser"}),
-    "living_room": frozenset({"sofa", "armchair", "coffee_table", "tv_stand", "television", "fireplace", "piano"}),
+    "living_room": frozenset(
+        {"sofa", "armchair", "coffee_table", "tv_stand", "television", "fireplace", "piano"}
+    ),
     "dining_room": frozenset({"dining_table", "sideboard"}),
     "office": frozenset({"desk", "office_chair", "filing_cabinet", "monitor"}),
     "laundry": frozenset({"washing_machine", "dryer", "laundry_basket"}),

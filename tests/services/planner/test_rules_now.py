@@ -180,10 +180,16 @@ def test_objects_typical_of_the_room_to_enter_point_to_it() -> None:
 def test_no_walking_back_into_a_room_the_route_left() -> None:
     cands = [cand(0, 90, 2.0, leads_to="bathroom"), cand(1, 60, 2.0)]
     assert ask("Turn right.", cands).choice == 0
-    history = ["began sub-instruction 1: 'Leave the bathroom for the hallway.'", "step 1: went straight 2.0 m"]
+    history = [
+        "began sub-instruction 1: 'Leave the bathroom for the hallway.'",
+        "step 1: went straight 2.0 m",
+    ]
     ans = ask("Turn right.", cands, history=[*history, "began sub-instruction 2: 'Turn right.'"])
     assert ans.choice == 1
-    back = ["began sub-instruction 1: 'Leave the bathroom.'", "began sub-instruction 2: 'Enter the bathroom.'"]
+    back = [
+        "began sub-instruction 1: 'Leave the bathroom.'",
+        "began sub-instruction 2: 'Enter the bathroom.'",
+    ]
     assert ask("Enter the bathroom.", cands, history=back).choice == 0  # the route goes back in
 
 

@@ -155,7 +155,11 @@ def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(servi
     assert math.hypot(pose["x"] - x_r["x"], pose["y"] - x_r["y"]) < 0.3
     # and facing as it did there, so the sub-goal's turns mean what they meant
     assert abs(math.remainder(pose["heading"] - x_r["heading"], 2 * math.pi)) <= math.radians(8)
-    assert any(h.startswith("began sub-instruction") and " again: " in h for c in rec.calls("now") for h in c["history"])
+    assert any(
+        h.startswith("began sub-instruction") and " again: " in h
+        for c in rec.calls("now")
+        for h in c["history"]
+    )
     assert any("went back" in h for c in rec.calls("now") for h in c["history"])
     if len(backward) >= 3:  # the audit after backtracking sees tau[0:r] plus what followed
         assert len(backward[2]["replay"]) < len(backward[1]["replay"]) + result.decisions
@@ -211,5 +215,7 @@ def test_look_now_is_told_of_loops_and_of_doorways_out_of_view():
     nav._doors = [("bathroom", 0.1, 4.0), ("hallway", 3.0, 0.0)]
     notes = nav._door_notes(cands)
     assert list(notes) == [1] and "doorway into a bathroom seen before, 4.0 m" in notes[1]
-    nav._remember_doors([{**cands[0], "leads_to": "kitchen", "description": "a doorway into a kitchen 1.5 m ahead"}])
+    nav._remember_doors(
+        [{**cands[0], "leads_to": "kitchen", "description": "a doorway into a kitchen 1.5 m ahead"}]
+    )
     assert nav._doors[-1] == ("kitchen", 1.5, 0.0)
