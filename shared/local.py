@@ -67,7 +67,10 @@ def start(
         log_dir.mkdir(parents=True, exist_ok=True)
     procs = {
         "router": subprocess.Popen(
-            [sys.executable, "-m", "tsnav.router", "--listen", endpoint], env=env, stderr=subprocess.DEVNULL
+            [sys.executable, "-m", "tsnav.router", "--listen", endpoint],
+            env=env,
+            stdout=subprocess.DEVNULL,  # never the caller's pipe: a reader would wait on the router
+            stderr=subprocess.DEVNULL,
         )
     }
     time.sleep(0.3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import typer
@@ -53,7 +54,10 @@ def _root(
 
 
 def main() -> None:
-    """Entry point: a user's mistake prints one line and exits 2, never a traceback."""
+    """Entry point: a user's mistake prints one line and exits 2, never a traceback. A SIGTERM (`kill`,
+    a job scheduler) is handled as Ctrl-C is, so a system brought up for the run is taken down and the
+    episodes running finish and are written, instead of leaving orphaned services behind."""
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
         app()
     except UserError as exc:

@@ -93,12 +93,14 @@ def system_for_run(
         except RuntimeError as exc:
             logs = f"; the services' output is in {log_dir}" if log_dir else ""
             raise UserError(f"could not start a local system: {exc}{logs}") from exc
-        say(f"system up in {time.monotonic() - t0:.1f} s")
-        client = SystemClient(system.session, system.namespace, cfg.bus.timeout_s)
-        client.wait_for(list(REQUIRED), ARRIVAL_S)
-        try:
-            yield client
+        try:  # from here on, whatever happens (Ctrl-C, SIGTERM, a fault), the system goes down
+            say(f"system up in {time.monotonic() - t0:.1f} s")
+            client = SystemClient(system.session, system.namespace, cfg.bus.timeout_s)
+            client.wait_for(list(REQUIRED), ARRIVAL_S)
+            try:
+                yield client
+            finally:
+                client.close()
         finally:
-            client.close()
             local.stop(system)
             say("stopped the system started for this run")

@@ -14,10 +14,15 @@ described objects, room and the room they lead into, and the textual history. Ea
 (b) direction — the first direction phrase of the text ("turn left", "slightly right", "straight",
     "turn around") against the candidate heading (clockwise-positive: left is negative); "on your left"
     without a verb is a weak cue.
-(c) rooms — "enter / into / go to the X" favours ``leads_to == X``; "exit / leave / out of the X" favours
-    candidates that lead out of the current room X.
+(c) rooms — "enter / into / go to the X" favours ``leads_to == X``, and, before any doorway into X shows,
+    a candidate that sees objects typical of X (``vocabulary.ROOM_OBJECTS``: a refrigerator says kitchen);
+    "exit / leave / out of the X" favours candidates that lead out of the current room X; a doorway back
+    into a room the route said to leave (this or an earlier sub-instruction of the history) loses.
 (d) progress — a small bonus for a longer free distance, and a penalty for going straight back
     (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
+(e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked,
+    "been here before", a doorway into the target room "seen before"), and the history: a turn one step
+    of this sub-instruction has made is not asked again (``tsnav.history.turns_since_began``).
 
 ``distance_m`` is the distance from the chosen waypoint to the matched landmark (law of cosines from the
 agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing

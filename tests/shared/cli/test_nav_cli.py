@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -84,6 +86,53 @@ def test_eval_brings_a_system_up_writes_results_refuses_reuse_and_resumes(tmp_pa
     assert report.returncode == 0, report.stderr
     assert "| forward,now,backward (rules) | val_unseen | 2 |" in report.stdout
     assert (tmp_path / "chart.png").stat().st_size > 1000
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is `pid` (from /proc)."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
+def test_a_terminated_eval_takes_its_system_down_and_resumes(tmp_path):
+    out_dir = tmp_path / "run"
+    env = {**os.environ, "TSNAV__BUS__CONNECT": f'["tcp/127.0.0.1:{free_port()}"]'}
+    args = [sys.executable, "-m", "tsnav", "eval", "--split", "val_unseen", "--episodes", "3"]
+    args += ["--out", str(out_dir), "--set", "nav.max_steps=4"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    seen = ""
+    for line in proc.stdout:  # wait until the run's own system is up
+        seen += line
+        if "system up" in line:
+            break
+    services = _children(proc.pid)
+    assert len(services) >= 5, seen  # the router and the four services
+    proc.send_signal(signal.SIGTERM)
+    rest, _ = proc.communicate(timeout=120)
+    assert proc.returncode != 0
+    assert "stopped the system started for this run" in seen + rest
+    assert not [p for p in services if _alive(p)], "services left running after SIGTERM"
+    resumed = tsnav(*args[3:], "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    stats = json.loads((out_dir / "stats.json").read_text())
+    assert stats["episodes"] == 3 and stats["errors"] == 0  # an episode cut off is run again, once
 
 
 @pytest.mark.slow
