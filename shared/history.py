@@ -8,6 +8,9 @@ navigator loop) and the readers (the rules reasoner) agree. docs/PROTOCOL.md lis
     step 8: went straight 2.0 m towards <description>
     step 9: no way on; turned 180° around
 
+The same goes for the notes the navigator appends to a candidate's description (`VISITED`,
+`remembered_doorway`): what the agent's own odometry and earlier descriptions tell about that way.
+
 A sub-instruction's turn ("turn right and stop at the sink") is made once: the turns logged since its
 `began` line say whether it has been.
 """
@@ -19,12 +22,19 @@ import re
 from collections.abc import Sequence
 
 BEGAN = "began sub-instruction"
+VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
+REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
 
 
 def began(number: int, text: str, again: bool = False) -> str:
     """The line that opens sub-instruction `number` (1-based)."""
     return f"{BEGAN} {number}{' again' if again else ''}: '{text}'"
+
+
+def remembered_doorway(room: str, distance: float) -> str:
+    """The note on a candidate that points at a doorway into `room` described earlier, `distance` m away."""
+    return f"towards the doorway into {'an' if room[:1] in 'aeiou' else 'a'} {room} seen before, {distance:.1f} m"
 
 
 def turn_phrase(heading: float) -> str:

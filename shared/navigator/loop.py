@@ -20,6 +20,11 @@ Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
   agent's heading first), take its observation and description, drive back to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
   `max_look_arounds` it continues.
 A continue with confidence below `look_around_confidence` becomes a look-around while any are left.
+
+Look now is told what the agent itself knows: the history (`tsnav.history`: where each sub-goal began,
+how each step turned) and notes on the candidates — beyond it (look-around), tried and abandoned
+(backtrack), blocked (a collision), been here before (odometry), a doorway into a room seen before
+(the doorways it has described, kept with their positions).
 """
 
 from __future__ import annotations
@@ -31,15 +36,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from tsnav.history import began, turn_phrase
+from tsnav.history import VISITED, began, remembered_doorway, turn_phrase
 from tsnav.navigator.config import NavConfig
 
 EventSink = Callable[[dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
-VISITED = "been here before"
-REMEMBERED = "towards the doorway"
 _DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 
@@ -183,9 +186,7 @@ class Navigator:
             off = [abs(wrap(c["heading"] - rel)) for c in cands]
             j = min(range(len(cands)), key=off.__getitem__)
             if off[j] < math.radians(35) and j not in out and dist > 1.0:
-                out[j] = (
-                    f"{REMEMBERED} into {'an' if room[0] in 'aeiou' else 'a'} {room} seen before, {dist:.1f} m"
-                )
+                out[j] = remembered_doorway(room, dist)
         return out
 
     def _for_planner(self, cands: list[dict[str, Any]]) -> list[dict[str, Any]]:

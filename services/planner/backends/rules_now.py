@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from tsnav.dataset.speaker import SYNONYMS
-from tsnav.history import BEGAN, turns_since_began
+from tsnav.history import BEGAN, REMEMBERED_RE, VISITED, turns_since_began
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
@@ -385,8 +385,6 @@ AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn 
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
 TRIED_PENALTY = 2.5
-VISITED = "been here before"
-_REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 REMEMBERED_FACTOR = 0.7  # a doorway remembered from earlier counts a little less than one in view
 VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at
 BLOCKED = "blocked:"
@@ -493,7 +491,7 @@ def _score(
             for n, _ in past
         ]
         s.add(max(hits, default=0.0), "shows a landmark beyond it")
-    remembered = _REMEMBERED_RE.search(low)
+    remembered = REMEMBERED_RE.search(low)
     if remembered is not None and any(same_room(m, remembered.group(1), similarity) for m in enter + mention):
         s.add(
             ROOM_TRANSITION_WEIGHT * REMEMBERED_FACTOR,

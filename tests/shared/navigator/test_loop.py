@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from tsnav.dataset.episodes import find_episode
+from tsnav.history import VISITED
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
-from tsnav.navigator.loop import VISITED, Navigator, Visit
+from tsnav.navigator.loop import Navigator, Visit
 
 EPISODE = "val_unseen:val_unseen_0003"
 
