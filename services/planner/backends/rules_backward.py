@@ -40,6 +40,8 @@ from tsnav.services.planner.backends.rules_forward import landmarks as text_land
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
     BEYOND,
+    REACH_WORDS,
+    STOP_WORDS,
     Similarity,
     all_landmarks,
     colour_factor,
@@ -49,11 +51,14 @@ from tsnav.services.planner.backends.rules_now import (
     is_structure,
     lexical_similarity,
     room_goals,
+    tokens,
 )
 from tsnav.services.planner.schemas import BackwardAnswer
 
 RECENT_STEPS = 2
-_PAST_RE = re.compile(r"\b(?:past|by|beyond|alongside)\b")  # a landmark to walk by, not to reach
+# a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
+# not "turn left by the lamp")
+_PAST_RE = re.compile(r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b")
 LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
@@ -185,7 +190,10 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     seen = _sightings(targets, replay, similarity) if targets else []
     current = len(request.finished)
     own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
-    passing = bool(objects) and bool(_PAST_RE.search(request.current.lower()))  # "head past the sofa"
+    low = request.current.lower()
+    passing = (
+        bool(objects) and bool(_PAST_RE.search(low)) and not set(tokens(low)) & (STOP_WORDS | REACH_WORDS)
+    )
     if own and passing:
         return answer("continue", 6 + bonus, f"The {targets[-1]} was passed at step {own[-1]}.")
     if own and own[-1] <= len(replay) - 1 - LOST_STEPS:

@@ -153,3 +153,5 @@ def test_a_landmark_to_walk_by_is_passed_not_lost() -> None:
     assert ans.decision == "continue" and "passed" in ans.reasoning
     ans = judge(["Enter the living room."], "Stop at the red sofa.", ["red sofa"], [sofa, *on])
     assert ans.decision == "backtrack"  # to reach, not to pass: walking away is wrong
+    ans = judge(["Enter the living room."], "Stop by the red sofa.", ["red sofa"], [sofa, *on])
+    assert ans.decision == "backtrack"  # "stop by" is a stop, not a walk-by
