@@ -140,16 +140,16 @@ def stop(proc: subprocess.Popen) -> int:
     return proc.wait(timeout=10)
 
 
+def spawn(args: list[str], env: dict, procs: list) -> subprocess.Popen:
+    """One "host's" process, its stderr kept for `Lines`, registered in `procs` for the clean-up."""
+    proc = subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env)
+    procs.append(proc)
+    return proc
+
+
 def start_router(ep: str, env: dict, procs: list) -> subprocess.Popen:
     """Host A: `python -m tsnav.router` on its own, waited for until it listens."""
-    router = subprocess.Popen(
-        [PY, "-m", "tsnav.router", "--listen", ep],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        text=True,
-        env=env,
-    )
-    procs.append(router)
+    router = spawn([PY, "-m", "tsnav.router", "--listen", ep], env, procs)
     Lines(router).wait_for("router listening on")
     return router
 
@@ -183,7 +183,7 @@ def test_router_sim_client_and_status_meet_only_through_the_router(mode, tmp_pat
         )
         assert empty.returncode == 0 and f"no services are alive in namespace {ns}" in empty.stdout
         # host A (or any): the sim joins through the endpoint, listening on nothing itself
-        sim = subprocess.Popen(
+        sim = spawn(
             [
                 PY,
                 "-m",
@@ -203,12 +203,9 @@ def test_router_sim_client_and_status_meet_only_through_the_router(mode, tmp_pat
                 "--set",
                 "bus.shared_memory=false",
             ],
-            stderr=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
-            text=True,
-            env=env,
+            env,
+            procs,
         )
-        procs.append(sim)
         Lines(sim).wait_for("serving in namespace")
         assert listening_sockets(router.pid) in (None, 1)
         assert listening_sockets(sim.pid) in (None, 0)  # reachable only through its link to the router
@@ -266,14 +263,7 @@ def test_planner_and_judge_on_hosts_of_their_own_answer_through_the_router(mode,
             path = tmp_path / f"{name}.toml"
             path.write_text(text)
             cmd = [PY, "-m", f"tsnav.services.{name}", "--connect", ep, "--config", str(path)]
-            started[name] = subprocess.Popen(
-                [*cmd, "--instance", f"{name}-host"],
-                stderr=subprocess.PIPE,
-                stdout=subprocess.DEVNULL,
-                text=True,
-                env=env,
-            )
-            procs.append(started[name])
+            started[name] = spawn([*cmd, "--instance", f"{name}-host"], env, procs)
         for proc in started.values():
             Lines(proc).wait_for("serving in namespace")
             assert listening_sockets(proc.pid) in (None, 0)  # reachable only through the router
