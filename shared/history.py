@@ -24,12 +24,18 @@ from collections.abc import Sequence
 BEGAN = "began sub-instruction"
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
 REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
+_BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
 
 
 def began(number: int, text: str, again: bool = False) -> str:
     """The line that opens sub-instruction `number` (1-based)."""
     return f"{BEGAN} {number}{' again' if again else ''}: '{text}'"
+
+
+def sub_instructions_begun(history: Sequence[str]) -> list[str]:
+    """The texts of the sub-instructions the history's `began` lines open, oldest first."""
+    return [m.group(1) for line in history if (m := _BEGAN_LINE.match(line))]
 
 
 def remembered_doorway(room: str, distance: float) -> str:

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from tsnav.history import began, turn_phrase, turns_since_began
+from tsnav.history import began, sub_instructions_begun, turn_phrase, turns_since_began
 
 
 def test_moves_read_with_their_turn() -> None:
@@ -28,3 +28,8 @@ def test_turns_count_from_the_last_began_line() -> None:
     assert turns_since_began(history[:3]) == []
     assert turns_since_began(history[3:]) is None  # the began line was cut off: unknown
     assert began(2, "Go.", again=True) == "began sub-instruction 2 again: 'Go.'"
+    assert sub_instructions_begun([*history, began(2, "Go.", again=True)]) == [
+        "Turn left.",
+        "Turn right and stop at the sink.",
+        "Go.",
+    ]

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from tsnav.dataset.speaker import SYNONYMS
-from tsnav.history import BEGAN, REMEMBERED_RE, VISITED, turns_since_began
+from tsnav.history import REMEMBERED_RE, VISITED, sub_instructions_begun, turns_since_began
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
@@ -378,7 +378,6 @@ _DEFERRED_RE = re.compile(
 DEFERRED_FACTOR = 0.2
 ROOM_HINT_WEIGHT = 1.5  # objects typical of the room to enter, seen that way
 ROOM_LEFT_PENALTY = 2.0  # a doorway back into a room the route left
-_BEGAN_RE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
 TURN_MADE = math.radians(45)  # a step this close to the asked turn made it
 TURN_TOLERANCE = math.radians(60)  # a candidate this close to the asked direction makes the turn
 AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
@@ -568,9 +567,8 @@ def _room_hint(c: Candidate, room: str) -> tuple[float, str]:
 def rooms_left(history: Iterable[str], text: str) -> list[str]:
     """Rooms the route has said to leave (earlier sub-instructions in the history, and this one) that it
     does not enter again: look now should not walk back into them."""
-    texts = [m.group(1) for h in history if (m := _BEGAN_RE.match(h))]
     left: list[str] = []
-    for t in (*texts, text):
+    for t in (*sub_instructions_begun(history), text):
         entered, gone, _ = room_goals(t, all_landmarks(t, ()))
         left = [m for m in left if not any(same_room(m, e) for e in entered)]
         left += gone
