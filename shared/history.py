@@ -7,12 +7,14 @@ navigator loop) and the readers (the rules reasoner) agree. docs/PROTOCOL.md lis
     step 7: turned 90° right and went 1.5 m towards <description>
     step 8: went straight 2.0 m towards <description>
     step 9: no way on; turned 180° around
+    looked around from step 9: beyond <way>: <description>; …
 
 The same goes for the notes the navigator appends to a candidate's description (`VISITED`,
 `remembered_doorway`): what the agent's own odometry and earlier descriptions tell about that way.
 
 A sub-instruction's turn ("turn right and stop at the sink") is made once: the turns logged since its
-`began` line say whether it has been.
+`began` line say whether it has been. The last step line also says what the agent walked towards and how
+far, so a reader can tell how near a landmark described there now is (`last_step`).
 """
 
 from __future__ import annotations
@@ -20,12 +22,28 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 BEGAN = "began sub-instruction"
+LOOKED_AROUND = "looked around from step"  # the agent came back to where it stood
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
 REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 _BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
+_STEP = re.compile(
+    r"^step \d+: (?:turned (\d+(?:\.\d+)?)° (left|right) and went|went straight) (\d+(?:\.\d+)?) m towards "
+    r"(.*?)(?: \(blocked on the way\))?$"
+)
+
+
+@dataclass(frozen=True)
+class Step:
+    """The move a step line records: the turn (radians, clockwise-positive), the metres walked, and the
+    description of the way taken as it was seen before the turn."""
+
+    turn: float
+    metres: float
+    towards: str
 
 
 def began(number: int, text: str, again: bool = False) -> str:
@@ -65,4 +83,20 @@ def turns_since_began(history: Sequence[str]) -> list[float] | None:
             else:
                 side = {"left": -1.0, "right": 1.0, "around": 1.0}[found.group(2)]
                 turns.append(side * math.radians(float(found.group(1))))
+    return None
+
+
+def last_step(history: Sequence[str]) -> Step | None:
+    """The step that brought the agent where it stands: the last step line, looking past `began` and
+    look-around lines (neither leaves the agent elsewhere); None when a backtrack or a dead end came
+    after it, or the history holds no step."""
+    for line in reversed(history):
+        if line.startswith((BEGAN, LOOKED_AROUND)):
+            continue
+        found = _STEP.match(line)
+        if found is None:
+            return None
+        side = {"left": -1.0, "right": 1.0, None: 0.0}[found.group(2)]
+        turn = side * math.radians(float(found.group(1) or 0.0))
+        return Step(turn, float(found.group(3)), found.group(4))
     return None

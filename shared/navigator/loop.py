@@ -36,7 +36,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from tsnav.history import VISITED, began, remembered_doorway, turn_phrase
+from tsnav.history import LOOKED_AROUND, VISITED, began, remembered_doorway, turn_phrase
 from tsnav.navigator.config import NavConfig
 
 EventSink = Callable[[dict[str, Any]], None]
@@ -364,7 +364,7 @@ class Navigator:
                         result.look_arounds += 1
                         sightings, cands = self._look_around(cands)
                         history.append(
-                            f"looked around from step {result.decisions}: "
+                            f"{LOOKED_AROUND} {result.decisions}: "
                             + ("; ".join(f"beyond {w}: {t}" for w, t in sightings.values()) or "nothing")
                         )
                         notes = {i: f"beyond it: {t}" for i, (_, t) in sightings.items()}

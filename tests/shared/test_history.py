@@ -6,7 +6,15 @@ import math
 
 import pytest
 
-from tsnav.history import began, sub_instructions_begun, turn_phrase, turns_since_began
+from tsnav.history import (
+    LOOKED_AROUND,
+    Step,
+    began,
+    last_step,
+    sub_instructions_begun,
+    turn_phrase,
+    turns_since_began,
+)
 
 
 def test_moves_read_with_their_turn() -> None:
@@ -33,3 +41,15 @@ def test_turns_count_from_the_last_began_line() -> None:
         "Turn right and stop at the sink.",
         "Go.",
     ]
+
+
+def test_the_last_step_is_where_the_agent_stands() -> None:
+    walk = "step 2: turned 90° left and went 3.0 m towards 3.0 m left; a silver painting 3.9 m left"
+    step = last_step([walk, began(2, "Turn left at the painting."), f"{LOOKED_AROUND} 2: nothing"])
+    assert step == Step(-math.pi / 2, 3.0, "3.0 m left; a silver painting 3.9 m left")
+    blocked = last_step(["step 1: went straight 0.4 m towards 2.0 m ahead (blocked on the way)"])
+    assert blocked == Step(0.0, 0.4, "2.0 m ahead")
+    # a backtrack or a dead end moved the agent elsewhere: the step no longer says where it stands
+    assert last_step([walk, "went back to where step 0 ended: the way taken from there was wrong"]) is None
+    assert last_step([walk, "step 3: no way on; turned 180° around"]) is None
+    assert last_step([began(1, "Go.")]) is None

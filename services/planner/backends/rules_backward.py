@@ -43,8 +43,10 @@ from tsnav.services.planner.backends.rules_now import (
     REACH_WORDS,
     STOP_WORDS,
     Similarity,
+    after_walking,
     all_landmarks,
     colour_factor,
+    described_bearings,
     described_names,
     direction_of,
     is_room,
@@ -69,8 +71,15 @@ BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a r
 
 
 def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
-    """(name, distance or None) of what a replay step shows: its objects, rooms and description parts."""
-    out = described_names(step.seen.split(BEYOND, 1)[0])
+    """(name, distance or None) of what a replay step shows: its objects, rooms and description parts.
+    The description was seen before the step's walk, so a part that gives its bearing counts from where
+    the walk ended ("went 3.0 m towards a painting 3.9 m ahead": the painting is about 0.9 m off)."""
+    seen = step.seen.split(BEYOND, 1)[0]
+    walked = {
+        n: after_walking(d, b, math.radians(step.turn_deg), step.distance_m)
+        for n, d, b in described_bearings(seen)
+    }
+    out = [(n, walked.get(n, d)) for n, d in described_names(seen)]
     named = {n for n, _ in out}
     for o in step.objects:  # "a white sofa 1.2 m" (what was around), or a bare name
         parsed = described_names(o) or [(o.lower(), None)]

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from tsnav.dataset.speaker import SYNONYMS
-from tsnav.history import REMEMBERED_RE, VISITED, sub_instructions_begun, turns_since_began
+from tsnav.history import REMEMBERED_RE, VISITED, Step, last_step, sub_instructions_begun, turns_since_began
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
@@ -390,11 +390,23 @@ BLOCKED = "blocked:"
 BLOCKED_PENALTY = 6.0  # a way the agent could not move along loses to any open one
 
 
-def _standing_at(cands: Iterable[Candidate], marks: list[str], similarity: Similarity) -> str | None:
-    """The sub-instruction's last object landmark if some candidate sees it within AT_RADIUS of the agent."""
+def _standing_at(
+    cands: Iterable[Candidate], marks: list[str], similarity: Similarity, came: Step | None = None
+) -> str | None:
+    """The sub-instruction's last object landmark if some candidate sees it within AT_RADIUS of the agent,
+    or the last step walked up to it (it was described on the way taken and the walk left it that close:
+    a painting on the wall ahead shows in no candidate's view once the agent stands at it)."""
     if not marks:
         return None
     goal = marks[-1]
+    if came is not None:
+        for name, distance, bearing in described_bearings(came.towards.split(BEYOND, 1)[0]):
+            if (
+                similarity(goal, name) >= 0.99
+                and colour_factor(goal, name) >= 1
+                and after_walking(distance, bearing, came.turn, came.metres) <= AT_RADIUS
+            ):
+                return goal
     for c in cands:
         for o in c.objects:
             if (
@@ -416,6 +428,32 @@ def described_names(text: str) -> list[tuple[str, float | None]]:
         if m:
             out.append((m.group(1).strip(), float(m.group(2))))
     return out
+
+
+_BEARINGS = {"ahead": 0.0, "slightly left": -30.0, "slightly right": 30.0, "left": -90.0, "right": 90.0}
+_BEARINGS |= {"behind left": -150.0, "behind right": 150.0, "behind": 180.0}
+_BEARING_RE = re.compile(
+    r"\d m (behind left|behind right|behind|slightly left|slightly right|left|right|ahead)\b"
+)
+
+
+def described_bearings(text: str) -> list[tuple[str, float, float]]:
+    """(name, metres, bearing in radians clockwise-positive) of each part of a description that gives both
+    ("a silver painting 3.9 m slightly left" -> silver painting, 3.9, -0.52); the words' middle angle."""
+    out: list[tuple[str, float, float]] = []
+    for part in text.lower().split(";"):
+        named = described_names(part)
+        word = _BEARING_RE.search(part)
+        if named and named[0][1] is not None and word is not None:
+            out.append((named[0][0], named[0][1], math.radians(_BEARINGS[word.group(1)])))
+    return out
+
+
+def after_walking(distance: float, bearing: float, turn: float, walked: float) -> float:
+    """How far a thing seen `distance` m away at `bearing` is after turning by `turn` and walking `walked`
+    m (law of cosines): "went 3.0 m towards … a painting 3.9 m ahead" leaves it about 0.9 m off."""
+    c = math.cos(angle_diff(bearing, turn))
+    return math.sqrt(max(0.0, distance * distance + walked * walked - 2 * distance * walked * c))
 
 
 def doorway_distance(candidate: Candidate) -> float | None:
@@ -590,7 +628,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
-    at = None if stop_like else _standing_at(cands, object_marks, similarity)
+    at = None if stop_like else _standing_at(cands, object_marks, similarity, last_step(request.history))
     if at is not None and direction is not None:
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         k = min(range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))

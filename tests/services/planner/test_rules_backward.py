@@ -68,9 +68,19 @@ def test_backtrack_opposite_turn() -> None:
 
 
 def test_stay_for_far_landmark() -> None:
-    replay = [step("2.0 m ahead"), step("2.0 m ahead; a bed 4.5 m ahead", objects=["bed"])]
+    replay = [step("2.0 m ahead"), step("1.0 m ahead; a bed 4.5 m ahead", dist=1.0, objects=["bed"])]
     ans = judge([], "Stop next to the bed.", ["bed"], replay)
     assert ans.decision == "stay"
+
+
+def test_a_landmark_walked_towards_counts_from_where_the_walk_ended() -> None:
+    # seen 4.5 m ahead, then 2.0 m walked straight at it: 2.5 m off, near enough
+    towards = [step("2.0 m ahead"), step("2.0 m ahead; a bed 4.5 m ahead")]
+    assert judge([], "Stop next to the bed.", ["bed"], towards).decision == "continue"
+    # seen 4.5 m to the left, and the walk went ahead: still about 4.9 m off
+    aside = [step("2.0 m ahead"), step("2.0 m ahead; a bed 4.5 m left")]
+    ans = judge([], "Stop next to the bed.", ["bed"], aside)
+    assert ans.decision == "stay" and "4.9 m" in ans.reasoning
 
 
 def test_order_audit() -> None:

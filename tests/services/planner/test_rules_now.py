@@ -7,7 +7,13 @@ import math
 import pytest
 
 from tsnav.services.planner.backends.base import Candidate, NowRequest, SeenObject
-from tsnav.services.planner.backends.rules_now import _DEFERRED_RE, decide_now, lexical_similarity
+from tsnav.services.planner.backends.rules_now import (
+    _DEFERRED_RE,
+    after_walking,
+    decide_now,
+    described_bearings,
+    lexical_similarity,
+)
 from tsnav.services.planner.schemas import SchemaError, parse_now
 
 R = math.radians
@@ -200,3 +206,23 @@ def test_what_the_agent_remembers_steers_the_choice() -> None:
     cands = [cand(0, 0, 2.0), cand(1, -150, 2.0, desc=remembered)]
     ans = ask("Go into the bathroom.", cands)
     assert ans.choice == 1 and "seen before" in ans.thought
+
+
+def test_a_landmark_walked_up_to_is_where_the_agent_stands() -> None:
+    # the painting was 3.9 m ahead and the agent walked 3.0 m at it: it stands at the painting though
+    # no candidate's view shows it now, so the turn is due
+    walked = ["step 1: went straight 3.0 m towards 3.0 m ahead; a silver painting 3.9 m ahead"]
+    cands = [cand(0, -90, 1.5), cand(1, 180, 2.0)]
+    ans = ask("Turn left at the silver painting.", cands, history=walked)
+    assert ans.choice == 0 and ans.complete and ans.distance_m == 0.0
+    # walked the other way, the painting is still far: no turn yet
+    aside = ["step 1: turned 90° right and went 3.0 m towards 3.0 m right; a silver painting 3.9 m ahead"]
+    assert not ask("Turn left at the silver painting.", cands, history=aside).complete
+
+
+def test_after_walking_is_the_law_of_cosines() -> None:
+    assert after_walking(3.9, 0.0, 0.0, 3.0) == pytest.approx(0.9)
+    assert after_walking(4.0, R(90), 0.0, 3.0) == pytest.approx(5.0)
+    assert described_bearings("2.0 m ahead; a grey bed 4.5 m behind left; towards x seen before") == [
+        ("grey bed", 4.5, pytest.approx(R(-150)))
+    ]
