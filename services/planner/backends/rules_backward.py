@@ -13,11 +13,12 @@ Decision, first rule that fires:
 
 - backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
   to leave, or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
-  one entered again); the current landmark was seen on this sub-goal and then lost for ``LOST_STEPS`` steps
+  one entered again) — counting only the steps taken on the current sub-instruction (``sub_goal``; all
+  steps when the replay does not say); the current landmark was seen on this sub-goal and then lost for ``LOST_STEPS`` steps
   (walked past it and away) — unless it is a landmark to walk by ("head past the sofa"): then walking
   on past it is what was asked, and the answer is continue; the current sub-instruction's one turn
   (not "left … right", not "turn left at
-  X") is opposite to every clear turn of the last steps;
+  X") is opposite to every clear turn of its last steps;
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance); a bare turn that was made;
 - stay — the landmark is in the last steps but farther than ``NEAR_M``;
@@ -173,9 +174,13 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             c = min(c, 5)
         return BackwardAnswer(followed, "; ".join(missed) or "nothing", decision, c, reason)
 
-    # --- contradictions: backtrack
+    # --- contradictions: backtrack. Only this sub-goal's steps count: the steps before it began were
+    # right for the sub-goals they followed (a short "exit the bathroom" has not failed yet because the
+    # steps that walked into the bathroom are in it)
+    current = len(request.finished)
+    mine = [s for s in replay if s.sub_goal in (None, current)]
     for mark in leave:
-        tail = replay[-STUCK_STEPS:]
+        tail = mine[-STUCK_STEPS:]
         if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):
             missed.append(f"still in the {mark} after {len(tail)} steps")
             return answer(
@@ -189,7 +194,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 left_behind = {m: t for m, t in left_behind.items() if similarity(m, e) < 0.99}
             if text is not request.current:
                 left_behind.update({m: text for m in left})
-        tail = replay[-BACK_IN_STEPS:]
+        tail = mine[-BACK_IN_STEPS:]
         for mark, text in left_behind.items():
             if len(tail) == BACK_IN_STEPS and all(_in_room(mark, s, similarity) for s in tail):
                 missed.append(f"back in the {mark} that '{text}' said to leave")
@@ -197,7 +202,6 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                     "backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave."
                 )
     seen = _sightings(targets, replay, similarity) if targets else []
-    current = len(request.finished)
     own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
     low = request.current.lower()
     passing = (
@@ -214,8 +218,12 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         )
     deferred = bool(objects) and bool(_DEFERRED_RE.search(request.current.lower()))  # "turn left at X"
     both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", request.current.lower()))
-    if direction is not None and direction.word != "straight" and not deferred and not both_ways:
-        made = _turns(replay[-STUCK_STEPS:])
+    if (
+        direction is not None
+        and direction.word != "straight"
+        and not (deferred or both_ways or direction.side)  # "the lamp on your left" asks no turn
+    ):
+        made = _turns(mine[-STUCK_STEPS:])
         want = direction.target
         if made and want != math.pi and all(t * want < 0 for t in made):
             missed.append(f"a {direction.word} turn (turned the other way)")

@@ -385,12 +385,36 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
     return text
 
 
+_COUNTS = frozenset(
+    [
+        "a",
+        "few",
+        "couple",
+        "of",
+        "several",
+        "one",
+        "two",
+        "three",
+        "four",
+        "five",
+        "six",
+        "seven",
+        "eight",
+        "nine",
+        "ten",
+    ]
+    + [str(n) for n in range(1, 21)]
+)
+
+
 def landmarks(clause: str) -> tuple[str, ...]:
     """Room and object nouns of a clause, multi-word first, modifiers kept, in order, deduplicated."""
     toks = [t for t in (_CORE.sub("", w.lower()) for w in clause.split()) if t]
     out: list[str] = []
     seen: set[str] = set()
     for i, n, canon in matches([singular(t) for t in toks]):
+        if canon == "step" and i > 0 and toks[i - 1] in _COUNTS:
+            continue  # "about three steps", "a couple of steps": a distance, not stairs
         k = i
         while k > 0 and i - k < 2 and toks[k - 1] in MODIFIERS:
             k -= 1

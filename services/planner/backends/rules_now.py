@@ -250,6 +250,7 @@ class Direction:
     weight: float
     word: str  # "left", "slightly right", "straight", "around"
     bare: bool  # the clause is only the turn ("turn left")
+    side: bool = False  # only where a thing is ("the lamp on your left"), not a turn to make
 
 
 _DIR_RE = re.compile(
@@ -287,7 +288,7 @@ def direction_of(text: str) -> Direction | None:
         slight = word.startswith("slight")
         target = side * math.radians(35 if slight else 90)
         weight = WEAK_DIRECTION_WEIGHT / DIRECTION_WEIGHT if weak else 1.0
-        return Direction(target, weight, word, _is_bare(low) and not weak)
+        return Direction(target, weight, word, _is_bare(low) and not weak, side=weak)
     return None
 
 
@@ -629,8 +630,9 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
     at = None if stop_like else _standing_at(cands, object_marks, similarity, last_step(request.history))
-    if at is not None and direction is not None:
+    if at is not None and direction is not None and not direction.side:
         # "turn left at the painting", the painting within reach: the turn is what is left to do
+        # (not "pass the lamp on your left": that names a side, and walking on past it does it)
         k = min(range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
         c = cands[k]
         turns = angle_diff(c.heading, direction.target) <= TURN_TOLERANCE

@@ -165,3 +165,26 @@ def test_a_landmark_to_walk_by_is_passed_not_lost() -> None:
     assert ans.decision == "backtrack"  # to reach, not to pass: walking away is wrong
     ans = judge(["Enter the living room."], "Stop by the red sofa.", ["red sofa"], [sofa, *on])
     assert ans.decision == "backtrack"  # "stop by" is a stop, not a walk-by
+
+
+def test_only_the_current_sub_goals_steps_can_contradict_it() -> None:
+    def on(sub_goal: int, room: str, turn: float = 0.0) -> ReplayStep:
+        return ReplayStep("2.0 m ahead", room, 2.0, turn, (), sub_goal)
+
+    walked_in = [on(0, "bathroom"), on(0, "bathroom"), on(0, "bathroom", turn=90.0)]
+    # the steps that walked into the bathroom are in it, and turned right: neither says "exit the
+    # bathroom and turn left" failed, as it has not begun
+    ans = judge(["Walk into the bathroom."], "Exit the bathroom and turn left.", ["bathroom"], walked_in)
+    assert ans.decision != "backtrack"
+    stuck = [*walked_in, on(1, "bathroom"), on(1, "bathroom"), on(1, "bathroom")]
+    ans = judge(["Walk into the bathroom."], "Exit the bathroom and turn left.", ["bathroom"], stuck)
+    assert ans.decision == "backtrack" and "still in the bathroom" in ans.missed
+    wrong_turns = [*walked_in, on(1, "hallway", turn=90.0), on(1, "hallway", turn=80.0)]
+    assert judge(["Walk into the bathroom."], "Turn left.", [], wrong_turns).decision == "backtrack"
+    assert judge(["Walk into the bathroom."], "Turn left.", [], walked_in).decision != "backtrack"
+
+
+def test_a_side_cue_asks_no_turn() -> None:
+    rights = [step("2.0 m ahead", turn=90.0), step("a sofa 1.0 m ahead", turn=80.0, objects=["sofa"])]
+    assert judge([], "Walk past the sofa on your left.", ["sofa"], rights).decision == "continue"
+    assert judge([], "Turn left and walk to the sofa.", ["sofa"], rights).decision == "backtrack"

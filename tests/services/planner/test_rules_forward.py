@@ -157,3 +157,9 @@ def test_official_scorer_on_heldout_beats_baseline() -> None:
     assert rules["boundary_f1"] >= 0.90 and rules["boundary_f1"] >= naive["boundary_f1"] + 0.15
     recall = fgr2r_eval.landmark_recall(entries)
     assert recall["micro_recall"] >= 0.95
+
+
+def test_a_count_of_steps_is_a_distance_not_a_landmark() -> None:
+    assert landmarks("Walk about three steps towards the sofa.") == ("sofa",)
+    assert landmarks("Take a couple of steps forward.") == ()
+    assert landmarks("Go up the steps.") == ("steps",)

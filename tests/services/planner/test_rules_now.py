@@ -226,3 +226,13 @@ def test_after_walking_is_the_law_of_cosines() -> None:
     assert described_bearings("2.0 m ahead; a grey bed 4.5 m behind left; towards x seen before") == [
         ("grey bed", 4.5, pytest.approx(R(-150)))
     ]
+
+
+def test_a_landmark_on_a_side_is_passed_not_turned_at() -> None:
+    # "with the floor lamp on your left" names where the lamp is: at the lamp, walking on does it
+    lamp = cand(0, 0, 2.0, objects=[("floor lamp", R(-60), 1.2)])
+    ans = ask("Proceed with the floor lamp on your left.", [lamp, cand(1, -90, 2.0)])
+    assert ans.choice == 0 and ans.complete
+    # "turn left at the floor lamp" is a turn there
+    ans = ask("Turn left at the floor lamp.", [lamp, cand(1, -90, 2.0)])
+    assert ans.choice == 1 and ans.complete
