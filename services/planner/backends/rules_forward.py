@@ -26,6 +26,11 @@ small deterministic grammar, no model and no lookups:
      previous one, so every sub-instruction holds an action, unless the whole instruction holds none: then
      it is one sub-instruction.
 5. At most ``MAX_SUB_INSTRUCTIONS`` (40) sub-instructions: the tail beyond is merged into the last one.
+6. A first sentence that only says where the agent starts ("You start in the kitchen.", "You are
+   standing in the bedroom next to the bed.", RxR's usual opening) is no sub-instruction: it asks for
+   nothing to do, and as a sub-goal it would cost a step in no particular direction (merged into the
+   first action's sub-instruction, it is cut from it). The instruction the other stages see keeps it;
+   "You are now in the bedroom." later on is a check and stays.
 
 Everything is a single left-to-right pass over the tokens (linear time).
 
@@ -424,6 +429,13 @@ def landmarks(clause: str) -> tuple[str, ...]:
     return tuple(out)
 
 
+_START_STATE = re.compile(
+    r"^(?:you start|you are|you're)(?: (?:standing|positioned|placed|starting))? (?:in|at|by|near|next to)\b"
+    r"[^.;!?]*[.;!?]?$",
+    re.I,
+)
+
+
 def split_instruction(text: str) -> list[SubInstruction]:
     """Ordered atomic sub-instructions of ``text``; ``ValueError`` on an empty instruction."""
     toks = [t for t in _tokens(text) if t.raw]
@@ -433,6 +445,12 @@ def split_instruction(text: str) -> list[SubInstruction]:
     for s, e in _spans(toks):
         clause = _render(toks, s, e)
         out.append(SubInstruction(text=clause, landmarks=landmarks(clause)))
+    first = re.match(r"^(.*?[.;!?])\s+(\S.*)$", out[0].text.strip(), re.S)
+    if len(out) > 1 and _START_STATE.match(out[0].text.strip()):
+        del out[0]  # "You start in the kitchen.": where the agent is, nothing to do
+    elif first is not None and _START_STATE.match(first.group(1)):
+        rest = first.group(2)  # "You are in the kitchen. First, turn left.": the turn is the sub-goal
+        out[0] = SubInstruction(text=rest, landmarks=landmarks(rest))
     return out
 
 

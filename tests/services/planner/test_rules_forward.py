@@ -163,3 +163,19 @@ def test_a_count_of_steps_is_a_distance_not_a_landmark() -> None:
     assert landmarks("Walk about three steps towards the sofa.") == ("sofa",)
     assert landmarks("Take a couple of steps forward.") == ()
     assert landmarks("Go up the steps.") == ("steps",)
+
+
+def test_where_the_agent_starts_is_no_sub_instruction() -> None:
+    texts = lambda instruction: [s.text for s in split_instruction(instruction)]  # noqa: E731
+    assert texts("You start in the kitchen. Turn left and leave the kitchen.") == [
+        "Turn left and leave the kitchen."
+    ]
+    assert texts("You are standing in the bedroom next to the bed. Walk out of the bedroom.") == [
+        "Walk out of the bedroom."
+    ]
+    assert texts("You are positioned in the office, close to the bookshelf. Turn to the left.") == [
+        "Turn to the left."
+    ]
+    # alone it is all there is; later on ("you are now in …") it is a check of where a step led
+    assert texts("You are in the kitchen.") == ["You are in the kitchen."]
+    assert texts("Walk into the bedroom. You are now in the bedroom.")[-1].endswith("now in the bedroom.")
