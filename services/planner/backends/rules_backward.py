@@ -20,7 +20,8 @@ Decision, first rule that fires:
   (not "left … right", not "turn left at
   X") is opposite to every clear turn of its last steps;
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
-  ``NEAR_M`` (when the description gives a distance); a bare turn that was made;
+  ``NEAR_M`` (when the description gives a distance; what was walked towards counts from where the
+  walk ended); a bare turn that was made;
 - stay — the landmark is in the last steps but farther than ``NEAR_M``;
 - continue, with a low confidence — the landmark was never seen in ``WANDER_STEPS`` or more steps on
   this sub-goal (going back would only spend more path: the look-around it may turn into is cheaper);

@@ -22,7 +22,10 @@ described objects, room and the room they lead into, and the textual history. Ea
     (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
 (e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked,
     "been here before", a doorway into the target room "seen before"), and the history: a turn one step
-    of this sub-instruction has made is not asked again (``tsnav.history.turns_since_began``).
+    of this sub-instruction has made is not asked again (``tsnav.history.turns_since_began``), and a
+    landmark the last step walked up to is where the agent stands even when no candidate's view shows
+    it any more (``tsnav.history.last_step``, ``after_walking``: "turn left at the painting" is due).
+    "The lamp on your left" names a side, not a turn (``Direction.side``).
 
 ``distance_m`` is the distance from the chosen waypoint to the matched landmark (law of cosines from the
 agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing
