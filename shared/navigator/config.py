@@ -23,7 +23,9 @@ class NavConfig:
         40,
     )
     steps_per_sub_goal: int = _help(
-        "a plan of n sub-goals gets max(max_steps, n x this) decisions: long instructions need more", 4
+        "a plan of n sub-goals gets max(max_steps, n x this) decisions: long instructions, and the audit's"
+        " recoveries on them, need more",
+        6,
     )
     max_subgoal_steps: int = _help(
         "decisions on one sub-goal before it is taken as tentatively reached and audited", 8
