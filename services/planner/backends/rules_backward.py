@@ -14,11 +14,11 @@ Decision, first rule that fires:
 - backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
   to leave, or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
   one entered again) — counting only the steps taken on the current sub-instruction (``sub_goal``; all
-  steps when the replay does not say); the current landmark was seen on this sub-goal and then lost for ``LOST_STEPS`` steps
-  (walked past it and away) — unless it is a landmark to walk by ("head past the sofa"): then walking
-  on past it is what was asked, and the answer is continue; the current sub-instruction's one turn
-  (not "left … right", not "turn left at
-  X") is opposite to every clear turn of its last steps;
+  steps when the replay does not say); the current landmark was seen on this sub-goal and then lost for
+  ``LOST_STEPS`` steps (walked past it and away) — unless it is a landmark to walk by ("head past the
+  sofa"): then walking on past it is what was asked, and the answer is continue; the current
+  sub-instruction's one turn (not "left … right", not "turn left at X", not "the lamp on your left") is
+  opposite to every clear turn of its last steps;
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance; what was walked towards counts from where the
   walk ended); a bare turn that was made;
@@ -68,8 +68,8 @@ STUCK_STEPS = 3
 NEAR_M = 3.0
 TURN_MIN_DEG = 40.0
 AT_LANDMARK_TRIES = 3  # steps at a landmark on its sub-goal after which a turn not seen is let go
-WANDER_STEPS = 4
-BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a return there  # steps on a sub-goal without ever seeing its landmark: the way is wrong
+WANDER_STEPS = 4  # steps on a sub-goal without ever seeing its landmark: going on beats going back
+BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a return there
 
 
 def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
