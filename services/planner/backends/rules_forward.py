@@ -390,26 +390,8 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
     return text
 
 
-_COUNTS = frozenset(
-    [
-        "a",
-        "few",
-        "couple",
-        "of",
-        "several",
-        "one",
-        "two",
-        "three",
-        "four",
-        "five",
-        "six",
-        "seven",
-        "eight",
-        "nine",
-        "ten",
-    ]
-    + [str(n) for n in range(1, 21)]
-)
+_NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
+_COUNTS = frozenset({"a", "few", "couple", "of", "several", *_NUMBER_WORDS, *map(str, range(1, 21))})
 
 
 def landmarks(clause: str) -> tuple[str, ...]:
@@ -434,6 +416,7 @@ _START_STATE = re.compile(
     r"[^.;!?]*[.;!?]?$",
     re.I,
 )
+_FIRST_SENTENCE = re.compile(r"^(.*?[.;!?])\s+(\S.*)$", re.S)
 
 
 def split_instruction(text: str) -> list[SubInstruction]:
@@ -445,11 +428,11 @@ def split_instruction(text: str) -> list[SubInstruction]:
     for s, e in _spans(toks):
         clause = _render(toks, s, e)
         out.append(SubInstruction(text=clause, landmarks=landmarks(clause)))
-    first = re.match(r"^(.*?[.;!?])\s+(\S.*)$", out[0].text.strip(), re.S)
-    if len(out) > 1 and _START_STATE.match(out[0].text.strip()):
+    head = out[0].text.strip()
+    if len(out) > 1 and _START_STATE.match(head):
         del out[0]  # "You start in the kitchen.": where the agent is, nothing to do
-    elif first is not None and _START_STATE.match(first.group(1)):
-        rest = first.group(2)  # "You are in the kitchen. First, turn left.": the turn is the sub-goal
+    elif (cut := _FIRST_SENTENCE.match(head)) and _START_STATE.match(cut.group(1)):
+        rest = cut.group(2)  # "You are in the kitchen. First, turn left.": the turn is the sub-goal
         out[0] = SubInstruction(text=rest, landmarks=landmarks(rest))
     return out
 
