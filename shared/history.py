@@ -8,6 +8,7 @@ navigator loop) and the readers (the rules reasoner) agree. docs/PROTOCOL.md lis
     step 8: went straight 2.0 m towards <description>
     step 9: no way on; turned 180° around
     looked around from step 9: beyond <way>: <description>; …
+    stayed at step 10: <why the sub-goal is done where the agent stands>
 
 The same goes for the notes the navigator appends to a candidate's description (`VISITED`,
 `remembered_doorway`): what the agent's own odometry and earlier descriptions tell about that way.
@@ -26,6 +27,7 @@ from dataclasses import dataclass
 
 BEGAN = "began sub-instruction"
 LOOKED_AROUND = "looked around from step"  # the agent came back to where it stood
+STAYED = "stayed at step"  # look now found the sub-goal done where the agent stands: no move
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
 REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 _BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
@@ -87,11 +89,11 @@ def turns_since_began(history: Sequence[str]) -> list[float] | None:
 
 
 def last_step(history: Sequence[str]) -> Step | None:
-    """The step that brought the agent where it stands: the last step line, looking past `began` and
-    look-around lines (neither leaves the agent elsewhere); None when a backtrack or a dead end came
-    after it, or the history holds no step."""
+    """The step that brought the agent where it stands: the last step line, looking past `began`,
+    look-around and stayed lines (none leaves the agent elsewhere); None when a backtrack or a dead end
+    came after it, or the history holds no step."""
     for line in reversed(history):
-        if line.startswith((BEGAN, LOOKED_AROUND)):
+        if line.startswith((BEGAN, LOOKED_AROUND, STAYED)):
             continue
         found = _STEP.match(line)
         if found is None:

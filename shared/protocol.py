@@ -34,6 +34,10 @@ class ProtocolError(Exception):
         self.message = message
 
 
+# planner/now's `choice` for "the sub-goal is done where the agent stands": no move (every index walks)
+HERE = -1
+
+
 # error codes (docs/PROTOCOL.md lists them with their meaning)
 MALFORMED = "malformed"  # not msgpack, not a map, or a field missing or of the wrong type
 VERSION = "version_mismatch"  # a schema version this service does not speak

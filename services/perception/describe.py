@@ -17,7 +17,7 @@ from tsnav.services.perception.views import heading_word
 
 WINDOW = math.radians(25)
 MIN_PIXELS = 12
-MAX_OBJECTS = 3
+MAX_OBJECTS = 5
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,14 @@ from typing import Any
 from tsnav.services.planner import wire
 from tsnav.services.planner.backends.base import Backend
 from tsnav.services.planner.config import JudgeConfig, LLMConfig, PlannerConfig
-from tsnav.services.planner.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError, SubGoal
+from tsnav.services.planner.schemas import (
+    HERE,
+    BackwardAnswer,
+    ForwardAnswer,
+    NowAnswer,
+    SchemaError,
+    SubGoal,
+)
 
 log = logging.getLogger("tsnav.planner")
 
@@ -123,12 +130,15 @@ class Planner:
             )
 
         answer, record = call_stage("now", self.now_backend, lambda: self.now_backend.now(req), fallback)
-        if not 0 <= answer.choice < len(req.candidates):  # a backend bug must not reach the sim
-            answer, record["fallback"], record["error"] = (
-                fallback("choice out of range"),
-                True,
-                "choice out of range",
-            )
+        bad = (
+            "choice out of range"
+            if not HERE <= answer.choice < len(req.candidates)
+            else "stays without completing"
+            if answer.choice == HERE and not answer.complete
+            else None
+        )
+        if bad:  # a backend bug must not reach the sim
+            answer, record["fallback"], record["error"] = fallback(bad), True, bad
         return {**wire.answer_map(answer), "call": record}
 
 

@@ -14,6 +14,8 @@ import re
 from dataclasses import dataclass
 from typing import Any
 
+from tsnav.protocol import HERE
+
 DECISIONS = ("continue", "stay", "backtrack", "look_around")
 
 
@@ -36,7 +38,7 @@ class ForwardAnswer:
 class NowAnswer:
     thought: str
     distance_m: float  # estimated distance to the active sub-goal's landmark
-    choice: int  # index into the candidates
+    choice: int  # index into the candidates, or HERE: the sub-goal is reached where the agent stands
     complete: bool  # the reasoner's estimate that the sub-goal is done
 
 
@@ -101,8 +103,10 @@ def parse_now(answer: dict[str, Any], candidates: int) -> NowAnswer:
     if candidates < 1:
         raise SchemaError("there are no candidates to choose from")
     choice = answer.get("choice")
-    if isinstance(choice, bool) or not isinstance(choice, int) or not 0 <= choice < candidates:
-        raise SchemaError(f"field 'choice' must be an integer 0..{candidates - 1}, got {choice!r}")
+    if isinstance(choice, bool) or not isinstance(choice, int) or not HERE <= choice < candidates:
+        raise SchemaError(
+            f"field 'choice' must be an integer 0..{candidates - 1}, or {HERE} to stay, got {choice!r}"
+        )
     distance = answer.get("distance_m")
     if (
         isinstance(distance, bool)
@@ -114,6 +118,8 @@ def parse_now(answer: dict[str, Any], candidates: int) -> NowAnswer:
     complete = answer.get("complete")
     if not isinstance(complete, bool):
         raise SchemaError(f"field 'complete' must be true or false, got {complete!r}")
+    if choice == HERE and not complete:
+        raise SchemaError(f"choice {HERE} (stay where the agent stands) needs complete: true")
     return NowAnswer(_str(answer, "thought", allow_empty=True), float(distance), choice, complete)
 
 
@@ -158,7 +164,7 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
         "properties": {
             "thought": {"type": "string"},
             "distance_m": {"type": "number", "minimum": 0},
-            "choice": {"type": "integer", "minimum": 0},
+            "choice": {"type": "integer", "minimum": HERE},
             "complete": {"type": "boolean"},
         },
     },

@@ -36,8 +36,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from tsnav.history import LOOKED_AROUND, VISITED, began, remembered_doorway, turn_phrase
+from tsnav.history import LOOKED_AROUND, STAYED, VISITED, began, remembered_doorway, turn_phrase
 from tsnav.navigator.config import NavConfig
+from tsnav.protocol import HERE
 
 EventSink = Callable[[dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
@@ -45,6 +46,7 @@ AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
 _DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
+BLOCKED_NEAR_M = 0.5  # a way found blocked stays blocked whenever the agent stands this close to that spot
 
 
 class Services(Protocol):
@@ -239,8 +241,10 @@ class Navigator:
         reliable = 0  # index r of x_r in tau
         history: list[str] = []
         k = 0
-        blocked: list[float] = []  # world yaws found blocked at about this position
-        # what the agent learnt about the candidates of this pose (look-around, backtrack, blocked)
+        # (x, y, world yaw) of every way found blocked, kept all episode: walls do not move, and an
+        # agent that forgets them walks back to the same spot and bumps into the same wall
+        self._blocked: list[tuple[float, float, float]] = []
+        # what the agent learnt about the candidates of this pose (look-around, backtrack)
         notes: dict[int, str] = {}
         been: list[tuple[float, float]] = []  # every viewpoint stood at, kept through backtracks
         while k < len(plan) and result.decisions < budget:
@@ -268,7 +272,13 @@ class Navigator:
                         break
                     continue
                 shown = self._annotated(
-                    cands, {**self._door_notes(cands), **self._revisits(cands, tau, been), **notes}
+                    cands,
+                    {
+                        **self._door_notes(cands),
+                        **self._revisits(cands, tau, been),
+                        **notes,
+                        **self._blocked_notes(cands),
+                    },
                 )
                 d = self.s.now(
                     sub_instruction=goal["text"],
@@ -280,56 +290,26 @@ class Navigator:
                 result.calls.append(d["call"])
                 result.decisions += 1
                 steps_here += 1
-                chosen = cands[d["choice"]]
-                self._emit(
-                    "decision",
-                    sub_goal=k,
-                    choice=d["choice"],
-                    thought=d["thought"],
-                    distance_m=d["distance_m"],
-                    complete=d["complete"],
-                    heading=chosen["heading"],
-                    call=d["call"],
-                )
-                before = dict(self._pose)
-                obs = self.s.move_to(self.worker, chosen["heading"], chosen["distance"])
-                self._pose = obs["pose"]
-                cands = self._perceive(obs)
-                moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
-                if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
-                    # hardly moved: this way is blocked (the sim's collision feedback); remembered
-                    # for as long as the agent stays about here
-                    blocked.append(before["heading"] - chosen["heading"])
-                elif moved > BLOCKED_FRACTION:
-                    blocked = []
-                notes = {}
-                for yaw in blocked:
-                    notes.update(self._near_yaw(cands, yaw, "blocked: not this way"))
-                been.append((before["x"], before["y"]))
-                here = cands[0].get("room") if cands else None
-                tau.append(
-                    Visit(
-                        self._pose["x"],
-                        self._pose["y"],
-                        self._pose["heading"],
-                        seen=chosen.get("description", ""),
-                        room=here,
-                        objects=self._around(cands),
-                        distance_m=moved,
-                        turn_deg=math.degrees(chosen["heading"]),
+                if d["choice"] == HERE:  # done where it stands: no move (protocol.HERE)
+                    self._emit(
+                        "decision",
                         sub_goal=k,
+                        choice=HERE,
+                        thought=d["thought"],
+                        distance_m=d["distance_m"],
+                        complete=True,
+                        heading=None,
+                        call=d["call"],
                     )
-                )
-                history.append(
-                    f"step {result.decisions}: {turn_phrase(chosen['heading'])} {moved:.1f} m"
-                    f" towards {chosen.get('description') or 'the open way'}"
-                    + (" (blocked on the way)" if obs.get("collided") else "")
-                )
-                self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
-                # `now` mode stops when the model says complete; with a plan, a sub-goal is also ready
-                # when its landmark is estimated closer than the threshold (paper section 3.4)
-                near = "forward" in self.stages and d["distance_m"] < cfg.distance_threshold_m
-                reached = d["complete"] or near
+                    history.append(f"{STAYED} {result.decisions}: {d['thought']}")
+                    reached = True
+                else:
+                    cands = self._walk(cands[d["choice"]], d, k, tau, been, history, result)
+                    notes = {}
+                    # `now` mode stops when the model says complete; with a plan, a sub-goal is also
+                    # ready when its landmark is estimated closer than the threshold (paper section 3.4)
+                    near = "forward" in self.stages and d["distance_m"] < cfg.distance_threshold_m
+                    reached = d["complete"] or near
                 if not reached and steps_here < cfg.max_subgoal_steps:
                     continue
                 if "backward" not in self.stages:
@@ -390,6 +370,59 @@ class Navigator:
             result.stopped, result.end = True, "stopped"
         self._emit("result", stopped=result.stopped, end=result.end, decisions=result.decisions)
         return result
+
+    def _walk(
+        self,
+        chosen: dict[str, Any],
+        d: dict[str, Any],
+        k: int,
+        tau: list[Visit],
+        been: list[tuple[float, float]],
+        history: list[str],
+        result: NavResult,
+    ) -> list[dict[str, Any]]:
+        """Drives to the chosen candidate and records the step (tau, history, blocked ways, events);
+        returns the candidates seen from where the agent ends."""
+        self._emit(
+            "decision",
+            sub_goal=k,
+            choice=d["choice"],
+            thought=d["thought"],
+            distance_m=d["distance_m"],
+            complete=d["complete"],
+            heading=chosen["heading"],
+            call=d["call"],
+        )
+        before = dict(self._pose)
+        obs = self.s.move_to(self.worker, chosen["heading"], chosen["distance"])
+        self._pose = obs["pose"]
+        cands = self._perceive(obs)
+        moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
+        if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
+            # hardly moved: this way is blocked (the sim's collision feedback)
+            self._blocked.append((before["x"], before["y"], before["heading"] - chosen["heading"]))
+        been.append((before["x"], before["y"]))
+        here = cands[0].get("room") if cands else None
+        tau.append(
+            Visit(
+                self._pose["x"],
+                self._pose["y"],
+                self._pose["heading"],
+                seen=chosen.get("description", ""),
+                room=here,
+                objects=self._around(cands),
+                distance_m=moved,
+                turn_deg=math.degrees(chosen["heading"]),
+                sub_goal=k,
+            )
+        )
+        history.append(
+            f"step {result.decisions}: {turn_phrase(chosen['heading'])} {moved:.1f} m"
+            f" towards {chosen.get('description') or 'the open way'}"
+            + (" (blocked on the way)" if obs.get("collided") else "")
+        )
+        self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
+        return cands
 
     # ------------------------------------------------------------------ meta-skills
     def _audit(self, plan: list[dict], k: int, tau: list[Visit], reliable: int, result: NavResult) -> str:
@@ -468,6 +501,14 @@ class Navigator:
                 if o["distance"] <= AROUND_M:
                     near[o["name"]] = min(near.get(o["name"], math.inf), o["distance"])
         return tuple(f"{n} {d:.1f} m" for n, d in sorted(near.items(), key=lambda kv: kv[1])[:AROUND_MAX])
+
+    def _blocked_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
+        """{index: note} for candidates along a way found blocked from about where the agent stands."""
+        out: dict[int, str] = {}
+        for x, y, yaw in self._blocked:
+            if math.hypot(self._pose["x"] - x, self._pose["y"] - y) < BLOCKED_NEAR_M:
+                out.update(self._near_yaw(cands, yaw, "blocked: not this way"))
+        return out
 
     def _near_yaw(self, cands: list[dict[str, Any]], yaw: float, note: str) -> dict[int, str]:
         """{index: note} for every candidate pointing within 30 degrees of world yaw `yaw`."""

@@ -180,10 +180,19 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     # steps that walked into the bathroom are in it)
     current = len(request.finished)
     mine = [s for s in replay if s.sub_goal in (None, current)]
+    before = replay[len(replay) - len(mine) - 1] if len(mine) < len(replay) else None
+    began_in = before.room if before is not None else (mine[0].room if mine else None)
     for mark in leave:
         tail = mine[-STUCK_STEPS:]
         if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):
             missed.append(f"still in the {mark} after {len(tail)} steps")
+            if began_in is not None and similarity(mark, began_in) >= 0.99:
+                # the sub-goal began in this room: going back to where it began leaves nothing behind
+                return answer(
+                    "stay",
+                    5 + bonus,
+                    f"Still in the {mark} after {len(tail)} steps: the way out is not found yet.",
+                )
             return answer(
                 "backtrack", 7 + bonus, f"Told to leave the {mark} but the last {len(tail)} steps are in it."
             )
@@ -219,10 +228,20 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         )
     deferred = bool(objects) and bool(_DEFERRED_RE.search(request.current.lower()))  # "turn left at X"
     both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", request.current.lower()))
+    rooms_done = last is not None and (
+        any(_in_room(m, last, similarity) for m in enter)
+        or (
+            not enter
+            and bool(leave)
+            and bool(last.room)
+            and not any(_in_room(m, last, similarity) for m in leave)
+        )
+    )
     if (
         direction is not None
         and direction.word != "straight"
         and not (deferred or both_ways or direction.side)  # "the lamp on your left" asks no turn
+        and not rooms_done  # in the room it was sent to, the way it turned was the way there
     ):
         made = _turns(mine[-STUCK_STEPS:])
         want = direction.target

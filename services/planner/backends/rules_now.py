@@ -50,7 +50,7 @@ from tsnav.history import REMEMBERED_RE, VISITED, Step, last_step, sub_instructi
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
-from tsnav.services.planner.schemas import NowAnswer, SchemaError
+from tsnav.services.planner.schemas import HERE, NowAnswer, SchemaError
 
 Similarity = Callable[[str, str], float]
 
@@ -391,7 +391,7 @@ TRIED_PENALTY = 2.5
 REMEMBERED_FACTOR = 0.7  # a doorway remembered from earlier counts a little less than one in view
 VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at
 BLOCKED = "blocked:"
-BLOCKED_PENALTY = 6.0  # a way the agent could not move along loses to any open one
+BLOCKED_PENALTY = 20.0  # a way the agent could not move along loses to any open one, whatever it shows
 
 
 def _standing_at(
@@ -632,7 +632,17 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
-    at = None if stop_like else _standing_at(cands, object_marks, similarity, last_step(request.history))
+    at = _standing_at(cands, object_marks, similarity, last_step(request.history))
+    if stop_like and at is not None:
+        # "stop at the sofa", the sofa within reach: done here; any candidate would walk past it
+        return NowAnswer(
+            thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m of where the agent stands, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
+    if stop_like:
+        at = None
     if at is not None and direction is not None and not direction.side:
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         # (not "pass the lamp on your left": that names a side, and walking on past it does it)
