@@ -23,8 +23,9 @@ A continue with confidence below `look_around_confidence` becomes a look-around 
 
 Look now is told what the agent itself knows: the history (`tsnav.history`: where each sub-goal began,
 how each step turned) and notes on the candidates — beyond it (look-around), tried and abandoned
-(backtrack), blocked (a collision), been here before (odometry), a doorway into a room seen before
-(the doorways it has described, kept with their positions).
+(backtrack), blocked (a collision, remembered with where it happened), been here before (odometry), a
+doorway into a room seen before (the doorways it has described, kept with their positions). Look now
+may answer `protocol.HERE`: the sub-goal is done where the agent stands, and it does not move.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ import pytest
 
 from tsnav.history import (
     LOOKED_AROUND,
+    STAYED,
     Step,
     began,
     last_step,
@@ -47,6 +48,9 @@ def test_the_last_step_is_where_the_agent_stands() -> None:
     walk = "step 2: turned 90° left and went 3.0 m towards 3.0 m left; a silver painting 3.9 m left"
     step = last_step([walk, began(2, "Turn left at the painting."), f"{LOOKED_AROUND} 2: nothing"])
     assert step == Step(-math.pi / 2, 3.0, "3.0 m left; a silver painting 3.9 m left")
+    # staying is no move: the walk before it still says where the agent stands, and turns nothing
+    stayed = [began(2, "Stop at the painting."), walk, f"{STAYED} 3: the painting is here"]
+    assert last_step(stayed) == step and turns_since_began(stayed) == [-math.pi / 2]
     blocked = last_step(["step 1: went straight 0.4 m towards 2.0 m ahead (blocked on the way)"])
     assert blocked == Step(0.0, 0.4, "2.0 m ahead")
     # a backtrack or a dead end moved the agent elsewhere: the step no longer says where it stands

@@ -12,13 +12,15 @@ paper's two questions and picks one of the four meta-abilities:
 Decision, first rule that fires:
 
 - backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
-  to leave, or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
+  to leave, having come into it on this sub-goal (when the sub-goal began in that room, going back to
+  where it began undoes nothing: stay, and look on for the way out), or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
   one entered again) — counting only the steps taken on the current sub-instruction (``sub_goal``; all
   steps when the replay does not say); the current landmark was seen on this sub-goal and then lost for
   ``LOST_STEPS`` steps (walked past it and away) — unless it is a landmark to walk by ("head past the
   sofa"): then walking on past it is what was asked, and the answer is continue; the current
   sub-instruction's one turn (not "left … right", not "turn left at X", not "the lamp on your left") is
-  opposite to every clear turn of its last steps;
+  opposite to every clear turn of its last steps, and the room it sends the agent to (into, or out of)
+  is not reached yet — once it is, the way the agent turned was the way there;
 - continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance; what was walked towards counts from where the
   walk ended); a bare turn that was made;

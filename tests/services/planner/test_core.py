@@ -8,7 +8,7 @@ import pytest
 from tsnav import protocol
 from tsnav.services.planner import core
 from tsnav.services.planner.backends.base import Backend
-from tsnav.services.planner.schemas import SchemaError
+from tsnav.services.planner.schemas import NowAnswer, SchemaError
 
 
 class BrokenBackend(Backend):
@@ -116,3 +116,35 @@ def test_the_openai_backend_is_built_from_the_llm_section(tmp_path):
     assert backend.name == "openai" and backend.model == "gemma-3-270m"
     with pytest.raises(ValueError, match="unknown backend"):
         core.make_backend("oracle")
+
+
+class OffRangeBackend(BrokenBackend):
+    """A test double for a backend bug: answers that bypass the schema check with choices it forbids."""
+
+    def __init__(self, answer):
+        self.answer = answer
+
+    def now(self, request):
+        return self.answer
+
+
+@pytest.mark.parametrize(
+    ("answer", "error"),
+    [
+        (NowAnswer("past the end", 1.0, 3, False), "choice out of range"),
+        (NowAnswer("stays, not done", 1.0, protocol.HERE, False), "stays without completing"),
+    ],
+)
+def test_a_choice_the_sim_cannot_take_falls_back(monkeypatch, answer, error):
+    monkeypatch.setattr(core, "make_backend", lambda name, llm=None: OffRangeBackend(answer))
+    now = core.Planner().now({"sub_instruction": "Turn left.", "landmarks": [], "candidates": candidates()})
+    assert now["call"]["fallback"] and now["call"]["error"] == error and now["choice"] == 1
+
+
+def test_staying_where_the_agent_stands_passes(monkeypatch):
+    done = NowAnswer("at the sofa", 0.0, protocol.HERE, True)
+    monkeypatch.setattr(core, "make_backend", lambda name, llm=None: OffRangeBackend(done))
+    now = core.Planner().now(
+        {"sub_instruction": "Stop at the sofa.", "landmarks": [], "candidates": candidates()}
+    )
+    assert now["choice"] == protocol.HERE and now["complete"] and not now["call"]["fallback"]

@@ -50,10 +50,26 @@ def test_look_around_when_never_seen() -> None:
     assert "piano" in ans.missed
 
 
-def test_backtrack_still_in_room_to_leave() -> None:
+def test_still_in_the_room_to_leave_backtracks_only_when_the_sub_goal_began_outside_it() -> None:
+    # began in the bedroom: going back to where the sub-goal began would leave nothing behind
     replay = [step("2.0 m ahead in the bedroom", room="bedroom") for _ in range(4)]
     ans = judge([], "Exit the bedroom.", ["bedroom"], replay)
-    assert ans.decision == "backtrack"
+    assert ans.decision == "stay" and "way out" in ans.reasoning
+    # began in the hallway and walked into the bedroom it was to leave: the way from x_r was wrong
+    into = [
+        ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 0.0, sub_goal=0),
+        *(ReplayStep("2.0 m ahead in the bedroom", "bedroom", 2.0, 0.0, sub_goal=1) for _ in range(3)),
+    ]
+    assert judge(["Walk down the hallway."], "Exit the bedroom.", ["bedroom"], into).decision == "backtrack"
+
+
+def test_a_turn_the_other_way_is_excused_once_the_room_asked_for_is_reached() -> None:
+    text = "Turn right and walk out of the bedroom into the hallway."
+    start = step("2.0 m ahead in the bedroom", room="bedroom")
+    out = step("a doorway into a hallway 1.5 m behind left", room="hallway", turn=-150)
+    assert judge([], text, ["bedroom", "hallway"], [start, out]).decision == "continue"
+    inside = step("1.5 m behind left in the bedroom", room="bedroom", turn=-150)
+    assert judge([], text, ["bedroom", "hallway"], [start, inside]).decision == "backtrack"
 
 
 def test_backtrack_walked_past() -> None:
@@ -178,7 +194,8 @@ def test_only_the_current_sub_goals_steps_can_contradict_it() -> None:
     assert ans.decision != "backtrack"
     stuck = [*walked_in, on(1, "bathroom"), on(1, "bathroom"), on(1, "bathroom")]
     ans = judge(["Walk into the bathroom."], "Exit the bathroom and turn left.", ["bathroom"], stuck)
-    assert ans.decision == "backtrack" and "still in the bathroom" in ans.missed
+    # counted now; it began in the bathroom, so it looks on for the way out rather than going back
+    assert ans.decision == "stay" and "still in the bathroom" in ans.missed
     wrong_turns = [*walked_in, on(1, "hallway", turn=90.0), on(1, "hallway", turn=80.0)]
     assert judge(["Walk into the bathroom."], "Turn left.", [], wrong_turns).decision == "backtrack"
     assert judge(["Walk into the bathroom."], "Turn left.", [], walked_in).decision != "backtrack"

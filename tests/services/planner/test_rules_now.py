@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from tsnav.protocol import HERE
 from tsnav.services.planner.backends.base import Candidate, NowRequest, SeenObject
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
@@ -126,6 +127,11 @@ def test_what_the_navigator_learnt_steers_the_choice() -> None:
     blocked = cand(0, 0, 2.5, desc="2.5 m ahead in the hallway; blocked: not this way")
     open_way = cand(1, 60, 1.5)
     assert ask("Walk down the hallway.", [blocked, open_way]).choice == 1
+    # a blocked way loses even where it is the one that leads where the text says
+    door = "a doorway into a hallway 1.4 m ahead; blocked: not this way"
+    blocked_door = cand(0, 0, 2.5, room="bathroom", leads_to="hallway", desc=door)
+    other = cand(1, 120, 1.5, room="bathroom")
+    assert ask("Head out of the bathroom into the hallway.", [blocked_door, other]).choice == 1
     tried = cand(0, 0, 2.5, desc="2.5 m ahead; tried before and went back: not this way")
     assert ask("Walk down the hallway.", [tried, open_way]).choice == 1
     beyond = cand(0, -70, 1.5, desc="1.5 m left; beyond it: a white toilet 2.0 m ahead")
@@ -236,3 +242,18 @@ def test_a_landmark_on_a_side_is_passed_not_turned_at() -> None:
     # "turn left at the floor lamp" is a turn there
     ans = ask("Turn left at the floor lamp.", [lamp, cand(1, -90, 2.0)])
     assert ans.choice == 1 and ans.complete
+
+
+def test_a_stop_whose_landmark_is_within_reach_stays_where_the_agent_stands() -> None:
+    at_sofa = [cand(0, 0, 2.0, [("red sofa", 20, 1.2)], room="living room"), cand(1, 90, 1.5)]
+    ans = ask("Stop next to the red sofa.", at_sofa, ["red sofa"])
+    assert (ans.choice, ans.complete, ans.distance_m) == (HERE, True, 0.0)
+    # farther than AT_RADIUS: it walks there
+    far = [cand(0, 0, 2.0, [("red sofa", 0, 3.5)], room="living room"), cand(1, 90, 1.5)]
+    assert ask("Stop next to the red sofa.", far, ["red sofa"]).choice == 0
+    # not a stop: "walk past the sofa" at the sofa walks on
+    assert ask("Walk past the red sofa.", at_sofa, ["red sofa"]).choice != HERE
+    # a walk that ended at the sofa (out of every view now) counts as standing at it
+    came = ("step 3: went straight 2.0 m towards 2.0 m ahead; a red sofa 2.8 m ahead",)
+    ans = ask("Stop next to the red sofa.", [cand(0, 90, 1.5), cand(1, -90, 1.5)], ["red sofa"], came)
+    assert ans.choice == HERE

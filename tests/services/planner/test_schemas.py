@@ -1,5 +1,6 @@
 import pytest
 
+from tsnav.protocol import HERE
 from tsnav.services.planner.schemas import (
     JSON_SCHEMAS,
     SchemaError,
@@ -38,6 +39,8 @@ def test_forward_answers():
         ({"thought": "", "distance_m": -2, "choice": 0, "complete": False}, "distance_m"),
         ({"thought": "", "distance_m": 1.0, "choice": 0, "complete": "yes"}, "complete"),
         ({"thought": "", "distance_m": True, "choice": 0, "complete": True}, "distance_m"),
+        ({"thought": "", "distance_m": 0.0, "choice": -2, "complete": True}, "choice"),
+        ({"thought": "", "distance_m": 0.0, "choice": -1, "complete": False}, "complete: true"),
     ],
 )
 def test_now_answers_are_checked(answer, message):
@@ -48,6 +51,8 @@ def test_now_answers_are_checked(answer, message):
 def test_now_and_backward_good_answers():
     n = parse_now({"thought": "the sofa is ahead", "distance_m": 2, "choice": 1, "complete": False}, 3)
     assert (n.choice, n.distance_m, n.complete) == (1, 2.0, False)
+    here = parse_now({"thought": "at the sofa", "distance_m": 0, "choice": -1, "complete": True}, 3)
+    assert (here.choice, here.complete) == (HERE, True)
     b = parse_backward(
         {
             "followed_in_order": "yes",

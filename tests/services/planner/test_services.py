@@ -40,9 +40,9 @@ def test_three_stages_over_zenoh(system):
             "heading": 0.2,
             "heading_word": "ahead",
             "distance": 1.2,
-            "description": "a white refrigerator 1.8 m ahead",
+            "description": "a white refrigerator 2.6 m ahead",
             "room": "kitchen",
-            "objects": [{"name": "white refrigerator", "heading": 0.2, "distance": 1.8}],
+            "objects": [{"name": "white refrigerator", "heading": 0.2, "distance": 2.6}],
         },
     ]
     now = request(

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from tsnav.dataset.episodes import find_episode
-from tsnav.history import VISITED
+from tsnav.history import STAYED, VISITED
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
 from tsnav.navigator.loop import Navigator, Visit
+from tsnav.protocol import HERE
 
 EPISODE = "val_unseen:val_unseen_0003"
 
@@ -22,9 +23,12 @@ class Recording:
     """Real in-process services that record every request; `verdicts` scripts the judge (a test double
     for the judge only, so a meta-skill can be forced): each backward call pops the next decision."""
 
-    def __init__(self, services: InProcessServices, verdicts: list[str] | None = None):
+    def __init__(
+        self, services: InProcessServices, verdicts: list[str] | None = None, nows: list[dict] | None = None
+    ):
         self.inner = services
         self.verdicts = list(verdicts) if verdicts is not None else None
+        self.nows = list(nows or [])  # look-now answers to give instead of the planner's, in order
         self.log: list[tuple[str, dict]] = []
 
     def __getattr__(self, name):
@@ -44,7 +48,8 @@ class Recording:
 
     def now(self, **fields):
         self.log.append(("now", fields))
-        return self.inner.now(**fields)
+        answer = self.inner.now(**fields)
+        return {**answer, **self.nows.pop(0)} if self.nows else answer
 
     def backward(self, **fields):
         self.log.append(("backward", fields))
@@ -73,8 +78,8 @@ def episode():
     return find_episode(EPISODE)
 
 
-def run(services, episode, verdicts=None, **cfg):
-    rec = Recording(services, verdicts)
+def run(services, episode, verdicts=None, nows=None, **cfg):
+    rec = Recording(services, verdicts, nows)
     events: list[dict] = []
     result = Navigator(rec, NavConfig(**cfg), 0, events.append).run(spec_of(episode))
     return rec, result, events
@@ -220,3 +225,29 @@ def test_look_now_is_told_of_loops_and_of_doorways_out_of_view():
         [{**cands[0], "leads_to": "kitchen", "description": "a doorway into a kitchen 1.5 m ahead"}]
     )
     assert nav._doors[-1] == ("kitchen", 1.5, 0.0)
+
+
+STAY_HERE = {"choice": HERE, "complete": True, "thought": "the goal is where the agent stands"}
+
+
+def test_a_here_answer_ends_the_sub_goal_without_a_step(services, episode):
+    rec, result, _ = run(services, episode, nows=[STAY_HERE], stages="now")
+    assert result.stopped and result.decisions == 1 and not rec.calls("move_to")
+    assert len(set(services.sims[0].world.trajectory)) == 1  # the start (and STOP there): nothing walked
+    # with a plan: the judge audits it, and the next sub-goal's look now reads that the agent stayed
+    rec, result, events = run(services, episode, verdicts=["continue"], nows=[STAY_HERE], max_steps=3)
+    assert rec.calls("backward") and not any(e["type"] == "move" for e in events[:3])
+    second = rec.calls("now")[1]["history"]
+    assert any(line.startswith(f"{STAYED} 1:") for line in second)
+
+
+def test_a_blocked_way_stays_blocked_whenever_the_agent_is_back_at_that_spot(services):
+    nav = Navigator(services, NavConfig())
+    nav._blocked = [(1.0, 2.0, 0.0)]  # from (1, 2) the way towards world yaw 0 did not move
+    ways = [{"heading": 0.0}, {"heading": math.pi / 2}]
+    nav._pose = {"x": 1.2, "y": 2.1, "heading": 0.0}
+    assert nav._blocked_notes(ways) == {0: "blocked: not this way"}
+    nav._pose = {"x": 3.0, "y": 2.0, "heading": 0.0}  # elsewhere: the same heading is open
+    assert nav._blocked_notes(ways) == {}
+    nav._pose = {"x": 1.0, "y": 2.2, "heading": math.pi / 2}  # back, facing +y: yaw 0 is on its right
+    assert nav._blocked_notes(ways) == {1: "blocked: not this way"}
