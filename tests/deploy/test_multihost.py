@@ -59,8 +59,8 @@ cfg = config.load(None, [f"bus.namespace={ns}", f'bus.connect=["{endpoint}"]', "
 door = {"index": 0, "heading": -1.5, "heading_word": "left", "distance": 2.0,
         "description": "a doorway into a hallway", "room": "bedroom", "leads_to": "hallway", "objects": []}
 fridge = {"index": 1, "heading": 0.2, "heading_word": "ahead", "distance": 1.2,
-          "description": "a white refrigerator 1.8 m ahead", "room": "kitchen",
-          "objects": [{"name": "white refrigerator", "heading": 0.2, "distance": 1.8}]}
+          "description": "a white refrigerator 2.6 m ahead", "room": "kitchen",
+          "objects": [{"name": "white refrigerator", "heading": 0.2, "distance": 2.6}]}
 step = {"seen": "a white refrigerator 0.6 m ahead", "room": "kitchen", "distance_m": 1.2, "turn_deg": 10.0}
 with bus.open_session(cfg.bus, listen=[]) as s:
     key = lambda service, op: protocol.service_key(ns, service, op)
