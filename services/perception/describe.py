@@ -17,7 +17,9 @@ from tsnav.services.perception.views import heading_word
 
 WINDOW = math.radians(25)
 MIN_PIXELS = 12
-MAX_OBJECTS = 5  # the largest in the window, by pixels: at 3 a small goal (a sink) often lost to a bed and a rug
+MAX_OBJECTS = (
+    5  # the largest in the window, by pixels: at 3 a small goal (a sink) often lost to a bed and a rug
+)
 
 
 @dataclass(frozen=True)

@@ -130,14 +130,12 @@ class Planner:
             )
 
         answer, record = call_stage("now", self.now_backend, lambda: self.now_backend.now(req), fallback)
-        bad = (
-            "choice out of range"
-            if not HERE <= answer.choice < len(req.candidates)
-            else "stays without completing"
-            if answer.choice == HERE and not answer.complete
-            else None
-        )
-        if bad:  # a backend bug must not reach the sim
+        bad = None  # a backend bug must not reach the sim
+        if not HERE <= answer.choice < len(req.candidates):
+            bad = "choice out of range"
+        elif answer.choice == HERE and not answer.complete:
+            bad = "stays without completing"
+        if bad:
             answer, record["fallback"], record["error"] = fallback(bad), True, bad
         return {**wire.answer_map(answer), "call": record}
 

@@ -291,21 +291,22 @@ class Navigator:
                 result.calls.append(d["call"])
                 result.decisions += 1
                 steps_here += 1
-                if d["choice"] == HERE:  # done where it stands: no move (protocol.HERE)
-                    self._emit(
-                        "decision",
-                        sub_goal=k,
-                        choice=HERE,
-                        thought=d["thought"],
-                        distance_m=d["distance_m"],
-                        complete=True,
-                        heading=None,
-                        call=d["call"],
-                    )
+                stays_here = d["choice"] == HERE  # done where it stands: no move (protocol.HERE)
+                self._emit(
+                    "decision",
+                    sub_goal=k,
+                    choice=d["choice"],
+                    thought=d["thought"],
+                    distance_m=d["distance_m"],
+                    complete=d["complete"],
+                    heading=None if stays_here else cands[d["choice"]]["heading"],
+                    call=d["call"],
+                )
+                if stays_here:
                     history.append(f"{STAYED} {result.decisions}: {d['thought']}")
                     reached = True
                 else:
-                    cands = self._walk(cands[d["choice"]], d, k, tau, been, history, result)
+                    cands = self._walk(cands[d["choice"]], k, tau, been, history, result)
                     notes = {}
                     # `now` mode stops when the model says complete; with a plan, a sub-goal is also
                     # ready when its landmark is estimated closer than the threshold (paper section 3.4)
@@ -375,25 +376,14 @@ class Navigator:
     def _walk(
         self,
         chosen: dict[str, Any],
-        d: dict[str, Any],
         k: int,
         tau: list[Visit],
         been: list[tuple[float, float]],
         history: list[str],
         result: NavResult,
     ) -> list[dict[str, Any]]:
-        """Drives to the chosen candidate and records the step (tau, history, blocked ways, events);
-        returns the candidates seen from where the agent ends."""
-        self._emit(
-            "decision",
-            sub_goal=k,
-            choice=d["choice"],
-            thought=d["thought"],
-            distance_m=d["distance_m"],
-            complete=d["complete"],
-            heading=chosen["heading"],
-            call=d["call"],
-        )
+        """Drives to the chosen candidate and records the step (tau, history, blocked ways, the move
+        event); returns the candidates seen from where the agent ends."""
         before = dict(self._pose)
         obs = self.s.move_to(self.worker, chosen["heading"], chosen["distance"])
         self._pose = obs["pose"]

@@ -13,8 +13,8 @@ Decision, first rule that fires:
 
 - backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
   to leave, having come into it on this sub-goal (when the sub-goal began in that room, going back to
-  where it began undoes nothing: stay, and look on for the way out), or the last ``BACK_IN_STEPS`` steps are in a room a finished one said to leave (and no later
-  one entered again) — counting only the steps taken on the current sub-instruction (``sub_goal``; all
+  where it began undoes nothing: stay, and look on for the way out), or the last ``BACK_IN_STEPS``
+  steps are in a room a finished one said to leave (and no later one entered again) — counting only the steps taken on the current sub-instruction (``sub_goal``; all
   steps when the replay does not say); the current landmark was seen on this sub-goal and then lost for
   ``LOST_STEPS`` steps (walked past it and away) — unless it is a landmark to walk by ("head past the
   sofa"): then walking on past it is what was asked, and the answer is continue; the current

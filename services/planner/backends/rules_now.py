@@ -20,10 +20,9 @@ described objects, room and the room they lead into, and the textual history. Ea
     into a room the route said to leave (this or an earlier sub-instruction of the history) loses.
 (d) progress — a small bonus for a longer free distance, and a penalty for going straight back
     (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
-(e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked —
-    which loses to any open way, whatever it shows —, "been here before", a doorway into the target
-    room "seen before"), and the history: a turn one step
-    of this sub-instruction has made is not asked again (``tsnav.history.turns_since_began``), and a
+(e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked
+    — which loses to any open way, whatever it shows —, "been here before", a doorway into the target
+    room "seen before"), and the history: a turn one step of this sub-instruction has made is not asked again (``tsnav.history.turns_since_began``), and a
     landmark the last step walked up to is where the agent stands even when no candidate's view shows
     it any more (``tsnav.history.last_step``, ``after_walking``: "turn left at the painting" is due).
     "The lamp on your left" names a side, not a turn (``Direction.side``).
@@ -33,7 +32,8 @@ agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT
 is seen. A stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in view, or
 where the last step's walk ended) is done where it stands: the choice is ``HERE`` (no move), as any
 step would walk past the goal. ``complete`` is true for a stop / reach clause whose object is within
-``REACH_RADIUS`` of the waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in), and a bare
+``REACH_RADIUS`` of the waypoint, an enter clause whose doorway the waypoint reaches (or whose room
+the agent is in), and a bare
 turn clause whose turn the choice makes.
 
 ``similarity=`` takes any ``(landmark, object_name) -> 0..1`` matcher (an embedding model, say); the
@@ -644,8 +644,6 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
-    if stop_like:
-        at = None
     if at is not None and direction is not None and not direction.side:
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         # (not "pass the lamp on your left": that names a side, and walking on past it does it)
