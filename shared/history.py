@@ -29,6 +29,9 @@ BEGAN = "began sub-instruction"
 LOOKED_AROUND = "looked around from step"  # the agent came back to where it stood
 STAYED = "stayed at step"  # look now found the sub-goal done where the agent stands: no move
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
+TRIED = "tried before and went back: not this way"  # a backtrack abandoned the way from here
+_TRIES = re.compile(r"tried before and went back: not this way(?: \((\d+) times\))?")
+_VISITS = re.compile(rf"{VISITED}(?: \((\d+) times\))?")
 REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 _BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
@@ -56,6 +59,33 @@ def began(number: int, text: str, again: bool = False) -> str:
 def sub_instructions_begun(history: Sequence[str]) -> list[str]:
     """The texts of the sub-instructions the history's `began` lines open, oldest first."""
     return [m.group(1) for line in history if (m := _BEGAN_LINE.match(line))]
+
+
+def visited(times: int) -> str:
+    """The note on a candidate whose waypoint the agent has stood at `times` times: a way walked over and
+    over is a loop, and the count lets a reader tell a second pass from a fourth."""
+    return VISITED if times <= 1 else f"{VISITED} ({times} times)"
+
+
+def tried(times: int) -> str:
+    """The note on a candidate along the first step of a way that a backtrack abandoned `times` times."""
+    return f"{TRIED}{'' if times <= 1 else f' ({times} times)'}"
+
+
+def tries(text: str) -> int:
+    """How often a note says a candidate's way was tried and abandoned (0 when it says nothing)."""
+    found = _TRIES.search(text)
+    if found is None:
+        return 0
+    return int(found.group(1) or 1)
+
+
+def visits(text: str) -> int:
+    """How often a note says the agent stood at a candidate's waypoint (0 when it says nothing)."""
+    found = _VISITS.search(text)
+    if found is None:
+        return 0
+    return int(found.group(1) or 1)
 
 
 def remembered_doorway(room: str, distance: float) -> str:
@@ -88,6 +118,27 @@ def turns_since_began(history: Sequence[str]) -> list[float] | None:
     return None
 
 
+def steps_since_began(history: Sequence[str]) -> list[Step]:
+    """The walks logged since the last `began` line, oldest first (turn-only and dead-end lines carry no
+    walk and are left out); all walks in the history when it holds no `began` line."""
+    steps: list[Step] = []
+    for line in reversed(history):
+        if line.startswith(BEGAN):
+            break
+        if (step := _parse_step(line)) is not None:
+            steps.append(step)
+    return steps[::-1]
+
+
+def _parse_step(line: str) -> Step | None:
+    found = _STEP.match(line)
+    if found is None:
+        return None
+    side = {"left": -1.0, "right": 1.0, None: 0.0}[found.group(2)]
+    turn = side * math.radians(float(found.group(1) or 0.0))
+    return Step(turn, float(found.group(3)), found.group(4))
+
+
 def last_step(history: Sequence[str]) -> Step | None:
     """The step that brought the agent where it stands: the last step line, looking past `began`,
     look-around and stayed lines (none leaves the agent elsewhere); None when a backtrack or a dead end
@@ -95,10 +146,5 @@ def last_step(history: Sequence[str]) -> Step | None:
     for line in reversed(history):
         if line.startswith((BEGAN, LOOKED_AROUND, STAYED)):
             continue
-        found = _STEP.match(line)
-        if found is None:
-            return None
-        side = {"left": -1.0, "right": 1.0, None: 0.0}[found.group(2)]
-        turn = side * math.radians(float(found.group(1) or 0.0))
-        return Step(turn, float(found.group(3)), found.group(4))
+        return _parse_step(line)
     return None

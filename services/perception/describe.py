@@ -3,7 +3,8 @@
 Only what the sensor saw goes in: objects whose pixels lie within ±25° of the candidate's heading,
 named by the labels the sim's semantic sensor attached to the ids in view (colour, category), with
 their bearing from the agent and their metric distance; and the room the candidate lies in or leads
-to, when another room's floor and walls fill that direction ("a doorway into a kitchen 2.1 m ahead").
+to, when another room's floor and walls fill a share of that direction (``DOORWAY_SHARE``: "a doorway into
+a kitchen 2.1 m ahead").
 """
 
 from __future__ import annotations
@@ -17,6 +18,9 @@ from tsnav.services.perception.views import heading_word
 
 WINDOW = math.radians(25)
 MIN_PIXELS = 12
+# another room this share of the window's room pixels is a doorway into it; at 0.2 a door seen from down
+# a hallway or at an angle went unmentioned, and the agent wandered looking for it
+DOORWAY_SHARE = 0.1
 MAX_OBJECTS = (
     5  # the largest in the window, by pixels: at 3 a small goal (a sink) often lost to a bed and a rug
 )
@@ -84,7 +88,7 @@ def describe(
     window_rooms = rooms[near & (rooms >= 0)]
     if window_rooms.size:
         counts_r = np.bincount(window_rooms)
-        other = [(c, r) for r, c in enumerate(counts_r) if r != here and c >= 0.2 * window_rooms.size]
+        other = [(c, r) for r, c in enumerate(counts_r) if r != here and c >= DOORWAY_SHARE * window_rooms.size]
         if other:
             _, leads = max(other)
     parts = []

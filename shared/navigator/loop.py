@@ -37,7 +37,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from tsnav.history import LOOKED_AROUND, STAYED, VISITED, began, remembered_doorway, turn_phrase
+from tsnav.history import LOOKED_AROUND, STAYED, began, remembered_doorway, tried, turn_phrase, visited
 from tsnav.navigator.config import NavConfig
 from tsnav.protocol import HERE
 
@@ -245,6 +245,9 @@ class Navigator:
         # (x, y, world yaw) of every way found blocked, kept all episode: walls do not move, and an
         # agent that forgets them walks back to the same spot and bumps into the same wall
         self._blocked: list[tuple[float, float, float]] = []
+        # (x, y, world yaw) of the first step of every way a backtrack abandoned, kept all episode: a
+        # deterministic reasoner back at x_r would otherwise take the same way again
+        self._tried: list[tuple[float, float, float]] = []
         # what the agent learnt about the candidates of this pose (look-around, backtrack)
         notes: dict[int, str] = {}
         been: list[tuple[float, float]] = []  # every viewpoint stood at, kept through backtracks
@@ -278,6 +281,7 @@ class Navigator:
                         **self._door_notes(cands),
                         **self._revisits(cands, tau, been),
                         **notes,
+                        **self._tried_notes(cands),
                         **self._blocked_notes(cands),
                     },
                 )
@@ -332,7 +336,8 @@ class Navigator:
                         obs = self._face(origin.heading)  # as it stood there: the sub-goal's turns hold again
                         del tau[reliable + 1 :]
                         cands = self._perceive(obs)
-                        notes = self._near_yaw(cands, wrong_yaw, "tried before and went back: not this way")
+                        self._tried.append((origin.x, origin.y, wrong_yaw))
+                        notes = {}
                         history.append(
                             f"went back to where step {reliable} ended: the way taken from there was wrong"
                         )
@@ -501,6 +506,16 @@ class Navigator:
                 out.update(self._near_yaw(cands, yaw, "blocked: not this way"))
         return out
 
+    def _tried_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
+        """{index: note} for candidates along a way a backtrack abandoned from about where the agent
+        stands, with how often it was (`tsnav.history.tried`)."""
+        times: dict[int, int] = {}
+        for x, y, yaw in self._tried:
+            if math.hypot(self._pose["x"] - x, self._pose["y"] - y) < BLOCKED_NEAR_M:
+                for j in self._near_yaw(cands, yaw, ""):
+                    times[j] = times.get(j, 0) + 1
+        return {j: tried(n) for j, n in times.items()}
+
     def _near_yaw(self, cands: list[dict[str, Any]], yaw: float, note: str) -> dict[int, str]:
         """{index: note} for every candidate pointing within 30 degrees of world yaw `yaw`."""
         off = [abs(wrap(self._pose["heading"] - yaw - c["heading"])) for c in cands]
@@ -511,14 +526,16 @@ class Navigator:
     ) -> dict:
         """{index: note} for candidates whose waypoint is a viewpoint the agent has stood at (odometry, as
         any robot keeps): a loop costs path length, so look now should know it is one."""
-        spots = [*been, *((v.x, v.y) for v in tau)]
         out: dict[int, str] = {}
         for i, c in enumerate(cands):
             yaw = self._pose["heading"] - c["heading"]
             x = self._pose["x"] + c["distance"] * math.cos(yaw)
             y = self._pose["y"] + c["distance"] * math.sin(yaw)
-            if any(math.hypot(x - a, y - b) < REVISIT_M for a, b in spots):
-                out[i] = VISITED
+            times = sum(1 for a, b in been if math.hypot(x - a, y - b) < REVISIT_M)
+            if times == 0 and any(math.hypot(x - v.x, y - v.y) < REVISIT_M for v in tau):
+                times = 1
+            if times:
+                out[i] = visited(times)
         return out
 
     @staticmethod

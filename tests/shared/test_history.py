@@ -12,6 +12,7 @@ from tsnav.history import (
     Step,
     began,
     last_step,
+    steps_since_began,
     sub_instructions_begun,
     turn_phrase,
     turns_since_began,
@@ -57,3 +58,18 @@ def test_the_last_step_is_where_the_agent_stands() -> None:
     assert last_step([walk, "went back to where step 0 ended: the way taken from there was wrong"]) is None
     assert last_step([walk, "step 3: no way on; turned 180° around"]) is None
     assert last_step([began(1, "Go.")]) is None
+
+
+def test_the_walks_since_the_sub_instruction_began() -> None:
+    history = [
+        "step 1: went straight 2.0 m towards 2.0 m ahead",
+        began(2, "Turn right at the lamp."),
+        "step 2: turned 90° right and went 1.5 m towards 1.5 m right; a lamp 1.6 m right",
+        "step 3: no way on; turned 180° around",
+        f"{STAYED} 4: the lamp is here",
+        "step 5: turned 35° left and went 2.0 m towards 2.0 m slightly left",
+    ]
+    walks = steps_since_began(history)
+    assert [round(math.degrees(w.turn)) for w in walks] == [90, -35]
+    assert walks[0] == Step(math.radians(90), 1.5, "1.5 m right; a lamp 1.6 m right")
+    assert len(steps_since_began(history[:1])) == 1  # no began line: every walk

@@ -49,7 +49,16 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from tsnav.dataset.speaker import SYNONYMS
-from tsnav.history import REMEMBERED_RE, VISITED, Step, last_step, sub_instructions_begun, turns_since_began
+from tsnav.history import (
+    REMEMBERED_RE,
+    Step,
+    last_step,
+    steps_since_began,
+    sub_instructions_begun,
+    tries,
+    turns_since_began,
+    visits,
+)
 from tsnav.services.planner.backends.base import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
@@ -358,6 +367,21 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
     return enter, leave, other
 
 
+_ARRIVAL = frozenset({"enter", "entering", "into", "inside", "in", "to", "reach", "reaching"})
+
+
+def _arrival(text: str, room: str) -> bool:
+    """Whether the text only asks to be in `room` ("into the kitchen", "enter the hall"), not to cross it
+    ("along the hallway", "through the dining room")."""
+    words, first = tokens(text), tokens(room)[:1]
+    pos = next((i for i, w in enumerate(words) if first and w == first[0]), None)
+    return (
+        pos is not None
+        and bool(set(words[max(0, pos - 3) : pos]) & _ARRIVAL)
+        and not (set(words[max(0, pos - 3) : pos]) & (_ENTER_BEFORE - _ARRIVAL))
+    )
+
+
 def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
     """The given landmarks plus the nouns of the text, deduplicated by meaning, in order."""
     out: list[str] = []
@@ -377,7 +401,6 @@ def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
 _DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
 _PART_RE = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
 BEYOND = "beyond it:"
-TRIED = "not this way"
 # "turn right at the lamp", "take a left just after the sofa" (not "turn right and stop at the sink")
 _DEFERRED_RE = re.compile(
     r"\b(?:left|right|around)\s+(?:(?!and\b|then\b)[a-z]+\s+)?(?:at|by|after|past|once|when|near)\b"
@@ -390,9 +413,9 @@ TURN_TOLERANCE = math.radians(60)  # a candidate this close to the asked directi
 AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
-TRIED_PENALTY = 2.5
+TRIED_PENALTY = 2.5  # for each backtrack that abandoned the way
 REMEMBERED_FACTOR = 0.7  # a doorway remembered from earlier counts a little less than one in view
-VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at
+VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at, for each time it was
 BLOCKED = "blocked:"
 BLOCKED_PENALTY = 20.0  # a way the agent could not move along loses to any open one, whatever it shows
 
@@ -406,14 +429,8 @@ def _standing_at(
     if not marks:
         return None
     goal = marks[-1]
-    if came is not None:
-        for name, distance, bearing in described_bearings(came.towards.split(BEYOND, 1)[0]):
-            if (
-                similarity(goal, name) >= 0.99
-                and colour_factor(goal, name) >= 1
-                and after_walking(distance, bearing, came.turn, came.metres) <= AT_RADIUS
-            ):
-                return goal
+    if came is not None and _walked_up_to(came, goal, similarity):
+        return goal
     for c in cands:
         for o in c.objects:
             if (
@@ -423,6 +440,16 @@ def _standing_at(
             ):
                 return goal
     return None
+
+
+def _walked_up_to(step: Step, goal: str, similarity: Similarity) -> bool:
+    """Whether `step` ended within AT_RADIUS of `goal`, as described on the way it took."""
+    return any(
+        similarity(goal, name) >= 0.99
+        and colour_factor(goal, name) >= 1
+        and after_walking(distance, bearing, step.turn, step.metres) <= AT_RADIUS
+        for name, distance, bearing in described_bearings(step.towards.split(BEYOND, 1)[0])
+    )
 
 
 def described_names(text: str) -> list[tuple[str, float | None]]:
@@ -541,12 +568,13 @@ def _score(
             ROOM_TRANSITION_WEIGHT * REMEMBERED_FACTOR,
             f"heads for the doorway into the {remembered.group(1)} seen before",
         )
-    if VISITED in low:
-        s.add(-VISITED_PENALTY, "goes back to where the agent has been")
+    times = visits(low)
+    if times:
+        s.add(-VISITED_PENALTY * times, "goes back to where the agent has been")
     if BLOCKED in low:
         s.add(-BLOCKED_PENALTY, "was blocked when tried")
-    elif TRIED in low:
-        s.add(-TRIED_PENALTY, "was tried before")
+    elif times := tries(low):
+        s.add(-TRIED_PENALTY * times, "was tried before")
     for mark in enter:
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
@@ -620,6 +648,15 @@ def rooms_left(history: Iterable[str], text: str) -> list[str]:
     return left
 
 
+def _reached_since_began(
+    history: list[str], goal: str, similarity: Similarity
+) -> tuple[list[Step], int] | None:
+    """(the walks since the sub-instruction began, the first that walked up to `goal`), or None."""
+    since = steps_since_began(history)
+    r = next((i for i, step in enumerate(since) if _walked_up_to(step, goal, similarity)), None)
+    return None if r is None else (since, r)
+
+
 def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
     """Choose the candidate that best advances ``request.sub_instruction``; SchemaError without candidates."""
     cands = request.candidates
@@ -636,6 +673,16 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
+    here = cands[0].room
+    arrived = next((m for m in enter if same_room(m, here, similarity) and _arrival(text, m)), None)
+    if arrived is not None and not object_marks:
+        # "go into the kitchen", already in the kitchen: done here; a step would only walk about in it
+        return NowAnswer(
+            thought=f"For '{text}' the agent already stands in the {here}, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     if stop_like and at is not None:
         # "stop at the sofa", the sofa within reach: done here; any candidate would walk past it
         return NowAnswer(
@@ -644,14 +691,42 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
+    turn_at = (
+        direction is not None
+        and direction.word != "straight"
+        and not direction.side
+        and bool(object_marks)
+        and bool(_DEFERRED_RE.search(text.lower()))
+    )
+    reached = _reached_since_began(request.history, object_marks[-1], similarity) if turn_at else None
+    where = f"is within {AT_RADIUS:.0f} m"
+    if reached is not None and direction is not None:
+        since, r = reached
+        made = next(
+            (i for i in range(r, len(since)) if angle_diff(since[i].turn, direction.target) <= TURN_MADE),
+            None,
+        )
+        if made is not None:
+            # "turn right at the painting": walked up to it, and a step from there made the turn
+            return NowAnswer(
+                thought=f"For '{text}' the {object_marks[-1]} was reached and the '{direction.word}' turn made "
+                "since; it stays.",
+                distance_m=0.0,
+                choice=HERE,
+                complete=True,
+            )
+        where = "was reached" if at is None else where
+        at = at or object_marks[-1]  # reached, turn still to make: not deferred any longer
     if at is not None and direction is not None and not direction.side:
         # "turn left at the painting", the painting within reach: the turn is what is left to do
-        # (not "pass the lamp on your left": that names a side, and walking on past it does it)
-        k = min(range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
+        # (not "pass the lamp on your left": that names a side, and walking on past it does it);
+        # a way straight back is no turn unless the text asks for one
+        ways = [i for i, c in enumerate(cands) if abs(c.heading) <= BACK_ANGLE or direction.word == "around"]
+        k = min(ways or range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
         c = cands[k]
         turns = angle_diff(c.heading, direction.target) <= TURN_TOLERANCE
         return NowAnswer(
-            thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m, so the '{direction.word}' turn is due: "
+            thought=f"For '{text}' the {at} {where}, so the '{direction.word}' turn is due: "
             f"candidate {c.index} ({c.heading_word}, {c.distance:.1f} m)"
             + ("." if turns else f", though no way leads {direction.word} from here yet."),
             distance_m=0.0 if turns else DEFAULT_DISTANCE,

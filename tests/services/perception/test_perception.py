@@ -109,6 +109,20 @@ def test_description_names_the_next_room_through_the_door(two_rooms):
     assert leads is None and text == "1.5 m behind in the bedroom"
 
 
+def test_a_doorway_is_named_once_the_other_room_fills_a_tenth_of_the_window():
+    def towards_kitchen(rows: int) -> str | None:
+        depth = np.full((4, 32, 32), 1.3, np.float32)  # the floor close around: the agent is in the hallway
+        rooms = np.zeros((4, 32, 32), np.int32)
+        rooms[0, :rows] = 1  # the kitchen's wall seen over the top rows of the view ahead
+        labels = {"objects": {}, "rooms": {"0": "hallway", "1": "kitchen"}}
+        _, _, here, leads = describe(0.0, 2.0, depth, np.full_like(rooms, -1), rooms, labels)
+        assert here == "hallway"
+        return leads
+
+    assert towards_kitchen(4) == "kitchen"  # 4 of 32 rows: 12 %
+    assert towards_kitchen(3) is None  # 9 %: a glimpse, not a way into it
+
+
 def test_candidates_only_mention_what_is_in_view(observation):
     out = Perception().candidates({"panorama": observation["panorama"]})
     labels = observation["panorama"]["labels"]["objects"]

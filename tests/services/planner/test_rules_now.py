@@ -186,7 +186,21 @@ def test_objects_typical_of_the_room_to_enter_point_to_it() -> None:
     ans = ask("Enter the kitchen.", cands)
     assert ans.choice == 1 and "refrigerator" in ans.thought
     inside = [cand(0, 0, 2.0, room="kitchen"), cand(1, -60, 2.0, [("white stove", -60, 3.0)], room="kitchen")]
-    assert ask("Enter the kitchen.", inside).choice == 0  # already in it: no hint needed
+    assert ask("Walk through the kitchen.", inside).choice == 0  # in it: no hint needed, walk on
+
+
+def test_a_room_to_be_in_that_the_agent_stands_in_is_done_where_it_stands() -> None:
+    inside = [cand(0, 0, 2.0, room="kitchen"), cand(1, -60, 2.0, room="kitchen")]
+    for text in (
+        "Enter the kitchen.",
+        "Then continue into the kitchen.",
+        "Walk out of the hall into the kitchen.",
+    ):
+        ans = ask(text, inside)
+        assert ans.choice == HERE and ans.complete and ans.distance_m == 0.0, text
+    # a room to cross, not to reach: walking along it is what is asked
+    for text in ("Walk along the kitchen.", "Proceed through the kitchen into the dining room."):
+        assert ask(text, inside).choice == 0, text
 
 
 def test_no_walking_back_into_a_room_the_route_left() -> None:
@@ -224,6 +238,37 @@ def test_a_landmark_walked_up_to_is_where_the_agent_stands() -> None:
     # walked the other way, the painting is still far: no turn yet
     aside = ["step 1: turned 90° right and went 3.0 m towards 3.0 m right; a silver painting 3.9 m ahead"]
     assert not ask("Turn left at the silver painting.", cands, history=aside).complete
+
+
+def test_a_turn_at_a_landmark_reached_and_made_is_done() -> None:
+    began = "began sub-instruction 2: 'Turn right at the grey painting.'"
+    # the step that walked up to the painting turned right on the way: nothing is left to do
+    walked = [
+        began,
+        "step 3: turned 90° right and went 1.8 m towards 1.8 m right; a grey painting 1.9 m right",
+    ]
+    cands = [cand(0, 0, 2.0), cand(1, 180, 2.0)]
+    ans = ask("Turn right at the grey painting.", cands, history=walked)
+    assert ans.choice == HERE and ans.complete
+    # walked straight up to it: the turn is due, and a way straight back is no right turn
+    straight = [began, "step 3: went straight 1.8 m towards 1.8 m ahead; a grey painting 1.9 m ahead"]
+    ans = ask("Turn right at the grey painting.", [cand(0, 180, 2.0), cand(1, 20, 2.0)], history=straight)
+    assert ans.choice == 1 and not ans.complete  # no way right yet: on, not back
+    # a step later (the painting out of sight), the right turn is still due, at full weight
+    later = [*straight, "step 4: went straight 2.0 m towards 2.0 m ahead"]
+    ans = ask("Turn right at the grey painting.", [cand(0, 0, 3.0), cand(1, 80, 1.5)], history=later)
+    assert ans.choice == 1 and ans.complete
+
+
+def test_a_way_walked_or_abandoned_more_often_loses_more() -> None:
+    twice = cand(0, 0, 2.0, desc="2.0 m ahead; been here before")
+    thrice = cand(1, 20, 2.0, desc="2.0 m slightly right; been here before (3 times)")
+    assert ask("Walk forward.", [thrice, twice]).choice == 1
+    once = cand(0, 90, 2.0, desc="2.0 m right; tried before and went back: not this way")
+    again = cand(1, 90, 2.0, desc="2.0 m right; tried before and went back: not this way (3 times)")
+    left = cand(2, -90, 2.0)
+    assert ask("Turn right.", [once, left]).choice == 0  # the asked turn outweighs one abandonment
+    assert ask("Turn right.", [again, left]).choice == 1  # not three
 
 
 def test_after_walking_is_the_law_of_cosines() -> None:

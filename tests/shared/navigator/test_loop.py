@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tsnav.dataset.episodes import find_episode
-from tsnav.history import STAYED, VISITED
+from tsnav.history import STAYED, TRIED, VISITED, tried, tries, visited, visits
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
@@ -167,6 +167,9 @@ def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(servi
         for h in c["history"]
     )
     assert any("went back" in h for c in rec.calls("now") for h in c["history"])
+    # back at x_r, look now is told which way was tried and abandoned
+    again = next(c for c in rec.calls("now") if " again: " in c["history"][-1])
+    assert any(TRIED in c["description"] for c in again["candidates"])
     if len(backward) >= 3:  # the audit after backtracking sees tau[0:r] plus what followed
         assert len(backward[2]["replay"]) < len(backward[1]["replay"]) + result.decisions
 
@@ -218,6 +221,9 @@ def test_look_now_is_told_of_loops_and_of_doorways_out_of_view():
     ]
     notes = nav._revisits(cands, [Visit(2.1, 0.2, 0.0)], [])
     assert notes == {0: VISITED}
+    # stood there three times (each walk from it is one), and once 2 m to the left
+    notes = nav._revisits(cands, [], [(2.0, 0.1), (1.9, -0.1), (2.2, 0.0), (0.0, 2.0)])
+    assert notes == {0: visited(3), 1: VISITED} and visits(notes[0]) == 3
     nav._doors = [("bathroom", 0.1, 4.0), ("hallway", 3.0, 0.0)]
     notes = nav._door_notes(cands)
     assert list(notes) == [1] and "doorway into a bathroom seen before, 4.0 m" in notes[1]
@@ -239,6 +245,16 @@ def test_a_here_answer_ends_the_sub_goal_without_a_step(services, episode):
     assert rec.calls("backward") and not any(e["type"] == "move" for e in events[:3])
     second = rec.calls("now")[1]["history"]
     assert any(line.startswith(f"{STAYED} 1:") for line in second)
+
+
+def test_a_way_a_backtrack_abandoned_is_remembered_with_how_often(services):
+    nav = Navigator(services, NavConfig())
+    nav._tried = [(1.0, 2.0, 0.0), (1.1, 2.0, 0.1)]  # twice back to (1, 2), each time off towards yaw 0
+    ways = [{"heading": 0.0}, {"heading": math.pi / 2}]
+    nav._pose = {"x": 1.0, "y": 2.1, "heading": 0.0}
+    assert nav._tried_notes(ways) == {0: tried(2)} and tries(tried(2)) == 2
+    nav._pose = {"x": 4.0, "y": 2.0, "heading": 0.0}
+    assert nav._tried_notes(ways) == {}
 
 
 def test_a_blocked_way_stays_blocked_whenever_the_agent_is_back_at_that_spot(services):
