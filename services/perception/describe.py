@@ -88,7 +88,9 @@ def describe(
     window_rooms = rooms[near & (rooms >= 0)]
     if window_rooms.size:
         counts_r = np.bincount(window_rooms)
-        other = [(c, r) for r, c in enumerate(counts_r) if r != here and c >= DOORWAY_SHARE * window_rooms.size]
+        other = [
+            (c, r) for r, c in enumerate(counts_r) if r != here and c >= DOORWAY_SHARE * window_rooms.size
+        ]
         if other:
             _, leads = max(other)
     parts = []
