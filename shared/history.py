@@ -10,8 +10,9 @@ navigator loop) and the readers (the rules reasoner) agree. docs/PROTOCOL.md lis
     looked around from step 9: beyond <way>: <description>; …
     stayed at step 10: <why the sub-goal is done where the agent stands>
 
-The same goes for the notes the navigator appends to a candidate's description (`VISITED`,
-`remembered_doorway`): what the agent's own odometry and earlier descriptions tell about that way.
+The same goes for the notes the navigator appends to a candidate's description (`visited`, `tried`,
+`remembered_doorway`): what the agent's own odometry and earlier descriptions tell about that way, with
+how often a way was walked or abandoned, so a reader can tell a second pass from a fourth.
 
 A sub-instruction's turn ("turn right and stop at the sink") is made once: the turns logged since its
 `began` line say whether it has been. The last step line also says what the agent walked towards and how

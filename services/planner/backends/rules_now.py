@@ -22,19 +22,24 @@ described objects, room and the room they lead into, and the textual history. Ea
     (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
 (e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked
     — which loses to any open way, whatever it shows —, "been here before", a doorway into the target
-    room "seen before"), and the history: a turn one step of this sub-instruction has made is not asked again (``tsnav.history.turns_since_began``), and a
-    landmark the last step walked up to is where the agent stands even when no candidate's view shows
-    it any more (``tsnav.history.last_step``, ``after_walking``: "turn left at the painting" is due).
-    "The lamp on your left" names a side, not a turn (``Direction.side``).
+    room "seen before"; an abandonment and a visit cost once for each time the note counts), and the
+    history: a turn one step of this sub-instruction has made is not asked again
+    (``tsnav.history.turns_since_began``), and a landmark the last step walked up to is where the agent
+    stands even when no candidate's view shows it any more (``tsnav.history.last_step``,
+    ``after_walking``: "turn left at the painting" is due). Once a step of the sub-instruction walked
+    up to its landmark, a turn at it is due at full weight and never straight back, and a step from
+    there that made it ends the sub-goal (``tsnav.history.steps_since_began``). "The lamp on your
+    left" names a side, not a turn (``Direction.side``).
 
 ``distance_m`` is the distance from the chosen waypoint to the matched landmark (law of cosines from the
 agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing
-is seen. A stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in view, or
-where the last step's walk ended) is done where it stands: the choice is ``HERE`` (no move), as any
-step would walk past the goal. ``complete`` is true for a stop / reach clause whose object is within
-``REACH_RADIUS`` of the waypoint, an enter clause whose doorway the waypoint reaches (or whose room
-the agent is in), and a bare
-turn clause whose turn the choice makes.
+is seen. The choice is ``HERE`` (no move) when the sub-goal is done where the agent stands, as any step
+would walk past it: a stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in
+view, or where the last step's walk ended), a room to be in ("into the kitchen", not "through" or
+"along" it) that the agent stands in, and a turn at a landmark reached and made. ``complete`` is true
+for a stop / reach clause whose object is within ``REACH_RADIUS`` of the waypoint, an enter clause
+whose doorway the waypoint reaches (or whose room the agent is in), and a bare turn clause whose turn
+the choice makes.
 
 ``similarity=`` takes any ``(landmark, object_name) -> 0..1`` matcher (an embedding model, say); the
 default is the lexical one here.
