@@ -36,7 +36,7 @@ agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT
 is seen. The choice is ``HERE`` (no move) when the sub-goal is done where the agent stands, as any step
 would walk past it: a stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in
 view, or where the last step's walk ended), a room to be in ("into the kitchen", not "through" or
-"along" it) that the agent stands in, and a turn at a landmark reached and made. ``complete`` is true
+"along" it, nor "out of the hall into" it) that the agent stands in, and a turn at a landmark reached and made. ``complete`` is true
 for a stop / reach clause whose object is within ``REACH_RADIUS`` of the waypoint, an enter clause
 whose doorway the waypoint reaches (or whose room the agent is in), and a bare turn clause whose turn
 the choice makes.
@@ -680,8 +680,10 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room
     arrived = next((m for m in enter if same_room(m, here, similarity) and _arrival(text, m)), None)
-    if arrived is not None and not object_marks:
+    if arrived is not None and not object_marks and not leave:
         # "go into the kitchen", already in the kitchen: done here; a step would only walk about in it
+        # ("out of the hall into the kitchen" is a crossing: at the threshold the floor around the agent
+        # may already be the kitchen's, and the step is what takes it through)
         return NowAnswer(
             thought=f"For '{text}' the agent already stands in the {here}, so it stays.",
             distance_m=0.0,

@@ -194,12 +194,17 @@ def test_a_room_to_be_in_that_the_agent_stands_in_is_done_where_it_stands() -> N
     for text in (
         "Enter the kitchen.",
         "Then continue into the kitchen.",
-        "Walk out of the hall into the kitchen.",
+        "Go to the kitchen.",
     ):
         ans = ask(text, inside)
         assert ans.choice == HERE and ans.complete and ans.distance_m == 0.0, text
-    # a room to cross, not to reach: walking along it is what is asked
-    for text in ("Walk along the kitchen.", "Proceed through the kitchen into the dining room."):
+    # a room to cross, not to reach: walking along it is what is asked; and a crossing out of one room
+    # into it walks too (at a threshold the floor around the agent may already be the kitchen's)
+    for text in (
+        "Walk along the kitchen.",
+        "Proceed through the kitchen into the dining room.",
+        "Walk out of the hall into the kitchen.",
+    ):
         assert ask(text, inside).choice == 0, text
 
 
