@@ -31,8 +31,8 @@ LOOKED_AROUND = "looked around from step"  # the agent came back to where it sto
 STAYED = "stayed at step"  # look now found the sub-goal done where the agent stands: no move
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
 TRIED = "tried before and went back: not this way"  # a backtrack abandoned the way from here
-_TRIES = re.compile(r"tried before and went back: not this way(?: \((\d+) times\))?")
-_VISITS = re.compile(rf"{VISITED}(?: \((\d+) times\))?")
+_TRIES = re.compile(rf"{re.escape(TRIED)}(?: \((\d+) times\))?")
+_VISITS = re.compile(rf"{re.escape(VISITED)}(?: \((\d+) times\))?")
 REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 _BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
@@ -62,31 +62,34 @@ def sub_instructions_begun(history: Sequence[str]) -> list[str]:
     return [m.group(1) for line in history if (m := _BEGAN_LINE.match(line))]
 
 
+def _counted(note: str, times: int) -> str:
+    return note if times <= 1 else f"{note} ({times} times)"
+
+
+def _count(pattern: re.Pattern[str], text: str) -> int:
+    found = pattern.search(text)
+    return 0 if found is None else int(found.group(1) or 1)
+
+
 def visited(times: int) -> str:
     """The note on a candidate whose waypoint the agent has stood at `times` times: a way walked over and
     over is a loop, and the count lets a reader tell a second pass from a fourth."""
-    return VISITED if times <= 1 else f"{VISITED} ({times} times)"
+    return _counted(VISITED, times)
 
 
 def tried(times: int) -> str:
     """The note on a candidate along the first step of a way that a backtrack abandoned `times` times."""
-    return f"{TRIED}{'' if times <= 1 else f' ({times} times)'}"
+    return _counted(TRIED, times)
 
 
 def tries(text: str) -> int:
     """How often a note says a candidate's way was tried and abandoned (0 when it says nothing)."""
-    found = _TRIES.search(text)
-    if found is None:
-        return 0
-    return int(found.group(1) or 1)
+    return _count(_TRIES, text)
 
 
 def visits(text: str) -> int:
     """How often a note says the agent stood at a candidate's waypoint (0 when it says nothing)."""
-    found = _VISITS.search(text)
-    if found is None:
-        return 0
-    return int(found.group(1) or 1)
+    return _count(_VISITS, text)
 
 
 def remembered_doorway(room: str, distance: float) -> str:

@@ -21,9 +21,8 @@ MIN_PIXELS = 12
 # another room this share of the window's room pixels is a doorway into it; at 0.2 a door seen from down
 # a hallway or at an angle went unmentioned, and the agent wandered looking for it
 DOORWAY_SHARE = 0.1
-MAX_OBJECTS = (
-    5  # the largest in the window, by pixels: at 3 a small goal (a sink) often lost to a bed and a rug
-)
+# the largest in the window, by pixels: at 3 a small goal (a sink) often lost to a bed and a rug
+MAX_OBJECTS = 5
 
 
 @dataclass(frozen=True)

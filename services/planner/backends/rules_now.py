@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -380,11 +380,10 @@ def _arrival(text: str, room: str) -> bool:
     ("along the hallway", "through the dining room")."""
     words, first = tokens(text), tokens(room)[:1]
     pos = next((i for i, w in enumerate(words) if first and w == first[0]), None)
-    return (
-        pos is not None
-        and bool(set(words[max(0, pos - 3) : pos]) & _ARRIVAL)
-        and not (set(words[max(0, pos - 3) : pos]) & (_ENTER_BEFORE - _ARRIVAL))
-    )
+    if pos is None:
+        return False
+    before = set(words[max(0, pos - 3) : pos])
+    return bool(before & _ARRIVAL) and not before & (_ENTER_BEFORE - _ARRIVAL)
 
 
 def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
@@ -654,7 +653,7 @@ def rooms_left(history: Iterable[str], text: str) -> list[str]:
 
 
 def _reached_since_began(
-    history: list[str], goal: str, similarity: Similarity
+    history: Sequence[str], goal: str, similarity: Similarity
 ) -> tuple[list[Step], int] | None:
     """(the walks since the sub-instruction began, the first that walked up to `goal`), or None."""
     since = steps_since_began(history)
@@ -709,11 +708,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     where = f"is within {AT_RADIUS:.0f} m"
     if reached is not None and direction is not None:
         since, r = reached
-        made = next(
-            (i for i in range(r, len(since)) if angle_diff(since[i].turn, direction.target) <= TURN_MADE),
-            None,
-        )
-        if made is not None:
+        if any(angle_diff(step.turn, direction.target) <= TURN_MADE for step in since[r:]):
             # "turn right at the painting": walked up to it, and a step from there made the turn
             return NowAnswer(
                 thought=f"For '{text}' the {object_marks[-1]} was reached and the '{direction.word}' turn made "
