@@ -13,7 +13,7 @@ Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
   sub-goal starts (after the last one: STOP).
 - stay: remain at x_t and query look now again for the same sub-goal, trajectory unchanged. After
   `max_stays` stays on one sub-goal the next stay escalates to look-around (or continue when none left).
-- backtrack: drive back through the visited waypoints to x_r, truncate the remembered trajectory to
+- backtrack: drive back through the visited waypoints to x_r (`way_back`: loops cut out), truncate the remembered trajectory to
   tau[0:r], and resume the sub-goal, telling look now which way from x_r led astray. Beyond
   `max_backtracks`, or with nothing to undo, it escalates to look-around (or continue).
 - look_around: drive to each candidate around x_t (up to `look_around_candidates`, those nearest the
@@ -36,6 +36,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
+
+import numpy as np
+from scipy.sparse import coo_array
+from scipy.sparse.csgraph import dijkstra
 
 from tsnav.history import LOOKED_AROUND, STAYED, began, remembered_doorway, tried, turn_phrase, visited
 from tsnav.navigator.config import NavConfig
@@ -135,6 +139,27 @@ class NavResult:
 
 def wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def way_back(visits: list[Visit]) -> list[Visit]:
+    """The visits to drive through from the last of `visits` back to the first, shortest first.
+
+    The way is the one walked, but a spot stood at twice (closer than REVISIT_M: odometry says it is the
+    same place) joins the two passes, so a loop walked on the way out is not walked again on the way back.
+    """
+    n = len(visits)
+    pts = np.array([(v.x, v.y) for v in visits])
+    gap = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    i, j = np.nonzero((np.abs(np.subtract.outer(range(n), range(n))) == 1) | (gap < REVISIT_M))
+    keep = i != j
+    # a zero-length step still joins two nodes: csgraph reads an explicit 0 as no edge
+    graph = coo_array((np.maximum(gap[i, j], 1e-6)[keep], (i[keep], j[keep])), shape=(n, n)).tocsr()
+    _, before = dijkstra(graph, indices=n - 1, return_predecessors=True)
+    out, at = [], 0
+    while at != n - 1:
+        out.append(visits[at])
+        at = int(before[at])
+    return out[::-1]
 
 
 def clockwise_to(pose: dict[str, float], x: float, y: float) -> tuple[float, float]:
@@ -332,7 +357,7 @@ class Navigator:
                         steps_here = 0
                         origin, first = tau[reliable], tau[reliable + 1]
                         wrong_yaw = math.atan2(first.y - origin.y, first.x - origin.x)
-                        obs = self._retrace(list(reversed(tau[reliable:-1])))
+                        obs = self._retrace(way_back(tau[reliable:]))
                         obs = self._face(origin.heading)  # as it stood there: the sub-goal's turns hold again
                         del tau[reliable + 1 :]
                         cands = self._perceive(obs)

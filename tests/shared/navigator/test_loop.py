@@ -13,7 +13,7 @@ from tsnav.history import STAYED, TRIED, VISITED, tried, tries, visited, visits
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
-from tsnav.navigator.loop import Navigator, Visit
+from tsnav.navigator.loop import Navigator, Visit, way_back
 from tsnav.protocol import HERE
 
 EPISODE = "val_unseen:val_unseen_0003"
@@ -172,6 +172,17 @@ def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(servi
     assert any(TRIED in c["description"] for c in again["candidates"])
     if len(backward) >= 3:  # the audit after backtracking sees tau[0:r] plus what followed
         assert len(backward[2]["replay"]) < len(backward[1]["replay"]) + result.decisions
+
+
+def test_the_way_back_cuts_out_a_loop_walked_on_the_way_out():
+    out = [(0, 0), (2, 0), (2, 2), (0, 2), (2.1, 0.1), (4, 0)]  # x_r, then round a square and on
+    way = way_back([Visit(x, y, 0.0) for x, y in out])
+    # from (4, 0) back to where the loop closed, then straight to x_r: the square is not walked again
+    assert [(v.x, v.y) for v in way] == [(2.1, 0.1), (2, 0), (0, 0)]
+    # with no spot stood at twice it is the way walked, reversed
+    line = [Visit(float(x), 0.0, 0.0) for x in range(4)]
+    assert way_back(line) == line[-2::-1]
+    assert way_back(line[:1]) == []
 
 
 def test_look_around_visits_candidates_returns_and_tells_look_now(services, episode):
