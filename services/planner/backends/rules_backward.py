@@ -42,6 +42,7 @@ from collections.abc import Sequence
 from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
+    HEAD_MATCH,
     _DEFERRED_RE,
     BEYOND,
     REACH_WORDS,
@@ -94,7 +95,10 @@ def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
 
 
 def _matches(mark: str, name: str, similarity: Similarity) -> bool:
-    return similarity(mark, name) >= 0.99 and colour_factor(mark, name) >= 1.0
+    """A sighting of ``mark``: the same concept, or a shared head noun ("a grey side table" for "the hall
+    table"), as look now scores it. A stricter judge than look now disputes every landmark look now walked
+    to by its head noun and sends the agent searching for the exact name it may never see."""
+    return similarity(mark, name) >= HEAD_MATCH and colour_factor(mark, name) >= 1.0
 
 
 def _sightings(

@@ -89,6 +89,16 @@ def test_stay_for_far_landmark() -> None:
     assert ans.decision == "stay"
 
 
+def test_a_landmark_counts_as_seen_by_its_head_noun_as_look_now_scores_it() -> None:
+    # look now walked to the side table for "the hall table"; the console table further off is no reason
+    # to dispute it
+    near = [step("2.0 m ahead", objects=["grey side table 0.7 m", "beige console table 3.9 m"])]
+    assert judge([], "Stop next to the hall table.", ["hall table"], near).decision == "continue"
+    # a table lamp is a lamp, not a table
+    lamp = [step("2.0 m ahead", objects=["black table lamp 0.5 m"]), step("1.5 m ahead")]
+    assert "hall table" in judge([], "Stop next to the hall table.", ["hall table"], lamp).missed
+
+
 def test_a_landmark_walked_towards_counts_from_where_the_walk_ended() -> None:
     # seen 4.5 m ahead, then 2.0 m walked straight at it: 2.5 m off, near enough
     towards = [step("2.0 m ahead"), step("2.0 m ahead; a bed 4.5 m ahead")]
