@@ -42,9 +42,9 @@ from collections.abc import Sequence
 from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
-    HEAD_MATCH,
     _DEFERRED_RE,
     BEYOND,
+    HEAD_MATCH,
     REACH_WORDS,
     STOP_WORDS,
     Similarity,
