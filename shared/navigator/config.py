@@ -33,6 +33,11 @@ class NavConfig:
     distance_threshold_m: float = _help(
         "a sub-goal of a plan is ready (for the audit) when look now puts its landmark closer than this", 1.5
     )
+    max_subgoal_decisions: int = _help(
+        "decisions on one sub-goal, those after its stays, backtracks and look-arounds included, after which"
+        " the audit lets it go: any verdict but continue becomes continue",
+        24,
+    )
     max_stays: int = _help("stay verdicts per sub-goal; the next one escalates to look-around", 2)
     max_backtracks: int = _help("backtracks per episode; beyond, a backtrack verdict escalates", 3)
     max_look_arounds: int = _help("look-arounds per episode; beyond, a look-around verdict continues", 3)

@@ -20,6 +20,7 @@ Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
   agent's heading first), take its observation and description, drive back to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
   `max_look_arounds` it continues.
 A continue with confidence below `look_around_confidence` becomes a look-around while any are left.
+After `max_subgoal_decisions` decisions on one sub-goal any verdict but continue becomes continue.
 
 Look now is told what the agent itself knows: the history (`tsnav.history`: where each sub-goal began,
 how each step turned) and notes on the candidates — beyond it (look-around), tried and abandoned
@@ -280,6 +281,7 @@ class Navigator:
             goal = plan[k]
             stays = 0
             steps_here = 0
+            began_at = result.decisions
             history.append(began(k + 1, goal["text"]))
             while result.decisions < budget:
                 if not cands:
@@ -347,6 +349,10 @@ class Navigator:
                     k += 1
                     break
                 verdict = self._audit(plan, k, tau, reliable, result)
+                if verdict != "continue" and result.decisions - began_at >= cfg.max_subgoal_decisions:
+                    # searched long enough: the later sub-goals' landmarks get their chance
+                    self._emit("escalation", skill=verdict, to="continue")
+                    verdict = "continue"
                 if verdict == "stay" and stays >= cfg.max_stays:
                     verdict = self._escalate("stay", result)
                 if verdict == "backtrack":

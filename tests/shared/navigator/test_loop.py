@@ -147,6 +147,22 @@ def test_stay_requeries_at_the_same_pose_and_escalates_after_its_budget(services
     assert result.stays >= 2
 
 
+def test_a_sub_goal_searched_for_its_decision_budget_is_let_go(services, episode):
+    cfg = {"max_subgoal_steps": 2, "max_subgoal_decisions": 4, "max_stays": 20, "max_steps": 12}
+    _, _, events = run(services, episode, verdicts=["stay"] * 20, **cfg)
+    verdicts = [e for e in events if e["type"] == "verdict"]
+    assert verdicts[0]["sub_goal"] == 0 and verdicts[0]["applied"] == "stay"
+    esc = next(e for e in events if e["type"] == "escalation")
+    assert (esc["skill"], esc["to"]) == ("stay", "continue")
+    first = [e for e in events if e["type"] == "decision" and e["sub_goal"] == 0]
+    # let go at the first audit once 4 are spent (audits come at most max_subgoal_steps apart)
+    assert 4 <= len(first) < 4 + cfg["max_subgoal_steps"]
+    assert any(e["type"] == "decision" and e["sub_goal"] == 1 for e in events)
+    # without the budget the same stays keep the agent on the first sub-goal
+    _, _, events = run(services, episode, verdicts=["stay"] * 20, **{**cfg, "max_subgoal_decisions": 99})
+    assert all(e["sub_goal"] == 0 for e in events if e["type"] == "decision")
+
+
 def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(services, episode):
     rec, result, events = run(services, episode, verdicts=["continue", "backtrack"], max_steps=14)
     assert result.backtracks == 1
