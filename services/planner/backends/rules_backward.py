@@ -43,6 +43,7 @@ from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
+    _DOOR_RE,
     BEYOND,
     HEAD_MATCH,
     REACH_WORDS,
@@ -63,6 +64,7 @@ from tsnav.services.planner.backends.rules_now import (
 from tsnav.services.planner.schemas import BackwardAnswer
 
 RECENT_STEPS = 2
+DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the replay describes
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
 _PAST_RE = re.compile(r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b")
@@ -85,6 +87,10 @@ def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
         for n, d, b in described_bearings(seen)
     }
     out = [(n, walked.get(n, d)) for n, d in described_names(seen)]
+    # "a doorway into a kitchen 1.5 m right" shows a doorway as well as the kitchen
+    out += [
+        (w, walked.get(m.group(1), float(m.group(2)))) for m in _DOOR_RE.finditer(seen) for w in DOOR_NAMES
+    ]
     named = {n for n, _ in out}
     for o in step.objects:  # "a white sofa 1.2 m" (what was around), or a bare name
         parsed = described_names(o) or [(o.lower(), None)]

@@ -99,6 +99,17 @@ def test_a_landmark_counts_as_seen_by_its_head_noun_as_look_now_scores_it() -> N
     assert "hall table" in judge([], "Stop next to the hall table.", ["hall table"], lamp).missed
 
 
+def test_a_doorway_walked_to_is_a_doorway_seen() -> None:
+    replay = [
+        step("2.0 m ahead in the hallway"),
+        step("a doorway into a bathroom 1.5 m right; a brown mirror 1.1 m right", dist=1.5, turn=90.0),
+    ]
+    ans = judge([], "Stop in the doorway leading out of the hallway.", ["doorway", "hallway"], replay)
+    assert ans.decision == "continue" and "doorway" in ans.reasoning
+    ans = judge([], "Turn left at the door.", ["door"], replay[:1])
+    assert ans.decision != "continue" or ans.confidence < 5  # no door in sight: nothing confirms it
+
+
 def test_a_landmark_walked_towards_counts_from_where_the_walk_ended() -> None:
     # seen 4.5 m ahead, then 2.0 m walked straight at it: 2.5 m off, near enough
     towards = [step("2.0 m ahead"), step("2.0 m ahead; a bed 4.5 m ahead")]
