@@ -52,6 +52,7 @@ from tsnav.services.planner.backends.rules_now import (
     after_walking,
     all_landmarks,
     colour_factor,
+    concepts,
     described_bearings,
     described_names,
     direction_of,
@@ -64,6 +65,8 @@ from tsnav.services.planner.backends.rules_now import (
 from tsnav.services.planner.schemas import BackwardAnswer
 
 RECENT_STEPS = 2
+# rooms a route crosses without naming them: halls, and the living room most houses open onto
+PASSAGES = frozenset({"syn:hallway", "syn:living_room"})
 DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the replay describes
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
@@ -122,6 +125,19 @@ def _sightings(
 
 def _in_room(mark: str, step: ReplayStep, similarity: Similarity) -> bool:
     return bool(step.room) and similarity(mark, step.room) >= 0.99  # type: ignore[arg-type]
+
+
+def _strayed(room: str, began_in: str | None, texts: Sequence[str], similarity: Similarity) -> bool:
+    """The agent walked out of the room the sub-goal began in into ``room``, which no sub-instruction so
+    far names and no route needs to cross: a wrong turn (the bathroom on the way to the bedroom), undone
+    by going back rather than searched onwards from."""
+    named = [m for text in texts for m in all_landmarks(text, ()) if is_room(m)]
+    return (
+        began_in is not None
+        and similarity(room, began_in) < 0.99
+        and not any(similarity(m, room) >= 0.99 for m in named)
+        and not concepts(room).keys & PASSAGES
+    )
 
 
 def _audit(
@@ -270,6 +286,13 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
         if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in enter):
             missed.append(f"not in the {enter[-1]} yet")
+            if _strayed(last.room, began_in, (*request.finished, request.current), similarity):
+                missed.append(f"walked into the {last.room}")
+                return answer(
+                    "backtrack",
+                    6 + bonus,
+                    f"The agent walked into the {last.room}, which the route never names.",
+                )
             return answer("stay", 5 + bonus, f"The agent is in the {last.room}, not yet in the {enter[-1]}.")
     recent_seen = [(i, d) for i, d in seen if i >= len(replay) - RECENT_STEPS]
     if recent_seen:

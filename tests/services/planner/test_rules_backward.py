@@ -99,6 +99,21 @@ def test_a_landmark_counts_as_seen_by_its_head_noun_as_look_now_scores_it() -> N
     assert "hall table" in judge([], "Stop next to the hall table.", ["hall table"], lamp).missed
 
 
+def test_a_room_the_route_never_names_is_a_wrong_turn_to_undo() -> None:
+    def verdict(current, *rooms):
+        replay = [step(f"2.0 m ahead in the {r}", room=r) for r in rooms]
+        return judge(["Leave the kitchen."], current, [], replay)
+
+    ans = verdict("Go into the bedroom.", "hallway", "bathroom")
+    assert ans.decision == "backtrack" and "bathroom" in ans.reasoning
+    # still searching from where the sub-goal began, crossing a hall or living room, or in a room the
+    # route names: look again from here
+    assert verdict("Go into the bedroom.", "hallway", "hallway").decision == "stay"
+    assert verdict("Go into the bedroom.", "hallway", "living room").decision == "stay"
+    assert verdict("Go through the bathroom into the bedroom.", "hallway", "bathroom").decision != "backtrack"
+    assert verdict("Go into the bedroom.", "hallway", "kitchen").decision == "stay"  # the kitchen: named
+
+
 def test_a_doorway_walked_to_is_a_doorway_seen() -> None:
     replay = [
         step("2.0 m ahead in the hallway"),
