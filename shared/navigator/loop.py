@@ -13,9 +13,10 @@ Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
   sub-goal starts (after the last one: STOP).
 - stay: remain at x_t and query look now again for the same sub-goal, trajectory unchanged. After
   `max_stays` stays on one sub-goal the next stay escalates to look-around (or continue when none left).
-- backtrack: drive back through the visited waypoints to x_r (`way_back`: loops cut out), truncate the remembered trajectory to
-  tau[0:r], and resume the sub-goal, telling look now which way from x_r led astray. Beyond
-  `max_backtracks`, or with nothing to undo, it escalates to look-around (or continue).
+- backtrack: drive back through the visited waypoints to x_r (`way_back`: loops cut out), truncate
+  the remembered trajectory to tau[0:r], and resume the sub-goal, telling look now which way from x_r
+  led astray. Beyond `max_backtracks`, or with nothing to undo, it escalates to look-around (or
+  continue).
 - look_around: drive to each candidate around x_t (up to `look_around_candidates`, those nearest the
   agent's heading first), take its observation and description, drive back to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
   `max_look_arounds` it continues.
@@ -143,7 +144,8 @@ def wrap(angle: float) -> float:
 
 
 def way_back(visits: list[Visit]) -> list[Visit]:
-    """The visits to drive through from the last of `visits` back to the first, shortest first.
+    """The visits to drive through, in order, from the last of `visits` back to the first, by the
+    shortest way.
 
     The way is the one walked, but a spot stood at twice (closer than REVISIT_M: odometry says it is the
     same place) joins the two passes, so a loop walked on the way out is not walked again on the way back.
