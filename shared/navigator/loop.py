@@ -18,8 +18,9 @@ Meta-skills, as the paper defines them, with the budgets of `NavConfig`:
   led astray. Beyond `max_backtracks`, or with nothing to undo, it escalates to look-around (or
   continue).
 - look_around: drive to each candidate around x_t (up to `look_around_candidates`, those nearest the
-  agent's heading first), take its observation and description, drive back to x_t, and re-evaluate: the next look now sees each candidate with what lies beyond it. Beyond
-  `max_look_arounds` it continues.
+  agent's heading first), take its observation and description, drive back to x_t, and re-evaluate:
+  the next look now sees each candidate with what lies beyond it. Beyond `max_look_arounds` it
+  continues.
 A continue with confidence below `look_around_confidence` becomes a look-around while any are left.
 After `max_subgoal_decisions` decisions on one sub-goal any verdict but continue becomes continue.
 
@@ -153,10 +154,11 @@ def way_back(visits: list[Visit]) -> list[Visit]:
     n = len(visits)
     pts = np.array([(v.x, v.y) for v in visits])
     gap = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
-    i, j = np.nonzero((np.abs(np.subtract.outer(range(n), range(n))) == 1) | (gap < REVISIT_M))
-    keep = i != j
+    order = np.arange(n)
+    walked = np.abs(order[:, None] - order[None]) == 1  # the steps taken, in either direction
+    i, j = np.nonzero((walked | (gap < REVISIT_M)) & (order[:, None] != order[None]))
     # a zero-length step still joins two nodes: csgraph reads an explicit 0 as no edge
-    graph = coo_array((np.maximum(gap[i, j], 1e-6)[keep], (i[keep], j[keep])), shape=(n, n)).tocsr()
+    graph = coo_array((np.maximum(gap[i, j], 1e-6), (i, j)), shape=(n, n)).tocsr()
     _, before = dijkstra(graph, indices=n - 1, return_predecessors=True)
     out, at = [], 0
     while at != n - 1:

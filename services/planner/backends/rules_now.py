@@ -36,10 +36,10 @@ agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT
 is seen. The choice is ``HERE`` (no move) when the sub-goal is done where the agent stands, as any step
 would walk past it: a stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in
 view, or where the last step's walk ended), a room to be in ("into the kitchen", not "through" or
-"along" it, nor "out of the hall into" it) that the agent stands in, and a turn at a landmark reached and made. ``complete`` is true
-for a stop / reach clause whose object is within ``REACH_RADIUS`` of the waypoint, an enter clause
-whose doorway the waypoint reaches (or whose room the agent is in), and a bare turn clause whose turn
-the choice makes.
+"along" it, nor "out of the hall into" it) that the agent stands in, and a turn at a landmark reached
+and made. ``complete`` is true for a stop / reach clause whose object is within ``REACH_RADIUS`` of the
+waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in), and a bare
+turn clause whose turn the choice makes.
 
 ``similarity=`` takes any ``(landmark, object_name) -> 0..1`` matcher (an embedding model, say); the
 default is the lexical one here.
