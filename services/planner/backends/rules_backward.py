@@ -7,21 +7,25 @@ paper's two questions and picks one of the four meta-abilities:
 
 1. ``followed_in_order`` — for each finished sub-instruction with landmarks, the first replay step where one
    of them was seen; the order holds when those steps never go down.
-2. ``missed`` — landmarks of finished sub-instructions never seen, and a required turn never made.
+2. ``missed`` — landmarks of finished sub-instructions never seen, and a required turn never made; the
+   last ``BACK_IN_STEPS`` steps in a room a finished one said to leave (and no later one entered again)
+   are reported there but not undone.
 
 Decision, first rule that fires:
 
-- backtrack — the agent is still (last ``STUCK_STEPS`` steps) in a room the current sub-instruction says
-  to leave, having come into it on this sub-goal (when the sub-goal began in that room, going back to
-  where it began undoes nothing: stay, and look on for the way out), or the last ``BACK_IN_STEPS``
-  steps are in a room a finished one said to leave (and no later one entered again) — counting only the steps taken on the current sub-instruction (``sub_goal``; all
-  steps when the replay does not say); the current landmark was seen on this sub-goal and then lost for
-  ``LOST_STEPS`` steps (walked past it and away) — unless it is a landmark to walk by ("head past the
-  sofa"): then walking on past it is what was asked, and the answer is continue; the current
-  sub-instruction's one turn (not "left … right", not "turn left at X", not "the lamp on your left") is
-  opposite to every clear turn of its last steps, and the room it sends the agent to (into, or out of)
-  is not reached yet — once it is, the way the agent turned was the way there;
-- continue — the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
+- backtrack — counting only the steps taken on the current sub-instruction (``sub_goal``; all steps
+  when the replay does not say): the agent is still (last ``STUCK_STEPS`` steps) in a room the current
+  sub-instruction says to leave, having come into it on this sub-goal (when the sub-goal began in that
+  room, going back to where it began undoes nothing: stay, and look on for the way out); the current
+  landmark was seen on this sub-goal and then lost for ``LOST_STEPS`` steps (walked past it and away) —
+  unless it is a landmark to walk by ("head past the sofa"): then walking on past it is what was asked,
+  and the answer is continue; the current sub-instruction's one turn (not "left … right", not "turn
+  left at X", not "the lamp on your left") is opposite to every clear turn of its last steps, and the
+  room it sends the agent to (into, or out of) is not reached yet — once it is, the way the agent
+  turned was the way there; a room to reach not reached, the agent has left the room the sub-goal
+  began in for one no sub-instruction names and no route crosses (``PASSAGES``);
+- continue — "turn left at X": a step of this sub-goal made the turn where X was within ``NEAR_M``;
+  the current landmark (or its target room) is in the last ``RECENT_STEPS`` steps, within
   ``NEAR_M`` (when the description gives a distance; what was walked towards counts from where the
   walk ended); a bare turn that was made;
 - stay — the landmark is in the last steps but farther than ``NEAR_M``;
@@ -180,6 +184,22 @@ def _turned(replay: Sequence[ReplayStep], target: float) -> bool:
     )
 
 
+def _turned_at(
+    marks: Sequence[str], replay: Sequence[ReplayStep], start: int, target: float, similarity: Similarity
+) -> int | None:
+    """Index of the last step from ``start`` on that turned the way ``target`` asks where one of
+    ``marks`` was within ``NEAR_M``: in the description seen where the turn was made (the step's own, as
+    it was seen before its walk), or where the walk before it ended. "Turn right at the painting" is done
+    there, however far the walk after the turn took the agent from the painting."""
+    for j in range(len(replay) - 1, start - 1, -1):
+        if not _turned([replay[j]], target):
+            continue
+        near = described_names(replay[j].seen.split(BEYOND, 1)[0]) + (_seen_names(replay[j - 1]) if j else [])
+        if any(d is not None and d <= NEAR_M and _matches(m, n, similarity) for n, d in near for m in marks):
+            return j
+    return None
+
+
 def _turns(replay: Sequence[ReplayStep]) -> list[float]:
     return [s.turn_deg for s in replay if abs(s.turn_deg) >= TURN_MIN_DEG]
 
@@ -235,10 +255,9 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         tail = mine[-BACK_IN_STEPS:]
         for mark, text in left_behind.items():
             if len(tail) == BACK_IN_STEPS and all(_in_room(mark, s, similarity) for s in tail):
+                # reported, not undone: back at x_r, look now (which already shuns doorways into rooms
+                # the route left) would take the same way in again, and the retrace only adds path
                 missed.append(f"back in the {mark} that '{text}' said to leave")
-                return answer(
-                    "backtrack", 7 + bonus, f"The agent is back in the {mark} it was told to leave."
-                )
     seen = _sightings(targets, replay, similarity) if targets else []
     own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
     low = request.current.lower()
@@ -294,6 +313,14 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                     f"The agent walked into the {last.room}, which the route never names.",
                 )
             return answer("stay", 5 + bonus, f"The agent is in the {last.room}, not yet in the {enter[-1]}.")
+    if deferred and direction is not None and direction.word != "straight":
+        j = _turned_at(targets, replay, len(replay) - len(mine), direction.target, similarity)
+        if j is not None:
+            return answer(
+                "continue",
+                7 + bonus,
+                f"The '{direction.word}' turn was made at the {targets[-1]} (step {j}).",
+            )
     recent_seen = [(i, d) for i, d in seen if i >= len(replay) - RECENT_STEPS]
     if recent_seen:
         i, d = recent_seen[-1]

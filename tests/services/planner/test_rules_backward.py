@@ -241,3 +241,31 @@ def test_a_side_cue_asks_no_turn() -> None:
     rights = [step("2.0 m ahead", turn=90.0), step("a sofa 1.0 m ahead", turn=80.0, objects=["sofa"])]
     assert judge([], "Walk past the sofa on your left.", ["sofa"], rights).decision == "continue"
     assert judge([], "Turn left and walk to the sofa.", ["sofa"], rights).decision == "backtrack"
+
+
+def test_a_turn_made_at_the_landmark_is_done_however_far_the_walk_after_it_went() -> None:
+    up_to = ReplayStep("2.0 m ahead; a grey framed picture 2.5 m ahead", "hallway", 2.0, 0.0, (), 0)
+    # turned right with the picture 0.8 m off, then walked 3 m on: it is behind now, 3.8 m away
+    turned = ReplayStep(
+        "3.0 m right in the hallway; a grey framed picture 0.8 m left", "hallway", 3.0, 90.0, (), 1
+    )
+    done = ["Leave the bedroom for the hallway."]
+    ans = judge(done, "Turn right at the grey framed picture.", ["grey framed picture"], [up_to, turned])
+    assert ans.decision == "continue" and "turn was made at the grey framed picture" in ans.reasoning
+    # the same turn made where the picture was 5 m off is no turn at it
+    far = [
+        ReplayStep("2.0 m ahead; a grey framed picture 9.0 m ahead", "hallway", 2.0, 0.0, (), 0),
+        ReplayStep(
+            "3.0 m right in the hallway; a grey framed picture 5.0 m left", "hallway", 3.0, 90.0, (), 1
+        ),
+    ]
+    ans = judge(done, "Turn right at the grey framed picture.", ["grey framed picture"], far)
+    assert ans.decision != "continue"
+
+
+def test_back_in_a_room_the_route_left_is_reported_not_undone() -> None:
+    left = ReplayStep("a doorway into a hallway 1.0 m ahead", "hallway", 2.0, 0.0, (), 0)
+    back = [ReplayStep("1.8 m right in the bedroom", "bedroom", 1.8, 90.0, (), 1) for _ in range(2)]
+    ans = judge(["Leave the bedroom for the hallway."], "Turn right.", [], [left, *back])
+    assert "back in the bedroom" in ans.missed
+    assert ans.decision != "backtrack"
