@@ -87,7 +87,8 @@ BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a r
 def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
     """(name, distance or None) of what a replay step shows: its objects, rooms and description parts.
     The description was seen before the step's walk, so a part that gives its bearing counts from where
-    the walk ended ("went 3.0 m towards a painting 3.9 m ahead": the painting is about 0.9 m off)."""
+    the walk ended ("went 3.0 m towards a painting 3.9 m ahead": the painting is about 0.9 m off), unless
+    the objects measured around the viewpoint give its distance from there."""
     seen = step.seen.split(BEYOND, 1)[0]
     walked = {
         n: after_walking(d, b, math.radians(step.turn_deg), step.distance_m)
@@ -98,10 +99,12 @@ def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
     out += [
         (w, walked.get(m.group(1), float(m.group(2)))) for m in _DOOR_RE.finditer(seen) for w in DOOR_NAMES
     ]
+    # what was around where the agent stood ("a white sofa 1.2 m", or a bare name) was measured there: it
+    # beats the estimate from a description seen before the walk
+    around = {n: d for o in step.objects for n, d in (described_names(o) or [(o.lower(), None)])}
+    out = [(n, d if around.get(n) is None else around[n]) for n, d in out]
     named = {n for n, _ in out}
-    for o in step.objects:  # "a white sofa 1.2 m" (what was around), or a bare name
-        parsed = described_names(o) or [(o.lower(), None)]
-        out += [p for p in parsed if p[0] not in named]
+    out += [(n, d) for n, d in around.items() if n not in named]
     if step.room:
         out.append((step.room.lower(), 0.0))
     return out

@@ -269,3 +269,20 @@ def test_back_in_a_room_the_route_left_is_reported_not_undone() -> None:
     ans = judge(["Leave the bedroom for the hallway."], "Turn right.", [], [left, *back])
     assert "back in the bedroom" in ans.missed
     assert ans.decision != "backtrack"
+
+
+def test_what_was_measured_around_the_viewpoint_beats_the_estimate_from_before_the_walk() -> None:
+    # seen 3.8 m left before a 2 m walk slightly left: about 3.1 m off by the estimate; measured 1.9 m there
+    arrived = step(
+        "2.0 m slightly left in the living room; a teal sofa 3.8 m left",
+        room="living room",
+        turn=-36.0,
+        objects=["orange rug 1.3 m", "teal sofa 1.9 m"],
+    )
+    ans = judge(["Enter the living room."], "Stop in front of the couch.", ["couch"], [arrived])
+    assert ans.decision == "continue"
+    unmeasured = step(
+        "2.0 m slightly left in the living room; a teal sofa 3.8 m left", "living room", turn=-36.0
+    )
+    ans = judge(["Enter the living room."], "Stop in front of the couch.", ["couch"], [unmeasured])
+    assert ans.decision == "stay" and "3.1 m" in ans.reasoning
