@@ -59,6 +59,7 @@ from tsnav.services.planner.backends.rules_now import (
     concepts,
     described_bearings,
     described_names,
+    destinations,
     direction_of,
     is_room,
     is_structure,
@@ -302,12 +303,13 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             )
 
     # --- evidence for the current sub-goal
+    arrive = destinations(request.current, enter)  # not a room to pass through on the way
     if last is not None:
-        for mark in enter:
+        for mark in arrive:
             if _in_room(mark, last, similarity) and not objects:
                 return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
-        if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in enter):
-            missed.append(f"not in the {enter[-1]} yet")
+        if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in arrive):
+            missed.append(f"not in the {arrive[-1]} yet")
             if _strayed(last.room, began_in, (*request.finished, request.current), similarity):
                 missed.append(f"walked into the {last.room}")
                 return answer(
@@ -315,7 +317,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                     6 + bonus,
                     f"The agent walked into the {last.room}, which the route never names.",
                 )
-            return answer("stay", 5 + bonus, f"The agent is in the {last.room}, not yet in the {enter[-1]}.")
+            return answer("stay", 5 + bonus, f"The agent is in the {last.room}, not yet in the {arrive[-1]}.")
     if deferred and direction is not None and direction.word != "straight":
         j = _turned_at(targets, replay, len(replay) - len(mine), direction.target, similarity)
         if j is not None:

@@ -38,8 +38,9 @@ would walk past it: a stop / reach clause whose object is within ``AT_RADIUS`` o
 view, or where the last step's walk ended), a room to be in ("into the kitchen", not "through" or
 "along" it, nor "out of the hall into" it) that the agent stands in, and a turn at a landmark reached
 and made. ``complete`` is true for a stop / reach clause whose object is within ``REACH_RADIUS`` of the
-waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in), and a bare
-turn clause whose turn the choice makes.
+waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in; the room to
+end up in, not one passed through on the way: ``destinations``), and a bare turn clause whose turn the
+choice makes.
 
 ``similarity=`` takes any ``(landmark, object_name) -> 0..1`` matcher (an embedding model, say); the
 default is the lexical one here.
@@ -386,6 +387,13 @@ def _arrival(text: str, room: str) -> bool:
     return bool(before & _ARRIVAL) and not before & (_ENTER_BEFORE - _ARRIVAL)
 
 
+def destinations(text: str, enter: Sequence[str]) -> list[str]:
+    """The rooms of ``enter`` the text asks to end up in ("through the kitchen into the dining room": the
+    dining room, not the kitchen it crosses on the way); all of them when none is an arrival ("down the
+    hallway")."""
+    return [m for m in enter if _arrival(text, m)] or list(enter)
+
+
 def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
     """The given landmarks plus the nouns of the text, deduplicated by meaning, in order."""
     out: list[str] = []
@@ -538,6 +546,7 @@ def _score(
     similarity: Similarity,
     doorway: bool = False,
     left_rooms: Iterable[str] = (),
+    arrive: Sequence[str] | None = None,
 ) -> _Score:
     s = _Score(reasons=[])
     if doorway and c.leads_to is not None:
@@ -579,18 +588,21 @@ def _score(
         s.add(-BLOCKED_PENALTY, "was blocked when tried")
     elif times := tries(low):
         s.add(-TRIED_PENALTY * times, "was tried before")
+    arrive = enter if arrive is None else arrive  # a room to pass through leads on, but is not reached
     for mark in enter:
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
-            door = doorway_distance(c)
-            s.room_distance = abs(door - c.distance) if door is not None else None
-            s.room_reached = (door is None and c.distance <= 3.0) or (
-                door is not None and c.distance >= door - 0.5
-            )
+            if mark in arrive:
+                door = doorway_distance(c)
+                s.room_distance = abs(door - c.distance) if door is not None else None
+                s.room_reached = (door is None and c.distance <= 3.0) or (
+                    door is not None and c.distance >= door - 0.5
+                )
         elif c.leads_to is None and same_room(mark, c.room, similarity):
             s.add(1.0, f"stays in the {c.room}")
-            s.room_reached = True
-            s.room_distance = 0.0
+            if mark in arrive:
+                s.room_reached = True
+                s.room_distance = 0.0
     for mark in leave:
         if c.leads_to is not None and not same_room(mark, c.leads_to, similarity):
             here = c.room is None or same_room(mark, c.room, similarity)
@@ -740,8 +752,11 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
     away = [m for m in rooms_left(request.history, text) if not any(same_room(m, e) for e in enter + mention)]
+    arrive = destinations(text, enter)
     scores = [
-        _score(c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway, away)
+        _score(
+            c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway, away, arrive
+        )
         for c in cands
     ]
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))

@@ -286,3 +286,13 @@ def test_what_was_measured_around_the_viewpoint_beats_the_estimate_from_before_t
     )
     ans = judge(["Enter the living room."], "Stop in front of the couch.", ["couch"], [unmeasured])
     assert ans.decision == "stay" and "3.1 m" in ans.reasoning
+
+
+def test_a_room_passed_through_is_not_the_room_the_sub_goal_asks_for() -> None:
+    text = "Then head through the kitchen into the dining room."
+    in_kitchen = step("2.0 m ahead in the kitchen", room="kitchen")
+    ans = judge(["Leave the living room."], text, ["kitchen", "dining room"], [in_kitchen])
+    assert ans.decision == "stay" and "not yet in the dining room" in ans.reasoning
+    in_dining = step("2.0 m ahead in the dining room", room="dining room")
+    ans = judge(["Leave the living room."], text, ["kitchen", "dining room"], [in_kitchen, in_dining])
+    assert ans.decision == "continue"

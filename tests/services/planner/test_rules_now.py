@@ -13,6 +13,7 @@ from tsnav.services.planner.backends.rules_now import (
     after_walking,
     decide_now,
     described_bearings,
+    destinations,
     lexical_similarity,
 )
 from tsnav.services.planner.schemas import SchemaError, parse_now
@@ -307,3 +308,20 @@ def test_a_stop_whose_landmark_is_within_reach_stays_where_the_agent_stands() ->
     came = ("step 3: went straight 2.0 m towards 2.0 m ahead; a red sofa 2.8 m ahead",)
     ans = ask("Stop next to the red sofa.", [cand(0, 90, 1.5), cand(1, -90, 1.5)], ["red sofa"], came)
     assert ans.choice == HERE
+
+
+def test_a_room_to_pass_through_is_not_the_room_to_reach() -> None:
+    text = "Go through the living room into the kitchen."
+    assert destinations(text, ["living room", "kitchen"]) == ["kitchen"]
+    assert destinations("Walk down the hallway.", ["hallway"]) == ["hallway"]  # no arrival: all count
+    # in the living room, walking on in it: on the way, not there
+    crossing = [cand(0, 0, 2.0, room="living room"), cand(1, 120, 1.5, room="living room")]
+    ans = ask(text, crossing, ["living room", "kitchen"])
+    assert ans.choice == 0 and not ans.complete
+    # the doorway into the kitchen reached: there
+    door = [
+        *crossing,
+        cand(2, 45, 2.0, room="living room", leads_to="kitchen", desc="a doorway into a kitchen 2.1 m"),
+    ]
+    ans = ask(text, door, ["living room", "kitchen"])
+    assert ans.choice == 2 and ans.complete
