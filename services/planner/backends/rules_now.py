@@ -35,7 +35,7 @@ described objects, room and the room they lead into, and the textual history. Ea
 agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing
 is seen. The choice is ``HERE`` (no move) when the sub-goal is done where the agent stands, as any step
 would walk past it: a stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in
-view, or where the last step's walk ended), a room to be in ("into the kitchen", not "through" or
+view, or where the last step's walk ended; not a turn on reaching it, "turn left when you reach the bed"), a room to be in ("into the kitchen", not "through" or
 "along" it, nor "out of the hall into" it) that the agent stands in, and a turn at a landmark reached
 and made. ``complete`` is true for a stop / reach clause whose object is within ``REACH_RADIUS`` of the
 waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in; the room to
@@ -701,14 +701,6 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
-    if stop_like and at is not None:
-        # "stop at the sofa", the sofa within reach: done here; any candidate would walk past it
-        return NowAnswer(
-            thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m of where the agent stands, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
-        )
     turn_at = (
         direction is not None
         and direction.word != "straight"
@@ -716,6 +708,14 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         and bool(object_marks)
         and bool(_DEFERRED_RE.search(text.lower()))
     )
+    if stop_like and at is not None and not turn_at:
+        # "stop at the sofa", the sofa within reach: done here; any candidate would walk past it
+        return NowAnswer(
+            thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m of where the agent stands, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     reached = _reached_since_began(request.history, object_marks[-1], similarity) if turn_at else None
     where = f"is within {AT_RADIUS:.0f} m"
     if reached is not None and direction is not None:

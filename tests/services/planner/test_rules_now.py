@@ -325,3 +325,10 @@ def test_a_room_to_pass_through_is_not_the_room_to_reach() -> None:
     ]
     ans = ask(text, door, ["living room", "kitchen"])
     assert ans.choice == 2 and ans.complete
+
+
+def test_a_turn_when_reaching_a_landmark_is_a_turn_there_not_a_stop() -> None:
+    at_bed = [cand(0, 0, 2.0, [("green bed", 10, 1.2)], room="bedroom"), cand(1, -90, 1.8, room="bedroom")]
+    ans = ask("And turn left when you reach the green bed.", at_bed, ["green bed"])
+    assert ans.choice == 1 and ans.complete  # the left turn, at the bed
+    assert ask("Stop when you reach the green bed.", at_bed, ["green bed"]).choice == HERE
