@@ -35,9 +35,9 @@ described objects, room and the room they lead into, and the textual history. Ea
 agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing
 is seen. The choice is ``HERE`` (no move) when the sub-goal is done where the agent stands, as any step
 would walk past it: a stop / reach clause whose object is within ``AT_RADIUS`` of the agent already (in
-view, or where the last step's walk ended; not a turn on reaching it, "turn left when you reach the bed"), a room to be in ("into the kitchen", not "through" or
-"along" it, nor "out of the hall into" it) that the agent stands in, and a turn at a landmark reached
-and made. ``complete`` is true for a stop / reach clause whose object is within ``REACH_RADIUS`` of the
+view, or where the last step's walk ended; not a turn on reaching it, "turn left when you reach the
+bed"), a room to be in ("into the kitchen", not "through" or "along" it, nor "out of the hall into" it)
+that the agent stands in, and a turn at a landmark reached and made. ``complete`` is true for a stop / reach clause whose object is within ``REACH_RADIUS`` of the
 waypoint, an enter clause whose doorway the waypoint reaches (or whose room the agent is in; the room to
 end up in, not one passed through on the way: ``destinations``), and a bare turn clause whose turn the
 choice makes.
@@ -544,9 +544,9 @@ def _score(
     direction: Direction | None,
     back_penalty: float,
     similarity: Similarity,
-    doorway: bool = False,
-    left_rooms: Iterable[str] = (),
-    arrive: Sequence[str] | None = None,
+    doorway: bool,
+    left_rooms: Iterable[str],
+    arrive: Sequence[str],
 ) -> _Score:
     s = _Score(reasons=[])
     if doorway and c.leads_to is not None:
@@ -588,8 +588,7 @@ def _score(
         s.add(-BLOCKED_PENALTY, "was blocked when tried")
     elif times := tries(low):
         s.add(-TRIED_PENALTY * times, "was tried before")
-    arrive = enter if arrive is None else arrive  # a room to pass through leads on, but is not reached
-    for mark in enter:
+    for mark in enter:  # a room to pass through (not in ``arrive``) leads on, but is not reached
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
             if mark in arrive:
