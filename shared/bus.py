@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import os
+import queue
 import signal
 import socket
 import threading
@@ -26,6 +28,13 @@ from tsnav.config import BusConfig, ConfigError, TsnavConfig
 log = logging.getLogger("tsnav.bus")
 
 Handler = Callable[[dict[str, Any]], dict[str, Any]]
+# a stateless service's handler: the request map and the monotonic time its answer is due by (or None)
+DeadlineHandler = Callable[[dict[str, Any], float | None], dict[str, Any]]
+REPLY_MARGIN_S = 2.0  # a handler's deadline comes this long before its client stops waiting
+
+
+class Expired(Exception):
+    """The request's client has given up already: serving it would be wasted (or paid) work."""
 
 
 def zenoh_config(bus: BusConfig, mode: str | None = None, listen=None, connect=None) -> zenoh.Config:
@@ -69,6 +78,9 @@ def handle_query(query: zenoh.Query, handler: Handler) -> None:
         msg = protocol.decode(payload)
         rid = msg.get("id") if isinstance(msg.get("id"), str) else rid
         out = protocol.reply(rid, **handler(msg))
+    except Expired as exc:
+        log.info("dropped request %s to %s unserved: %s", rid, query.key_expr, exc)
+        return
     except protocol.ProtocolError as exc:
         out = protocol.error_reply(rid, exc.code, exc.message)
     except Exception as exc:  # the service stays up and says what went wrong
@@ -90,9 +102,12 @@ class NoReply(Exception):
 
 
 def request(session: zenoh.Session, key: str, timeout: float, **fields: Any) -> dict[str, Any]:
-    """One request/reply round trip; raises RemoteError for an error reply, NoReply for silence."""
+    """One request/reply round trip; raises RemoteError for an error reply, NoReply for silence.
+
+    The request carries `deadline_s` (the client's wait), so a service drops it unserved once the
+    client has given up instead of doing the work for nobody."""
     rid = protocol.new_request_id()
-    payload = protocol.encode({"id": rid, **fields})
+    payload = protocol.encode({"id": rid, "deadline_s": round(float(timeout), 3), **fields})
     for rep in session.get(key, payload=payload, timeout=timeout):
         if rep.ok is None:
             raise NoReply(f"{key}: transport error {rep.err.payload.to_bytes()!r}")
@@ -144,40 +159,83 @@ class Service(ABC):
         return 0
 
 
-class QueuedService(Service):
-    """A stateless service whose requests are served in order by one worker thread.
+def deadline_of(msg: dict[str, Any], arrived: float) -> float | None:
+    """When a request's answer is due (monotonic), from its `deadline_s` and when it arrived; Expired when
+    that has passed. A request without one (an older client) has no deadline."""
+    wait = msg.get("deadline_s")
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not math.isfinite(wait) or wait <= 0:
+        return None
+    late = time.monotonic() - (arrived + wait)
+    if late > 0:
+        raise Expired(f"its client stopped waiting {late:.1f} s ago (deadline_s {wait:g})")
+    return arrived + max(wait - REPLY_MARGIN_S, wait / 2)
 
-    Subclasses return {key expression: handler} from routes(); the Zenoh callbacks only queue the
-    queries, so a slow handler never blocks Zenoh's threads, and the worker replies and drops them.
+
+class QueuedService(Service):
+    """A stateless service whose requests wait in a bounded inbox for `concurrency()` worker threads.
+
+    Subclasses return {key expression: handler(msg, deadline)} from routes(); the Zenoh callbacks only
+    queue the queries, so a slow handler never blocks Zenoh's threads. A full inbox is answered `busy`
+    at once (the client backs off and asks again); a request whose client has already given up is
+    dropped unserved, so no paid model call is made for nobody.
     """
 
     @abstractmethod
-    def routes(self, session: zenoh.Session) -> dict[str, Handler]: ...
+    def routes(self, session: zenoh.Session) -> dict[str, DeadlineHandler]: ...
+
+    def concurrency(self) -> int:
+        """Requests served at once (worker threads)."""
+        return 1
+
+    def inbox_size(self) -> int:
+        """Requests that may wait for a worker; one more is answered busy."""
+        return 64
 
     def start(self, session: zenoh.Session) -> None:
-        import queue
-
-        self._inbox: queue.Queue = queue.Queue()
         self._handlers = self.routes(session)
+        self._workers_n = max(1, self.concurrency())
+        self._inbox: queue.Queue = queue.Queue(maxsize=max(1, self.inbox_size()))
         self._queryables = [
-            session.declare_queryable(key, lambda q, k=key: self._inbox.put((k, q))) for key in self._handlers
+            session.declare_queryable(key, lambda q, k=key: self._admit(k, q)) for key in self._handlers
         ]
-        self._worker = threading.Thread(target=self._serve, name=f"{self.name}-worker", daemon=True)
-        self._worker.start()
+        self._workers = [
+            threading.Thread(target=self._serve, name=f"{self.name}-worker-{i}", daemon=True)
+            for i in range(self._workers_n)
+        ]
+        for w in self._workers:
+            w.start()
+        log.info("%s serves %d request(s) at once, %d waiting at most", self.name, self._workers_n, self._inbox.maxsize)
+
+    def _admit(self, key: str, query: zenoh.Query) -> None:
+        try:
+            self._inbox.put_nowait((key, query, time.monotonic()))
+        except queue.Full:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            query.reply(
+                query.key_expr,
+                protocol.error_reply(
+                    protocol.request_id_of(payload),
+                    protocol.BUSY,
+                    f"{self.name} {self.instance} is serving {self._workers_n} request(s) with "
+                    f"{self._inbox.maxsize} waiting; ask again shortly",
+                ),
+            )
 
     def _serve(self) -> None:
-        import queue
-
         while not self.stopping.is_set():
             try:
-                key, query = self._inbox.get(timeout=0.2)
+                key, query, arrived = self._inbox.get(timeout=0.2)
             except queue.Empty:
                 continue
             handler = self._handlers[key]
-            handle_query(query, lambda msg, h=handler: {**h(msg), "served_by": self.instance})
+            handle_query(
+                query,
+                lambda msg, h=handler, t=arrived: {**h(msg, deadline_of(msg, t)), "served_by": self.instance},
+            )
             del query  # finishes the request: see handle_query
 
     def stop(self) -> None:
         for q in self._queryables:
             q.undeclare()
-        self._worker.join(timeout=5)
+        for w in self._workers:
+            w.join(timeout=5)

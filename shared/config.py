@@ -22,7 +22,9 @@ from typing import Any
 from tsnav.errors import UserError
 from tsnav.navigator.config import NavConfig
 from tsnav.services.perception.config import PerceptionConfig
-from tsnav.services.planner.config import JudgeConfig, LLMConfig, PlannerConfig
+from tsnav.llm.config import LLMConfig
+from tsnav.services.judge.config import JudgeConfig
+from tsnav.services.planner.config import PlannerConfig
 from tsnav.services.sim.config import SimConfig
 
 ENV_PREFIX = "TSNAV__"
@@ -82,6 +84,11 @@ def _coerce(value: Any, kind: Any, where: str) -> Any:
         if not isinstance(value, Mapping):
             raise ConfigError(f"{where} must be a table, not {type(value).__name__}")
         return build(kind, value, where)
+    if origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where} must be a table, not {type(value).__name__}")
+        _, item = typing.get_args(kind)
+        return {str(k): _coerce(v, item, f"{where}.{k}") for k, v in value.items()}
     if origin is tuple:
         if isinstance(value, str):
             value = [value]
@@ -173,9 +180,13 @@ def load(
         if value is not None:
             _set_path(layer, key.split("."), list(value) if isinstance(value, tuple) else value)
     try:
-        return build(TsnavConfig, _merge(tree, layer), "config")
+        cfg = build(TsnavConfig, _merge(tree, layer), "config")
+        cfg.llm.check()
     except ConfigError as exc:
         raise ConfigError(f"{exc} (file: {source})") from exc
+    except ValueError as exc:
+        raise ConfigError(f"{exc} (file: {source})") from exc
+    return cfg
 
 
 def to_toml(cfg: Any) -> str:
@@ -189,6 +200,8 @@ def to_toml(cfg: Any) -> str:
             return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
         if isinstance(v, tuple | list):
             return "[" + ", ".join(value(x) for x in v) + "]"
+        if isinstance(v, dict):
+            return "{" + ", ".join(f"{value(k)} = {value(x)}" for k, x in v.items()) + "}"
         return repr(v)
 
     def section(obj: Any, name: str) -> None:

@@ -26,7 +26,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib.metadata import entry_points
 from importlib.util import find_spec
 from pathlib import Path
@@ -39,6 +39,9 @@ SERVICE_GROUP = "tsnav.services"
 STATE_FORMAT = 1
 ROUTER = "router"
 ROUTER_READY = "router listening on"  # what `python -m tsnav.router` prints once it listens
+LLM = "llm"  # the local model server (`tsnav up --llm local`): started first, given time to load its model
+LLM_CHOICES = ("local",)
+LLM_START_S = 15.0  # its interpreter, imports and Zenoh session, on top of llm.server.ready_timeout_s
 COLOURS = ("cyan", "magenta", "green", "yellow", "blue", "bright_magenta", "bright_cyan", "bright_green")
 
 
@@ -464,6 +467,23 @@ class UpOptions:
     workers: int | None = None
     start_router: bool = True
     grace_s: float = 5.0
+    llm: str | None = None  # "local": start the model server on this host too (--llm)
+
+
+def with_model_server(cfg, opts: UpOptions) -> UpOptions:
+    """The options with the local model server (`--llm local`, or `llm` among the services) started first
+    and the other services pointed at it: llm.base_url and llm.model, unless the configuration sets them."""
+    if opts.llm is not None and opts.llm not in LLM_CHOICES:
+        raise UserError(
+            f"--llm must be {' or '.join(LLM_CHOICES)} (the llm service on this host), not {opts.llm!r}"
+        )
+    if opts.llm is None and LLM not in opts.services:
+        return opts
+    from tsnav.services.llm.core import client_settings
+
+    services = [LLM, *(s for s in opts.services if s != LLM)]
+    overrides = [*opts.overrides, *client_settings(cfg.llm.model, cfg.llm.base_url, cfg.llm.server)]
+    return replace(opts, services=services, overrides=overrides)
 
 
 class _Printer:
@@ -503,9 +523,10 @@ class Up:
     def __init__(self, cfg, opts: UpOptions, console=None, stop: threading.Event | None = None):
         from rich.console import Console
 
+        self.ns = check_namespace(cfg.bus.namespace)
+        opts = with_model_server(cfg, opts)
         self.cfg, self.opts = cfg, opts
         self.console = console or Console()
-        self.ns = check_namespace(cfg.bus.namespace)
         known = service_names()
         unknown = [s for s in opts.services if s not in known]
         if unknown:
@@ -572,7 +593,7 @@ class Up:
                 )
                 self.launcher.start(ChildSpec(name, argv))
             self.save()
-            if not self._watch_liveliness() or not self._wait_ready(deadline):
+            if not self._watch_liveliness() or not self._wait_ready(t0):
                 return 0 if self.stop.is_set() else 1
             self.console.print(self.table())
             self.out.say(
@@ -636,7 +657,13 @@ class Up:
         )
         return True
 
-    def _wait_ready(self, deadline: float) -> bool:
+    def _ready_timeout(self, name: str) -> float:
+        """up.ready_timeout_s, but the model server may take llm.server.ready_timeout_s to load its model."""
+        if name == LLM:
+            return max(self.cfg.up.ready_timeout_s, self.cfg.llm.server.ready_timeout_s + LLM_START_S)
+        return self.cfg.up.ready_timeout_s
+
+    def _wait_ready(self, t0: float) -> bool:
         while True:
             self.drain(announce=False)
             self.launcher.poll(restart=False)
@@ -648,8 +675,12 @@ class Up:
                 return True
             if self.stop.is_set():
                 return False
-            if time.monotonic() > deadline:
-                return self.fail(pending[0], f"no liveliness token within {self.cfg.up.ready_timeout_s:g} s")
+            now = time.monotonic()
+            late = [c for c in pending if now > t0 + self._ready_timeout(c.name)]
+            if late:
+                return self.fail(
+                    late[0], f"no liveliness token within {self._ready_timeout(late[0].name):g} s"
+                )
             time.sleep(0.05)
 
     def _watch(self) -> int:

@@ -44,6 +44,7 @@ VERSION = "version_mismatch"  # a schema version this service does not speak
 BAD_REQUEST = "bad_request"  # well-formed but unacceptable: an unknown action, a pose in a wall
 NO_EPISODE = "no_episode"  # act/observe before reset
 INTERNAL = "internal"  # the service failed; it keeps serving
+BUSY = "busy"  # every worker is busy and the inbox is full: ask again after a short wait
 
 
 # ------------------------------------------------------------------------------------------ keys

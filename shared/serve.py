@@ -16,9 +16,12 @@ from tsnav.config import load
 from tsnav.errors import UserError
 
 
-def registry() -> dict[str, type[Service]]:
-    """Service name -> class, from the installed entry points."""
-    return {ep.name: ep.load() for ep in entry_points(group="tsnav.services")}
+def service_class(name: str) -> type[Service]:
+    """An installed service's class, importing no other service (one that fails to import stops only itself)."""
+    found = {ep.name: ep for ep in entry_points(group="tsnav.services")}
+    if name not in found:
+        raise UserError(f"unknown service {name!r}; installed services: {', '.join(sorted(found))}")
+    return found[name].load()
 
 
 def run_service(
@@ -29,9 +32,7 @@ def run_service(
     instance: str | None = None,
     flags: dict | None = None,
 ) -> int:
-    services = registry()
-    if name not in services:
-        raise UserError(f"unknown service {name!r}; installed services: {', '.join(sorted(services))}")
+    service = service_class(name)
     all_flags = dict(flags or {})
     if connect:
         all_flags["bus.connect"] = tuple(connect)
@@ -39,7 +40,7 @@ def run_service(
     logging.basicConfig(
         level=logging.INFO, stream=sys.stderr, format=f"%(asctime)s {name} %(levelname)s %(message)s"
     )
-    return services[name](cfg, instance).run()
+    return service(cfg, instance).run()
 
 
 def main(name: str, argv: list[str] | None = None) -> int:

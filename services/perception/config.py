@@ -24,5 +24,9 @@ class PerceptionConfig:
     view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)
     threads: int = _help("CPU threads a learned predictor may use", 2)
     caption_max_tokens: int = _help(
-        "answer length limit of one mllm caption (llm.max_tokens is for the planner's JSON answers)", 96
+        "answer length limit of one candidate's caption in the mllm describer's one call per step", 96
     )
+    concurrency: int = _help(
+        "requests served at once; 0: llm.concurrency with the mllm describer, else 1 (CPU-bound)", 0
+    )
+    inbox: int = _help("requests waiting beyond those being served; more are answered busy at once", 64)

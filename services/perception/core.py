@@ -4,9 +4,10 @@ Request and reply maps are in docs/PROTOCOL.md (perception/candidates). The pano
 before anything runs: the number of views, shapes and dtypes, finite depth, the fields present. A
 bad one is a `malformed` error naming what is wrong.
 
-The `mllm` describer captions each candidate's view through the planner's OpenAI-compatible backend
-(the `[llm]` section). A caption that fails (endpoint down, timeout, refused, empty) never fails the
-request: the candidate keeps the `semantic` description when the panorama has segmentation, else an
+The `mllm` describer captions all of a step's candidate views in ONE call to the OpenAI-compatible
+backend (tsnav.llm, the `[llm]` section), within the request's deadline; the reply's `caption_call`
+records it. Captions that fail (endpoint down, timeout, refused, outside the schema) never fail the
+request: each candidate keeps the `semantic` description when the panorama has segmentation, else an
 empty one, and says why in `caption_error`.
 """
 
@@ -18,17 +19,18 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from tsnav import protocol
+from tsnav.llm.calls import call_stage
+from tsnav.llm.config import LLMConfig
+from tsnav.llm.stages import make_backend, stages_info
 from tsnav.protocol import MALFORMED, ProtocolError
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
 from tsnav.services.perception.waypoints.base import WaypointPredictor
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
-from tsnav.services.planner.config import LLMConfig
-from tsnav.services.planner.core import call_stage, make_backend
 
 if TYPE_CHECKING:
-    from tsnav.services.planner.backends.openai_backend import OpenAIBackend
+    from tsnav.llm.openai_backend import OpenAIBackend
 
 log = logging.getLogger("tsnav.perception")
 
@@ -128,22 +130,42 @@ class Perception:
                 raise ProtocolError(protocol.BAD_REQUEST, f"the mllm describer cannot run: {exc}") from exc
         return self._captioner
 
-    def caption(self, view: np.ndarray, word: str, distance: float, fallback: str) -> dict[str, Any]:
-        """{description, caption_call} from the backend, or the fallback text plus caption_error."""
+    def concurrency(self) -> int:
+        if self.cfg.concurrency > 0:
+            return self.cfg.concurrency
+        return self.llm.concurrency if self.cfg.describer == "mllm" else 1
+
+    def info(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
+        """The describer, and with `mllm` its endpoint checked (the navigator asks before any episode)."""
+        out: dict[str, Any] = {"service": "perception", "describer": self.cfg.describer}
+        if self.cfg.describer == "mllm":
+            out["stages"] = stages_info({"describe": self.captioner}, self.llm)
+        return {**out, "concurrency": self.concurrency()}
+
+    def caption(
+        self, cands: list[dict[str, Any]], views: list[np.ndarray], deadline: float | None
+    ) -> dict[str, Any]:
+        """Captions every candidate from one call; on failure each keeps its description (the semantic
+        one, or empty) with `caption_error`. Returns the call record."""
         backend = self.captioner
-        text, record = call_stage(
+        asked = [(v, c["heading_word"], c["distance"]) for v, c in zip(views, cands, strict=True)]
+        texts, record = call_stage(
             "describe",
             backend,
-            lambda: backend.describe(view, word, distance, self.cfg.caption_max_tokens),
-            lambda _error: fallback,
+            lambda call: backend.describe(asked, call, self.cfg.caption_max_tokens),
+            lambda _error: None,
+            deadline,
             log,
         )
-        out = {"description": text, "caption_call": record}
-        if record["error"] is not None:
-            out["caption_error"] = record["error"]
-        return out
+        for k, c in enumerate(cands):
+            if texts is None:
+                c.setdefault("description", "")
+                c["caption_error"] = record["error"]
+            else:
+                c["description"] = texts[k]
+        return record
 
-    def candidates(self, msg: dict[str, Any]) -> dict[str, Any]:
+    def candidates(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
         pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
         if describer not in DESCRIBERS:
@@ -153,8 +175,7 @@ class Perception:
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
         waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
-        out = []
-        unreachable = ""
+        out, views = [], []
         for k, w in enumerate(waypoints):
             view = candidate_view(pano["rgb"], w.heading, pano["hfov"], self.cfg.view_size)
             cand: dict[str, Any] = {
@@ -164,6 +185,7 @@ class Perception:
                 "distance": w.distance,
                 "score": w.score,
             }
+            views.append(view)
             if self.cfg.view_jpeg:
                 cand["view_jpeg"] = protocol.jpeg_views(view[None], 90)[0]
             else:
@@ -187,17 +209,7 @@ class Perception:
                         for o in seen
                     ],
                 )
-            if describer == "mllm" and unreachable:
-                # an endpoint that timed out once is not asked again in this request: each try costs
-                # llm.timeout_s, and the whole request must stay within the caller's bus.timeout_s
-                cand.setdefault("description", "")
-                cand["caption_error"] = f"skipped: {unreachable}"
-            elif describer == "mllm":
-                cand.update(self.caption(view, cand["heading_word"], w.distance, cand.get("description", "")))
-                error = cand.get("caption_error") or ""
-                if "Timeout" in error or "Connection" in error:
-                    unreachable = f"an earlier caption of this request failed ({error})"
-            elif describer == "tagger":
+            if describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags
 
                 text, tags, room, leads = describe_with_tags(self.tagger, w.heading, w.distance, view)
@@ -210,4 +222,7 @@ class Perception:
             elif describer == "none":
                 cand["description"] = ""
             out.append(cand)
-        return {"candidates": out, "predictor": self.predictor.name, "describer": describer}
+        reply: dict[str, Any] = {"candidates": out, "predictor": self.predictor.name, "describer": describer}
+        if describer == "mllm" and out:
+            reply["caption_call"] = self.caption(out, views, deadline)
+        return reply

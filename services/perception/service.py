@@ -1,8 +1,7 @@
-"""The perception service: a stateless `tsnav/<ns>/perception/candidates` queryable.
+"""The perception service: stateless `perception/candidates` and `perception/info` queryables.
 
-Requests are served in order by one worker thread (the work is CPU-bound and the core keeps no
-state); several instances, on one host or several, each declare the same queryable and Zenoh spreads
-the requests over them.
+Requests wait in a bounded inbox for `concurrency` worker threads: one by default, as the work is
+CPU-bound, and `llm.concurrency` with the mllm describer, whose time goes into waiting for the model.
 """
 
 from __future__ import annotations
@@ -17,6 +16,19 @@ from tsnav.services.perception.core import Perception
 class PerceptionService(QueuedService):
     name = "perception"
 
+    def concurrency(self) -> int:
+        return self.core.concurrency()
+
+    def inbox_size(self) -> int:
+        return self.cfg.perception.inbox
+
     def routes(self, session: zenoh.Session) -> dict[str, object]:
-        core = Perception(self.cfg.perception, self.cfg.llm)
-        return {protocol.service_key(self.cfg.bus.namespace, "perception", "candidates"): core.candidates}
+        ns = self.cfg.bus.namespace
+        return {
+            protocol.service_key(ns, "perception", "candidates"): self.core.candidates,
+            protocol.service_key(ns, "perception", "info"): self.core.info,
+        }
+
+    def start(self, session: zenoh.Session) -> None:
+        self.core = Perception(self.cfg.perception, self.cfg.llm)
+        super().start(session)

@@ -1,4 +1,4 @@
-"""The planner service: `planner/forward` and `planner/now` queryables (stateless)."""
+"""The planner service: `planner/forward`, `planner/now` and `planner/info` queryables (stateless)."""
 
 from __future__ import annotations
 
@@ -12,10 +12,20 @@ from tsnav.services.planner.core import Planner
 class PlannerService(QueuedService):
     name = "planner"
 
+    def concurrency(self) -> int:
+        return self.core.concurrency()
+
+    def inbox_size(self) -> int:
+        return self.cfg.planner.inbox
+
     def routes(self, session: zenoh.Session) -> dict[str, object]:
-        core = Planner(self.cfg.planner, self.cfg.llm)
         ns = self.cfg.bus.namespace
         return {
-            protocol.service_key(ns, "planner", "forward"): core.forward,
-            protocol.service_key(ns, "planner", "now"): core.now,
+            protocol.service_key(ns, "planner", "forward"): self.core.forward,
+            protocol.service_key(ns, "planner", "now"): self.core.now,
+            protocol.service_key(ns, "planner", "info"): self.core.info,
         }
+
+    def start(self, session: zenoh.Session) -> None:
+        self.core = Planner(self.cfg.planner, self.cfg.llm)
+        super().start(session)

@@ -45,12 +45,19 @@ def up(
     no_router: bool = typer.Option(
         False, "--no-router", help="Start no router; the services connect to bus.connect."
     ),
+    llm: str | None = typer.Option(
+        None,
+        "--llm",
+        help="'local': also start the llm service (llama.cpp serving llm.server.gguf, by default Gemma 3 "
+        "270M) first, and point the others at it (llm.base_url, llm.model) unless those are set.",
+    ),
 ) -> None:
     """Start the router and the services as processes, stream their logs, restart what dies.
 
     Runs until Ctrl-C, SIGTERM or [bold]tsnav down[/]; then stops every child and exits 0.
 
     Example: [bold]tsnav up --only sim --workers 2 --set bus.namespace=lab[/]
+    or [bold]tsnav up --llm local --set planner.now_backend=openai[/]
     """
     from tsnav.config import load
     from tsnav.launcher import UpOptions, run_up
@@ -63,6 +70,7 @@ def up(
         overrides=list(set_),
         workers=workers,
         start_router=not no_router,
+        llm=llm,
     )
     raise typer.Exit(run_up(cfg, opts, console=console))
 

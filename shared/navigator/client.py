@@ -1,13 +1,20 @@
 """The navigator's view of a running tsnav system: every service call over one Zenoh session.
 
 A liveliness subscriber keeps the set of live instances per service, so a request to a service with no
-live instance fails at once with `ServiceGone` naming it (DESIGN.md: notice a vanished service instead
-of waiting out a timeout), and a silent request to a service that died meanwhile says so too.
+live instance fails at once with `ServiceGone` naming it (notice a vanished service instead of waiting
+out a timeout), and a silent request to a service that died meanwhile says so too.
+
+Each request waits as long as its stage may take: `bus.timeout_s` by default, and for a model-backed
+stage the budget its service states in `info` (the model's attempts, timeouts and back-off), which
+`preflight` reads before any episode. The request carries that wait as `deadline_s`, so the service
+gives up at the same moment. A `busy` answer (the service's inbox is full) is asked again after a
+short, growing wait, within the same deadline.
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import defaultdict
 from typing import Any
 
@@ -19,6 +26,11 @@ from tsnav.bus import NoReply, RemoteError, request
 
 TOKEN_GRACE_S = 1.0  # a fresh client learns the live tokens asynchronously: give them this long
 HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another host)"
+INFO_TIMEOUT_S = 150.0  # an info request may probe a model endpoint (a cold local model loads first)
+BUSY_WAIT_S = (0.05, 2.0)  # first and longest wait before asking a busy service again
+MODEL_SERVICES = ("planner", "judge", "perception")
+# the operation each stage's budget applies to
+STAGE_OPS = {"forward": ("planner", "forward"), "now": ("planner", "now"), "backward": ("judge", "backward")}
 
 
 class ServiceGone(RuntimeError):
@@ -40,6 +52,7 @@ class SystemClient:
         self._live: dict[str, set[str]] = defaultdict(set)
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
+        self.budgets: dict[str, float] = {}  # key expression -> seconds its requests may take
         self._sub = session.liveliness().declare_subscriber(
             protocol.live_selector(namespace), self._on_token, history=True
         )
@@ -73,12 +86,42 @@ class SystemClient:
     def _call(self, service: str, key: str, timeout: float | None = None, **fields: Any) -> dict[str, Any]:
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
             raise ServiceGone(service)
-        try:
-            return request(self.session, key, timeout or self.timeout, **fields)
-        except NoReply as exc:
-            if not self.alive(service):
-                raise ServiceGone(service, "it vanished during the request") from exc
-            raise
+        wait = timeout or self.budgets.get(key, self.timeout)
+        due = time.monotonic() + wait
+        pause = BUSY_WAIT_S[0]
+        while True:
+            try:
+                return request(self.session, key, max(0.1, due - time.monotonic()), **fields)
+            except NoReply as exc:
+                if not self.alive(service):
+                    raise ServiceGone(service, "it vanished during the request") from exc
+                raise NoReply(f"{key}: no answer within {wait:.1f} s, the time this stage may take") from exc
+            except RemoteError as exc:
+                if exc.code != protocol.BUSY or time.monotonic() + pause >= due:
+                    raise
+            time.sleep(pause)
+            pause = min(2 * pause, BUSY_WAIT_S[1])
+
+    # ------------------------------------------------------------------ what the services serve
+    def preflight(self, services: tuple[str, ...] = MODEL_SERVICES) -> dict[str, dict[str, Any]]:
+        """Each service's `info` (its reasoners, models, budgets, endpoint checks), asked before any
+        episode; the stage budgets found become the waits of their requests. A service that does not
+        answer `info` (another implementation) keeps the default wait."""
+        infos: dict[str, dict[str, Any]] = {}
+        for service in services:
+            try:
+                info = self._call(service, protocol.service_key(self.ns, service, "info"), INFO_TIMEOUT_S)
+            except (NoReply, RemoteError):
+                continue
+            infos[service] = info
+            for stage, about in (info.get("stages") or {}).items():
+                budget = about.get("budget_s")
+                if stage in STAGE_OPS and isinstance(budget, int | float):
+                    self.budgets[protocol.service_key(self.ns, *STAGE_OPS[stage])] = float(budget)
+                elif stage == "describe" and isinstance(budget, int | float):
+                    key = protocol.service_key(self.ns, "perception", "candidates")
+                    self.budgets[key] = self.timeout + float(budget)
+        return infos
 
     # ------------------------------------------------------------------ sim
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
@@ -111,11 +154,16 @@ class SystemClient:
         return np.asarray(reply["distances"], dtype=np.float64)
 
     # ------------------------------------------------------------------ perception, planner, judge
-    def candidates(self, panorama: dict[str, Any], describer: str = "") -> list[dict[str, Any]]:
+    def candidates(
+        self, panorama: dict[str, Any], describer: str = "", calls: list[dict[str, Any]] | None = None
+    ) -> list[dict[str, Any]]:
+        """The described candidates; a model call the describer made is appended to `calls`."""
         fields: dict[str, Any] = {"panorama": panorama}
         if describer:
             fields["describer"] = describer
         reply = self._call("perception", protocol.service_key(self.ns, "perception", "candidates"), **fields)
+        if calls is not None and reply.get("caption_call"):
+            calls.append(reply["caption_call"])
         return list(reply["candidates"])
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:

@@ -16,8 +16,9 @@ from tsnav.config import TsnavConfig
 
 class InProcessServices:
     def __init__(self, cfg: TsnavConfig | None = None, workers: int = 1):
+        from tsnav.services.judge.core import Judge
         from tsnav.services.perception.core import Perception
-        from tsnav.services.planner.core import Judge, Planner
+        from tsnav.services.planner.core import Planner
         from tsnav.services.sim.service import SimWorker
 
         cfg = cfg or TsnavConfig()
@@ -56,11 +57,16 @@ class InProcessServices:
             msg["positions"] = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
         return self._sim(worker, "geodesic", msg)["distances"]
 
-    def candidates(self, panorama: dict[str, Any], describer: str = "") -> list[dict[str, Any]]:
+    def candidates(
+        self, panorama: dict[str, Any], describer: str = "", calls: list[dict[str, Any]] | None = None
+    ) -> list[dict[str, Any]]:
         msg: dict[str, Any] = {"panorama": panorama}
         if describer:
             msg["describer"] = describer
-        return self.perception.candidates(msg)["candidates"]
+        reply = self.perception.candidates(msg)
+        if calls is not None and reply.get("caption_call"):
+            calls.append(reply["caption_call"])
+        return reply["candidates"]
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
         return self.planner.forward({"instruction": instruction, "candidates": candidates or []})

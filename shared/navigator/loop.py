@@ -63,7 +63,9 @@ class Services(Protocol):
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]: ...
     def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict: ...
     def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]: ...
-    def candidates(self, panorama: dict[str, Any], describer: str = "") -> list[dict[str, Any]]: ...
+    def candidates(
+        self, panorama: dict[str, Any], describer: str = "", calls: list[dict[str, Any]] | None = None
+    ) -> list[dict[str, Any]]: ...
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict: ...
     def now(self, **fields: Any) -> dict[str, Any]: ...
     def backward(self, **fields: Any) -> dict[str, Any]: ...
@@ -130,13 +132,19 @@ class NavResult:
     plan: list[dict[str, Any]] = field(default_factory=list)
 
     def usage(self) -> dict[str, Any]:
-        """MLLM calls, tokens, latency and fallbacks of the episode."""
+        """What the episode's reasoner calls cost: stage answers, model requests answered and replayed,
+        tokens, dollars (None when a model had no price), latency, fallbacks and timeouts."""
+        costs = [c.get("cost_usd", 0.0) for c in self.calls]
         return {
             "calls": len(self.calls),
+            "model_calls": sum(c.get("model_calls", 0) for c in self.calls),
+            "cache_hits": sum(c.get("cache_hits", 0) for c in self.calls),
             "input_tokens": sum(c.get("input_tokens", 0) for c in self.calls),
             "output_tokens": sum(c.get("output_tokens", 0) for c in self.calls),
+            "cost_usd": None if None in costs else round(sum(costs), 8),
             "latency_ms": round(sum(c.get("latency_ms", 0.0) for c in self.calls), 1),
             "fallbacks": sum(bool(c.get("fallback")) for c in self.calls),
+            "timeouts": sum(bool(c.get("timed_out")) for c in self.calls),
         }
 
 
@@ -189,7 +197,7 @@ class Navigator:
             self.sink({"type": kind, "episode_id": self._ep, "t": round(time.time(), 3), **fields})
 
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
-        cands = self.s.candidates(obs["panorama"], self.cfg.describer)
+        cands = self.s.candidates(obs["panorama"], self.cfg.describer, self._calls)
         self._remember_doors(cands)
         return cands
 
@@ -253,20 +261,23 @@ class Navigator:
         self._ep = spec.episode_id
         self._doors: list[tuple[str, float, float]] = []  # (room, x, y) of every doorway described
         cfg = self.cfg
+        result = NavResult(spec.episode_id, stopped=False, end="step budget")
+        self._calls = result.calls  # the describer's calls go in with the stages'
         obs = self.s.reset(self.worker, spec.reset_map())
         self._pose = obs["pose"]
         cands = self._perceive(obs)
-        result = NavResult(spec.episode_id, stopped=False, end="step budget")
 
+        planned = None
         if "forward" in self.stages:
             fw = self.s.forward(spec.instruction, self._for_planner(cands) if cfg.send_views else None)
-            result.calls.append(fw["call"])
+            planned = fw["call"]
+            result.calls.append(planned)
             plan = [{"text": s["text"], "landmarks": list(s["landmarks"])} for s in fw["sub_instructions"]]
         else:
             plan = [{"text": spec.instruction, "landmarks": []}]
         result.plan, result.sub_goals = plan, len(plan)
         budget = max(cfg.max_steps, cfg.steps_per_sub_goal * len(plan))
-        self._emit("plan", sub_instructions=plan, call=result.calls[-1] if result.calls else None)
+        self._emit("plan", sub_instructions=plan, call=planned)
 
         tau: list[Visit] = [Visit(self._pose["x"], self._pose["y"], self._pose["heading"])]
         reliable = 0  # index r of x_r in tau

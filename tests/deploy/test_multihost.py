@@ -24,7 +24,7 @@ import zenoh
 
 from tsnav.config import load
 from tsnav.local import free_port
-from tsnav.services.planner.schemas import parse_backward, parse_forward, parse_now
+from tsnav.llm.schemas import parse_backward, parse_forward, parse_now
 
 PY = sys.executable
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"

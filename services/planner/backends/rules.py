@@ -7,11 +7,12 @@ input is what an MLLM would see (``base.py``): no simulator ground truth.
 
 from __future__ import annotations
 
-from tsnav.services.planner.backends.base import Backend, BackwardRequest, ForwardRequest, NowRequest
+from tsnav.llm.calls import Call
+from tsnav.llm.stages import Backend, BackwardRequest, ForwardRequest, NowRequest
 from tsnav.services.planner.backends.rules_backward import decide_backward
 from tsnav.services.planner.backends.rules_forward import split_instruction
 from tsnav.services.planner.backends.rules_now import Similarity, decide_now, lexical_similarity
-from tsnav.services.planner.schemas import (
+from tsnav.llm.schemas import (
     BackwardAnswer,
     ForwardAnswer,
     NowAnswer,
@@ -26,15 +27,15 @@ class RulesBackend(Backend):
     def __init__(self, similarity: Similarity = lexical_similarity) -> None:
         self.similarity = similarity
 
-    def forward(self, request: ForwardRequest) -> ForwardAnswer:
+    def forward(self, request: ForwardRequest, call: Call | None = None) -> ForwardAnswer:
         try:
             subs = split_instruction(request.instruction)
         except ValueError as e:
             raise SchemaError(str(e)) from e
         return ForwardAnswer(tuple(SubGoal(s.text, s.landmarks) for s in subs))
 
-    def now(self, request: NowRequest) -> NowAnswer:
+    def now(self, request: NowRequest, call: Call | None = None) -> NowAnswer:
         return decide_now(request, similarity=self.similarity)
 
-    def backward(self, request: BackwardRequest) -> BackwardAnswer:
+    def backward(self, request: BackwardRequest, call: Call | None = None) -> BackwardAnswer:
         return decide_backward(request, similarity=self.similarity)

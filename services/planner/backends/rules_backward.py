@@ -43,7 +43,7 @@ import math
 import re
 from collections.abc import Sequence
 
-from tsnav.services.planner.backends.base import BackwardRequest, ReplayStep
+from tsnav.llm.stages import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
@@ -67,7 +67,7 @@ from tsnav.services.planner.backends.rules_now import (
     room_goals,
     tokens,
 )
-from tsnav.services.planner.schemas import BackwardAnswer
+from tsnav.llm.schemas import BackwardAnswer
 
 RECENT_STEPS = 2
 # rooms a route crosses without naming them: halls, and the living room most houses open onto

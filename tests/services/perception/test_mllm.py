@@ -19,7 +19,7 @@ from tsnav.bus import request
 from tsnav.local import free_port
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.core import Perception
-from tsnav.services.planner.backends.cache import ResponseCache
+from tsnav.llm.cache import ResponseCache
 from tsnav.services.planner.config import LLMConfig
 
 GEOMETRIC = PerceptionConfig(predictor="geometric")  # no weights to load; the same candidates every time

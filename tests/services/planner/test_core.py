@@ -1,4 +1,4 @@
-"""The planner/judge cores: request checks, call records, and the fallbacks when a backend fails."""
+"""The planner core: request checks, call records, and the fallbacks when a backend fails."""
 
 from __future__ import annotations
 
@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from tsnav import protocol
+from tsnav.llm.config import LLMConfig
+from tsnav.llm.schemas import NowAnswer, SchemaError
+from tsnav.llm.stages import Backend, make_backend
 from tsnav.services.planner import core
-from tsnav.services.planner.backends.base import Backend
-from tsnav.services.planner.schemas import NowAnswer, SchemaError
 
 
 class BrokenBackend(Backend):
@@ -16,13 +17,13 @@ class BrokenBackend(Backend):
 
     name = "broken"
 
-    def forward(self, request):
+    def forward(self, request, call):
         raise SchemaError("the answer contains no JSON object")
 
-    def now(self, request):
+    def now(self, request, call):
         raise SchemaError("field 'choice' must be an integer 0..2, got 'left'")
 
-    def backward(self, request):
+    def backward(self, request, call):
         raise SchemaError(
             "field 'decision' must be one of continue, stay, backtrack, look_around, got 'maybe'"
         )
@@ -41,14 +42,12 @@ def broken(monkeypatch):
 
 
 def test_failing_backends_get_deterministic_fallbacks(broken):
-    planner, judge = core.Planner(), core.Judge()
+    planner = core.Planner()
     fwd = planner.forward({"instruction": "Walk out of the bedroom and turn left. Stop next to the fridge."})
     assert fwd["call"]["fallback"] and "no JSON" in fwd["call"]["error"]
     assert len(fwd["sub_instructions"]) >= 2  # the rules decomposition
     now = planner.now({"sub_instruction": "Turn left.", "landmarks": [], "candidates": candidates()})
     assert now["choice"] == 1 and now["complete"] is False and now["call"]["fallback"]  # most straight ahead
-    back = judge.backward({"current": "Turn left.", "replay": [{"seen": "a hallway", "distance_m": 2.0}]})
-    assert back["decision"] == "look_around" and back["confidence"] == 0 and back["call"]["fallback"]
     again = core.Planner().now({"sub_instruction": "Turn left.", "landmarks": [], "candidates": candidates()})
     assert {k: v for k, v in again.items() if k != "call"} == {k: v for k, v in now.items() if k != "call"}
 
@@ -95,27 +94,26 @@ def test_bad_requests_are_named(broken, stage, msg, code, message):
     assert err.value.code == code
 
 
-def test_long_replays_keep_the_recent_steps(broken):
-    judge = core.Judge()
-    replay = [{"seen": f"step {k}", "distance_m": 1.0} for k in range(250)]
-    out = judge.backward({"current": "Stop.", "replay": replay})
-    assert out["replay_dropped"] == 50
-    with pytest.raises(protocol.ProtocolError, match=r"replay\[0\]"):
-        judge.backward({"current": "Stop.", "replay": ["not a map"]})
-
-
 def test_the_openai_backend_is_built_from_the_llm_section(tmp_path):
-    from tsnav.services.planner.config import LLMConfig
-
-    backend = core.make_backend(
-        "openai",
-        LLMConfig(
-            model="gemma-3-270m", base_url="http://127.0.0.1:9/v1", cache="record", cache_dir=str(tmp_path)
-        ),
+    llm = LLMConfig(
+        model="gemma-3-270m", base_url="http://127.0.0.1:9/v1", cache="record", cache_dir=str(tmp_path)
     )
+    backend = make_backend("openai", llm)
     assert backend.name == "openai" and backend.model == "gemma-3-270m"
-    with pytest.raises(ValueError, match="unknown backend"):
-        core.make_backend("oracle")
+    assert make_backend("rules", llm).model is None  # a reasoner that calls no model
+    with pytest.raises(ValueError, match="unknown backend 'oracle' \\(openai, rules\\)"):
+        make_backend("oracle", llm)
+
+
+def test_concurrency_follows_the_backends():
+    assert core.Planner().concurrency() == 1  # rules: CPU-bound, one at a time
+    cfg = core.PlannerConfig(now_backend="openai")
+    llm = LLMConfig(model="m", base_url="http://127.0.0.1:9/v1", concurrency=6)
+    assert core.Planner(cfg, llm).concurrency() == 6
+    info = core.Planner(cfg, llm).info({})["stages"]
+    assert info["forward"] == {"backend": "rules", "model": None, "budget_s": None, "ok": True}
+    assert info["now"]["budget_s"] == llm.budget_s("now") and info["now"]["ok"] is False
+    assert "cannot be reached" in info["now"]["error"]  # nothing listens on port 9
 
 
 class OffRangeBackend(BrokenBackend):
@@ -124,7 +122,7 @@ class OffRangeBackend(BrokenBackend):
     def __init__(self, answer):
         self.answer = answer
 
-    def now(self, request):
+    def now(self, request, call):
         return self.answer
 
 

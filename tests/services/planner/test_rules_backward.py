@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from tsnav.services.planner.backends.base import (
+from tsnav.llm.stages import (
     BackwardRequest,
     Candidate,
     ForwardRequest,
@@ -14,7 +14,7 @@ from tsnav.services.planner.backends.base import (
 )
 from tsnav.services.planner.backends.rules import RulesBackend
 from tsnav.services.planner.backends.rules_backward import decide_backward
-from tsnav.services.planner.schemas import DECISIONS, BackwardAnswer, parse_backward, parse_forward, parse_now
+from tsnav.llm.schemas import DECISIONS, BackwardAnswer, parse_backward, parse_forward, parse_now
 
 
 def step(seen, room="hallway", dist=2.0, turn=0.0, objects=()):

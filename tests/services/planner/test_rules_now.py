@@ -7,7 +7,7 @@ import math
 import pytest
 
 from tsnav.protocol import HERE
-from tsnav.services.planner.backends.base import Candidate, NowRequest, SeenObject
+from tsnav.llm.stages import Candidate, NowRequest, SeenObject
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
     after_walking,
@@ -16,7 +16,7 @@ from tsnav.services.planner.backends.rules_now import (
     destinations,
     lexical_similarity,
 )
-from tsnav.services.planner.schemas import SchemaError, parse_now
+from tsnav.llm.schemas import SchemaError, parse_now
 
 R = math.radians
 

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from tsnav.services.planner.backends.cache import CacheMiss, ResponseCache, cache_key
+from tsnav.llm.cache import CacheMiss, ResponseCache, cache_key
 
 MESSAGES = [
     {"role": "system", "content": "Answer with JSON only."},

@@ -16,7 +16,7 @@ import pytest
 
 from tsnav.local import free_port
 from tsnav.services.planner import core
-from tsnav.services.planner.backends.base import (
+from tsnav.llm.stages import (
     BackwardRequest,
     Candidate,
     ForwardRequest,
@@ -24,8 +24,8 @@ from tsnav.services.planner.backends.base import (
     ReplayStep,
     SeenObject,
 )
-from tsnav.services.planner.backends.cache import ResponseCache
-from tsnav.services.planner.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError
+from tsnav.llm.cache import ResponseCache
+from tsnav.llm.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError
 
 CANDIDATES = (
     Candidate(
@@ -71,7 +71,7 @@ NOW_MSG = {
 
 def make(server, url: str | None = None, **kw):
     """A backend for the `llama_server` fixture's model, at its URL unless another is given."""
-    from tsnav.services.planner.backends.openai_backend import OpenAIBackend
+    from tsnav.llm.openai_backend import OpenAIBackend
 
     return OpenAIBackend(
         server.model, url or server.url, "sk-local", max_tokens=200, temperature=0.0, seed=7, timeout=60, **kw
@@ -171,7 +171,7 @@ class FakeClient:
 
 def fake(client, **kw):
     pytest.importorskip("openai")
-    from tsnav.services.planner.backends.openai_backend import OpenAIBackend
+    from tsnav.llm.openai_backend import OpenAIBackend
 
     return OpenAIBackend("fake-model", client=client, **kw)
 
@@ -227,7 +227,7 @@ def test_images_are_sent_as_jpeg_data_urls_only_when_asked():
 def test_the_model_comes_from_the_environment(monkeypatch):
     monkeypatch.delenv("TSNAV_OPENAI_MODEL", raising=False)
     pytest.importorskip("openai")
-    from tsnav.services.planner.backends.openai_backend import OpenAIBackend
+    from tsnav.llm.openai_backend import OpenAIBackend
 
     with pytest.raises(ValueError, match="TSNAV_OPENAI_MODEL"):
         OpenAIBackend(client=FakeClient())

@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from tsnav.services.planner.prompts import PROMPTS, STAGES, load_prompt
-from tsnav.services.planner.schemas import JSON_SCHEMAS
+from tsnav.llm.prompts import PROMPTS, STAGES, load_prompt
+from tsnav.llm.schemas import JSON_SCHEMAS
 
 VALUES = {
     "forward": {"instruction": "Go through the door and turn left.", "initial_views": ""},

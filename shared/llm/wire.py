@@ -9,7 +9,7 @@ import numpy as np
 
 from tsnav import protocol
 from tsnav.protocol import MALFORMED, ProtocolError
-from tsnav.services.planner.backends.base import (
+from tsnav.llm.stages import (
     BackwardRequest,
     Candidate,
     ForwardRequest,

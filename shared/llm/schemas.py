@@ -2,8 +2,9 @@
 
 Every backend (the offline `rules` reasoner or an MLLM behind an OpenAI-compatible endpoint) answers
 with JSON; `parse_*` turn it into these values or raise SchemaError with a message precise enough to
-show the model on a retry ("field 'choice' must be an integer 0..3, got 'left'"). JSON_SCHEMAS holds
-the same shapes as JSON Schema, for servers that enforce a response format.
+show the model on a retry ("field 'choice' must be an integer 0..3, got 'left'"). `answer_schema` gives
+the same shapes as JSON Schema, for servers that enforce a response format; what a schema cannot say
+(a stay must complete) the parsers still check.
 """
 
 from __future__ import annotations
@@ -112,9 +113,11 @@ def parse_now(answer: dict[str, Any], candidates: int) -> NowAnswer:
         isinstance(distance, bool)
         or not isinstance(distance, int | float)
         or not math.isfinite(distance)
-        or distance < 0
+        or not 0 <= distance <= MAX_DISTANCE_M
     ):
-        raise SchemaError(f"field 'distance_m' must be a non-negative number of metres, got {distance!r}")
+        raise SchemaError(
+            f"field 'distance_m' must be a number of metres 0..{MAX_DISTANCE_M:.0f}, got {distance!r}"
+        )
     complete = answer.get("complete")
     if not isinstance(complete, bool):
         raise SchemaError(f"field 'complete' must be true or false, got {complete!r}")
@@ -139,44 +142,92 @@ def parse_backward(answer: dict[str, Any]) -> BackwardAnswer:
     )
 
 
-JSON_SCHEMAS: dict[str, dict[str, Any]] = {
-    "forward": {
+MAX_DISTANCE_M = 100.0  # a landmark estimated farther than this is not in a house
+DIALECTS = ("strict", "full")
+
+
+def _string(full: bool, max_length: int) -> dict[str, Any]:
+    return {"type": "string", "maxLength": max_length} if full else {"type": "string"}
+
+
+def _object(properties: dict[str, Any]) -> dict[str, Any]:
+    """Every property required and no others: OpenAI's strict mode needs both, and they hold for all."""
+    return {
         "type": "object",
-        "required": ["sub_instructions"],
-        "properties": {
-            "sub_instructions": {
-                "type": "array",
-                "minItems": 1,
-                "items": {
-                    "type": "object",
-                    "required": ["text", "landmarks"],
-                    "properties": {
-                        "text": {"type": "string"},
-                        "landmarks": {"type": "array", "items": {"type": "string"}},
-                    },
-                },
+        "properties": properties,
+        "required": list(properties),
+        "additionalProperties": False,
+    }
+
+
+def answer_schema(stage: str, options: int = 0, dialect: str = "strict") -> dict[str, Any]:
+    """The JSON Schema of a stage's answer, for a server that enforces it.
+
+    `options` is the number of candidates (now) or views to caption (describe), so a schema-valid
+    choice is always one offered. The `strict` dialect is the subset OpenAI's strict mode accepts (no
+    length or numeric bounds); `full` adds them for grammar-constrained servers (llama.cpp), where an
+    unbounded string lets a small model ramble until the token limit cuts the JSON.
+    """
+    if dialect not in DIALECTS:
+        raise ValueError(f"unknown schema dialect {dialect!r} ({', '.join(DIALECTS)})")
+    full = dialect == "full"
+    if stage == "forward":
+        landmarks: dict[str, Any] = {"type": "array", "items": _string(full, 60)}
+        subs: dict[str, Any] = {
+            "type": "array",
+            "items": _object({"text": _string(full, 300), "landmarks": landmarks}),
+        }
+        if full:
+            landmarks["maxItems"] = 6
+            subs.update(minItems=1, maxItems=12)
+            subs["items"]["properties"]["text"]["minLength"] = 1
+        return _object({"sub_instructions": subs})
+    if stage == "now":
+        if options < 1:
+            raise ValueError("a look-now schema needs at least one candidate")
+        distance: dict[str, Any] = {"type": "number"}
+        if full:
+            distance.update(minimum=0, maximum=MAX_DISTANCE_M)
+        return _object(
+            {
+                "thought": _string(full, 300),
+                "distance_m": distance,
+                "choice": {"enum": [*range(options), HERE]},
+                "complete": {"type": "boolean"},
             }
-        },
-    },
-    "now": {
-        "type": "object",
-        "required": ["thought", "distance_m", "choice", "complete"],
-        "properties": {
-            "thought": {"type": "string"},
-            "distance_m": {"type": "number", "minimum": 0},
-            "choice": {"type": "integer", "minimum": HERE},
-            "complete": {"type": "boolean"},
-        },
-    },
-    "backward": {
-        "type": "object",
-        "required": ["followed_in_order", "missed", "decision", "confidence", "reasoning"],
-        "properties": {
-            "followed_in_order": {"type": "string"},
-            "missed": {"type": "string"},
-            "decision": {"enum": list(DECISIONS)},
-            "confidence": {"type": "integer", "minimum": 0, "maximum": 10},
-            "reasoning": {"type": "string"},
-        },
-    },
-}
+        )
+    if stage == "backward":
+        confidence: dict[str, Any] = {"type": "integer"}
+        if full:
+            confidence.update(minimum=0, maximum=10)
+        return _object(
+            {
+                "followed_in_order": _string(full, 300),
+                "missed": _string(full, 300),
+                "decision": {"enum": list(DECISIONS)},
+                "confidence": confidence,
+                "reasoning": _string(full, 300),
+            }
+        )
+    if stage == "describe":
+        if options < 1:
+            raise ValueError("a caption schema needs at least one view")
+        captions: dict[str, Any] = {"type": "array", "items": _string(full, 240)}
+        if full:
+            captions.update(minItems=options, maxItems=options)
+        return _object({"captions": captions})
+    raise ValueError(f"no answer schema for stage {stage!r}")
+
+
+def parse_captions(answer: dict[str, Any], views: int) -> tuple[str, ...]:
+    """One caption per view, in order, whitespace collapsed; an empty one is outside the schema."""
+    captions = answer.get("captions")
+    if not isinstance(captions, list) or len(captions) != views:
+        raise SchemaError(f"field 'captions' must be a list of exactly {views} strings, one per view")
+    out = []
+    for k, c in enumerate(captions):
+        text = " ".join(c.split()) if isinstance(c, str) else ""
+        if not text:
+            raise SchemaError(f"captions[{k}] must be a non-empty string, got {c!r}")
+        out.append(text)
+    return tuple(out)

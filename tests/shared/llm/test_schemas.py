@@ -1,7 +1,7 @@
 import pytest
 
 from tsnav.protocol import HERE
-from tsnav.services.planner.schemas import (
+from tsnav.llm.schemas import (
     JSON_SCHEMAS,
     SchemaError,
     extract_json,

@@ -1,8 +1,9 @@
 """A response cache for model calls, so a run can be recorded once and replayed exactly, offline.
 
-A call is keyed by the SHA-256 of (backend name, model, prompt id, the exact messages as JSON), so an
-edited prompt template (a new prompt id) or any change in what the model was shown never replays an
-answer recorded for something else. Modes:
+A call is keyed by the SHA-256 of (backend name, model, prompt id, the exact messages, and the request's
+settings that shape the answer: the structured-output format, the token limit, the temperature), so an
+edited prompt template (a new prompt id) or any change in what the model was shown or asked for never
+replays an answer recorded for something else. Modes:
 - ``off``: call through, store nothing;
 - ``record``: call through and append the response to the store (the latest record of a key wins);
 - ``replay``: answer only from the store; a miss raises CacheMiss naming the key and never calls.
@@ -18,6 +19,7 @@ import hashlib
 import json
 import os
 import re
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,9 +38,18 @@ class CacheMiss(LookupError):
         )
 
 
-def cache_key(backend: str, model: str, prompt_id: str, messages: list[dict[str, Any]]) -> str:
+def cache_key(
+    backend: str,
+    model: str,
+    prompt_id: str,
+    messages: list[dict[str, Any]],
+    settings: dict[str, Any] | None = None,
+) -> str:
+    request = {"backend": backend, "model": model, "prompt": prompt_id, "messages": messages}
+    if settings:
+        request["settings"] = settings
     payload = json.dumps(
-        {"backend": backend, "model": model, "prompt": prompt_id, "messages": messages},
+        request,
         sort_keys=True,
         ensure_ascii=False,
         separators=(",", ":"),
@@ -61,11 +72,16 @@ class ResponseCache:
         self.hits = 0
         self.misses = 0
         self._tables: dict[Path, dict[str, dict[str, Any]]] = {}
+        self._lock = threading.RLock()  # a service answers several requests at once
 
     def path(self, backend: str, model: str) -> Path:
         return self.directory / f"{_safe(backend)}__{_safe(model)}.jsonl"
 
     def _table(self, path: Path) -> dict[str, dict[str, Any]]:
+        with self._lock:
+            return self._load(path)
+
+    def _load(self, path: Path) -> dict[str, dict[str, Any]]:
         table = self._tables.get(path)
         if table is None:
             table = {}
@@ -81,27 +97,41 @@ class ResponseCache:
             self._tables[path] = table
         return table
 
-    def lookup(self, backend: str, model: str, prompt_id: str, messages: list[dict[str, Any]]):
+    def lookup(
+        self,
+        backend: str,
+        model: str,
+        prompt_id: str,
+        messages: list[dict[str, Any]],
+        settings: dict[str, Any] | None = None,
+    ):
         """The stored response for this call, or None."""
-        key = cache_key(backend, model, prompt_id, messages)
+        key = cache_key(backend, model, prompt_id, messages, settings)
         return self._table(self.path(backend, model)).get(key)
 
     def store(
-        self, backend: str, model: str, prompt_id: str, messages: list[dict[str, Any]], response: Any
+        self,
+        backend: str,
+        model: str,
+        prompt_id: str,
+        messages: list[dict[str, Any]],
+        response: Any,
+        settings: dict[str, Any] | None = None,
     ) -> str:
-        key = cache_key(backend, model, prompt_id, messages)
+        key = cache_key(backend, model, prompt_id, messages, settings)
         path = self.path(backend, model)
-        table = self._table(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         line = json.dumps(
             {"key": key, "backend": backend, "model": model, "prompt": prompt_id, "response": response},
             ensure_ascii=False,
         )
-        with path.open("a", encoding="utf-8") as f:
-            f.write(line + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        table[key] = response
+        with self._lock:
+            table = self._load(path)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with path.open("a", encoding="utf-8") as f:
+                f.write(line + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+            table[key] = response
         return key
 
     def fetch(
@@ -111,12 +141,13 @@ class ResponseCache:
         prompt_id: str,
         messages: list[dict[str, Any]],
         call: Callable[[], Any],
+        settings: dict[str, Any] | None = None,
     ) -> Any:
         """The response for this call: from ``call()`` (off, record) or from the store (replay)."""
         if self.mode == "off":
             return call()
         if self.mode == "replay":
-            key = cache_key(backend, model, prompt_id, messages)
+            key = cache_key(backend, model, prompt_id, messages, settings)
             table = self._table(self.path(backend, model))
             if key not in table:
                 self.misses += 1
@@ -124,5 +155,5 @@ class ResponseCache:
             self.hits += 1
             return table[key]
         response = call()
-        self.store(backend, model, prompt_id, messages, response)
+        self.store(backend, model, prompt_id, messages, response, settings)
         return response

@@ -1,5 +1,5 @@
-"""Versioned prompt templates, one per stage (services/planner/prompts/*.md), and the perception
-service's caption prompt (`describe`, plain text, no schema).
+"""Versioned prompt templates, one per stage (prompts/*.md): the planner's and judge's three stages and
+the mllm describer's captions (`describe`), each answering JSON in its schema (schemas.answer_schema).
 
 A template file has a front matter (`stage`, `version`) and two sections, `## system` and `## user`,
 with `{placeholders}` filled by `render`. The prompt's identity for caches and results is
@@ -10,14 +10,11 @@ answers recorded for another text.
 from __future__ import annotations
 
 import hashlib
-import json
 import re
 from dataclasses import dataclass
 from importlib import resources
 
-from tsnav.services.planner.schemas import JSON_SCHEMAS
-
-STAGES = ("forward", "now", "backward")  # the reasoning stages, each answering JSON in its schema
+STAGES = ("forward", "now", "backward")  # the reasoning stages
 PROMPTS = (*STAGES, "describe")
 
 
@@ -34,9 +31,8 @@ class Prompt:
         return f"{self.stage}@{self.version}:{self.digest}"
 
     def render(self, **values: str) -> tuple[str, str]:
-        """(system, user) messages with the placeholders filled; a missing value is an error."""
-        if self.stage in JSON_SCHEMAS:
-            values = {"schema": json.dumps(JSON_SCHEMAS[self.stage]), **values}
+        """(system, user) messages with the placeholders filled (`schema` among them); a missing value is
+        an error."""
         try:
             return self.system.format(**values).strip(), self.user.format(**values).strip()
         except KeyError as exc:
@@ -46,7 +42,7 @@ class Prompt:
 def load_prompt(stage: str) -> Prompt:
     if stage not in PROMPTS:
         raise ValueError(f"unknown stage {stage!r} ({', '.join(PROMPTS)})")
-    text = (resources.files("tsnav.services.planner") / "prompts" / f"{stage}.md").read_text()
+    text = (resources.files("tsnav.llm") / "prompts" / f"{stage}.md").read_text()
     m = re.match(r"---\n(.*?)\n---\n(.*)", text, re.S)
     if not m:
         raise ValueError(f"prompt {stage}.md has no front matter")
