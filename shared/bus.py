@@ -204,7 +204,12 @@ class QueuedService(Service):
         ]
         for w in self._workers:
             w.start()
-        log.info("%s serves %d request(s) at once, %d waiting at most", self.name, self._workers_n, self._inbox.maxsize)
+        log.info(
+            "%s serves %d request(s) at once, %d waiting at most",
+            self.name,
+            self._workers_n,
+            self._inbox.maxsize,
+        )
 
     def _admit(self, key: str, query: zenoh.Query) -> None:
         try:

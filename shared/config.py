@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from tsnav.errors import UserError
-from tsnav.navigator.config import NavConfig
-from tsnav.services.perception.config import PerceptionConfig
 from tsnav.llm.config import LLMConfig
+from tsnav.navigator.config import NavConfig
 from tsnav.services.judge.config import JudgeConfig
+from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.planner.config import PlannerConfig
 from tsnav.services.sim.config import SimConfig
 

@@ -9,7 +9,9 @@ all with SIGTERM, then SIGKILL after a grace period.
 `run_up` is the `tsnav up` recipe on top of it: router first, then the services, then (only then) a Zenoh
 session of its own that watches liveliness tokens to know when each service is ready and when one
 leaves. While it runs, a state file (`state_path(namespace)`) records its pid, its children's pids, the
-router's endpoints and the start time, so `tsnav down` on the same host can stop it.
+router's endpoints and the start time, so `tsnav down` on the same host can stop it. With the local
+model server (`--llm local`, `with_model_server`) the `llm` service starts first, is given the time its
+model takes to load, and the other services are pointed at it.
 """
 
 from __future__ import annotations

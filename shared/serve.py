@@ -17,7 +17,7 @@ from tsnav.errors import UserError
 
 
 def service_class(name: str) -> type[Service]:
-    """An installed service's class, importing no other service (one that fails to import stops only itself)."""
+    """An installed service's class, importing no other (a service that fails to import stops only itself)."""
     found = {ep.name: ep for ep in entry_points(group="tsnav.services")}
     if name not in found:
         raise UserError(f"unknown service {name!r}; installed services: {', '.join(sorted(found))}")

@@ -145,7 +145,7 @@ class ServerPlan:
     def health_urls(self) -> list[str]:
         """Every engine on its own, then the proxy: ready when all answer."""
         urls = [e.url for e in self.engines] + ([self.base_url.removesuffix("/v1")] if self.proxied else [])
-        return [u + HEALTH_PATH for u in dict.fromkeys(urls)]
+        return [u + HEALTH_PATH for u in urls]
 
 
 def free_loopback_port() -> int:

@@ -1,11 +1,12 @@
 """A tiny reverse proxy that makes several llama.cpp engines one OpenAI-compatible endpoint.
 
 Each engine completes one request at a time, so every request goes to the engine with the fewest in
-flight (then the fewest served): N engines serve N completions at once. Method, path, query, headers
-(less hop-by-hop ones) and body are forwarded, and the engine's status, headers and body streamed back
-as they come (server-sent events included). `GET /tsnav/engines` lists each engine's counts.
-It runs on a thread of the service (uvicorn with its own event loop), so the service watches it
-like an engine.
+flight: N engines serve N completions at once. Among idle engines the first wins, so requests one
+after another stay on one engine, which reuses the prompt prefix it evaluated last (a conversation's
+turns). Method, path, query, headers (less hop-by-hop ones) and body are forwarded, and the engine's
+status, headers and body streamed back as they come (server-sent events included).
+`GET /tsnav/engines` lists each engine's counts. It runs on a thread of the service (uvicorn with its
+own event loop), so the service watches it like an engine.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ class Balancer:
         self.upstreams = [Upstream(u) for u in urls]
 
     def acquire(self) -> Upstream:
-        upstream = min(self.upstreams, key=lambda u: (u.in_flight, u.served))
+        upstream = min(self.upstreams, key=lambda u: u.in_flight)
         upstream.in_flight += 1
         return upstream
 
@@ -71,7 +72,8 @@ class Forward:
         request = Request(scope, receive)
         upstream = self.balancer.acquire()
         try:  # released once the body has been streamed, however the exchange ends
-            url = upstream.url + request.url.path + (f"?{request.url.query}" if request.url.query else "")
+            path, query = scope.get("raw_path") or scope["path"].encode(), scope["query_string"]
+            url = upstream.url + (path + b"?" + query if query else path).decode("latin-1")
             headers = [
                 (k, v) for k, v in request.headers.raw if k.decode("latin-1").lower() not in NOT_FORWARDED
             ]

@@ -80,7 +80,7 @@ class LLMServerService(Service):
                 self.check_alive()
             except core.EngineFailed as exc:
                 if not self.stopping.is_set():  # not part of a requested stop
-                    log.error("%s; exiting so that tsnav up restarts the model server", exc)
+                    log.error("exiting so that tsnav up restarts the model server: %s", exc)
                     self.exit_code = 1
                     self.stopping.set()
                 return

@@ -56,6 +56,26 @@ def _config(
     return cfg
 
 
+def _preflight(client, cfg) -> dict[str, dict[str, Any]]:
+    """Asks every model-backed service what answers each stage, before any episode runs: an endpoint
+    that cannot serve (unreachable, wrong key, unknown model) or a backend other than the one asked for
+    is one clear line. Returns {stage: {backend, model, structured}} for run.json."""
+    want = {
+        "forward": cfg.planner.forward_backend,
+        "now": cfg.planner.now_backend,
+        "backward": cfg.judge.backend,
+    }
+    facts: dict[str, dict[str, Any]] = {}
+    for service, info in client.preflight().items():
+        for stage, about in (info.get("stages") or {}).items():
+            if stage in want and about.get("backend") != want[stage]:
+                _check_backends(cfg, [{"stage": stage, "backend": about.get("backend")}])
+            if not about.get("ok", True):
+                raise UserError(f"the {service}'s {stage} model cannot serve: {about.get('error')}")
+            facts[stage] = {k: about.get(k) for k in ("backend", "model", "structured")}
+    return facts
+
+
 def _check_backends(cfg, record_calls: list[dict]) -> None:
     """A running system answers with its own backends: refuse results that would be mislabelled."""
     want = {
@@ -176,6 +196,7 @@ def nav(
             client.publish(spec.episode_id, event)
             _narrate(event)
 
+        _preflight(client, cfg)
         navigator = Navigator(client, cfg.nav, 0, sink)
         try:
             result = navigator.run(spec)
@@ -234,6 +255,15 @@ def evaluate(
     resume: bool = typer.Option(
         False, "--resume", help="Continue the run in --out, skipping finished episodes."
     ),
+    max_cost_usd: float | None = typer.Option(
+        None,
+        "--max-cost-usd",
+        min=0,
+        help="Start no episode once this run has spent this (needs [llm.prices]).",
+    ),
+    max_calls: int | None = typer.Option(
+        None, "--max-calls", min=0, help="Start no episode once this run has made this many model calls."
+    ),
     config: str | None = typer.Option(None, "--config", help="TOML configuration file."),
     overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. nav.max_steps=30."),
 ) -> None:
@@ -244,7 +274,7 @@ def evaluate(
     from tsnav.dataset.episodes import dataset_id, load_split
     from tsnav.navigator import baselines
     from tsnav.navigator.episode import run_episode
-    from tsnav.navigator.evaluate import RunFolder
+    from tsnav.navigator.evaluate import Budget, BudgetSpent, RunFolder
     from tsnav.navigator.evaluate import evaluate as run_eval
     from tsnav.navigator.system import system_for_run
 
@@ -280,6 +310,12 @@ def evaluate(
         "nav": {k: v for k, v in vars(cfg.nav).items() if k not in ("stages", "describer")},
         "oracle": agent == "oracle",
     }
+    model_stages = [k for k, v in backends.items() if v != "rules"]
+    if max_cost_usd is not None and model_stages and cfg.llm.price(cfg.llm.model) is None:
+        raise UserError(
+            f"--max-cost-usd needs a price for model {cfg.llm.model!r}: add it to [llm.prices] "
+            "(USD per million input and output tokens)"
+        )
     folder = RunFolder(folder_path, run, resume)
     done = folder.done()
     todo = len([e for e in eps if e.episode_id not in done])
@@ -289,6 +325,8 @@ def evaluate(
     )
     runner = functools.partial(run_episode, agent=agent)
     t0 = time.monotonic()
+    budget = Budget(max_cost_usd, max_calls)
+    stopped = None
     with (
         system_for_run(cfg, parallel, _say, log_dir=folder_path / "services") as client,
         Progress(
@@ -300,6 +338,8 @@ def evaluate(
             console=console,
         ) as progress,
     ):
+        if agent == "three-step":
+            folder.note("llm", _preflight(client, cfg))
         task = progress.add_task(split, total=len(eps), completed=len(eps) - todo, sr="-", spl="-", errors=0)
 
         def on_record(record: dict[str, Any]) -> None:
@@ -314,10 +354,23 @@ def evaluate(
                 errors=s["errors"],
             )
 
-        stats = run_eval(
-            client, eps, folder, cfg.nav, parallel, publish=client.publish, on_record=on_record, runner=runner
-        )
+        try:
+            stats = run_eval(
+                client,
+                eps,
+                folder,
+                cfg.nav,
+                parallel,
+                publish=client.publish,
+                on_record=on_record,
+                runner=runner,
+                budget=budget,
+            )
+        except BudgetSpent as exc:
+            stopped, stats = str(exc), folder.write_stats(run["episodes"])
     console.print(_metrics_table([(label, stats)], f"{split} ({run['dataset']})"))
+    if stopped:
+        console.print(f"[yellow]stopped: {stopped}[/]; `--resume` runs the rest")
     if stats["errors"]:
         console.print(
             f"[red]{stats['errors']} episode(s) ended with an error[/]: {', '.join(stats['error_episodes'])}"

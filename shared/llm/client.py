@@ -12,6 +12,9 @@ state). Each chat call:
   Retry-After, a 5xx, a timeout, a refused connection or a body that is not a chat completion waits
   `llm.backoff_s` (doubling), while the deadline allows; a wrong key (401/403) or an unknown model (404)
   is final at once. The SDK's own retries are off: they know nothing of the deadline.
+- adapts once to a server that refuses a parameter reasoning models drop (OpenAI's GPT-5 and o-series
+  want `max_completion_tokens` for `max_tokens`, and only their default temperature and no seed): the
+  request is sent again without it, and the endpoint remembers.
 """
 
 from __future__ import annotations
@@ -47,7 +50,10 @@ class EndpointError(RuntimeError):
 
 def response_format(mode: str, name: str, schema: Schema) -> dict[str, Any] | None:
     if mode == "json_schema":
-        return {"type": "json_schema", "json_schema": {"name": name, "schema": schema("strict"), "strict": True}}
+        return {
+            "type": "json_schema",
+            "json_schema": {"name": name, "schema": schema("strict"), "strict": True},
+        }
     if mode == "json_object":
         return {"type": "json_object", "schema": schema("full")}
     return None
@@ -83,6 +89,8 @@ class Endpoint:
         self.sleep = sleep
         self._mode: str | None = None if llm.structured == "auto" else llm.structured
         self._probe_lock = threading.Lock()
+        self._renamed: dict[str, str] = {}  # parameters this server wants under another name
+        self._dropped: set[str] = set()  # parameters this server refuses
         if client is None:
             try:
                 import openai
@@ -114,11 +122,15 @@ class Endpoint:
             return str(self.cache.fetch(*key_args, call=lambda: None)["mode"])
         mode = "off"
         for candidate in ("json_schema", "json_object"):
-            kwargs = self._kwargs(PROBE_MESSAGES, 16, response_format(candidate, "probe", lambda _: PROBE_SCHEMA))
+            kwargs = self._kwargs(
+                PROBE_MESSAGES, 16, response_format(candidate, "probe", lambda _: PROBE_SCHEMA)
+            )
             try:
                 resp = self._create(kwargs, PROBE_TIMEOUT_S)
             except TimeoutError as exc:
-                raise EndpointError(f"{self.where} did not answer a probe within {PROBE_TIMEOUT_S:.0f} s") from exc
+                raise EndpointError(
+                    f"{self.where} did not answer a probe within {PROBE_TIMEOUT_S:.0f} s"
+                ) from exc
             except _Retryable as exc:
                 if exc.unreachable:
                     raise EndpointError(f"{self.where} cannot be reached: {exc}") from exc
@@ -162,9 +174,10 @@ class Endpoint:
         schema: Schema | None,
         call: Call,
         max_tokens: int | None = None,
-    ) -> str:
-        """The reply's text; the call is billed (or credited a cache hit). Raises TimeoutError when the
-        deadline comes first, RuntimeError when every attempt failed, EndpointError when retrying is futile."""
+    ) -> tuple[str, bool]:
+        """The reply's text, and whether the token limit cut it; the call is billed (or credited a cache
+        hit). Raises TimeoutError when the deadline comes first, RuntimeError when every attempt failed,
+        EndpointError when retrying is futile."""
         mode = self.structured() if schema is not None else "off"
         call.structured = mode if schema is not None else call.structured
         fmt = response_format(mode, stage, schema) if schema is not None else None
@@ -187,7 +200,7 @@ class Endpoint:
             call.bill(*tokens, self.llm.price(self.model))
         else:
             call.replayed(*tokens)
-        return str(reply.get("text") or "")
+        return str(reply.get("text") or ""), reply.get("finish_reason") == "length"
 
     def _kwargs(self, messages: list[dict[str, Any]], max_tokens: int, fmt: dict | None) -> dict[str, Any]:
         kwargs: dict[str, Any] = {
@@ -229,7 +242,9 @@ class Endpoint:
                 wait = exc.retry_after if exc.retry_after is not None else wait
             if wait > 0:
                 if wait > call.remaining() - MIN_TRY_S:
-                    raise DeadlineExpired(f"{stage}: {last}; waiting {wait:.1f} s more would pass its deadline")
+                    raise DeadlineExpired(
+                        f"{stage}: {last}; waiting {wait:.1f} s more would pass its deadline"
+                    )
                 self.sleep(wait)
 
     def _backoff(self, tries: int) -> float:
@@ -240,8 +255,13 @@ class Endpoint:
         (EndpointError, RuntimeError for a refused request), retryable and TimeoutError."""
         import openai
 
+        sent = self._adapted(kwargs)
         try:
-            resp = self.client.with_options(timeout=timeout, max_retries=0).chat.completions.create(**kwargs)
+            resp = self.client.with_options(timeout=timeout, max_retries=0).chat.completions.create(**sent)
+        except openai.BadRequestError as exc:
+            if self._adapt(exc.message or str(exc), sent):
+                return self._create(kwargs, timeout)
+            raise RuntimeError(f"{self.where} refused the request (400): {exc.message}") from exc
         except openai.APITimeoutError as exc:
             raise TimeoutError(f"no answer within {timeout:.1f} s") from exc
         except openai.AuthenticationError as exc:
@@ -255,11 +275,15 @@ class Endpoint:
         except openai.RateLimitError as exc:
             raise _Retryable(f"rate limited (429): {exc.message}", _retry_after(exc)) from exc
         except openai.APIConnectionError as exc:
-            raise _Retryable(f"cannot reach {self.base_url or 'OpenAI'}: {exc.__cause__ or exc}", unreachable=True) from exc
+            raise _Retryable(
+                f"cannot reach {self.base_url or 'OpenAI'}: {exc.__cause__ or exc}", unreachable=True
+            ) from exc
         except openai.APIStatusError as exc:
             if exc.status_code >= 500:
                 raise _Retryable(f"server error ({exc.status_code}): {exc.message}") from exc
-            raise RuntimeError(f"{self.where} refused the request ({exc.status_code}): {exc.message}") from exc
+            raise RuntimeError(
+                f"{self.where} refused the request ({exc.status_code}): {exc.message}"
+            ) from exc
         except (openai.APIError, ValueError) as exc:  # a body that is not a chat completion
             raise _Retryable(f"a malformed reply: {type(exc).__name__}: {exc}") from exc
         choices = getattr(resp, "choices", None)
@@ -268,9 +292,27 @@ class Endpoint:
         usage = getattr(resp, "usage", None)
         return {
             "text": choices[0].message.content,
+            "finish_reason": getattr(choices[0], "finish_reason", None),
             "input_tokens": int(getattr(usage, "prompt_tokens", 0) or 0),
             "output_tokens": int(getattr(usage, "completion_tokens", 0) or 0),
         }
+
+
+    def _adapted(self, kwargs: dict[str, Any]) -> dict[str, Any]:
+        out = {self._renamed.get(k, k): v for k, v in kwargs.items() if k not in self._dropped}
+        return out
+
+    def _adapt(self, message: str, sent: dict[str, Any]) -> bool:
+        """Learns from a 400 that names a parameter this model refuses; True when there is one to fix."""
+        text = message.lower()
+        if "max_tokens" in sent and "max_completion_tokens" in text:
+            self._renamed["max_tokens"] = "max_completion_tokens"
+            return True
+        for name in ("temperature", "seed"):
+            if name in sent and name in text and ("unsupported" in text or "not support" in text):
+                self._dropped.add(name)
+                return True
+        return False
 
 
 class _Retryable(Exception):

@@ -13,8 +13,6 @@ REPLY_MARGIN_S = 2.0  # a service answers (with its fallback) this long before i
 
 
 def _help(text: str, default: Any) -> Any:
-    if isinstance(default, dict):
-        return field(default_factory=lambda: dict(default), metadata={"help": text})
     return field(default=default, metadata={"help": text})
 
 
@@ -88,10 +86,12 @@ class LLMConfig:
     temperature: float = _help("sampling temperature", 0.0)
     cache: str = _help("response cache: off, record (call and store) or replay (no model calls)", "off")
     cache_dir: str = _help("where the response cache lives", "~/.cache/tsnav/llm")
-    prices: dict[str, tuple[float, ...]] = _help(
-        'USD per million input and output tokens, per model: "gpt-4o" = [2.5, 10.0]; a model without '
-        "a price has cost null",
-        {},
+    prices: dict[str, tuple[float, ...]] = field(
+        default_factory=dict,
+        metadata={
+            "help": 'USD per million input and output tokens, per model: "gpt-4o" = [2.5, 10.0]; a model '
+            "without a price has cost null"
+        },
     )
     server: LLMServerConfig = field(default_factory=LLMServerConfig)
 
@@ -114,7 +114,9 @@ class LLMConfig:
     def check(self) -> None:
         """ValueError naming the first key that cannot be used."""
         if self.structured not in STRUCTURED:
-            raise ValueError(f"llm.structured must be one of {', '.join(STRUCTURED)}, not {self.structured!r}")
+            raise ValueError(
+                f"llm.structured must be one of {', '.join(STRUCTURED)}, not {self.structured!r}"
+            )
         if self.attempts < 1:
             raise ValueError(f"llm.attempts must be at least 1, not {self.attempts}")
         if self.backoff_s < 0:

@@ -163,9 +163,7 @@ class OpenAIBackend(Backend):
         """One caption per (view image, heading word, distance), all from ONE call: objects, colours,
         room, doorways. The images go only with ``llm.images``, as for the stages."""
         lines = "\n".join(f"View {k}: {word}, {d:.1f} m away" for k, (_, word, d) in enumerate(views))
-        cands = tuple(
-            Candidate(k, 0.0, word, d, "", image=image) for k, (image, word, d) in enumerate(views)
-        )
+        cands = tuple(Candidate(k, 0.0, word, d, "", image=image) for k, (image, word, d) in enumerate(views))
         n = len(views)
         return self._ask(
             "describe",
@@ -215,16 +213,20 @@ class OpenAIBackend(Backend):
             {"role": "system", "content": system},
             {"role": "user", "content": self._user_content(user, cands)},
         ]
-        text = self.endpoint.chat(stage, prompt.id, messages, schema, call, max_tokens)
+        text, cut = self.endpoint.chat(stage, prompt.id, messages, schema, call, max_tokens)
         try:
             return parse(extract_json(text))
         except SchemaError as exc:
             if call.tries >= self.llm.attempts:
-                raise
+                raise SchemaError(f"{exc} (the answer was cut at the token limit)" if cut else str(exc)) from exc
+            why = "it was cut off at the token limit: answer again, much shorter" if cut else f"{exc}"
             messages = [
                 *messages,
                 {"role": "assistant", "content": text},
-                {"role": "user", "content": f"Your answer was invalid: {exc}. Answer again with JSON only."},
+                {"role": "user", "content": f"Your answer was invalid: {why}. Answer again with JSON only."},
             ]
-        text = self.endpoint.chat(stage, prompt.id, messages, schema, call, max_tokens)
-        return parse(extract_json(text))  # a second bad answer raises SchemaError: the service falls back
+        text, cut = self.endpoint.chat(stage, prompt.id, messages, schema, call, max_tokens)
+        try:
+            return parse(extract_json(text))  # a second bad answer: the service falls back
+        except SchemaError as exc:
+            raise SchemaError(f"{exc} (the answer was cut at the token limit)" if cut else str(exc)) from exc

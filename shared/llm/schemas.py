@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,27 +52,20 @@ class BackwardAnswer:
 
 
 def extract_json(text: str) -> dict[str, Any]:
-    """The first JSON object in a model's reply (models wrap JSON in prose or ``` fences)."""
+    """The first JSON object in a model's reply (models wrap JSON in prose or ``` fences); braces inside
+    its strings are the decoder's business, not a count's."""
     if not isinstance(text, str) or not text.strip():
         raise SchemaError("the answer is empty")
-    fenced = re.search(r"```(?:json)?\s*(\{.*?\})\s*```", text, re.S)
-    candidates = [fenced.group(1)] if fenced else []
+    decoder = json.JSONDecoder()
     start = text.find("{")
-    if start >= 0:
-        depth = 0
-        for i, ch in enumerate(text[start:], start):
-            depth += ch == "{"
-            depth -= ch == "}"
-            if depth == 0:
-                candidates.append(text[start : i + 1])
-                break
-    for c in candidates:
+    while start >= 0:
         try:
-            value = json.loads(c)
+            value, _ = decoder.raw_decode(text, start)
         except json.JSONDecodeError:
-            continue
+            value = None
         if isinstance(value, dict):
             return value
+        start = text.find("{", start + 1)
     raise SchemaError("the answer contains no JSON object")
 
 
@@ -171,15 +163,15 @@ def answer_schema(stage: str, options: int = 0, dialect: str = "strict") -> dict
     if dialect not in DIALECTS:
         raise ValueError(f"unknown schema dialect {dialect!r} ({', '.join(DIALECTS)})")
     full = dialect == "full"
-    if stage == "forward":
-        landmarks: dict[str, Any] = {"type": "array", "items": _string(full, 60)}
+    if stage == "forward":  # the bounds keep the longest answer within the default 512 tokens
+        landmarks: dict[str, Any] = {"type": "array", "items": _string(full, 30)}
         subs: dict[str, Any] = {
             "type": "array",
-            "items": _object({"text": _string(full, 300), "landmarks": landmarks}),
+            "items": _object({"text": _string(full, 120), "landmarks": landmarks}),
         }
         if full:
-            landmarks["maxItems"] = 6
-            subs.update(minItems=1, maxItems=12)
+            landmarks["maxItems"] = 3
+            subs.update(minItems=1, maxItems=8)
             subs["items"]["properties"]["text"]["minLength"] = 1
         return _object({"sub_instructions": subs})
     if stage == "now":
@@ -190,7 +182,7 @@ def answer_schema(stage: str, options: int = 0, dialect: str = "strict") -> dict
             distance.update(minimum=0, maximum=MAX_DISTANCE_M)
         return _object(
             {
-                "thought": _string(full, 300),
+                "thought": _string(full, 200),
                 "distance_m": distance,
                 "choice": {"enum": [*range(options), HERE]},
                 "complete": {"type": "boolean"},
@@ -202,17 +194,17 @@ def answer_schema(stage: str, options: int = 0, dialect: str = "strict") -> dict
             confidence.update(minimum=0, maximum=10)
         return _object(
             {
-                "followed_in_order": _string(full, 300),
-                "missed": _string(full, 300),
+                "followed_in_order": _string(full, 160),
+                "missed": _string(full, 160),
                 "decision": {"enum": list(DECISIONS)},
                 "confidence": confidence,
-                "reasoning": _string(full, 300),
+                "reasoning": _string(full, 200),
             }
         )
     if stage == "describe":
         if options < 1:
             raise ValueError("a caption schema needs at least one view")
-        captions: dict[str, Any] = {"type": "array", "items": _string(full, 240)}
+        captions: dict[str, Any] = {"type": "array", "items": _string(full, 200)}
         if full:
             captions.update(minItems=options, maxItems=options)
         return _object({"captions": captions})

@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 
 from tsnav import protocol
-from tsnav.protocol import MALFORMED, ProtocolError
 from tsnav.llm.stages import (
     BackwardRequest,
     Candidate,
@@ -17,6 +16,7 @@ from tsnav.llm.stages import (
     ReplayStep,
     SeenObject,
 )
+from tsnav.protocol import MALFORMED, ProtocolError
 
 
 def _strings(msg: dict, name: str, default=...) -> tuple[str, ...]:

@@ -8,7 +8,11 @@ The output folder holds
   and was rerun counts once;
 - `logs/<episode>.jsonl`: the episode's events;
 - `stats.json`: the VLN-CE aggregate over the episodes that ran (`status: ok`), episodes sorted by id, so
-  a resumed run ends with the same numbers as an uninterrupted one; errors are counted, not scored.
+  a resumed run ends with the same numbers as an uninterrupted one; errors are counted, not scored;
+  with what the reasoners cost (model calls, tokens, dollars) in all, per episode and per decision.
+
+A `Budget` (`--max-cost-usd`, `--max-calls`) stops a run cleanly: no episode starts once this
+invocation has spent it, the running ones finish and are written, and `--resume` goes on later.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import queue
 import threading
 import traceback
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -55,15 +60,32 @@ class RunFolder:
                 before = json.loads(run_file.read_text())
             except (OSError, json.JSONDecodeError) as exc:
                 raise UserError(f"{run_file} cannot be read ({exc}); it is not a tsnav run folder") from exc
-            differ = sorted(k for k in set(before) | set(run) if before.get(k) != run.get(k))
+            differ = sorted(k for k in set(run) if before.get(k) != run.get(k))
             if differ:
                 raise UserError(
                     f"--resume: {self.out} holds a different run (it differs in {', '.join(differ)}); "
                     "choose another --out"
                 )
         self.logs.mkdir(parents=True, exist_ok=True)
-        run_file.write_text(json.dumps(run, indent=2, sort_keys=True) + "\n")
+        self.run = {**before, **run} if run_file.exists() else dict(run)
+        self._run_file = run_file
+        self._write_run()
         self.records = self._read()
+
+    def _write_run(self) -> None:
+        self._run_file.write_text(json.dumps(self.run, indent=2, sort_keys=True) + "\n")
+
+    def note(self, key: str, value: Any) -> None:
+        """Adds what is learnt once the system is up (the models and structured-output modes that will
+        answer); a resumed run must find the same, or its episodes would mix two setups."""
+        value = json.loads(_json(value))
+        if key in self.run and self.run[key] != value:
+            raise UserError(
+                f"--resume: {self.out} was run with {key} {self.run[key]}, but the system now serves "
+                f"{value}; choose another --out"
+            )
+        self.run[key] = value
+        self._write_run()
 
     def _read(self) -> dict[str, dict[str, Any]]:
         """The newest record of each episode; a partial last line (a crash mid-write) is cut off."""
@@ -113,28 +135,63 @@ class RunFolder:
         return stats
 
 
+USAGE = ("calls", "model_calls", "cache_hits", "input_tokens", "output_tokens", "fallbacks", "timeouts")
+
+
+def _cost(records: list[dict[str, Any]]) -> float | None:
+    """Dollars spent by the records; None when any used a model without a price."""
+    costs = [r.get("cost_usd", 0.0) for r in records]
+    return None if None in costs else round(sum(costs), 6)
+
+
 def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
-    """VLN-CE aggregate of the ok records (rates as fractions 0-1), plus usage per episode and errors."""
+    """VLN-CE aggregate of the ok records (rates as fractions 0-1), usage in all, per episode and per
+    decision step, and the errors."""
     ok = [r for r in records if r.get("status") == "ok"]
     errors = [r["episode_id"] for r in records if r.get("status") != "ok"]
     out: dict[str, Any] = {"episodes": len(ok), "errors": len(errors), "error_episodes": errors}
     if ok:
         out.update(metrics.aggregate([r["metrics"] for r in ok]))
         n = len(ok)
-        for key in (
-            "calls",
-            "input_tokens",
-            "output_tokens",
-            "decisions",
-            "fallbacks",
-            "stays",
-            "backtracks",
-            "look_arounds",
-        ):
+        steps = sum(r.get("decisions", 0) for r in ok)
+        for key in (*USAGE, "decisions", "stays", "backtracks", "look_arounds"):
             out[f"{key}_per_episode"] = sum(r.get(key, 0) for r in ok) / n
+        for key in USAGE:
+            out[f"{key}_total"] = sum(r.get(key, 0) for r in ok)
+            out[f"{key}_per_step"] = out[f"{key}_total"] / steps if steps else 0.0
+        cost = _cost(ok)
+        out["cost_usd_total"] = cost
+        out["cost_usd_per_episode"] = None if cost is None else cost / n
         out["latency_ms_per_episode"] = sum(r.get("latency_ms", 0.0) for r in ok) / n
         out["wall_s_per_episode"] = sum(r.get("wall_s", 0.0) for r in ok) / n
+        out["wall_s_per_step"] = sum(r.get("wall_s", 0.0) for r in ok) / steps if steps else 0.0
     return out
+
+
+@dataclass
+class Budget:
+    """What one `tsnav eval` invocation may spend; None: no limit."""
+
+    max_cost_usd: float | None = None
+    max_calls: int | None = None
+    cost_usd: float = 0.0
+    calls: int = 0
+
+    def add(self, record: dict[str, Any]) -> None:
+        self.cost_usd += record.get("cost_usd") or 0.0
+        self.calls += record.get("model_calls", 0)
+
+    def spent(self) -> str | None:
+        """Why no further episode may start, or None."""
+        if self.max_cost_usd is not None and self.cost_usd >= self.max_cost_usd:
+            return f"spent ${self.cost_usd:.4f} of --max-cost-usd {self.max_cost_usd:g}"
+        if self.max_calls is not None and self.calls >= self.max_calls:
+            return f"made {self.calls} model calls of --max-calls {self.max_calls}"
+        return None
+
+
+class BudgetSpent(Exception):
+    """The run stopped because its budget was spent (not a failure: --resume continues it)."""
 
 
 def evaluate(
@@ -147,12 +204,13 @@ def evaluate(
     on_record: Callable[[dict[str, Any]], None] | None = None,
     wait_back_s: float = 120.0,
     runner: Callable[..., tuple[dict, Any]] = run_episode,
+    budget: Budget | None = None,
 ) -> dict[str, Any]:
     """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1; returns stats.
 
     An episode whose service vanishes ends as `error`; its worker then waits up to `wait_back_s` for
     every service to be back before taking the next episode, and stops if they do not come back (the
-    rest can be run later with --resume).
+    rest can be run later with --resume). Once `budget` is spent no episode starts: BudgetSpent.
     """
     ids = [e.episode_id for e in episodes]
     todo: queue.Queue[Episode] = queue.Queue()
@@ -161,9 +219,17 @@ def evaluate(
         if ep.episode_id not in done:
             todo.put(ep)
     failures: list[BaseException] = []
+    budget = budget or Budget()
+    lock = threading.Lock()
 
     def work(worker: int) -> None:
         while not failures:  # after a failure, each worker stops once its episode is written
+            with lock:
+                why = budget.spent()
+                if why is not None:
+                    if not any(isinstance(f, BudgetSpent) for f in failures):
+                        failures.append(BudgetSpent(why))
+                    return
             try:
                 ep = todo.get_nowait()
             except queue.Empty:
@@ -191,6 +257,8 @@ def evaluate(
                         "error": f"internal {type(exc).__name__}: {exc} (traceback in logs/{ep.episode_id}.jsonl)",
                     }
             folder.append(record)
+            with lock:
+                budget.add(record)
             if on_record is not None:
                 on_record(record)
             if record["status"] != "ok" and hasattr(services, "wait_for"):

@@ -23,8 +23,8 @@ import pytest
 import zenoh
 
 from tsnav.config import load
-from tsnav.local import free_port
 from tsnav.llm.schemas import parse_backward, parse_forward, parse_now
+from tsnav.local import free_port
 
 PY = sys.executable
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"

@@ -8,10 +8,6 @@ input is what an MLLM would see (``base.py``): no simulator ground truth.
 from __future__ import annotations
 
 from tsnav.llm.calls import Call
-from tsnav.llm.stages import Backend, BackwardRequest, ForwardRequest, NowRequest
-from tsnav.services.planner.backends.rules_backward import decide_backward
-from tsnav.services.planner.backends.rules_forward import split_instruction
-from tsnav.services.planner.backends.rules_now import Similarity, decide_now, lexical_similarity
 from tsnav.llm.schemas import (
     BackwardAnswer,
     ForwardAnswer,
@@ -19,6 +15,10 @@ from tsnav.llm.schemas import (
     SchemaError,
     SubGoal,
 )
+from tsnav.llm.stages import Backend, BackwardRequest, ForwardRequest, NowRequest
+from tsnav.services.planner.backends.rules_backward import decide_backward
+from tsnav.services.planner.backends.rules_forward import split_instruction
+from tsnav.services.planner.backends.rules_now import Similarity, decide_now, lexical_similarity
 
 
 class RulesBackend(Backend):

@@ -43,6 +43,7 @@ import math
 import re
 from collections.abc import Sequence
 
+from tsnav.llm.schemas import BackwardAnswer
 from tsnav.llm.stages import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
@@ -67,7 +68,6 @@ from tsnav.services.planner.backends.rules_now import (
     room_goals,
     tokens,
 )
-from tsnav.llm.schemas import BackwardAnswer
 
 RECENT_STEPS = 2
 # rooms a route crosses without naming them: halls, and the living room most houses open onto

@@ -65,10 +65,10 @@ from tsnav.history import (
     turns_since_began,
     visits,
 )
+from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
 from tsnav.llm.stages import Candidate, NowRequest
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
-from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
 
 Similarity = Callable[[str, str], float]
 

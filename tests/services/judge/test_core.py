@@ -22,7 +22,9 @@ class UndecidedBackend(Backend):
         raise NotImplementedError
 
     def backward(self, request, call):
-        raise SchemaError("field 'decision' must be one of continue, stay, backtrack, look_around, got 'maybe'")
+        raise SchemaError(
+            "field 'decision' must be one of continue, stay, backtrack, look_around, got 'maybe'"
+        )
 
 
 @pytest.fixture
@@ -31,9 +33,15 @@ def undecided(monkeypatch):
 
 
 def test_a_failing_audit_looks_around_with_no_confidence(undecided):
-    back = core.Judge().backward({"current": "Turn left.", "replay": [{"seen": "a hallway", "distance_m": 2}]})
+    back = core.Judge().backward(
+        {"current": "Turn left.", "replay": [{"seen": "a hallway", "distance_m": 2}]}
+    )
     assert (back["decision"], back["confidence"]) == ("look_around", 0)
-    assert back["call"]["fallback"] and "decision" in back["call"]["error"] and back["call"]["stage"] == "backward"
+    assert (
+        back["call"]["fallback"]
+        and "decision" in back["call"]["error"]
+        and back["call"]["stage"] == "backward"
+    )
 
 
 def test_long_replays_keep_the_recent_steps(undecided):

@@ -1,26 +1,24 @@
-"""The `mllm` describer: captions of candidate views through the OpenAI-compatible backend.
+"""The `mllm` describer: one call per step captions every candidate view, through the OpenAI-compatible
+backend.
 
-The slow tests talk to a REAL llama.cpp server with Gemma 3 270M (the `llama_server` fixture). The model
-is text-only, so a request with an image may be answered (the image ignored) or refused; either way the
-contract holds: a caption becomes the description, a failed one keeps the semantic description and says
-why in `caption_error`. A dead endpoint (a free port nobody listens on) degrades without a server.
+The slow tests talk to a REAL llama.cpp server with Gemma 3 270M (the `llama_server` fixture), in its
+schema-constrained JSON mode: a caption per view becomes the description. A failed call keeps the
+semantic descriptions and says why in `caption_error`. A dead endpoint (a free port nobody listens on)
+degrades without a server.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import time
 
 import pytest
 
 from tsnav import protocol
 from tsnav.bus import request
+from tsnav.llm.config import LLMConfig
 from tsnav.local import free_port
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.core import Perception
-from tsnav.llm.cache import ResponseCache
-from tsnav.services.planner.config import LLMConfig
 
 GEOMETRIC = PerceptionConfig(predictor="geometric")  # no weights to load; the same candidates every time
 MLLM = PerceptionConfig(predictor="geometric", describer="mllm", caption_max_tokens=24)
@@ -40,26 +38,15 @@ def semantic(observation) -> list[dict]:
     return Perception(GEOMETRIC).candidates({"panorama": observation["panorama"]})["candidates"]
 
 
-def recorded_texts(cache_dir, model: str) -> list[str]:
-    """The raw caption texts a `record` cache stored, in call order (cache.py's JSON-lines store)."""
-    path = ResponseCache(cache_dir).path("openai", model)
-    lines = path.read_text().splitlines() if path.exists() else []  # nothing is stored for refused calls
-    return [" ".join(json.loads(line)["response"]["text"].split()) for line in lines]
-
-
-def test_a_dead_endpoint_degrades_every_caption_quickly(observation, semantic):
-    llm = LLMConfig(model="any-model", base_url=dead_endpoint(), timeout_s=2.0, max_retries=0)
+def test_a_dead_endpoint_degrades_every_caption_in_one_failed_call(observation, semantic):
+    llm = LLMConfig(model="any-model", base_url=dead_endpoint(), attempts=1)
     perception = Perception(MLLM, llm)
-    t = time.monotonic()
     out = perception.candidates({"panorama": observation["panorama"]})
-    assert time.monotonic() - t < 10
     assert out["describer"] == "mllm" and len(out["candidates"]) == len(semantic) >= 1
-    first, *rest = out["candidates"]
-    assert first["caption_error"].startswith("RuntimeError: the model endpoint failed")
-    call = first["caption_call"]
+    call = out["caption_call"]
     assert call["stage"] == "describe" and call["fallback"] is True and call["model"] == "any-model"
-    for got in rest:  # the endpoint is not asked again within the request
-        assert got["caption_error"].startswith("skipped: an earlier caption") and "caption_call" not in got
+    assert "cannot be reached" in call["error"]
+    assert all(c["caption_error"] == call["error"] for c in out["candidates"])
     for got, sem in zip(out["candidates"], semantic, strict=True):
         assert got["description"] == sem["description"] and got["description"]
         assert {k: got[k] for k in SEMANTIC_FIELDS} == {k: sem[k] for k in SEMANTIC_FIELDS}
@@ -80,51 +67,24 @@ def test_a_missing_model_refuses_to_start_or_is_a_bad_request(observation, monke
 
 
 def real(server, cache_dir, mode: str = "record", **kw) -> LLMConfig:
-    return LLMConfig(
-        model=server.model,
-        base_url=server.url,
-        timeout_s=60.0,
-        max_retries=0,
-        cache=mode,
-        cache_dir=str(cache_dir),
-        **kw,
-    )
+    return LLMConfig(model=server.model, base_url=server.url, cache=mode, cache_dir=str(cache_dir), **kw)
 
 
 @pytest.mark.slow
-def test_the_servers_caption_is_the_description_and_replays_offline(
-    llama_server, observation, semantic, tmp_path
-):
+def test_one_call_captions_every_view_and_replays_offline(llama_server, observation, semantic, tmp_path):
     out = Perception(MLLM, real(llama_server, tmp_path)).candidates({"panorama": observation["panorama"]})
-    cands = out["candidates"]
+    cands, call = out["candidates"], out["caption_call"]
+    assert call["prompt"].startswith("describe@") and not call["fallback"] and call["model_calls"] == 1
+    assert call["structured"] == "json_object" and call["input_tokens"] > 0
     assert [c.get("caption_error") for c in cands] == [None] * len(cands)
-    assert [c["description"] for c in cands] == recorded_texts(tmp_path, llama_server.model)
     for got, sem in zip(cands, semantic, strict=True):
         assert got["description"] and got["description"] != sem["description"]
         assert {k: got[k] for k in SEMANTIC_FIELDS} == {k: sem[k] for k in SEMANTIC_FIELDS}
-        call = got["caption_call"]
-        assert call["prompt"].startswith("describe@") and call["fallback"] is False
-        assert call["input_tokens"] > 0 and 0 < call["output_tokens"] <= MLLM.caption_max_tokens
     # the recorded captions come back with the server out of reach and no model call
     offline = dataclasses.replace(real(llama_server, tmp_path, "replay"), base_url=dead_endpoint())
-    replayer = Perception(MLLM, offline)
-    again = replayer.candidates({"panorama": observation["panorama"]})["candidates"]
-    assert [c["description"] for c in again] == [c["description"] for c in cands]
-    assert replayer.captioner.calls == 0
-
-
-@pytest.mark.slow
-def test_with_images_a_caption_or_the_semantic_fallback(llama_server, observation, semantic, tmp_path):
-    llm = real(llama_server, tmp_path, images=True, image_size=128)
-    cands = Perception(MLLM, llm).candidates({"panorama": observation["panorama"]})["candidates"]
-    answered = [c for c in cands if "caption_error" not in c]
-    assert [c["description"] for c in answered] == recorded_texts(tmp_path, llama_server.model)
-    for got, sem in zip(cands, semantic, strict=True):
-        if "caption_error" in got:  # the server refused the image: the semantic description stays
-            assert got["description"] == sem["description"] and got["caption_call"]["fallback"] is True
-        else:
-            assert got["description"] and got["caption_call"]["input_tokens"] > 0
-        assert {k: got[k] for k in SEMANTIC_FIELDS} == {k: sem[k] for k in SEMANTIC_FIELDS}
+    again = Perception(MLLM, offline).candidates({"panorama": observation["panorama"]})
+    assert [c["description"] for c in again["candidates"]] == [c["description"] for c in cands]
+    assert again["caption_call"]["model_calls"] == 0 and again["caption_call"]["cache_hits"] == 1
 
 
 @pytest.mark.slow
@@ -139,9 +99,7 @@ def test_the_service_reads_llm_and_stays_up_when_the_endpoint_is_dead(bus_system
         "--set",
         f"llm.base_url={dead_endpoint()}",
         "--set",
-        "llm.max_retries=0",
-        "--set",
-        "llm.timeout_s=2",
+        "llm.attempts=1",
     ]
     system = bus_system([("perception", args)], "pm")
     key = protocol.service_key(system.namespace, "perception", "candidates")

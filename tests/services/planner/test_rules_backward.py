@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from tsnav.llm.schemas import DECISIONS, BackwardAnswer, parse_backward, parse_forward, parse_now
 from tsnav.llm.stages import (
     BackwardRequest,
     Candidate,
@@ -14,7 +15,6 @@ from tsnav.llm.stages import (
 )
 from tsnav.services.planner.backends.rules import RulesBackend
 from tsnav.services.planner.backends.rules_backward import decide_backward
-from tsnav.llm.schemas import DECISIONS, BackwardAnswer, parse_backward, parse_forward, parse_now
 
 
 def step(seen, room="hallway", dist=2.0, turn=0.0, objects=()):

@@ -6,8 +6,9 @@ import math
 
 import pytest
 
-from tsnav.protocol import HERE
+from tsnav.llm.schemas import SchemaError, parse_now
 from tsnav.llm.stages import Candidate, NowRequest, SeenObject
+from tsnav.protocol import HERE
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
     after_walking,
@@ -16,7 +17,6 @@ from tsnav.services.planner.backends.rules_now import (
     destinations,
     lexical_similarity,
 )
-from tsnav.llm.schemas import SchemaError, parse_now
 
 R = math.radians
 

@@ -1,21 +1,25 @@
-"""The `openai` backend against a REAL OpenAI-compatible server: llama.cpp serving Gemma 3 270M offline.
+"""The `openai` backend against a REAL OpenAI-compatible server (llama.cpp serving Gemma 3 270M, offline),
+and its fault handling against the scripted endpoint (conftest.py), which can fail on demand.
 
-The 270M model is weak and often answers outside the schema, so the tests check the contract, not the
-content: every stage returns a schema-valid answer or raises SchemaError after exactly one retry, the
-tokens are recorded, the planner core never crashes, and a recorded call replays identically with the
-server gone. The fast tests at the end drive the same code with a tiny fake client (no server).
+The 270M model navigates badly; what is tested is the path: the structured-output mode is probed and
+honoured, so every stage's answer is schema-valid and used, tokens are billed, and a recorded call
+replays identically with the server gone.
 """
 
 from __future__ import annotations
 
-import os
-from types import SimpleNamespace
+import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from tsnav.local import free_port
-from tsnav.services.planner import core
+from tsnav.llm.cache import ResponseCache
+from tsnav.llm.calls import Call, DeadlineExpired, call_stage
+from tsnav.llm.client import EndpointError
+from tsnav.llm.config import LLMConfig
+from tsnav.llm.openai_backend import OpenAIBackend
+from tsnav.llm.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError
 from tsnav.llm.stages import (
     BackwardRequest,
     Candidate,
@@ -24,8 +28,7 @@ from tsnav.llm.stages import (
     ReplayStep,
     SeenObject,
 )
-from tsnav.llm.cache import ResponseCache
-from tsnav.llm.schemas import BackwardAnswer, ForwardAnswer, NowAnswer, SchemaError
+from tsnav.local import free_port
 
 CANDIDATES = (
     Candidate(
@@ -43,11 +46,7 @@ CANDIDATES = (
 )
 FORWARD = ForwardRequest("Walk out of the bedroom and turn left. Stop next to the white fridge.")
 NOW = NowRequest(
-    "Walk out of the bedroom.",
-    ("bedroom",),
-    CANDIDATES,
-    ("started in the bedroom",),
-    "Turn left.",
+    "Walk out of the bedroom.", ("bedroom",), CANDIDATES, ("started in the bedroom",), "Turn left."
 )
 BACKWARD = BackwardRequest(
     ("Walk out of the bedroom.",),
@@ -58,201 +57,192 @@ BACKWARD = BackwardRequest(
         ReplayStep("a long hallway", "hallway", 1.9, -85.0),
     ),
 )
-NOW_MSG = {
-    "sub_instruction": NOW.sub_instruction,
-    "landmarks": list(NOW.landmarks),
-    "candidates": [
-        {"index": c.index, "heading": c.heading, "heading_word": c.heading_word, "distance": c.distance}
-        | {"description": c.description}
-        for c in CANDIDATES
-    ],
-}
+GOOD_NOW = '{"thought": "out", "distance_m": 2, "choice": 0, "complete": false}'
 
 
-def make(server, url: str | None = None, **kw):
-    """A backend for the `llama_server` fixture's model, at its URL unless another is given."""
-    from tsnav.llm.openai_backend import OpenAIBackend
-
-    return OpenAIBackend(
-        server.model, url or server.url, "sk-local", max_tokens=200, temperature=0.0, seed=7, timeout=60, **kw
-    )
+def backend(
+    url: str, model: str = "gemma-3-270m", cache: ResponseCache | None = None, **llm
+) -> OpenAIBackend:
+    cfg = LLMConfig(model=model, base_url=url, max_tokens=200, backoff_s=0.01, **llm)
+    return OpenAIBackend(cfg, cache)
 
 
-def outcome(run):
-    try:
-        return ("answer", run())
-    except SchemaError as exc:
-        return ("schema_error", str(exc))
+# -- the real server ---------------------------------------------------------------------------------
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    ("stage", "request_", "kind"),
-    [("forward", FORWARD, ForwardAnswer), ("now", NOW, NowAnswer), ("backward", BACKWARD, BackwardAnswer)],
-)
-def test_each_stage_answers_in_schema_or_raises_after_one_retry(llama_server, stage, request_, kind):
-    backend = make(llama_server)
-    result, value = outcome(lambda: getattr(backend, stage)(request_))
-    if result == "answer":
-        assert isinstance(value, kind) and backend.last_calls in (1, 2)
-        if stage == "now":
-            assert 0 <= value.choice < len(CANDIDATES)
-    else:
-        assert backend.last_calls == 2  # the first answer, then exactly one retry
-    assert backend.calls == backend.last_calls
-    assert backend.last_input_tokens > 0 and backend.last_output_tokens > 0
-    assert backend.prompt_id(stage).startswith(f"{stage}@")
-
-
-@pytest.mark.slow
-def test_the_planner_core_never_crashes_on_the_real_model(llama_server, monkeypatch):
-    backend = make(llama_server)
-    monkeypatch.setattr(core, "make_backend", lambda name, llm=None: backend)
-    planner, judge = core.Planner(), core.Judge()
-    fwd = planner.forward({"instruction": FORWARD.instruction})
-    assert fwd["sub_instructions"] and all(isinstance(s["text"], str) for s in fwd["sub_instructions"])
-    now = planner.now(NOW_MSG)
-    assert 0 <= now["choice"] < len(CANDIDATES) and isinstance(now["complete"], bool)
-    back = judge.backward(
-        {"finished": list(BACKWARD.finished), "current": "Turn left.", "replay": [{"seen": "a hallway"}]}
-    )
-    assert back["decision"] in ("continue", "stay", "backtrack", "look_around")
-    for reply, stage in ((fwd, "forward"), (now, "now"), (back, "backward")):
-        call = reply["call"]
-        assert (
-            call["backend"] == "openai"
-            and call["model"] == llama_server.model
-            and call["prompt"].startswith(stage)
+def test_every_stage_answers_in_schema_through_the_probed_mode(llama_server):
+    real = backend(llama_server.url, llama_server.model)
+    assert real.preflight()["structured"] == "json_object"  # llama-cpp-python: schema-constrained JSON
+    view = np.full((64, 64, 3), 120, np.uint8)
+    asks = {
+        "forward": (lambda call: real.forward(FORWARD, call), ForwardAnswer),
+        "now": (lambda call: real.now(NOW, call), NowAnswer),
+        "backward": (lambda call: real.backward(BACKWARD, call), BackwardAnswer),
+        "describe": (
+            lambda call: real.describe([(view, "ahead", 1.5), (view, "left", 2.0)], call, 40),
+            tuple,
+        ),
+    }
+    for stage, (ask, kind) in asks.items():
+        answer, record = call_stage(
+            stage, real, ask, lambda error, s=stage: pytest.fail(f"{s} fell back: {error}")
         )
-        assert call["fallback"] in (True, False) and (call["error"] is None) == (not call["fallback"])
-        assert call["input_tokens"] > 0
+        assert isinstance(answer, kind)
+        assert record["structured"] == "json_object" and not record["fallback"]
+        assert record["model_calls"] in (1, 2) and record["input_tokens"] > 0 and record["output_tokens"] > 0
+        assert record["cost_usd"] is None  # the local model has no price in [llm.prices]
+    assert len(answer) == 2 and all(answer)
 
 
 @pytest.mark.slow
 def test_a_recorded_call_replays_identically_without_the_server(llama_server, tmp_path):
-    recorder = make(llama_server, cache=ResponseCache(tmp_path, "record"))
-    first = outcome(lambda: recorder.now(NOW))
-    assert recorder.calls in (1, 2)
-    closed = f"http://127.0.0.1:{free_port()}/v1"  # nothing listens there
-    replayer = make(llama_server, closed, cache=ResponseCache(tmp_path, "replay"), max_retries=0)
-    assert outcome(lambda: replayer.now(NOW)) == first
-    assert replayer.calls == 0
-    assert (replayer.last_input_tokens, replayer.last_output_tokens) == (
-        recorder.last_input_tokens,
-        recorder.last_output_tokens,
+    recorder = backend(llama_server.url, llama_server.model, ResponseCache(tmp_path, "record"))
+    first, record = call_stage("now", recorder, lambda call: recorder.now(NOW, call), lambda e: e)
+    assert record["model_calls"] >= 1
+    nobody = f"http://127.0.0.1:{free_port()}/v1"  # nothing listens here: the probe must be replayed too
+    replayer = backend(nobody, llama_server.model, ResponseCache(tmp_path, "replay"))
+    again, replayed = call_stage("now", replayer, lambda call: replayer.now(NOW, call), lambda e: e)
+    assert again == first and replayed["model_calls"] == 0 and replayed["cache_hits"] == record["model_calls"]
+    assert (replayed["input_tokens"], replayed["output_tokens"]) == (
+        record["input_tokens"],
+        record["output_tokens"],
     )
 
 
-# -- fast: the same backend with a tiny fake client, no server --------------------------------------
+# -- the scripted endpoint: structured modes, retries, faults ---------------------------------------
 
 
-class FakeClient:
-    """Answers the queued texts in turn and keeps every request (a stand-in for the endpoint)."""
-
-    def __init__(self, *texts, reject_json=False):
-        self.texts = list(texts)
-        self.requests = []
-        self.reject_json = reject_json
-        self.chat = SimpleNamespace(completions=SimpleNamespace(create=self.create))
-
-    def create(self, **kwargs):
-        import openai
-
-        self.requests.append(kwargs)
-        if self.reject_json and "response_format" in kwargs:
-            # built without an HTTP response: the SDK's http library differs between versions
-            error = openai.BadRequestError.__new__(openai.BadRequestError)
-            Exception.__init__(error, "response_format is not supported")
-            raise error
-        usage = SimpleNamespace(prompt_tokens=100, completion_tokens=20)
-        message = SimpleNamespace(content=self.texts.pop(0))
-        return SimpleNamespace(choices=[SimpleNamespace(message=message)], usage=usage)
+def test_auto_probes_once_and_falls_to_the_mode_the_server_honours(scripted, tmp_path):
+    refused = scripted.Reply(500, {"error": {"message": "Input should be 'text' or 'json_object'"}})
+    scripted.script(refused, '{"ok": true}', GOOD_NOW, GOOD_NOW)
+    b = backend(scripted.url, cache=ResponseCache(tmp_path, "record"))
+    assert b.now(NOW, Call()) == NowAnswer("out", 2.0, 0, False)
+    b.now(replace(NOW, history=()), Call())
+    formats = [r.get("response_format", {}).get("type") for r in scripted.requests]
+    assert formats == ["json_schema", "json_object", "json_object", "json_object"]  # probed once
+    schema = scripted.requests[2]["response_format"]["schema"]
+    assert schema["properties"]["choice"] == {"enum": [0, 1, 2, -1]}  # only the offered candidates
+    assert schema["properties"]["thought"]["maxLength"] == 200 and schema["additionalProperties"] is False
+    replayed = backend(f"http://127.0.0.1:{free_port()}/v1", cache=ResponseCache(tmp_path, "replay"))
+    assert replayed.preflight() == {"model": "gemma-3-270m", "structured": "json_object", "replay": True}
 
 
-def fake(client, **kw):
-    pytest.importorskip("openai")
-    from tsnav.llm.openai_backend import OpenAIBackend
-
-    return OpenAIBackend("fake-model", client=client, **kw)
-
-
-def test_a_bad_answer_is_retried_once_with_the_error_shown():
-    good = '{"thought": "out", "distance_m": 2, "choice": 0, "complete": false}'
-    client = FakeClient('{"choice": "left"}', f"Sure! ```json\n{good}\n```")
-    backend = fake(client, prices={"fake-model": (0.01, 0.03)})
-    assert backend.now(NOW) == NowAnswer("out", 2.0, 0, False)
-    retry = client.requests[1]["messages"]
-    assert retry[-2] == {"role": "assistant", "content": '{"choice": "left"}'}
-    assert retry[-1]["content"].startswith("Your answer was invalid: field 'choice' must be an integer 0..2")
-    assert client.requests[0]["response_format"] == {"type": "json_object"}
-    assert (backend.last_calls, backend.last_input_tokens, backend.last_output_tokens) == (2, 200, 40)
-    assert backend.last_cost_usd == pytest.approx(0.2 * 0.01 + 0.04 * 0.03)
-    user = client.requests[0]["messages"][1]["content"]
-    assert "0: left (-69°), 2.4 m away: a hallway with a white door" in user and "white door (3.5 m" in user
+def test_strict_json_schema_is_sent_as_openai_wants_it(scripted):
+    scripted.script(
+        '{"decision": "stay", "confidence": 4, "followed_in_order": "yes", "missed": "", '
+        '"reasoning": "close"}'
+    )
+    b = backend(scripted.url, structured="json_schema")
+    assert b.backward(BACKWARD, Call()).decision == "stay"
+    fmt = scripted.requests[0]["response_format"]
+    assert fmt["type"] == "json_schema" and fmt["json_schema"]["strict"] is True
+    schema = fmt["json_schema"]["schema"]
+    assert set(schema["required"]) == set(schema["properties"]) and schema["additionalProperties"] is False
+    assert "maxLength" not in json.dumps(schema) and "maximum" not in json.dumps(schema)  # strict subset
 
 
-def test_two_bad_answers_raise_schema_error_for_the_core_fallback():
-    client = FakeClient("I think left.", '{"decision": "maybe"}')
-    backend = fake(client)
+def test_an_answer_failing_the_semantic_checks_is_retried_once_quoting_the_error(scripted):
+    stay_undone = '{"thought": "here", "distance_m": 0, "choice": -1, "complete": false}'
+    scripted.script(stay_undone, f"Sure! ```json\n{GOOD_NOW}\n```")
+    b = backend(scripted.url, structured="off", prices={"gemma-3-270m": [10.0, 30.0]})
+    call = Call()
+    assert b.now(NOW, call) == NowAnswer("out", 2.0, 0, False)
+    retry = scripted.requests[1]["messages"]
+    assert retry[-2] == {"role": "assistant", "content": stay_undone}
+    assert retry[-1]["content"].startswith("Your answer was invalid: choice -1 (stay where the agent stands)")
+    assert "response_format" not in scripted.requests[0]  # off: the schema is in the prompt only
+    assert (call.model_calls, call.input_tokens, call.output_tokens) == (2, 200, 40)
+    assert call.cost_usd == pytest.approx((200 * 10.0 + 40 * 30.0) / 1e6)
+
+
+def test_two_bad_answers_raise_schema_error_for_the_fallback(scripted):
+    scripted.script("I think left.", '{"decision": "maybe"}')
     with pytest.raises(SchemaError, match="decision"):
-        backend.backward(BACKWARD)
-    assert backend.last_calls == 2 and len(client.requests) == 2
+        backend(scripted.url, structured="off").backward(BACKWARD, Call())
+    assert len(scripted.requests) == 2
 
 
-def test_a_server_rejecting_json_mode_falls_back_to_plain_text_once():
-    answer = '{"sub_instructions": [{"text": "Walk out.", "landmarks": ["bedroom"]}]}'
-    client = FakeClient(answer, answer, reject_json=True)
-    backend = fake(client)
-    assert backend.forward(FORWARD).sub_instructions[0].landmarks == ("bedroom",)
-    assert backend.forward(FORWARD).sub_instructions[0].text == "Walk out."
-    assert ["response_format" in r for r in client.requests] == [True, False, False]
+def test_429_waits_its_retry_after_and_5xx_and_bad_bodies_are_retried(scripted):
+    waits: list[float] = []
+    scripted.script(
+        scripted.Reply(429, {"error": {"message": "slow down"}}, {"Retry-After": "0.2"}),
+        scripted.Reply(503, {"error": {"message": "overloaded"}}),
+        scripted.Reply(200, "this is not json"),
+        scripted.Reply(200, json.dumps(scripted.completion(GOOD_NOW).body), truncate=True),
+        GOOD_NOW,
+    )
+    b = backend(scripted.url, structured="off", attempts=5)
+    b.endpoint.sleep = waits.append
+    call = Call()
+    assert b.now(NOW, call).choice == 0
+    assert call.tries == 5 and call.model_calls == 1
+    assert waits[0] == pytest.approx(0.2)  # the server's Retry-After, not the back-off
+    assert waits[1:] == pytest.approx([0.02, 0.04, 0.08])  # the back-off, doubling
 
 
-def test_images_are_sent_as_jpeg_data_urls_only_when_asked():
+def test_retries_stop_at_the_attempts_and_name_the_last_failure(scripted):
+    scripted.script(*[scripted.Reply(500, {"error": {"message": "boom"}})] * 3)
+    b = backend(scripted.url, structured="off")
+    b.endpoint.sleep = lambda s: None
+    with pytest.raises(RuntimeError, match=r"now: 3 attempt\(s\) failed, the last: server error \(500\)"):
+        b.now(NOW, Call())
+
+
+def test_a_call_never_outlives_its_deadline(scripted):
+    scripted.script(scripted.Reply(200, scripted.completion(GOOD_NOW).body, delay_s=3.0), GOOD_NOW)
+    b = backend(scripted.url, structured="off", attempts=3)
+    import time
+
+    call = Call(deadline=time.monotonic() + 1.5)
+    with pytest.raises(DeadlineExpired, match="its deadline came"):
+        b.now(NOW, call)
+    assert call.tries == 1  # the first try was cut at the deadline; no second one started
+    _, record = call_stage("now", b, lambda c: b.now(NOW, c), lambda e: "fallback", deadline=time.monotonic())
+    assert record["fallback"] and record["timed_out"]
+
+
+@pytest.mark.parametrize(
+    ("status", "message"),
+    [(401, "refused the API key \\(401\\): set the key in \\$OPENAI_API_KEY"), (404, "not found \\(404\\)")],
+)
+def test_a_wrong_key_or_model_is_final_at_once(scripted, status, message):
+    scripted.script(scripted.Reply(status, {"error": {"message": "no"}}))
+    with pytest.raises(EndpointError, match=message):
+        backend(scripted.url, structured="off").now(NOW, Call())
+    assert len(scripted.requests) == 1
+
+
+def test_an_unreachable_endpoint_fails_the_preflight_in_one_line():
+    nobody = f"http://127.0.0.1:{free_port()}/v1"
+    with pytest.raises(EndpointError, match=f"model 'gemma-3-270m' at {nobody} cannot be reached"):
+        backend(nobody).preflight()
+
+
+def test_views_go_as_image_parts_of_one_message_and_captions_come_from_one_call(scripted):
     image = np.zeros((480, 640, 3), np.uint8)
-    image[..., 0] = 255
-    cands = tuple(Candidate(k, 0.0, "ahead", 1.0, f"view {k}", image=image if k else None) for k in range(2))
-    req = NowRequest("Go ahead.", (), cands)
-    good = '{"thought": "", "distance_m": 1, "choice": 1, "complete": true}'
-    client = FakeClient(good, good)
-    fake(client).now(req)
-    assert isinstance(client.requests[0]["messages"][1]["content"], str)  # text-only by default
-    fake(client, images=True, image_size=64, image_detail="low").now(req)
-    content = client.requests[1]["messages"][1]["content"]
-    images = [p for p in content if p["type"] == "image_url"]
-    assert len(images) == 1 and images[0]["image_url"]["detail"] == "low"
-    assert images[0]["image_url"]["url"].startswith("data:image/jpeg;base64,")
+    cands = tuple(Candidate(k, 0.0, "ahead", 1.0, f"view {k}", image=image) for k in range(3))
+    scripted.script(GOOD_NOW, GOOD_NOW, '{"captions": ["a red sofa", "a door", "a sink"]}')
+    backend(scripted.url, structured="off").now(replace(NOW, candidates=cands), Call())
+    assert isinstance(scripted.requests[0]["messages"][1]["content"], str)  # text-only by default
+    with_images = backend(scripted.url, structured="off", images=True, image_size=64)
+    with_images.now(replace(NOW, candidates=cands), Call())
+    parts = scripted.requests[1]["messages"][1]["content"]
+    images = [p for p in parts if p["type"] == "image_url"]
+    assert len(images) == 3 and images[0]["image_url"]["url"].startswith("data:image/jpeg;base64,")
+    call = Call()
+    captions = with_images.describe(
+        [(image, "ahead", 1.0), (image, "left", 2.0), (image, "right", 3.0)], call
+    )
+    assert captions == ("a red sofa", "a door", "a sink") and call.model_calls == 1
+    parts = scripted.requests[2]["messages"][1]["content"]
+    assert [p["type"] for p in parts].count("image_url") == 3
+    assert "View 1: left, 2.0 m away" in parts[0]["text"]
 
 
 def test_the_model_comes_from_the_environment(monkeypatch):
     monkeypatch.delenv("TSNAV_OPENAI_MODEL", raising=False)
-    pytest.importorskip("openai")
-    from tsnav.llm.openai_backend import OpenAIBackend
-
     with pytest.raises(ValueError, match="TSNAV_OPENAI_MODEL"):
-        OpenAIBackend(client=FakeClient())
+        OpenAIBackend(LLMConfig())
     monkeypatch.setenv("TSNAV_OPENAI_MODEL", "from-env")
-    assert OpenAIBackend(client=FakeClient()).model == "from-env"
-    assert os.environ["TSNAV_OPENAI_MODEL"] == "from-env"
-
-
-def test_a_caption_is_plain_text_with_the_view_as_a_data_url():
-    view = np.full((224, 224, 3), 90, np.uint8)
-    client = FakeClient("  A white fridge\n and a doorway  into a kitchen. ", "", "a sofa")
-    backend = fake(client, images=True, image_size=64, image_detail="high")
-    assert backend.describe(view, "slightly left", 2.43, max_tokens=40) == (
-        "A white fridge and a doorway into a kitchen."
-    )
-    sent = client.requests[0]
-    assert "response_format" not in sent and sent["max_tokens"] == 40  # never JSON mode for a caption
-    text, image = sent["messages"][1]["content"]
-    assert "slightly left" in text["text"] and "2.4 m" in text["text"]
-    assert image["image_url"]["detail"] == "high"
-    assert image["image_url"]["url"].startswith("data:image/jpeg;base64,")
-    assert (backend.last_calls, backend.last_input_tokens, backend.last_output_tokens) == (1, 100, 20)
-    assert backend.prompt_id("describe").startswith("describe@")
-    with pytest.raises(SchemaError, match="caption is empty"):
-        backend.describe(view, "ahead", 1.0)
-    assert fake(client).describe(view, "ahead", 1.0) == "a sofa"
-    assert isinstance(client.requests[2]["messages"][1]["content"], str)  # text only unless images is on
-    assert client.requests[2]["max_tokens"] == 512  # the backend's own limit by default
+    assert OpenAIBackend(LLMConfig()).model == "from-env"

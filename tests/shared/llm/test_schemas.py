@@ -1,14 +1,17 @@
+import json
+
 import pytest
 
-from tsnav.protocol import HERE
 from tsnav.llm.schemas import (
-    JSON_SCHEMAS,
     SchemaError,
+    answer_schema,
     extract_json,
     parse_backward,
+    parse_captions,
     parse_forward,
     parse_now,
 )
+from tsnav.protocol import HERE
 
 
 def test_json_is_found_in_prose_and_fences():
@@ -67,4 +70,28 @@ def test_now_and_backward_good_answers():
         parse_backward(
             {"followed_in_order": "yes", "missed": "", "decision": "fly", "confidence": 4, "reasoning": ""}
         )
-    assert set(JSON_SCHEMAS) == {"forward", "now", "backward"}
+
+
+@pytest.mark.parametrize("stage", ["forward", "now", "backward", "describe"])
+def test_answer_schemas_require_every_property_and_allow_no_other(stage):
+    for dialect in ("strict", "full"):
+        schema = answer_schema(stage, 3, dialect)
+        objects = [schema, *(p.get("items", {}) for p in schema["properties"].values())]
+        for obj in (o for o in objects if o.get("type") == "object"):
+            assert obj["additionalProperties"] is False and obj["required"] == list(obj["properties"])
+    bounds = ("maxLength", "minimum", "maximum", "minItems", "maxItems")
+    assert not any(b in json.dumps(answer_schema(stage, 3, "strict")) for b in bounds)  # OpenAI's subset
+
+
+def test_the_look_now_schema_offers_only_the_candidates_and_stay():
+    assert answer_schema("now", 2)["properties"]["choice"] == {"enum": [0, 1, -1]}
+    with pytest.raises(ValueError, match="at least one candidate"):
+        answer_schema("now", 0)
+
+
+def test_captions_are_one_per_view():
+    assert parse_captions({"captions": [" a  red\nsofa ", "a door"]}, 2) == ("a red sofa", "a door")
+    with pytest.raises(SchemaError, match="exactly 3"):
+        parse_captions({"captions": ["a", "b"]}, 3)
+    with pytest.raises(SchemaError, match=r"captions\[1\]"):
+        parse_captions({"captions": ["a", " "]}, 2)
