@@ -207,9 +207,15 @@ class Engine:
     def __init__(self, spec: EngineSpec, label: str):
         self.spec, self.label = spec, label
         self.lines: deque[str] = deque(maxlen=40)
-        # fork+exec with no Python in between, and before this process opens its Zenoh session
+        # fork+exec with no Python in between, and before this process opens its Zenoh session;
+        # llama.cpp's OpenMP threads spin while they wait, which beside the sim and the services on a
+        # small machine slowed completions tens of times: passive waiting yields the cores
         self.proc = subprocess.Popen(
-            spec.argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+            spec.argv,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            env={"OMP_WAIT_POLICY": "PASSIVE", **os.environ},
         )
         self.pump = threading.Thread(target=self._pump, name=f"{label}-output", daemon=True)
         self.pump.start()

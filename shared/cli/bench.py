@@ -174,3 +174,40 @@ def waypoints(
         )
     console.print(table)
     _write(result, json_out)
+
+
+@app.command("llm")
+def llm(
+    concurrency: str = typer.Option("1,2,4", "--concurrency", help="Levels to measure, comma-separated."),
+    episodes: int = typer.Option(4, "--episodes", min=1, help="Episodes per level (the first of --split)."),
+    split: str = typer.Option("val_seen", "--split", help="Split the episodes come from."),
+    gguf: str = typer.Option("", "--gguf", help="Model file; default: the packaged Gemma 3 270M."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Episodes per minute of the full protocol through a real local llama.cpp server, at each
+    concurrency (engines, planner and judge workers, episodes at once), against concurrency 1.
+
+    Needs the `llm` extra (pip install -e ".[llm]"). Example: [bold]tsnav bench llm --concurrency 1,2[/]
+    """
+    from tsnav.errors import UserError
+    from tsnav.llm_bench import run_llm_bench
+
+    try:
+        levels = tuple(int(c) for c in concurrency.split(",") if c.strip())
+    except ValueError:
+        raise UserError(f"--concurrency {concurrency!r} must be integers, e.g. 1,2,4") from None
+    if not levels or min(levels) < 1:
+        raise UserError("--concurrency needs levels of at least 1")
+    with console.status("benchmarking") as status:
+        result = run_llm_bench(levels, episodes, split, gguf, say=lambda text: status.update(text))
+    result["machine"] = _machine()
+    table = _figures(f"tsnav bench llm: {episodes} {split} episodes, {result['model']}")
+    for r in result["levels"]:
+        note = f"{r['vs_concurrency_1']:.2f}x concurrency 1" if r["vs_concurrency_1"] else "-"
+        table.add_row(
+            f"concurrency {r['concurrency']}: episodes / minute",
+            f"{r['episodes_per_min']:.2f}",
+            f"{note}; {r['model_calls']} model calls, {r['errors']} errors, {r['wall_s']:.0f} s",
+        )
+    console.print(table)
+    _write(result, json_out)

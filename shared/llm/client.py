@@ -297,7 +297,6 @@ class Endpoint:
             "output_tokens": int(getattr(usage, "completion_tokens", 0) or 0),
         }
 
-
     def _adapted(self, kwargs: dict[str, Any]) -> dict[str, Any]:
         out = {self._renamed.get(k, k): v for k, v in kwargs.items() if k not in self._dropped}
         return out

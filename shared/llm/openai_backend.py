@@ -218,7 +218,9 @@ class OpenAIBackend(Backend):
             return parse(extract_json(text))
         except SchemaError as exc:
             if call.tries >= self.llm.attempts:
-                raise SchemaError(f"{exc} (the answer was cut at the token limit)" if cut else str(exc)) from exc
+                raise SchemaError(
+                    f"{exc} (the answer was cut at the token limit)" if cut else str(exc)
+                ) from exc
             why = "it was cut off at the token limit: answer again, much shorter" if cut else f"{exc}"
             messages = [
                 *messages,

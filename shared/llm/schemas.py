@@ -56,7 +56,7 @@ def extract_json(text: str) -> dict[str, Any]:
     its strings are the decoder's business, not a count's."""
     if not isinstance(text, str) or not text.strip():
         raise SchemaError("the answer is empty")
-    decoder = json.JSONDecoder()
+    decoder = json.JSONDecoder(strict=False)  # a raw newline inside a string is a model's, not an error
     start = text.find("{")
     while start >= 0:
         try:
@@ -136,6 +136,9 @@ def parse_backward(answer: dict[str, Any]) -> BackwardAnswer:
 
 MAX_DISTANCE_M = 100.0  # a landmark estimated farther than this is not in a house
 DIALECTS = ("strict", "full")
+# the distances a grammar-constrained server may answer: llama.cpp's schema grammars bound no number,
+# so a range is written as the values in it; finer near the audit's 1.5 m threshold, where it matters
+GRAMMAR_DISTANCES_M = (0, 0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4, 5, 6, 7, 8, 10, 12, 15, 20, 30, 50, 100)
 
 
 def _string(full: bool, max_length: int) -> dict[str, Any]:
@@ -177,17 +180,33 @@ def answer_schema(stage: str, options: int = 0, dialect: str = "strict") -> dict
     if stage == "now":
         if options < 1:
             raise ValueError("a look-now schema needs at least one candidate")
-        distance: dict[str, Any] = {"type": "number"}
-        if full:
-            distance.update(minimum=0, maximum=MAX_DISTANCE_M)
-        return _object(
-            {
-                "thought": _string(full, 200),
-                "distance_m": distance,
-                "choice": {"enum": [*range(options), HERE]},
-                "complete": {"type": "boolean"},
-            }
-        )
+        if not full:
+            return _object(
+                {
+                    "thought": {"type": "string"},
+                    "distance_m": {"type": "number"},
+                    "choice": {"enum": [*range(options), HERE]},
+                    "complete": {"type": "boolean"},
+                }
+            )
+
+        # a grammar holds what the strict subset cannot: a distance in range, and a stay that completes
+        def answer(choice: dict[str, Any], complete: dict[str, Any]) -> dict[str, Any]:
+            return _object(
+                {
+                    "thought": _string(True, 200),
+                    "distance_m": {"enum": list(GRAMMAR_DISTANCES_M)},
+                    "choice": choice,
+                    "complete": complete,
+                }
+            )
+
+        return {
+            "anyOf": [
+                answer({"enum": list(range(options))}, {"type": "boolean"}),
+                answer({"const": HERE}, {"const": True}),
+            ]
+        }
     if stage == "backward":
         confidence: dict[str, Any] = {"type": "integer"}
         if full:

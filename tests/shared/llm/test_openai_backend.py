@@ -121,9 +121,10 @@ def test_auto_probes_once_and_falls_to_the_mode_the_server_honours(scripted, tmp
     b.now(replace(NOW, history=()), Call())
     formats = [r.get("response_format", {}).get("type") for r in scripted.requests]
     assert formats == ["json_schema", "json_object", "json_object", "json_object"]  # probed once
-    schema = scripted.requests[2]["response_format"]["schema"]
-    assert schema["properties"]["choice"] == {"enum": [0, 1, 2, -1]}  # only the offered candidates
-    assert schema["properties"]["thought"]["maxLength"] == 200 and schema["additionalProperties"] is False
+    move, stay = scripted.requests[2]["response_format"]["schema"]["anyOf"]
+    assert move["properties"]["choice"] == {"enum": [0, 1, 2]}  # only the offered candidates
+    assert (stay["properties"]["choice"], stay["properties"]["complete"]) == ({"const": -1}, {"const": True})
+    assert move["properties"]["thought"]["maxLength"] == 200 and move["additionalProperties"] is False
     replayed = backend(f"http://127.0.0.1:{free_port()}/v1", cache=ResponseCache(tmp_path, "replay"))
     assert replayed.preflight() == {"model": "gemma-3-270m", "structured": "json_object", "replay": True}
 

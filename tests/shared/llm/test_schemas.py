@@ -76,7 +76,8 @@ def test_now_and_backward_good_answers():
 def test_answer_schemas_require_every_property_and_allow_no_other(stage):
     for dialect in ("strict", "full"):
         schema = answer_schema(stage, 3, dialect)
-        objects = [schema, *(p.get("items", {}) for p in schema["properties"].values())]
+        roots = schema.get("anyOf", [schema])
+        objects = [*roots, *(p.get("items", {}) for r in roots for p in r["properties"].values())]
         for obj in (o for o in objects if o.get("type") == "object"):
             assert obj["additionalProperties"] is False and obj["required"] == list(obj["properties"])
     bounds = ("maxLength", "minimum", "maximum", "minItems", "maxItems")
@@ -85,6 +86,11 @@ def test_answer_schemas_require_every_property_and_allow_no_other(stage):
 
 def test_the_look_now_schema_offers_only_the_candidates_and_stay():
     assert answer_schema("now", 2)["properties"]["choice"] == {"enum": [0, 1, -1]}
+    move, stay = answer_schema("now", 2, "full")["anyOf"]  # a grammar also says a stay completes
+    assert move["properties"]["choice"] == {"enum": [0, 1]} and stay["properties"]["complete"] == {
+        "const": True
+    }
+    assert min(move["properties"]["distance_m"]["enum"]) == 0  # llama.cpp grammars bound no number
     with pytest.raises(ValueError, match="at least one candidate"):
         answer_schema("now", 0)
 

@@ -1,0 +1,120 @@
+"""A stateless service's inbox over a real Zenoh router: N requests served at once, a full inbox answered
+`busy` at once, and a request whose client has already given up dropped unserved."""
+
+from __future__ import annotations
+
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+from tsnav import local, protocol
+from tsnav.bus import Expired, NoReply, QueuedService, RemoteError, deadline_of, open_session, request
+from tsnav.config import load
+
+
+class SlowService(QueuedService):
+    """A test double: each request holds a worker for `hold` seconds and counts what it served."""
+
+    name = "slow"
+    hold = 0.6
+
+    def __init__(self, cfg, workers: int, inbox: int):
+        super().__init__(cfg, "slow-1")
+        self.workers, self.inbox = workers, inbox
+        self.served: list[str] = []
+        self.active = self.peak = 0
+        self.lock = threading.Lock()
+
+    def concurrency(self) -> int:
+        return self.workers
+
+    def inbox_size(self) -> int:
+        return self.inbox
+
+    def routes(self, session):
+        def work(msg, deadline):
+            with self.lock:
+                self.active += 1
+                self.peak = max(self.peak, self.active)
+            time.sleep(self.hold)
+            with self.lock:
+                self.active -= 1
+                self.served.append(msg["tag"])
+            return {
+                "tag": msg["tag"],
+                "deadline_left": None if deadline is None else deadline - time.monotonic(),
+            }
+
+        return {protocol.service_key(self.cfg.bus.namespace, "slow", "work"): work}
+
+
+@pytest.fixture
+def bus():
+    system = local.start([], "bus")
+    cfg = load(flags={"bus.connect": (system.endpoint,), "bus.namespace": system.namespace}, env={})
+    session = open_session(cfg.bus)
+    yield cfg, session, protocol.service_key(system.namespace, "slow", "work")
+    session.close()
+    local.stop(system)
+
+
+def serve(cfg, workers: int, inbox: int) -> SlowService:
+    service = SlowService(cfg, workers, inbox)
+    service.session = open_session(cfg.bus)
+    service.start(service.session)
+    time.sleep(0.5)  # the queryable's declaration reaches the router
+    return service
+
+
+def stop(service: SlowService) -> None:
+    service.stopping.set()
+    service.stop()
+    service.session.close()
+
+
+def test_two_workers_serve_two_at_once_and_a_full_inbox_is_busy(bus):
+    cfg, session, key = bus
+    service = serve(cfg, workers=2, inbox=1)
+    try:
+
+        def ask(tag: str):
+            try:
+                return request(session, key, 10, tag=tag)["tag"]
+            except RemoteError as exc:
+                return exc.code
+
+        with ThreadPoolExecutor(5) as pool:
+            answers = list(pool.map(ask, [f"r{k}" for k in range(5)]))
+        # two served at once, one waited in the inbox, the rest answered busy without waiting
+        assert service.peak == 2 and answers.count("busy") >= 2
+        assert sorted(a for a in answers if a != "busy") == sorted(service.served)
+        assert 2 <= len(service.served) <= 3
+    finally:
+        stop(service)
+
+
+def test_a_request_whose_client_gave_up_is_not_served(bus):
+    cfg, session, key = bus
+    service = serve(cfg, workers=1, inbox=4)
+    try:
+        first = threading.Thread(target=lambda: request(session, key, 10, tag="first"))
+        first.start()
+        time.sleep(0.1)  # "first" holds the only worker
+        with pytest.raises(NoReply):
+            request(session, key, 0.3, tag="impatient")  # waits in the inbox past its deadline
+        first.join()
+        time.sleep(SlowService.hold + 0.3)
+        assert service.served == ["first"]  # the impatient one was dropped unserved
+    finally:
+        stop(service)
+
+
+def test_deadlines_leave_a_margin_to_reply_and_expire():
+    now = time.monotonic()
+    assert deadline_of({}, now) is None and deadline_of({"deadline_s": "soon"}, now) is None
+    assert deadline_of({"deadline_s": 10.0}, now) == pytest.approx(now + 8.0)  # 2 s to send the reply
+    assert deadline_of({"deadline_s": 1.0}, now) == pytest.approx(now + 0.5)
+    with pytest.raises(Expired, match="stopped waiting"):
+        deadline_of({"deadline_s": 1.0}, now - 2.0)
