@@ -18,6 +18,7 @@ from tsnav.errors import UserError
 
 RATES = ("nDTW", "OSR", "SR", "SPL", "SDTW")
 PLOTTED = ("SR", "SPL", "nDTW")
+STAGE_ORDER = {"forward": 0, "now": 1, "backward": 2}
 COLOURS = ((200, 120, 40), (60, 160, 60), (40, 90, 200))  # BGR per plotted metric
 
 
@@ -76,6 +77,7 @@ def markdown(runs: list[Run]) -> str:
             ),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", *model_table(runs)]
     datasets = sorted({str(r.run.get("dataset")) for r in runs})
     lines.append("")
     lines.append(
@@ -84,6 +86,46 @@ def markdown(runs: list[Run]) -> str:
         + "."
     )
     return "\n".join(lines) + "\n"
+
+
+def _reasoner(run: dict[str, Any]) -> str:
+    """Backend and model as the paper's Table 5 names them: "openai gpt-4o", "rules", "openai + rules"."""
+    llm = run.get("llm") or {}
+    names = []
+    backends = run.get("backends") or {}
+    for stage, backend in sorted(backends.items(), key=lambda kv: STAGE_ORDER.get(kv[0], 9)):
+        model = (llm.get(stage) or {}).get("model") or (run.get("model") if backend != "rules" else None)
+        names.append(f"{backend} {model}" if model else backend)
+    return " + ".join(dict.fromkeys(names)) or "?"
+
+
+def model_table(runs: list[Run]) -> list[str]:
+    """The paper's Table 5 for these runs: who reasons, how well, and what it costs per step and episode."""
+    lines = [
+        "| run | backend and model | SR | SPL | calls / step | tokens / episode | $ / episode | s / step |",
+        "|" + "|".join(["---"] * 8) + "|",
+    ]
+    for r in runs:
+        s = r.stats
+        if not s.get("episodes") or r.run.get("agent", "three-step") != "three-step":
+            continue
+        tokens = s.get("input_tokens_per_episode", 0) + s.get("output_tokens_per_episode", 0)
+        cost = s.get("cost_usd_per_episode")
+        steps = s.get("decisions_per_episode") or 0
+        calls = s.get("model_calls_per_step")  # absent from runs made before calls were counted
+        per_step = s.get("wall_s_per_step", s.get("wall_s_per_episode", 0) / steps if steps else 0.0)
+        cells = [
+            r.label,
+            _reasoner(r.run),
+            f"{100 * s['SR']:.1f}",
+            f"{100 * s['SPL']:.1f}",
+            "-" if calls is None else f"{calls:.2f}",
+            f"{tokens:.0f}",
+            "-" if cost is None else f"{cost:.4f}",
+            f"{per_step:.2f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
 
 
 def bar_chart(runs: list[Run], path: Path) -> None:

@@ -72,3 +72,27 @@ def test_an_unfinished_folder_is_refused(tmp_path):
     (d / "run.json").write_text("{}")
     with pytest.raises(UserError, match=r"stats\.json is missing"):
         read_run(d)
+
+
+def test_the_model_table_names_backends_models_and_costs_like_the_papers_table_5(tmp_path):
+    run = {
+        "split": "val_unseen",
+        "dataset": "d",
+        "agent": "three-step",
+        "stages": "forward,now,backward",
+        "backends": {"forward": "openai", "now": "openai", "backward": "rules"},
+        "llm": {"forward": {"model": "gpt-4o"}, "now": {"model": "gpt-4o"}, "backward": {"model": None}},
+    }
+    usage = {
+        "decisions_per_episode": 10.0,
+        "model_calls_per_step": 1.25,
+        "input_tokens_per_episode": 9000.0,
+        "output_tokens_per_episode": 1000.0,
+        "cost_usd_per_episode": 0.0325,
+        "wall_s_per_step": 2.5,
+    }
+    paid = read_run(folder(tmp_path, "paid", run, {**STATS, **usage}))
+    unpriced = read_run(folder(tmp_path, "unpriced", run, {**STATS, **usage, "cost_usd_per_episode": None}))
+    rows = [line for line in markdown([paid, unpriced]).splitlines() if "openai gpt-4o + rules" in line]
+    assert rows[0].endswith("| openai gpt-4o + rules | 61.5 | 50.0 | 1.25 | 10000 | 0.0325 | 2.50 |")
+    assert rows[1].endswith("| 1.25 | 10000 | - | 2.50 |")  # no price: unknown, not zero
