@@ -25,8 +25,8 @@ from tsnav.navigator.system import system_for_run
 
 ALIAS = "gemma-3-270m"
 BUDGETS = (  # short episodes that still plan, decide and audit (as the CI test of this path)
-    "nav.max_steps=3",
-    "nav.steps_per_sub_goal=1",
+    "nav.max_steps=2",
+    "nav.steps_per_sub_goal=0",
     "nav.max_subgoal_steps=1",
     "nav.max_subgoal_decisions=2",
     "nav.max_look_arounds=1",

@@ -20,17 +20,18 @@ from tsnav.local import free_port
 
 pytestmark = pytest.mark.slow
 EPISODES = 3
-BUDGETS = [  # short episodes that still plan, decide and audit
-    "nav.max_steps=3",
-    "nav.steps_per_sub_goal=1",
+BUDGETS = [  # two decisions an episode, each audited: a plan, look now and look backward, in minutes
+    "nav.max_steps=2",
+    "nav.steps_per_sub_goal=0",
     "nav.max_subgoal_steps=1",
     "nav.max_subgoal_decisions=2",
     "nav.max_look_arounds=1",
     "nav.max_backtracks=1",
     "nav.max_stays=1",
 ]
-# what differs between a run and its replay by definition: time, and calls answered vs replayed
-BOOKKEEPING = ("wall_s", "latency_ms", "model_calls", "cache_hits")
+# what differs between a run and its replay by definition: time, calls answered vs replayed, and what
+# they cost (a replay spends nothing; the recording's price is unknown for a model without one)
+BOOKKEEPING = ("wall_s", "latency_ms", "model_calls", "cache_hits", "cost_usd")
 
 
 def tsnav_eval(out: Path, *args: str) -> subprocess.CompletedProcess:
@@ -80,7 +81,7 @@ def test_the_full_protocol_runs_on_a_real_model_and_replays_exactly(llama_server
     replayed = records(tmp_path / "replay")
     for episode, rec in recorded.items():
         twin = replayed[episode]
-        assert twin["model_calls"] == 0 and twin["cache_hits"] == rec["model_calls"]
+        assert twin["model_calls"] == 0 and twin["cache_hits"] == rec["model_calls"] and twin["cost_usd"] == 0
         assert {k: v for k, v in twin.items() if k not in BOOKKEEPING} == {
             k: v for k, v in rec.items() if k not in BOOKKEEPING
         }

@@ -89,7 +89,7 @@ def test_resume_after_a_crash_ends_with_the_stats_of_an_uninterrupted_run(tmp_pa
 
     resumed = evaluate(services, episodes, cut, CFG, runner=counting)
     assert len(ran) == 2 and episodes[0].episode_id not in ran
-    timing = ("wall_s_per_episode", "latency_ms_per_episode")
+    timing = ("wall_s_per_episode", "wall_s_per_step", "latency_ms_per_episode")
     assert {k: v for k, v in resumed.items() if k not in timing} == {
         k: v for k, v in whole.items() if k not in timing
     }
