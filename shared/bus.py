@@ -30,7 +30,6 @@ log = logging.getLogger("tsnav.bus")
 Handler = Callable[[dict[str, Any]], dict[str, Any]]
 # a stateless service's handler: the request map and the monotonic time its answer is due by (or None)
 DeadlineHandler = Callable[[dict[str, Any], float | None], dict[str, Any]]
-REPLY_MARGIN_S = 2.0  # a handler's deadline comes this long before its client stops waiting
 
 
 class Expired(Exception):
@@ -168,7 +167,7 @@ def deadline_of(msg: dict[str, Any], arrived: float) -> float | None:
     late = time.monotonic() - (arrived + wait)
     if late > 0:
         raise Expired(f"its client stopped waiting {late:.1f} s ago (deadline_s {wait:g})")
-    return arrived + max(wait - REPLY_MARGIN_S, wait / 2)
+    return arrived + max(wait - protocol.REPLY_MARGIN_S, wait / 2)
 
 
 class QueuedService(Service):

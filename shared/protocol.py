@@ -46,6 +46,10 @@ NO_EPISODE = "no_episode"  # act/observe before reset
 INTERNAL = "internal"  # the service failed; it keeps serving
 BUSY = "busy"  # every worker is busy and the inbox is full: ask again after a short wait
 
+# a stateless service's handler must answer this long before its client's `deadline_s` runs out, so
+# that a late answer (a model's fallback) still reaches the client
+REPLY_MARGIN_S = 2.0
+
 
 # ------------------------------------------------------------------------------------------ keys
 def _chunk(value: str | int, what: str) -> str:

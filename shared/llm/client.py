@@ -178,9 +178,10 @@ class Endpoint:
         """The reply's text, and whether the token limit cut it; the call is billed (or credited a cache
         hit). Raises TimeoutError when the deadline comes first, RuntimeError when every attempt failed,
         EndpointError when retrying is futile."""
-        mode = self.structured() if schema is not None else "off"
-        call.structured = mode if schema is not None else call.structured
-        fmt = response_format(mode, stage, schema) if schema is not None else None
+        fmt = None
+        if schema is not None:
+            call.structured = self.structured()
+            fmt = response_format(call.structured, stage, schema)
         limit = max_tokens or self.llm.max_tokens
         kwargs = self._kwargs(messages, limit, fmt)
         settings = {"format": fmt, "max_tokens": limit, "temperature": self.llm.temperature}
@@ -298,8 +299,7 @@ class Endpoint:
         }
 
     def _adapted(self, kwargs: dict[str, Any]) -> dict[str, Any]:
-        out = {self._renamed.get(k, k): v for k, v in kwargs.items() if k not in self._dropped}
-        return out
+        return {self._renamed.get(k, k): v for k, v in kwargs.items() if k not in self._dropped}
 
     def _adapt(self, message: str, sent: dict[str, Any]) -> bool:
         """Learns from a 400 that names a parameter this model refuses; True when there is one to fix."""

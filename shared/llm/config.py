@@ -6,10 +6,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from tsnav.protocol import REPLY_MARGIN_S
+
 STRUCTURED = ("auto", "json_schema", "json_object", "off")
 STAGES = ("forward", "now", "backward", "describe")
 BACKOFF_CAP_S = 20.0  # a wait between two attempts never exceeds this (a 429's Retry-After aside)
-REPLY_MARGIN_S = 2.0  # a service answers (with its fallback) this long before its client gives up
 
 
 def _help(text: str, default: Any) -> Any:

@@ -16,19 +16,11 @@ from pathlib import Path
 
 import pytest
 
+from tsnav.llm_bench import BUDGETS  # two audited decisions an episode: every stage, in minutes
 from tsnav.local import free_port
 
 pytestmark = pytest.mark.slow
 EPISODES = 3
-BUDGETS = [  # two decisions an episode, each audited: a plan, look now and look backward, in minutes
-    "nav.max_steps=2",
-    "nav.steps_per_sub_goal=0",
-    "nav.max_subgoal_steps=1",
-    "nav.max_subgoal_decisions=2",
-    "nav.max_look_arounds=1",
-    "nav.max_backtracks=1",
-    "nav.max_stays=1",
-]
 # what differs between a run and its replay by definition: time, calls answered vs replayed, and what
 # they cost (a replay spends nothing; the recording's price is unknown for a model without one)
 BOOKKEEPING = ("wall_s", "latency_ms", "model_calls", "cache_hits", "cost_usd")
