@@ -13,7 +13,7 @@ from tsnav.dataset.episodes import load_split
 from tsnav.errors import UserError
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode
-from tsnav.navigator.evaluate import RunFolder, evaluate
+from tsnav.navigator.evaluate import Budget, BudgetSpent, RunFolder, evaluate
 from tsnav.navigator.inprocess import InProcessServices
 
 CFG = NavConfig(max_steps=6)
@@ -147,3 +147,23 @@ def test_episode_metrics_are_those_of_the_executed_path(services, episodes):
     assert record["metrics"]["TL"] == pytest.approx(
         metrics.trajectory_length(metrics.dedupe_path(path)), abs=1e-5
     )
+
+
+def test_a_spent_budget_stops_the_run_cleanly_and_resume_goes_on(tmp_path, services, episodes):
+    def paid(_services, _cfg, ep, worker=0, sink=None):
+        """A test double for a model-backed episode: 3 model calls at $0.01 each, nothing navigated."""
+        m = {k: 0.0 for k in ("TL", "NE", "nDTW", "OSR", "SR", "SPL", "SDTW")}
+        record = {"episode_id": ep.episode_id, "status": "ok", "metrics": m, "decisions": 3}
+        return {**record, "model_calls": 3, "cost_usd": 0.03}, None
+
+    run = {**RUN, "episodes": [e.episode_id for e in episodes]}
+    folder = RunFolder(tmp_path, run, False)
+    with pytest.raises(BudgetSpent, match="made 6 model calls of --max-calls 5"):
+        evaluate(services, episodes, folder, CFG, runner=paid, budget=Budget(max_calls=5))
+    assert folder.done() == {episodes[0].episode_id, episodes[1].episode_id}  # written, none lost
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert stats["model_calls_total"] == 6 and stats["cost_usd_total"] == pytest.approx(0.06)
+    again = RunFolder(tmp_path, run, resume=True)
+    with pytest.raises(BudgetSpent, match=r"spent \$0.0300 of --max-cost-usd 0.02"):
+        evaluate(services, episodes, again, CFG, runner=paid, budget=Budget(max_cost_usd=0.02))
+    assert again.done() == {e.episode_id for e in episodes}  # the third ran, then the budget held
