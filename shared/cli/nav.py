@@ -291,9 +291,8 @@ def evaluate(
         "now": cfg.planner.now_backend,
         "backward": cfg.judge.backend,
     }
-    label = "-".join(
-        ["rules" if set(backends.values()) == {"rules"} else "mixed", cfg.nav.stages.replace(",", "+")]
-    )
+    used = set(backends.values())
+    label = "-".join([used.pop() if len(used) == 1 else "mixed", cfg.nav.stages.replace(",", "+")])
     if agent != "three-step":
         label = agent
     folder_path = out or Path("runs") / f"{split}-{label}"

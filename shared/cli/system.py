@@ -51,17 +51,30 @@ def up(
         help="'local': also start the llm service (llama.cpp serving llm.server.gguf, by default Gemma 3 "
         "270M) first, and point the others at it (llm.base_url, llm.model) unless those are set.",
     ),
+    backend: str | None = typer.Option(
+        None,
+        "--backend",
+        help="Reasoner for all three stages: rules or openai (default: the configuration's, and openai "
+        "with --llm local).",
+    ),
 ) -> None:
     """Start the router and the services as processes, stream their logs, restart what dies.
 
     Runs until Ctrl-C, SIGTERM or [bold]tsnav down[/]; then stops every child and exits 0.
 
     Example: [bold]tsnav up --only sim --workers 2 --set bus.namespace=lab[/]
-    or [bold]tsnav up --llm local --set planner.now_backend=openai[/]
+    or [bold]tsnav up --llm local[/] (then [bold]tsnav eval --split val_unseen --backend openai[/])
     """
     from tsnav.config import load
+    from tsnav.errors import UserError
     from tsnav.launcher import UpOptions, run_up
 
+    backend = backend or ("openai" if llm is not None else None)
+    if backend is not None:
+        if backend not in ("rules", "openai"):
+            raise UserError(f"unknown backend {backend!r} (rules, openai)")
+        stages = ("planner.forward_backend", "planner.now_backend", "judge.backend")
+        set_ = [*(f"{key}={backend}" for key in stages), *set_]  # a --set of one stage still wins
     cfg = load(_config_path(config), set_, flags={"sim.workers": workers})
     services = [s.strip() for item in only for s in item.split(",") if s.strip()] if only else []
     opts = UpOptions(

@@ -267,9 +267,9 @@ def test_parallel_engines_behind_the_proxy_serve_two_completions_at_once(tmp_pat
         local.stop(system)
 
 
-@pytest.mark.slow
-def test_up_with_a_local_llm_comes_up_shows_in_status_and_stops_with_down(tmp_path):
-    needs_llama()
+def start_up(tmp_path, *args: str):
+    """`tsnav up --llm local ARGS` as an operator runs it, on free ports and a namespace of its own:
+    (the process, its output lines as they come, the --set options its clients need, their env)."""
     ns, port, llm_port = f"t{uuid.uuid4().hex[:10]}", local.free_port(), local.free_port()
     ep = f"tcp/127.0.0.1:{port}"
     sets = [
@@ -282,7 +282,7 @@ def test_up_with_a_local_llm_comes_up_shows_in_status_and_stops_with_down(tmp_pa
     env = {k: v for k, v in os.environ.items() if not k.upper().startswith("TSNAV")}
     env.update(XDG_RUNTIME_DIR=str(tmp_path), PYTHONUNBUFFERED="1", COLUMNS="200")
     up = subprocess.Popen(
-        [PY, "-m", "tsnav", "up", "--llm", "local", "--only", "llm", *sets],
+        [PY, "-m", "tsnav", "up", "--llm", "local", *args, *sets],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -290,13 +290,33 @@ def test_up_with_a_local_llm_comes_up_shows_in_status_and_stops_with_down(tmp_pa
         start_new_session=True,
     )
     lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(up.stdout), daemon=True)
-    reader.start()
+    threading.Thread(target=lambda: lines.extend(up.stdout), daemon=True).start()
+    return up, lines, sets, env, llm_port
+
+
+def wait_up(up, lines: list[str], services: int) -> None:
+    deadline = time.monotonic() + 200
+    while not any(f"{services} service(s) up" in line for line in lines):
+        assert up.poll() is None and time.monotonic() < deadline, "".join(lines)
+        time.sleep(0.2)
+
+
+def stop_up(up) -> None:
+    if up.poll() is None:
+        up.terminate()  # up stops its children (each in a process group of its own) first
+        try:
+            up.wait(30)
+        except subprocess.TimeoutExpired:
+            os.killpg(up.pid, signal.SIGKILL)
+            up.wait()
+
+
+@pytest.mark.slow
+def test_up_with_a_local_llm_comes_up_shows_in_status_and_stops_with_down(tmp_path):
+    needs_llama()
+    up, lines, sets, env, llm_port = start_up(tmp_path, "--only", "llm")
     try:
-        deadline = time.monotonic() + 200
-        while not any("1 service(s) up" in line for line in lines):
-            assert up.poll() is None and time.monotonic() < deadline, "".join(lines)
-            time.sleep(0.2)
+        wait_up(up, lines, 1)
         assert core.answers(f"http://127.0.0.1:{llm_port}/v1/models")
         status = subprocess.run(
             [PY, "-m", "tsnav", "status", "--format", "json", *sets],
@@ -314,13 +334,34 @@ def test_up_with_a_local_llm_comes_up_shows_in_status_and_stops_with_down(tmp_pa
         assert not core.answers(f"http://127.0.0.1:{llm_port}/v1/models", timeout=1)
         assert any(line.startswith("[llm]") and "engine: " in line for line in lines)
     finally:
-        if up.poll() is None:
-            up.terminate()  # up stops its children (each in a process group of its own) first
-            try:
-                up.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(up.pid, signal.SIGKILL)
-                up.wait()
+        stop_up(up)
+
+
+@pytest.mark.slow
+def test_eval_with_the_openai_backend_runs_on_the_system_up_started_with_a_local_llm(tmp_path):
+    needs_llama()
+    up, lines, sets, env, _ = start_up(tmp_path)  # every service, their stages on the local model
+    try:
+        wait_up(up, lines, 5)
+        budgets = ["nav.max_steps=2", "nav.steps_per_sub_goal=0", "nav.max_subgoal_steps=1"]
+        out = tmp_path / "run"
+        cmd = [PY, "-m", "tsnav", "eval", "--split", "val_seen", "--episodes", "1", "--backend", "openai"]
+        run = subprocess.run(
+            [*cmd, "--out", str(out), *sets, *(a for b in budgets for a in ("--set", b))],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=600,
+        )
+        assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+        (record,) = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+        assert record["status"] == "ok" and record["model_calls"] >= 3 and record["fallbacks"] == 0
+        served = json.loads((out / "run.json").read_text())["llm"]
+        assert {stage: s["backend"] for stage, s in served.items()} == dict.fromkeys(
+            ("forward", "now", "backward"), "openai"
+        )
+    finally:
+        stop_up(up)
 
 
 def test_up_refuses_an_llm_it_cannot_start(tmp_path):
