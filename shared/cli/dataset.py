@@ -12,7 +12,16 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
-from tsnav.dataset.episodes import SPLITS, data_root, dataset_id, encode_split, load_split, split_path
+from tsnav.dataset.episodes import (
+    GENERATED_SPLITS,
+    HUMAN_SPLITS,
+    SPLITS,
+    data_root,
+    dataset_id,
+    encode_split,
+    load_split,
+    split_path,
+)
 
 app = typer.Typer(help="Build and inspect the benchmark splits.", no_args_is_help=True)
 console = Console()
@@ -25,7 +34,12 @@ class Format(StrEnum):
 
 @app.command("build")
 def build(
-    split: list[str] = typer.Option(list(SPLITS), "--split", "-s", help="Split(s) to build; all by default."),
+    split: list[str] = typer.Option(
+        list(GENERATED_SPLITS),
+        "--split",
+        "-s",
+        help=f"Split(s) to build; all generated ones by default ({', '.join(HUMAN_SPLITS)} only when named).",
+    ),
     out: Path | None = typer.Option(
         None, "--out", "-o", help="Folder for the split files (default: the package's)."
     ),
@@ -35,9 +49,13 @@ def build(
 ) -> None:
     """Generate the splits deterministically from their house seeds.
 
+    The human-written splits (human_dev) are not generated: they are skipped unless named, and a named
+    one is assembled from its annotation file over the source splits in the same folder.
+
     Example: [bold]tsnav dataset build --split val_unseen --check[/]
     """
     from tsnav.dataset.build import build_split
+    from tsnav.dataset.human import build_human_split
     from tsnav.errors import UserError
     from tsnav.services.sim.generator import GENERATOR_VERSION
 
@@ -50,11 +68,19 @@ def build(
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     mismatched = []
     with Progress(console=console) as progress:
+        for name in (s for s in HUMAN_SPLITS if s not in split):
+            progress.console.print(
+                f"{name}: written by hand, not generated; skipped (name it to assemble it)"
+            )
         for name in split:
             task = progress.add_task(name, total=1)
-            episodes = build_split(
-                name, lambda done, total, t=task: progress.update(t, completed=done, total=total)
-            )
+            if name in HUMAN_SPLITS:
+                episodes = build_human_split(name, root)
+                progress.update(task, completed=1)
+            else:
+                episodes = build_split(
+                    name, lambda done, total, t=task: progress.update(t, completed=done, total=total)
+                )
             blob = encode_split(name, episodes, GENERATOR_VERSION)
             path = split_path(name, root)
             if check:
@@ -92,10 +118,12 @@ def show(
             print(json.dumps(e.to_dict()))
         return
     table = Table(title=f"{dataset_id(split)}: {len(episodes)} episodes")
-    for col in ("id", "house", "geodesic", "instruction"):
+    sourced = any(e.source_episode for e in episodes)
+    for col in ("id", *(["source"] if sourced else []), "house", "geodesic", "instruction"):
         table.add_column(col, overflow="fold")
     for e in shown:
-        table.add_row(e.episode_id, str(e.scene), f"{e.geodesic_distance:.1f} m", e.instruction)
+        source = [e.source_episode or "-"] if sourced else []
+        table.add_row(e.episode_id, *source, str(e.scene), f"{e.geodesic_distance:.1f} m", e.instruction)
     console.print(table)
     d = [e.geodesic_distance for e in episodes]
     console.print(f"geodesic distance: mean {sum(d) / len(d):.2f} m, min {min(d):.1f}, max {max(d):.1f}")

@@ -20,7 +20,11 @@ from tsnav.errors import UserError
 
 DATASET_NAME = "tsnav-r2r"
 DATASET_VERSION = "1.0"
-SPLITS = ("train", "val_seen", "val_unseen", "test", "rxr_val_unseen")
+SPLITS = ("train", "val_seen", "val_unseen", "test", "rxr_val_unseen", "human_dev")
+# Splits whose instructions people wrote for paths of generated splits (shared/dataset/human.py): they are
+# assembled from their annotation files, not generated from seeds, so `tsnav dataset build` skips them.
+HUMAN_SPLITS = ("human_dev",)
+GENERATED_SPLITS = tuple(s for s in SPLITS if s not in HUMAN_SPLITS)
 
 
 @dataclass(frozen=True)
@@ -35,11 +39,14 @@ class Episode:
     reference_path: tuple[tuple[float, float], ...]  # dense, about 0.25 m apart, along the nav graph
     instruction: str
     style: str  # "r2r" or "rxr"
-    family: str  # the speaker's phrasing family
+    family: str  # the speaker's phrasing family ("human" for a human-written instruction)
     route: tuple[int, ...]  # nav-graph node ids of the reference path
+    source_episode: str | None = None  # a human split's episode: the generated episode whose path it is
 
     def to_dict(self) -> dict:
         d = asdict(self)
+        if self.source_episode is None:  # generated splits keep their exact bytes
+            del d["source_episode"]
         d["start_position"] = [round(v, 4) for v in self.start_position]
         d["goal_position"] = [round(v, 4) for v in self.goal_position]
         d["reference_path"] = [[round(x, 3), round(y, 3)] for x, y in self.reference_path]
@@ -61,6 +68,7 @@ class Episode:
             style=str(d["style"]),
             family=str(d["family"]),
             route=tuple(int(v) for v in d["route"]),
+            source_episode=None if d.get("source_episode") is None else str(d["source_episode"]),
         )
 
 
@@ -107,6 +115,33 @@ def load_split(split: str, root: Path | None = None) -> list[Episode]:
         return [Episode.from_dict(e) for e in doc["episodes"]]
     except (OSError, EOFError, ValueError, KeyError, TypeError) as exc:
         raise UserError(f"split file {path} is unreadable or malformed: {exc}") from exc
+
+
+def read_ids(path: Path) -> list[str]:
+    """Episode ids from a text file, one per line; blank lines and `#` comments are ignored."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"cannot read episode ids from {path}: {exc}") from exc
+    ids = [line.split("#", 1)[0].strip() for line in lines]
+    ids = [i for i in ids if i]
+    if not ids:
+        raise UserError(f"{path} lists no episode ids (one per line)")
+    return ids
+
+
+def select_episodes(episodes: list[Episode], ids: list[str], split: str) -> list[Episode]:
+    """The episodes with these ids, in the order given; an id the split lacks, or one given twice, is an
+    error (a typo must not quietly shrink an evaluation)."""
+    by_id = {e.episode_id: e for e in episodes}
+    missing = [i for i in ids if i not in by_id]
+    if missing:
+        more = f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+        raise UserError(f"split {split} has no episode {', '.join(map(repr, missing[:3]))}{more}")
+    twice = sorted({i for i in ids if ids.count(i) > 1})
+    if twice:
+        raise UserError(f"episode {twice[0]!r} is listed more than once")
+    return [by_id[i] for i in ids]
 
 
 def find_episode(ref: str, root: Path | None = None) -> Episode:

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from tsnav.dataset.build import SPLIT_SPECS, build_split
-from tsnav.dataset.episodes import SPLITS, dataset_id, encode_split, find_episode, load_split
+from tsnav.dataset.episodes import (
+    GENERATED_SPLITS,
+    SPLITS,
+    dataset_id,
+    encode_split,
+    find_episode,
+    load_split,
+)
 from tsnav.dataset.speaker import SEEN_FAMILIES, UNSEEN_FAMILIES
 from tsnav.errors import UserError
 from tsnav.services.sim.generator import GENERATOR_VERSION, generate_house
@@ -28,6 +35,7 @@ def test_split_sizes(splits):
         "val_unseen": 100,
         "test": 100,
         "rxr_val_unseen": 100,
+        "human_dev": 60,
     }
     assert len({e.scene for e in splits["val_unseen"]}) == 10
     ids = [e.episode_id for s in splits.values() for e in s]
@@ -97,8 +105,8 @@ def test_rebuilding_a_split_is_byte_identical():
     assert dataset_id("val_unseen").startswith("tsnav-r2r-1.0/val_unseen@")
 
 
-def test_split_specs_cover_the_splits():
-    assert set(SPLIT_SPECS) == set(SPLITS)
+def test_split_specs_cover_the_generated_splits():
+    assert set(SPLIT_SPECS) == set(GENERATED_SPLITS)
 
 
 def test_errors_name_the_problem(tmp_path):
