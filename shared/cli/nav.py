@@ -14,10 +14,12 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from tsnav.dataset.episodes import SPLITS
 from tsnav.errors import UserError
 
 console = Console()
 
+SPLIT_HELP = f"One of: {', '.join(SPLITS)}."
 STAGES_HELP = "now | forward,now | forward,now,backward (the full protocol)."
 BACKEND_HELP = "Reasoner for all three stages when this command starts the system: rules or openai."
 CACHE_HELP = "MLLM response cache: off, record, or replay (rerun with zero model calls)."
@@ -240,8 +242,13 @@ def _draw_map(path: Path, scene, executed, ep) -> None:
 
 # ---------------------------------------------------------------------------------------------- eval
 def evaluate(
-    split: str = typer.Option(..., "--split", help="val_seen, val_unseen, test, rxr_val_unseen or train."),
+    split: str = typer.Option(..., "--split", help=SPLIT_HELP),
     episodes: int | None = typer.Option(None, "--episodes", help="Only the first N episodes of the split."),
+    ids_from: Path | None = typer.Option(
+        None,
+        "--ids-from",
+        help="Only the episodes whose ids this file lists (one per line, # comments), in its order.",
+    ),
     stages: str | None = typer.Option(None, "--stages", help=STAGES_HELP),
     backend: str | None = typer.Option(None, "--backend", help=BACKEND_HELP),
     cache: str | None = typer.Option(None, "--cache", help=CACHE_HELP),
@@ -271,7 +278,7 @@ def evaluate(
 
     Example: [bold]tsnav eval --split val_unseen --stages forward,now,backward --out runs/full[/]
     """
-    from tsnav.dataset.episodes import dataset_id, load_split
+    from tsnav.dataset.episodes import dataset_id, load_split, read_ids, select_episodes
     from tsnav.navigator import baselines
     from tsnav.navigator.episode import run_episode
     from tsnav.navigator.evaluate import Budget, BudgetSpent, RunFolder
@@ -282,6 +289,8 @@ def evaluate(
     if agent not in baselines.AGENTS:
         raise UserError(f"unknown agent {agent!r} ({', '.join(baselines.AGENTS)})")
     eps = load_split(split)
+    if ids_from is not None:
+        eps = select_episodes(eps, read_ids(ids_from), split)
     if episodes is not None:
         if episodes < 1:
             raise UserError("--episodes must be at least 1")
