@@ -57,7 +57,6 @@ from tsnav.services.planner.backends.rules_now import (
     after_walking,
     all_landmarks,
     colour_factor,
-    concepts,
     described_bearings,
     described_names,
     destinations,
@@ -71,7 +70,7 @@ from tsnav.services.planner.backends.rules_now import (
 
 RECENT_STEPS = 2
 # rooms a route crosses without naming them: halls, and the living room most houses open onto
-PASSAGES = frozenset({"syn:hallway", "syn:living_room"})
+PASSAGES = ("hallway", "corridor", "living room")
 DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the replay describes
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
@@ -144,7 +143,7 @@ def _strayed(room: str, began_in: str | None, texts: Sequence[str], similarity: 
         began_in is not None
         and similarity(room, began_in) < 0.99
         and not any(similarity(m, room) >= 0.99 for m in named)
-        and not concepts(room).keys & PASSAGES
+        and not any(similarity(room, p) >= 0.99 for p in PASSAGES)
     )
 
 

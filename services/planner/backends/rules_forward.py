@@ -142,6 +142,7 @@ SUBJECTS = frozenset({"you", "you're", "you've", "it", "there", "we", "i"})
 _SENT_END = re.compile(r"[.!?;]+[\"')\]]*$")
 _CLAUSE_PUNCT = re.compile(r"[,:]+[\"')\]]*$|^[-–—]+$")
 _CORE = re.compile(r"^[^a-z0-9']+|[^a-z0-9']+$")
+_POSSESSIVE = re.compile(r"['\u2019]s?$")  # "the bed's foot", "the kids' room": the owner is the landmark
 
 
 def _inflect(base: str) -> set[str]:
@@ -396,7 +397,7 @@ _COUNTS = frozenset({"a", "few", "couple", "of", "several", *_NUMBER_WORDS, *map
 
 def landmarks(clause: str) -> tuple[str, ...]:
     """Room and object nouns of a clause, multi-word first, modifiers kept, in order, deduplicated."""
-    toks = [t for t in (_CORE.sub("", w.lower()) for w in clause.split()) if t]
+    toks = [t for t in (_CORE.sub("", _POSSESSIVE.sub("", w.lower())) for w in clause.split()) if t]
     out: list[str] = []
     seen: set[str] = set()
     for i, n, canon in matches([singular(t) for t in toks]):

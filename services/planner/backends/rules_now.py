@@ -54,7 +54,6 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-from tsnav.dataset.speaker import SYNONYMS
 from tsnav.history import (
     REMEMBERED_RE,
     Step,
@@ -67,8 +66,9 @@ from tsnav.history import (
 )
 from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
 from tsnav.llm.stages import Candidate, NowRequest
+from tsnav.services.planner.backends.lexicon import lexicon
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
-from tsnav.services.planner.backends.vocabulary import COLOURS, ROOM_OBJECTS, ROOMS, phrases, singular
+from tsnav.services.planner.backends.vocabulary import COLOURS, OBJECTS, ROOMS, phrases, singular
 
 Similarity = Callable[[str, str], float]
 
@@ -89,9 +89,6 @@ HEAD_MATCH = 0.6
 
 _ARTICLES = frozenset({"the", "a", "an", "your", "this", "that"})
 _GENERIC_HEADS = frozenset({"room", "area"})
-ROOM_KEYS = frozenset(
-    {"living_room", "kitchen", "dining_room", "bedroom", "bathroom", "office", "hallway", "laundry"}
-)
 _WORD = re.compile(r"[a-z][a-z'-]*")
 
 STOP_WORDS = frozenset(
@@ -158,18 +155,12 @@ _TURN_VERBS = frozenset(
 )
 
 
+_POSSESSIVE = re.compile(r"(?<=[a-z])(?:['\u2019]s|s['\u2019])(?![a-z])")
+
+
 def tokens(text: str) -> list[str]:
-    return _WORD.findall(text.lower())
-
-
-@lru_cache(maxsize=1)
-def _synonym_index() -> dict[tuple[str, ...], frozenset[str]]:
-    index: dict[tuple[str, ...], set[str]] = {}
-    for key, syns in SYNONYMS.items():
-        for phrase in (key.replace("_", " "), *syns):
-            words = tuple(singular(w) for w in tokens(phrase))
-            index.setdefault(words, set()).add(key)
-    return {k: frozenset(v) for k, v in index.items()}
+    """Lower-case words, possessives cut to their owner ("the bed's foot" -> the, bed, foot)."""
+    return _WORD.findall(_POSSESSIVE.sub(lambda m: "s" if m.group(0)[0] == "s" else "", text.lower()))
 
 
 @lru_cache(maxsize=1)
@@ -177,56 +168,152 @@ def _room_phrases() -> frozenset[tuple[str, ...]]:
     return frozenset(tuple(singular(w) for w in r.split()) for r in ROOMS)
 
 
+@lru_cache(maxsize=1)
+def _object_phrases() -> frozenset[tuple[str, ...]]:
+    return frozenset(tuple(singular(w) for w in o.split()) for o in OBJECTS)
+
+
 @dataclass(frozen=True)
 class Concepts:
-    keys: frozenset[str]  # "syn:kitchen", "voc:door"
-    heads: frozenset[str]  # head nouns of the matched spans
+    """What a name means, for matching. Only the head noun's senses say what the thing is ("TV stand" is a
+    stand); a compound's earlier nouns are its modifiers (a TV stand is by the TV, in a kitchen...)."""
+
+    keys: frozenset[str]  # "voc:tv stand" for the phrase itself, "wn:stand.n.04" for its first sense
+    senses: frozenset[str]  # every sense of the head kept by the lexicon, "wn:..."
+    parents: frozenset[str]  # direct, telling hypernyms of every sense ("wn:refrigerator.n.01")
+    ancestors: frozenset[str]  # up to three levels, of every sense
+    parts: frozenset[str]  # part meronyms of the first sense
+    modifiers: frozenset[str]  # first senses of the modifier nouns ("wn:television_receiver.n.01")
+    heads: frozenset[str]  # head words of the matched spans
     colours: frozenset[str]
     room: bool
+    head: tuple[str, ...] = ()  # the head noun's words ("kitchen island")
+    nouns: int = 0  # nouns matched in the phrase
 
 
-@lru_cache(maxsize=4096)
-def concepts(phrase: str) -> Concepts:
-    """What a name means, for matching: synonym keys, vocabulary nouns, head nouns, colours."""
-    raw = tokens(phrase)
-    colours = frozenset("grey" if w == "gray" else w for w in raw if w in COLOURS)
-    words = [singular(w) for w in raw if w not in COLOURS and w not in _ARTICLES]
-    syn, voc = _synonym_index(), phrases()
-    longest = max(len(k) for k in (*syn, *voc))
-    keys: set[str] = set()
-    heads: set[str] = set()
-    room = False
+# place nouns that only say "a part of the house": "dining area" is the dining room, "laundry room" the laundry
+_PLACE_HEADS = ("room", "area", "space")
+_GENERIC_PLACES = frozenset((h,) for h in _PLACE_HEADS)
+
+
+def _senses(span: tuple[str, ...]) -> tuple[str, ...]:
+    """The lexicon's senses of a span; for "X area" or "X room" that WordNet lacks, those of "X room" or
+    "X" when they are places ("dining area" -> dining room, "laundry room" -> laundry)."""
+    lex = lexicon()
+    senses = lex.senses(span)
+    if senses or len(span) < 2 or span[-1] not in _PLACE_HEADS:
+        return senses
+    for alt in ((*span[:-1], "room"), span[:-1]):
+        found = tuple(s for s in lex.senses(alt) if lex.concept(s).room)
+        if found:
+            return found
+    return ()
+
+
+@lru_cache(maxsize=1)
+def _longest_span() -> int:
+    return max(lexicon().max_words, max(len(k) for k in phrases()))
+
+
+def _spans(words: list[str]) -> list[tuple[tuple[str, ...], tuple[str, ...]]]:
+    """(span, its senses) for each lexicon or vocabulary noun in the words, longest first."""
+    voc = phrases()
+    out = []
     i = 0
     while i < len(words):
-        for n in range(min(longest, len(words) - i), 0, -1):
+        for n in range(min(_longest_span(), len(words) - i), 0, -1):
             span = tuple(words[i : i + n])
-            hit = False
-            if span in syn:
-                keys |= {f"syn:{k}" for k in syn[span]}
-                room = room or bool(syn[span] & ROOM_KEYS)
-                hit = True
-            if span in voc:
-                keys.add(f"voc:{voc[span]}")
-                room = room or span in _room_phrases()
-                hit = True
-            if hit:
-                if span[-1] not in _GENERIC_HEADS:
-                    heads.add(span[-1])
+            senses = _senses(span)
+            if senses or span in voc:
+                out.append((span, senses))
                 i += n
                 break
         else:
             i += 1
-    if not keys and words:
-        heads.add(words[-1])
-    return Concepts(frozenset(keys), frozenset(heads), colours, room)
+    return out
+
+
+@lru_cache(maxsize=4096)
+def concepts(phrase: str) -> Concepts:
+    """What a name means, for matching: its lexicon senses, kinds, parts, head words and colours."""
+    lex = lexicon()
+    raw = tokens(phrase)
+    colours = frozenset("grey" if w == "gray" else w for w in raw if w in COLOURS)
+    words = [singular(w) for w in raw if w not in COLOURS and w not in _ARTICLES]
+    spans = _spans(words)
+    if not spans:
+        return Concepts(*(frozenset() for _ in range(6)), frozenset(words[-1:]), colours, False)
+    head, senses = spans[-1]
+    if head in _GENERIC_PLACES:
+        senses = ()  # "the room" is any room: no sense to share with "the living room"
+    first = lex.concept(senses[0]) if senses else None
+    keys = {f"voc:{' '.join(head)}"} | ({f"wn:{first.id}"} if first else set())
+    heads = {span[-1] for span, _ in spans if span[-1] not in _GENERIC_HEADS}
+    return Concepts(
+        keys=frozenset(keys),
+        senses=frozenset(f"wn:{s}" for s in senses),
+        parents=frozenset(f"wn:{p}" for s in senses for p in lex.concept(s).parents),
+        ancestors=frozenset(f"wn:{a}" for s in senses for a in lex.concept(s).ancestors),
+        parts=frozenset(f"wn:{p}" for p in first.parts) if first else frozenset(),
+        modifiers=frozenset(f"wn:{ss[0]}" for _, ss in spans[:-1] if ss),
+        heads=frozenset(heads),
+        colours=colours,
+        # a room by its first sense, unless the stated object nouns say otherwise ("toilet")
+        room=head in _room_phrases() or (first is not None and first.room and head not in _object_phrases()),
+        head=head,
+        nouns=len(spans),
+    )
+
+
+def _shorter_name(a: Concepts, b: Concepts) -> bool:
+    """The landmark names the thing by the last words of its name: "the island" for a kitchen island,
+    "the mat" for a bath mat, "the shower" for a shower cubicle."""
+    n = len(a.head)
+    return a.nouns == 1 and 0 < n < len(b.head) and b.head[-n:] == a.head and a.head not in _GENERIC_PLACES
+
+
+def _same_place(a: Concepts, b: Concepts) -> bool:
+    """ "The dining area" is the dining room: the same words before a bare place noun."""
+    return (
+        len(a.head) > 1
+        and len(b.head) > 1
+        and a.head[-1] in _PLACE_HEADS
+        and b.head[-1] in _PLACE_HEADS
+        and a.head[:-1] == b.head[:-1]
+    )
 
 
 def lexical_similarity(landmark: str, name: str) -> float:
-    """1 for the same concept (synonyms included), HEAD_MATCH for a shared head noun, else 0."""
+    """How surely ``name`` is what ``landmark`` calls for, from the lexicon:
+
+    - 1: the same phrase; a sense shared that is the first of either ("couch" ~ "sofa", "picture" ~
+      "painting"); one a direct kind of the other ("fridge" ~ "refrigerator", "armchair" ~ "chair"); the
+      landmark names a compound's modifier thing ("the TV" for a TV stand; not a room, "kitchen" is no
+      kitchen counter), or the thing by the last words of its name ("the island" for a kitchen island);
+      the same words before a bare place noun ("dining area" ~ "dining room");
+    - HEAD_MATCH: a rarer shared sense, a kind two or three levels apart, a part of the named thing
+      ("headboard" of a bed), or a shared head word ("table" ~ "coffee table" when WordNet lacks one);
+    - else 0.
+    """
     a, b = concepts(landmark), concepts(name)
-    if a.keys & b.keys:
+    if (
+        a.keys & b.keys
+        or a.keys & b.senses
+        or b.keys & a.senses
+        or a.senses & b.parents
+        or b.senses & a.parents
+        or (not a.room and a.keys & b.modifiers)
+        or _shorter_name(a, b)
+        or _same_place(a, b)
+    ):
         return 1.0
-    if a.heads & b.heads:
+    if (
+        a.senses & b.senses
+        or a.senses & b.ancestors
+        or b.senses & a.ancestors
+        or a.keys & b.parts
+        or a.heads & b.heads
+    ):
         return HEAD_MATCH
     return 0.0
 
@@ -633,18 +720,40 @@ def _score(
     return s
 
 
+def _room_kinds(phrase: str) -> frozenset[str]:
+    """The household rooms a room name means ("lounge" -> the living room sense, if WordNet has one)."""
+    c = concepts(phrase)
+    return frozenset(k[3:] for k in c.senses if k[3:] in lexicon().household_rooms)
+
+
+def typical_rooms(name: str) -> frozenset[str]:
+    """The household rooms a described thing suggests: where WordNet puts it or a kind of it (a stove is a
+    kitchen appliance), or the room its compound name starts with ("bathroom sink", "office chair")."""
+    lex = lexicon()
+    c = concepts(name)
+    if c.room:
+        return frozenset()
+    out = set()
+    for key in c.keys | c.senses:
+        if key.startswith("wn:"):
+            out |= lex.rooms_holding(key[3:])
+    for m in c.modifiers:
+        if m[3:] in lex.household_rooms:
+            out.add(m[3:])
+    return frozenset(out)
+
+
 def _room_hint(c: Candidate, room: str) -> tuple[float, str]:
     """(score, reason) for a candidate that shows objects typical of `room` while not yet leading into it
     ("a refrigerator ahead": the kitchen is that way)."""
-    keys = {k[4:] for k in concepts(room).keys if k.startswith("syn:")}
-    if not keys or (c.leads_to is not None and keys & {k[4:] for k in concepts(c.leads_to).keys}):
+    kinds = _room_kinds(room)
+    if not kinds or (c.leads_to is not None and kinds & _room_kinds(c.leads_to)):
         return 0.0, ""
-    if c.room is not None and keys & {k[4:] for k in concepts(c.room).keys}:
+    if c.room is not None and kinds & _room_kinds(c.room):
         return 0.0, ""  # already in it
-    typical = frozenset().union(*(ROOM_OBJECTS.get(k, frozenset()) for k in keys))
     best, why = 0.0, ""
     for o in c.objects:
-        if any(k.startswith("syn:") and k[4:] in typical for k in concepts(o.name).keys):
+        if kinds & typical_rooms(o.name):
             align = max(0.0, math.cos(angle_diff(o.heading, c.heading)))
             value = ROOM_HINT_WEIGHT * align / (1.0 + o.distance / 4.0)
             if value > best:

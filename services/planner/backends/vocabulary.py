@@ -1,8 +1,9 @@
 """Landmark vocabulary of the rules look-forward backend: indoor room and object nouns.
 
-The vocabulary is stated, not learned: the R2R / Matterport3D indoor nouns that human instructions name
-(rooms, structural elements people steer by, furniture and fixtures), plus every tsnav catalogue category
-and its synonyms from ``tsnav.dataset.speaker.SYNONYMS``. Matching is on singular forms (``singular()``) so
+The vocabulary is stated, not learned: the indoor nouns that R2R-style human instructions name (rooms,
+structural elements people steer by, furniture and fixtures), written out below, plus WordNet's household
+nouns that are only nouns (``lexicon.Lexicon.vocabulary``: "sofa", "refrigerator", "bathtub"; not "stop").
+What the nouns mean (synonyms, kinds, parts, room contents) is the lexicon's business. Matching is on singular forms (``singular()``) so
 that "stairs" and the lemmatised FG-R2R token "stair" meet, and multi-word nouns are matched first
 ("living room" before "room", "dining table" before "table").
 """
@@ -12,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from functools import lru_cache
 
-from tsnav.dataset.speaker import SYNONYMS
+from tsnav.services.planner.backends.lexicon import lexicon, singular
 
 ROOMS: tuple[str, ...] = (
     "room",
@@ -317,49 +318,18 @@ MODIFIERS: frozenset[str] = COLOURS | frozenset(
         "floral",
         "potted",
         "framed",
+        "standing",
+        "hanging",
+        "wall-mounted",
     }
 )
-
-_IRREGULAR = {
-    "stairs": "stair",
-    "shelves": "shelf",
-    "bookshelves": "bookshelf",
-    "steps": "step",
-    "children": "child",
-    "men": "man",
-    "women": "woman",
-    "glasses": "glass",
-    "series": "series",
-}
-
-
-def singular(word: str) -> str:
-    """A plain English singular for matching ("stairs" -> "stair", "doors" -> "door")."""
-    w = word.lower()
-    if w in _IRREGULAR:
-        return _IRREGULAR[w]
-    if len(w) > 4 and w.endswith("ies"):
-        return w[:-3] + "y"
-    if len(w) > 4 and w.endswith(("ches", "shes", "xes", "sses")):
-        return w[:-2]
-    if len(w) > 3 and w.endswith("s") and not w.endswith(("ss", "us", "is")):
-        return w[:-1]
-    return w
-
-
-def _catalogue_terms() -> list[str]:
-    out = []
-    for key, syns in SYNONYMS.items():
-        out.append(key.replace("_", " "))
-        out.extend(s.lower() for s in syns)
-    return out
 
 
 @lru_cache(maxsize=1)
 def phrases() -> dict[tuple[str, ...], str]:
     """Singular word tuple -> canonical (singular) phrase, for every vocabulary entry."""
     table: dict[tuple[str, ...], str] = {}
-    for term in (*ROOMS, *OBJECTS, *_catalogue_terms()):
+    for term in (*ROOMS, *OBJECTS, *lexicon().vocabulary):
         key = tuple(singular(w) for w in term.split())
         table[key] = " ".join(key)
     return table
@@ -371,7 +341,7 @@ def max_len() -> int:
 
 
 def vocabulary_size() -> int:
-    """Distinct canonical nouns (rooms + objects + catalogue synonyms)."""
+    """Distinct canonical nouns (rooms + objects + WordNet's household nouns)."""
     return len(set(phrases().values()))
 
 
@@ -405,30 +375,3 @@ def canonical_nouns_in_tokens(tokens: Sequence[str]) -> list[str]:
         if canon not in out:
             out.append(canon)
     return out
-
-
-# Commonsense of where things are (what any instruction follower knows, not this house's layout): the
-# objects that tell a room before its doorway is in view, by the room keys of SYNONYMS.
-ROOM_OBJECTS: dict[str, frozenset[str]] = {
-    "kitchen": frozenset(
-        {
-            "refrigerator",
-            "stove",
-            "kitchen_sink",
-            "kitchen_counter",
-            "dishwasher",
-            "kitchen_island",
-            "microwave",
-        }
-        | {"toaster", "coffee_machine"}
-    ),
-    "bathroom": frozenset({"toilet", "bathroom_sink", "bathtub", "shower", "towel_rack", "bath_mat"}),
-    "bedroom": frozenset({"bed", "nightstand", "wardrobe", "dresser"}),
-    "living_room": frozenset(
-        {"sofa", "armchair", "coffee_table", "tv_stand", "television", "fireplace", "piano"}
-    ),
-    "dining_room": frozenset({"dining_table", "sideboard"}),
-    "office": frozenset({"desk", "office_chair", "filing_cabinet", "monitor"}),
-    "laundry": frozenset({"washing_machine", "dryer", "laundry_basket"}),
-    "hallway": frozenset({"console_table", "coat_rack", "shoe_rack"}),
-}

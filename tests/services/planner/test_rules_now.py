@@ -44,8 +44,28 @@ def ask(text, cands, landmarks=(), history=()):
 def test_synonyms() -> None:
     assert lexical_similarity("fridge", "white refrigerator") == 1.0
     assert lexical_similarity("couch", "blue sofa") == 1.0
-    assert lexical_similarity("lounge", "living room") == 1.0
+    assert lexical_similarity("sitting room", "living room") == 1.0
     assert lexical_similarity("living room", "dining room") == 0.0
+
+
+def test_lexicon_kinds_parts_and_modifiers() -> None:
+    # WordNet's relations, not a table of the benchmark's
+    assert lexical_similarity("chair", "armchair") == 1.0  # an armchair is a chair
+    assert lexical_similarity("lamp", "floor lamp") == 1.0
+    assert lexical_similarity("the TV", "TV stand") == 1.0  # a compound's modifier thing
+    assert lexical_similarity("kitchen", "kitchen counter") < 1.0  # a room is no counter in it
+    assert lexical_similarity("sofa", "chair") == 0.0  # siblings are not the same thing
+    assert lexical_similarity("bed", "dresser") == 0.0
+    assert 0.0 < lexical_similarity("mattress", "bed") < 1.0  # a part of the bed
+
+
+def test_typical_rooms_from_wordnet() -> None:
+    from tsnav.services.planner.backends.rules_now import typical_rooms
+
+    assert "kitchen.n.01" in typical_rooms("stove")  # a kitchen appliance
+    assert "bathroom.n.01" in typical_rooms("bathtub")  # the bathroom's gloss and parts
+    assert "bathroom.n.01" in typical_rooms("bathroom sink")  # the compound's room
+    assert not typical_rooms("kitchen")
 
 
 def test_stop_next_to_fridge_synonym_and_complete() -> None:
@@ -182,10 +202,10 @@ def test_a_turn_then_a_stop_is_not_a_turn_at_a_landmark() -> None:
 def test_objects_typical_of_the_room_to_enter_point_to_it() -> None:
     cands = [
         cand(0, 0, 2.0, [("green sofa", 0, 2.0)], room="living room"),
-        cand(1, -60, 2.0, [("silver refrigerator", -60, 5.0)], room="living room"),
+        cand(1, -60, 2.0, [("silver stove", -60, 5.0)], room="living room"),
     ]
     ans = ask("Enter the kitchen.", cands)
-    assert ans.choice == 1 and "refrigerator" in ans.thought
+    assert ans.choice == 1 and "stove" in ans.thought  # WordNet: a stove is a kitchen appliance
     inside = [cand(0, 0, 2.0, room="kitchen"), cand(1, -60, 2.0, [("white stove", -60, 3.0)], room="kitchen")]
     assert ask("Walk through the kitchen.", inside).choice == 0  # in it: no hint needed, walk on
 
