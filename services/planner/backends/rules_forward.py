@@ -141,6 +141,8 @@ SUBJECTS = frozenset({"you", "you're", "you've", "it", "there", "we", "i"})
 
 _SENT_END = re.compile(r"[.!?;]+[\"')\]]*$")
 _CLAUSE_PUNCT = re.compile(r"[,:]+[\"')\]]*$|^[-–—]+$")
+# nouns that place a landmark rather than name one ("the sink by the far wall", "the lamp in the corner")
+FRAME_NOUNS = frozenset({"wall", "corner", "floor", "ceiling"})
 _CORE = re.compile(r"^[^a-z0-9']+|[^a-z0-9']+$")
 _POSSESSIVE = re.compile(r"['\u2019]s?$")  # "the bed's foot", "the kids' room": the owner is the landmark
 
@@ -409,7 +411,8 @@ def landmarks(clause: str) -> tuple[str, ...]:
         if canon not in seen:
             seen.add(canon)
             out.append(" ".join(toks[k : i + n]))
-    return tuple(out)
+    framed = [m for m in out if singular(m.split()[-1]) not in FRAME_NOUNS]
+    return tuple(framed or out)  # "the sink by the far wall": the sink; "walk along the wall": the wall
 
 
 _START_STATE = re.compile(
