@@ -368,6 +368,14 @@ _DIR_RE = re.compile(
 )
 
 
+# a side named for something passed or kept beside, not for a turn
+_SIDE_OF_PASSING_RE = re.compile(
+    r"\b(?:past|passing|pass|keep|keeping|with|alongside)\b[^,.;]*?\b(?:on|to) (?:your|the) (?:left|right)\b"
+)
+# an explicit turn still wins: "turn left past the sofa"
+_TURN_VERB_RE = re.compile(r"\b(?:turn|turning|veer|bear|hang|take a|make a)\b[^,.;]*?\b(?:left|right|around)\b")
+
+
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None."""
     low = text.lower()
@@ -380,6 +388,10 @@ def direction_of(text: str) -> Direction | None:
     turns = re.findall(r"\bturn(?:ing)?\s+(?:to\s+(?:the|your)\s+)?(left|right)\b", low)
     if len(turns) >= 2 and len(set(turns)) == 1:  # "turn right, turn right": two quarter turns
         return Direction(math.pi, 1.0, "around", _is_bare(low))
+    if _SIDE_OF_PASSING_RE.search(low) and not _TURN_VERB_RE.search(low):
+        # "past the doors on your left", "keeping the table on your right": where things are while the
+        # agent goes on, not a way to turn
+        return Direction(0.0, 0.6, "straight", False)
     for m in _DIR_RE.finditer(low):
         verb, word = m.group(1), re.sub(r"\s+", " ", m.group(2))
         before = low[: m.start(2)].split()[-2:]

@@ -352,3 +352,21 @@ def test_a_turn_when_reaching_a_landmark_is_a_turn_there_not_a_stop() -> None:
     ans = ask("And turn left when you reach the green bed.", at_bed, ["green bed"])
     assert ans.choice == 1 and ans.complete  # the left turn, at the bed
     assert ask("Stop when you reach the green bed.", at_bed, ["green bed"]).choice == HERE
+
+
+def test_a_side_named_for_something_passed_is_no_turn() -> None:
+    from tsnav.services.planner.backends.rules_now import direction_of
+
+    for text in ("Go past the doors on your left.", "Walk down the hall keeping the table on your right."):
+        d = direction_of(text)
+        assert d is not None and d.word == "straight", text
+    assert direction_of("Turn left past the doors on your right.").word == "left"  # the turn still wins
+    assert direction_of("Take the second door on the left.").side  # a goal on that side
+
+
+def test_possessive_and_frame_nouns_leave_the_landmark() -> None:
+    from tsnav.services.planner.backends.rules_forward import landmarks
+
+    assert landmarks("Go to the bed's foot and wait there.") == ("bed",)
+    assert landmarks("Stop at the big red painting on the far wall.") == ("big red painting",)
+    assert landmarks("Walk along the wall.") == ("wall",)  # nothing else to place it by
