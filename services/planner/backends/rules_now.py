@@ -373,7 +373,9 @@ _SIDE_OF_PASSING_RE = re.compile(
     r"\b(?:past|passing|pass|keep|keeping|with|alongside)\b[^,.;]*?\b(?:on|to) (?:your|the) (?:left|right)\b"
 )
 # an explicit turn still wins: "turn left past the sofa"
-_TURN_VERB_RE = re.compile(r"\b(?:turn|turning|veer|bear|hang|take a|make a)\b[^,.;]*?\b(?:left|right|around)\b")
+_TURN_VERB_RE = re.compile(
+    r"\b(?:turn|turning|veer|bear|hang|take a|make a)\b[^,.;]*?\b(?:left|right|around)\b"
+)
 
 
 def direction_of(text: str) -> Direction | None:
@@ -470,6 +472,67 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
         else:
             other.append(mark)
     return enter, leave, other
+
+
+_PASSING = frozenset({"past", "passing", "pass", "beyond"})
+
+# "walk about six metres", "a few steps", "ten feet": a distance to walk
+_NUMBERS = {
+    "a": 1.0,
+    "one": 1.0,
+    "two": 2.0,
+    "three": 3.0,
+    "four": 4.0,
+    "five": 5.0,
+    "six": 6.0,
+    "seven": 7.0,
+    "eight": 8.0,
+    "nine": 9.0,
+    "ten": 10.0,
+    "twelve": 12.0,
+    "fifteen": 15.0,
+    "twenty": 20.0,
+    "a couple of": 2.0,
+    "a few": 3.0,
+    "several": 4.0,
+}
+_UNITS = {
+    "metre": 1.0,
+    "meter": 1.0,
+    "m": 1.0,
+    "foot": 0.3048,
+    "feet": 0.3048,
+    "yard": 0.9144,
+    "step": 0.75,
+    "pace": 0.75,
+}
+_DISTANCE_RE = re.compile(
+    r"\b(\d+(?:\.\d+)?|a couple of|a few|several|a|one|two|three|four|five|six|seven|eight|nine|ten|twelve|fifteen|twenty)"
+    r"\s*(metres|meters|metre|meter|m|feet|foot|yards|yard|steps|step|paces|pace)\b"
+)
+DISTANCE_SLACK = 0.75  # a waypoint step is about this coarse
+
+
+def distance_asked(text: str) -> float | None:
+    """The distance a clause asks to walk, in metres, or None ("about six metres" -> 6.0)."""
+    m = _DISTANCE_RE.search(text.lower())
+    if m is None:
+        return None
+    count = float(m.group(1)) if m.group(1)[0].isdigit() else _NUMBERS[m.group(1)]
+    unit = m.group(2).rstrip("s") if m.group(2) not in ("m",) else "m"
+    return count * _UNITS.get(unit, _UNITS.get(m.group(2), 1.0))
+
+
+def rooms_passed(text: str, rooms: Iterable[str]) -> list[str]:
+    """The rooms the text walks by, not into ("past the office", "pass the next bedroom")."""
+    words = tokens(text)
+    out = []
+    for room in rooms:
+        first = tokens(room)[:1]
+        pos = next((i for i, w in enumerate(words) if first and w == first[0]), None)
+        if pos is not None and set(words[max(0, pos - 3) : pos]) & _PASSING:
+            out.append(room)
+    return out
 
 
 _ARRIVAL = frozenset({"enter", "entering", "into", "inside", "in", "to", "reach", "reaching"})
@@ -821,6 +884,20 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
+    walked = sum(step.metres for step in steps_since_began(request.history))
+    # "walk about six metres (down the corridor)": a distance to cover where no new room or stop decides
+    asked = distance_asked(text)
+    if asked is not None and (
+        (object_marks and stop_like) or any(not same_room(m, here, similarity) for m in enter)
+    ):
+        asked = None
+    if asked is not None and 0 < walked >= asked - DISTANCE_SLACK:
+        return NowAnswer(
+            thought=f"For '{text}' the agent has walked {walked:.1f} m of the {asked:.1f} m asked, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     turn_at = (
         direction is not None
         and direction.word != "straight"
@@ -871,7 +948,10 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     if direction is not None and object_marks and _DEFERRED_RE.search(text.lower()):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
+    passed = rooms_passed(text, mention)
+    mention = [m for m in mention if m not in passed]
     away = [m for m in rooms_left(request.history, text) if not any(same_room(m, e) for e in enter + mention)]
+    away += passed  # "down the hall, past the office": the office is not the way
     arrive = destinations(text, enter)
     scores = [
         _score(
@@ -896,7 +976,11 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         complete = s.is_goal and distance <= REACH_RADIUS
     elif object_marks and at is not None and not enter:
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
-    elif (enter or leave) and not object_marks:
+    elif asked is not None:
+        complete = walked + chosen.distance >= asked - DISTANCE_SLACK
+        distance = max(0.0, asked - walked - chosen.distance)
+    elif (enter or leave) and not (object_marks and stop_like):
+        # "walk past the bed into the bathroom": the room is the goal, the bed only on the way
         complete = s.room_reached
     elif direction is None and not (marks or enter or leave):
         complete = True  # nothing to find or turn ("Proceed."): one step does it

@@ -370,3 +370,32 @@ def test_possessive_and_frame_nouns_leave_the_landmark() -> None:
     assert landmarks("Go to the bed's foot and wait there.") == ("bed",)
     assert landmarks("Stop at the big red painting on the far wall.") == ("big red painting",)
     assert landmarks("Walk along the wall.") == ("wall",)  # nothing else to place it by
+
+
+def test_a_landmark_passed_on_the_way_into_a_room_leaves_the_room_as_the_goal() -> None:
+    into = cand(0, 0, 2.0, [("bed", -40, 1.5)], room="bedroom", leads_to="bathroom")
+    other = cand(1, 90, 2.0, room="bedroom")
+    ans = ask("Walk past the bed into the bathroom.", [into, other])
+    assert ans.choice == 0 and ans.complete  # through the doorway: done, the bed was only on the way
+    stay = ask("Walk past the bed into the bathroom.", [cand(0, 0, 2.0, [("bed", 0, 2.0)], room="bedroom")])
+    assert not stay.complete  # the bed alone does not finish it
+
+
+def test_a_room_walked_past_is_not_the_way() -> None:
+    office = cand(0, 0, 2.0, room="hallway", leads_to="office")
+    hall = cand(1, 20, 2.0, room="hallway")
+    assert ask("Walk to the end of the hall, past the office.", [office, hall]).choice == 1
+    assert ask("Walk to the end of the hall into the office.", [office, hall]).choice == 0
+
+
+def test_a_distance_to_walk_is_walked_before_the_sub_goal_ends() -> None:
+    text = "Walk about six metres down the corridor."
+    began = f"began sub-instruction 2: '{text}'"
+    ahead = [cand(0, 0, 2.0), cand(1, 90, 2.0)]
+    first = ask(text, ahead, history=[began])
+    assert first.choice == 0 and not first.complete and first.distance_m == pytest.approx(4.0)
+    walked = [began, *(f"step {i}: went straight 2.0 m towards 2.0 m ahead in the hallway" for i in (3, 4))]
+    assert ask(text, ahead, history=walked).complete  # 4 m walked and a 2 m step: six
+    done = [*walked, "step 5: went straight 2.0 m towards 2.0 m ahead in the hallway"]
+    here = ask(text, ahead, history=done)
+    assert here.choice == HERE and here.complete
