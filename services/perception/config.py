@@ -16,8 +16,9 @@ class PerceptionConfig:
         "waypoint predictor: learned (CWP-style, shipped weights) or geometric (no weights)", "learned"
     )
     describer: str = _help(
-        "candidate descriptions: semantic (segmentation + depth), tagger (a model over the view), "
-        "mllm (view captions from the [llm] endpoint), none",
+        "candidate descriptions: semantic (the sim's segmentation + depth: privileged), segmenter (a "
+        "per-pixel model over the panorama's RGB-D only), tagger (a model over the view), mllm (view "
+        "captions from the [llm] endpoint), none",
         "semantic",
     )
     view_size: int = _help("width and height of each candidate's view, pixels", 224)

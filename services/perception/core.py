@@ -4,6 +4,10 @@ Request and reply maps are in docs/PROTOCOL.md (perception/candidates). The pano
 before anything runs: the number of views, shapes and dtypes, finite depth, the fields present. A
 bad one is a `malformed` error naming what is wrong.
 
+The `segmenter` describer reads only the panorama's RGB and depth (never its segmentation or labels):
+a small per-pixel model segments the 12 views once per request and each candidate is described from
+that, in the `semantic` describer's words (services/perception/segmenter.py).
+
 The `mllm` describer captions all of a step's candidate views in ONE call to the OpenAI-compatible
 backend (tsnav.llm, the `[llm]` section), within the request's deadline; the reply's `caption_call`
 records it. Captions that fail (endpoint down, timeout, refused, outside the schema) never fail the
@@ -35,7 +39,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("tsnav.perception")
 
 VIEWS = 12
-DESCRIBERS = ("semantic", "tagger", "mllm", "none")
+DESCRIBERS = ("semantic", "segmenter", "tagger", "mllm", "none")
 
 
 def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
@@ -107,6 +111,7 @@ class Perception:
         if self.cfg.describer not in DESCRIBERS:
             raise ValueError(f"unknown describer {self.cfg.describer!r} ({', '.join(DESCRIBERS)})")
         self._tagger = None
+        self._segmenter = None
         self._captioner: OpenAIBackend | None = None
         if self.cfg.describer == "mllm":  # a missing model is a configuration error: refuse to start
             self._captioner = cast("OpenAIBackend", make_backend("openai", self.llm))
@@ -119,6 +124,15 @@ class Perception:
 
             self._tagger = Tagger()
         return self._tagger
+
+    @property
+    def segmenter(self):
+        """The segmenter model, loaded on first use (only the `segmenter` describer needs it)."""
+        if self._segmenter is None:
+            from tsnav.services.perception.segmenter import Segmenter
+
+            self._segmenter = Segmenter(threads=self.cfg.threads)
+        return self._segmenter
 
     @property
     def captioner(self) -> OpenAIBackend:
@@ -175,6 +189,9 @@ class Perception:
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
         waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
+        maps = None
+        if describer == "segmenter" and waypoints:  # one pass over the panorama's RGB-D for all candidates
+            maps = self.segmenter.segment(pano["rgb"], pano["depth"], pano["hfov"])
         out, views = [], []
         for k, w in enumerate(waypoints):
             view = candidate_view(pano["rgb"], w.heading, pano["hfov"], self.cfg.view_size)
@@ -209,7 +226,20 @@ class Perception:
                         for o in seen
                     ],
                 )
-            if describer == "tagger":
+            if maps is not None:
+                from tsnav.services.perception.segmenter import describe_pixels
+
+                text, seen, here, leads = describe_pixels(maps, w.heading, w.distance)
+                cand.update(
+                    description=text,
+                    room=here,
+                    leads_to=leads,
+                    objects=[
+                        {"id": o.id, "name": o.name, "heading": o.heading, "distance": o.distance}
+                        for o in seen
+                    ],
+                )
+            elif describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags
 
                 text, tags, room, leads = describe_with_tags(self.tagger, w.heading, w.distance, view)

@@ -66,3 +66,29 @@ def tagger(
     with console.status("training") as status:
         card = train_tagger(out_dir, epochs, per_house, threads, progress=lambda msg: status.update(str(msg)))
     console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})
+
+
+@app.command("segmenter")
+def segmenter(
+    out_dir: Path | None = typer.Option(
+        None, "--out-dir", help="Where to write the weights (default: the package's)."
+    ),
+    epochs: int | None = typer.Option(None, help="Training epochs (default: the shipped recipe's)."),
+    per_house: int | None = typer.Option(None, help="Panoramas per train house (default: the recipe's)."),
+    threads: int = typer.Option(1, min=1, help="CPU threads."),
+) -> None:
+    """Render RGB-D panoramas with their segmentation in the train houses and train the segmenter
+    describer's per-pixel model (classes, room type, same room, colour).
+
+    With the defaults this reproduces services/perception/segmenter_weights/ (card.json records the
+    recipe, the data, the time it took and per-class IoU on held-out train houses and val_seen houses).
+
+    Example: [bold]tsnav train segmenter --out-dir runs/segmenter[/]
+    """
+    from tsnav.services.perception.segmenter import train_segmenter
+
+    with console.status("training") as status:
+        card = train_segmenter(
+            out_dir, epochs, per_house, threads, progress=lambda msg: status.update(str(msg))
+        )
+    console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})

@@ -1,0 +1,738 @@
+"""The `segmenter` describer: a small per-pixel segmenter over the panorama's RGB-D, and `semantic`'s text.
+
+The `semantic` describer reads the simulator's segmentation and labels (exact identities, colours and
+room ids), a privileged input. This one sees only pixels: the RGB and depth of the panorama's views,
+the same panorama every candidate's view is re-projected from. A U-Net-like CNN labels every pixel
+of each view with
+
+- what it shows: nothing (a door frame, the void), a room surface (floor, wall, ceiling), or one of
+  the catalogue's categories (services/sim/catalogue.py, shared by every split);
+- the type of the room that surface or object belongs to (ROOM_TYPES);
+- whether that room is the one the agent stands in, or another seen through a doorway;
+- for objects, the colour word of the object (from its pixels: the model sees only the image).
+
+`describe_pixels` then builds the same text as `describe.describe` from those maps and the depth:
+objects within ±25° of the candidate's heading (pixels of one category grouped into instances by
+where they stand on the floor), each with its colour when the model is sure of it, its bearing and
+median metric distance; the room the agent is in (its "same room" pixels), or "a doorway into a
+kitchen" when another room fills DOORWAY_SHARE of the window's room pixels. So the reasoner reads it
+unchanged.
+
+Data (train houses only, see tsnav.dataset.build.SPLIT_SPECS): panoramas at nav-graph nodes with a
+random heading, as the tagger's; every other view of each (6 of 12, at a random offset). Labels come
+free from the 128x128 segmentation render (object and room ids, each object's category and colour,
+each room's type; the agent's room is the one whose floor lies around it). Houses 1000-1035 are
+fitted, 1036-1039 held out (checkpoint and threshold choices); val_unseen and test houses are never
+used. Rendered data is cached under ~/.cache/tsnav/segmenter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from scipy import ndimage
+from torch import nn
+from torch.nn import functional as F
+
+from tsnav.services.perception.describe import DOORWAY_SHARE, MAX_OBJECTS, WINDOW, SeenObject, _pixel_geometry
+from tsnav.services.perception.tagger import downsample, round_to_float16
+from tsnav.services.perception.views import heading_word
+from tsnav.services.sim.catalogue import CATALOGUE, COLOURS
+from tsnav.services.sim.house import ROOM_TYPES
+
+WEIGHTS_FILE = "segmenter.pt"
+CARD_FILE = "card.json"
+FORMAT_VERSION = 1
+CATEGORIES: tuple[str, ...] = tuple(sorted(CATALOGUE))
+COLOUR_WORDS: tuple[str, ...] = tuple(COLOURS)
+NOTHING, STRUCTURE = 0, 1  # class ids; category k is class 2 + k
+CLASSES: tuple[str, ...] = ("nothing", "structure", *CATEGORIES)
+FIT_HOUSES = tuple(range(1000, 1036))
+HELDOUT_HOUSES = tuple(range(1036, 1040))
+VAL_SEEN_HOUSES = tuple(range(1000, 1020))  # val_seen reuses train houses (docs/DATASET.md)
+DEFAULT_CONFIG: dict[str, Any] = {"input_size": 64, "channels": (16, 24, 48, 64, 96), "decoder": (64, 48, 32)}
+DEFAULT_EPOCHS = 8
+DEFAULT_PER_HOUSE = 40
+VIEWS_KEPT = 6  # of a panorama's 12 views: neighbours overlap by 60 degrees
+CAMERA_HEIGHT = 1.25
+HFOV = 90.0
+DEPTH_SCALE = 10.0
+SEED = 0
+# the describer: a group needs this share of a view's pixels (describe.MIN_PIXELS = 12 of 128 x 128)
+MIN_FRACTION = 24 / 128**2
+INSTANCE_CELL = 1.0  # metres: pixels of one category in touching floor cells of this size are one object
+MIN_CONFIDENCE = 0.4  # an object group's mean class probability
+COLOUR_MIN_P = 0.6  # a colour is named only when the group's mean probability reaches this
+HERE_RADIUS = 1.5  # metres: the floor around the agent says which room it is in (as describe.py)
+
+
+class SegmenterWeightsError(RuntimeError):
+    """The segmenter's weights file is missing or unreadable."""
+
+
+def default_weights_path() -> Path:
+    return Path(str(resources.files("tsnav.services.perception") / "segmenter_weights" / WEIGHTS_FILE))
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("TSNAV_CACHE", Path.home() / ".cache" / "tsnav")) / "segmenter"
+
+
+# ------------------------------------------------------------------------------------------- geometry
+
+
+def pixel_geometry(
+    size: int, views: int = 12, hfov: float = HFOV
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel of (views, size, size): azimuth (clockwise from ahead), 1/cos factor, tan of elevation."""
+    azimuth, horiz, up = _pixel_geometry(views, size, hfov)
+    return azimuth, np.broadcast_to(horiz, azimuth.shape), np.broadcast_to(up, azimuth.shape)
+
+
+def sample_depth(depth: np.ndarray, size: int) -> np.ndarray:
+    """(V, H, W) metres -> (V, size, size): the pixel nearest each output pixel's centre (no mixing across
+    edges, as describe.py samples it)."""
+    _, h, w = depth.shape
+    iy = ((np.arange(size) + 0.5) * h / size).astype(int)
+    ix = ((np.arange(size) + 0.5) * w / size).astype(int)
+    return np.ascontiguousarray(depth[:, iy][:, :, ix], dtype=np.float32)
+
+
+def model_input(rgb: np.ndarray, depth: np.ndarray, size: int, hfov: float = HFOV) -> np.ndarray:
+    """(V, h, w, 3) uint8 and (V, H, W) metres -> (V, 6, size, size) float32: RGB - 0.5, depth / 10,
+    horizontal distance / 10, height above the floor / 3 (from depth and the camera's known pose), and
+    the pixel row's elevation."""
+    views = rgb.shape[0]
+    small = np.stack([downsample(rgb[v], size) for v in range(views)]).astype(np.float32) / 255.0 - 0.5
+    z = sample_depth(depth, size)
+    _, horiz, up = pixel_geometry(size, views, hfov)
+    dist = z * horiz
+    height = CAMERA_HEIGHT + z * up
+    x = np.concatenate(
+        [
+            small.transpose(0, 3, 1, 2),
+            (z / DEPTH_SCALE)[:, None],
+            (dist / DEPTH_SCALE)[:, None],
+            (height / 3.0)[:, None],
+            np.broadcast_to(up[:, None] / math.tan(math.radians(hfov) / 2), (views, 1, size, size)),
+        ],
+        axis=1,
+    )
+    return np.ascontiguousarray(x, dtype=np.float32)
+
+
+INPUT_CHANNELS = 7
+
+
+# ----------------------------------------------------------------------------------------------- labels
+
+
+def here_room(rooms: np.ndarray, depth_small: np.ndarray, hfov: float = HFOV) -> int | None:
+    """The room id whose floor lies within HERE_RADIUS around the agent (describe.py's rule)."""
+    views, size = rooms.shape[:2]
+    _, horiz, up = pixel_geometry(size, views, hfov)
+    floor = (CAMERA_HEIGHT + depth_small * up < 0.05) & (depth_small * horiz < HERE_RADIUS) & (rooms >= 0)
+    ids = rooms[floor]
+    return int(np.bincount(ids).argmax()) if ids.size else None
+
+
+def pixel_labels(
+    objects: np.ndarray,
+    rooms: np.ndarray,
+    here: int | None,
+    object_category: Sequence[str],
+    object_colour: Sequence[str],
+    room_type: Sequence[str],
+) -> np.ndarray:
+    """(V, S, S) ids -> (V, 4, S, S) int8: class, room type, same room as the agent, colour (-1: ignored)."""
+    cat_of = np.array([2 + CATEGORIES.index(c) for c in object_category] + [NOTHING], np.int16)
+    col_of = np.array([COLOUR_WORDS.index(c) for c in object_colour] + [-1], np.int16)
+    type_of = np.array([ROOM_TYPES.index(t) for t in room_type] + [-1], np.int16)
+    cls = np.where(objects >= 0, cat_of[objects], np.where(rooms >= 0, STRUCTURE, NOTHING))
+    rtype = type_of[rooms]  # -1 indexes the sentinel
+    same = np.where(rooms >= 0, (rooms == (-2 if here is None else here)).astype(np.int16), -1)
+    if here is None:
+        same[:] = -1
+    colour = col_of[objects]
+    return np.stack([cls, rtype, same, colour], axis=1).astype(np.int8)
+
+
+def render_dataset(
+    houses: Sequence[int],
+    per_house: int,
+    size: int,
+    seed: int = SEED,
+    views_kept: int = VIEWS_KEPT,
+    progress: Callable[[int, int], None] = lambda done, total: None,
+    cache: bool = True,
+) -> dict[str, np.ndarray]:
+    """`per_house` panoramas per house at nav-graph nodes: x (N, 7, S, S) float16, labels (N, 4, S, S)
+    int8, house (N,). The labels' maps are the segmentation render subsampled to S x S."""
+    key = [list(houses), per_house, size, seed, views_kept, CATEGORIES, COLOUR_WORDS, "seg-v1"]
+    digest = hashlib.sha1(json.dumps(key).encode()).hexdigest()[:16]
+    path = cache_dir() / f"data_{digest}.npz"
+    if cache and path.exists():
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    from tsnav.services.sim.generator import generate_house
+    from tsnav.services.sim.navgraph import build_navgraph
+    from tsnav.services.sim.world import World
+
+    xs, ys, house_of = [], [], []
+    for k, h in enumerate(houses):
+        house = generate_house(h)
+        world = World(house)
+        graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
+        rng = np.random.default_rng([seed, h, 5])
+        cats = [o.category for o in house.objects]
+        cols = [o.colour for o in house.objects]
+        types = [r.type for r in house.rooms]
+        for n in rng.permutation(len(graph.nodes))[:per_house]:
+            xy = graph.nodes[n]
+            world.reset(float(xy[0]), float(xy[1]), float(rng.uniform(0, 2 * math.pi)))
+            pano = world.panorama(segmentation=True)
+            views = pano.rgb.shape[0]
+            seg = pano.objects.shape[1]
+            here = here_room(pano.rooms, sample_depth(pano.depth, seg))
+            keep = (
+                int(rng.integers(views // views_kept)) + np.arange(views_kept) * (views // views_kept)
+            ) % views
+            x = model_input(pano.rgb, pano.depth, size)[keep]
+            idx = ((np.arange(size) + 0.5) * seg / size).astype(int)
+            obj = pano.objects[keep][:, idx][:, :, idx]
+            room = pano.rooms[keep][:, idx][:, :, idx]
+            xs.append(x.astype(np.float16))
+            ys.append(pixel_labels(obj, room, here, cats, cols, types))
+            house_of += [h] * len(keep)
+        world.close()
+        progress(k + 1, len(houses))
+    out = {"x": np.concatenate(xs), "labels": np.concatenate(ys), "house": np.array(house_of, np.int32)}
+    if cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, **out)
+        tmp.replace(path)
+    return out
+
+
+# ------------------------------------------------------------------------------------------------ model
+
+
+def _block(c_in: int, c_out: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(c_in, c_out, 3, stride, 1, bias=False), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True)
+    )
+
+
+class SegmenterNet(nn.Module):
+    """A small U-Net: a full-resolution stem, four stride-2 stages (the last with the view's pooled
+    context added, which the room type needs), three decoder stages with skips, 1x1 heads at half
+    resolution, logits upsampled bilinearly to the input size."""
+
+    def __init__(
+        self,
+        channels: Sequence[int] = DEFAULT_CONFIG["channels"],
+        decoder: Sequence[int] = DEFAULT_CONFIG["decoder"],
+        n_classes: int = len(CLASSES),
+        n_rooms: int = len(ROOM_TYPES),
+        n_colours: int = len(COLOUR_WORDS),
+    ):
+        super().__init__()
+        c0, c1, c2, c3, c4 = channels
+        d3, d2, d1 = decoder
+        self.stem = _block(INPUT_CHANNELS, c0)
+        self.e1 = nn.Sequential(_block(c0, c1, 2), _block(c1, c1))
+        self.e2 = nn.Sequential(_block(c1, c2, 2), _block(c2, c2))
+        self.e3 = nn.Sequential(_block(c2, c3, 2), _block(c3, c3))
+        self.e4 = nn.Sequential(_block(c3, c4, 2), _block(c4, c4))
+        self.context = nn.Linear(c4, c4)
+        self.d3 = _block(c4 + c3, d3)
+        self.d2 = _block(d3 + c2, d2)
+        self.d1 = _block(d2 + c1, d1)
+        self.sizes = (n_classes, n_rooms, 1, n_colours)
+        self.head = nn.Conv2d(d1, sum(self.sizes), 1)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """x (B, 7, S, S) -> logits: class (B, C, S, S), room type (B, R, S, S), same room (B, S, S), colour."""
+        s = self.stem(x)
+        h1 = self.e1(s)
+        h2 = self.e2(h1)
+        h3 = self.e3(h2)
+        h4 = self.e4(h3)
+        h4 = h4 + self.context(h4.mean(dim=(2, 3)))[:, :, None, None]
+        up = lambda a, b: torch.cat([F.interpolate(a, size=b.shape[2:], mode="nearest"), b], 1)  # noqa: E731
+        y = self.d1(up(self.d2(up(self.d3(up(h4, h3)), h2)), h1))
+        y = F.interpolate(self.head(y), size=x.shape[2:], mode="bilinear", align_corners=False)
+        cls, room, same, colour = torch.split(y, self.sizes, 1)
+        return cls, room, same[:, 0], colour
+
+
+def parameter_count(model: nn.Module) -> int:
+    return sum(p.numel() for p in model.parameters())
+
+
+def class_weights(labels: np.ndarray, n: int, cap: float = 10.0) -> torch.Tensor:
+    """Inverse square-root frequency per class, normalised to 1 for the commonest, capped."""
+    counts = np.bincount(labels[:, 0].ravel().astype(np.int64), minlength=n).astype(np.float64)
+    w = np.sqrt(counts.max() / np.maximum(counts, 1.0))
+    return torch.tensor(np.minimum(w, cap), dtype=torch.float32)
+
+
+def fit(
+    x: np.ndarray,
+    labels: np.ndarray,
+    config: dict,
+    epochs: int,
+    seed: int = SEED,
+    batch: int = 32,
+    lr: float = 3e-3,
+    progress: Callable[[str], None] = lambda msg: None,
+) -> SegmenterNet:
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    model = SegmenterNet(config["channels"], config["decoder"])
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    steps = max(epochs * math.ceil(len(x) / batch), 1)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.15)
+    weights = class_weights(labels, len(CLASSES))
+    x_all, y_all = torch.from_numpy(x), torch.from_numpy(labels)
+    for epoch in range(epochs):
+        model.train()
+        order = torch.from_numpy(rng.permutation(len(x)))
+        total, t0 = 0.0, time.time()
+        for s in range(0, len(order), batch):
+            idx = order[s : s + batch]
+            xb = x_all[idx].float()
+            yb = y_all[idx].long()
+            flip = torch.from_numpy(rng.random(len(idx)) < 0.5)
+            xb[flip] = xb[flip].flip(3)
+            yb[flip] = yb[flip].flip(3)
+            gain = torch.empty(len(idx), 1, 1, 1).uniform_(0.8, 1.2)
+            xb[:, :3] = (xb[:, :3] + 0.5) * gain - 0.5  # brightness jitter on the colour channels
+            cls, room, same, colour = model(xb)
+            loss = F.cross_entropy(cls, yb[:, 0], weight=weights)
+            loss = loss + 0.5 * F.cross_entropy(room, yb[:, 1], ignore_index=-1)
+            m = yb[:, 2] >= 0
+            if m.any():
+                loss = loss + 0.5 * F.binary_cross_entropy_with_logits(same[m], yb[:, 2][m].float())
+            if (yb[:, 3] >= 0).any():
+                loss = loss + 0.5 * F.cross_entropy(colour, yb[:, 3], ignore_index=-1)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += loss.item() * len(idx)
+        progress(f"epoch {epoch + 1}/{epochs} loss {total / len(x):.4f} ({time.time() - t0:.0f} s)")
+    model.eval()
+    round_to_float16(model)
+    return model
+
+
+@torch.no_grad()
+def predict_maps(model: SegmenterNet, x: np.ndarray, batch: int = 64) -> dict[str, np.ndarray]:
+    """(N, 7, S, S) -> class (N, S, S) int16 and its probability, room-type probabilities (N, R, S, S),
+    same-room probability (N, S, S), colour probabilities (N, K, S, S); float16 maps."""
+    model.eval()
+    out: dict[str, list[np.ndarray]] = {"cls": [], "cls_p": [], "room": [], "same": [], "colour": []}
+    for s in range(0, len(x), batch):
+        cls, room, same, colour = model(torch.from_numpy(np.asarray(x[s : s + batch], np.float32)))
+        p = torch.softmax(cls, 1)
+        conf, arg = p.max(1)
+        out["cls"].append(arg.to(torch.int16).numpy())
+        out["cls_p"].append(conf.half().numpy())
+        out["room"].append(torch.softmax(room, 1).half().numpy())
+        out["same"].append(torch.sigmoid(same).half().numpy())
+        out["colour"].append(torch.softmax(colour, 1).half().numpy())
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+# --------------------------------------------------------------------------------------------- metrics
+
+
+def iou_table(pred: np.ndarray, truth: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per class IoU (nan where the class is neither predicted nor present) and pixel support."""
+    k = truth.ravel().astype(np.int64) * n + pred.ravel().astype(np.int64)
+    conf = np.bincount(k, minlength=n * n).reshape(n, n).astype(np.float64)
+    tp = np.diag(conf)
+    union = conf.sum(0) + conf.sum(1) - tp
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union > 0, tp / union, np.nan)
+    return iou, conf.sum(1)
+
+
+def evaluate_maps(maps: dict[str, np.ndarray], labels: np.ndarray) -> dict[str, Any]:
+    """Per-class IoU of the class map, mean IoU over classes present, room-type / same-room / colour
+    pixel accuracy where labelled."""
+    iou, support = iou_table(maps["cls"], labels[:, 0], len(CLASSES))
+    present = support > 0
+    rt = labels[:, 1] >= 0
+    room_pred = maps["room"].argmax(1)
+    same = labels[:, 2] >= 0
+    col = labels[:, 3] >= 0
+    col_pred = maps["colour"].argmax(1)
+    obj = labels[:, 0] >= 2
+    return {
+        "views": len(labels),
+        "pixel_accuracy": round(float((maps["cls"] == labels[:, 0]).mean()), 3),
+        "mean_iou": round(float(np.nanmean(iou[present])), 3),
+        "object_mean_iou": round(float(np.nanmean(iou[2:][present[2:]])), 3),
+        "room_type_accuracy": round(float((room_pred[rt] == labels[:, 1][rt]).mean()), 3),
+        "same_room_accuracy": round(
+            float(((maps["same"][same] >= 0.5) == (labels[:, 2][same] == 1)).mean()), 3
+        ),
+        "colour_accuracy_object_pixels": round(
+            float((col_pred[col & obj] == labels[:, 3][col & obj]).mean()), 3
+        ),
+        "per_class_iou": {
+            CLASSES[c]: {"iou": round(float(iou[c]), 3), "pixels": int(support[c])}
+            for c in np.argsort(-support)
+            if support[c] > 0
+        },
+    }
+
+
+# ---------------------------------------------------------------------------------------------- weights
+
+
+def save_weights(path: Path, model: SegmenterNet, config: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
+    torch.save(
+        {
+            "format": FORMAT_VERSION,
+            "state_dict": state,
+            "classes": list(CLASSES),
+            "rooms": list(ROOM_TYPES),
+            "colours": list(COLOUR_WORDS),
+            "config": {
+                "input_size": int(config["input_size"]),
+                "channels": list(config["channels"]),
+                "decoder": list(config["decoder"]),
+            },
+        },
+        path,
+    )
+
+
+def load_weights(path: Path) -> tuple[SegmenterNet, dict]:
+    path = Path(path)
+    if not path.is_file():
+        raise SegmenterWeightsError(
+            f"segmenter weights not found at {path}; train them with `tsnav train segmenter` "
+            "or use the semantic describer"
+        )
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # any unreadable file is the same error to the caller
+        raise SegmenterWeightsError(f"segmenter weights at {path} are unreadable: {e}") from e
+    if ckpt.get("format") != FORMAT_VERSION:
+        raise SegmenterWeightsError(
+            f"segmenter weights at {path} have format {ckpt.get('format')}, need {FORMAT_VERSION}"
+        )
+    if tuple(ckpt["classes"]) != CLASSES or tuple(ckpt["colours"]) != COLOUR_WORDS:
+        raise SegmenterWeightsError(f"segmenter weights at {path} were trained for another catalogue")
+    cfg = ckpt["config"]
+    model = SegmenterNet(cfg["channels"], cfg["decoder"], len(ckpt["classes"]), len(ckpt["rooms"]))
+    model.load_state_dict(
+        {k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}
+    )
+    model.eval()
+    return model, ckpt
+
+
+# -------------------------------------------------------------------------------------------- describer
+
+
+@dataclass
+class PanoramaMaps:
+    """What the segmenter made of one panorama, with the per-pixel geometry from its depth."""
+
+    cls: np.ndarray  # (V, S, S) class id
+    cls_p: np.ndarray  # (V, S, S) its probability
+    room: np.ndarray  # (V, R, S, S) room-type probabilities
+    same: np.ndarray  # (V, S, S) probability that the pixel's room is the agent's
+    colour: np.ndarray  # (V, K, S, S) colour probabilities
+    azimuth: np.ndarray  # (V, S, S) radians clockwise from ahead
+    dist: np.ndarray  # (V, S, S) horizontal metres
+    height: np.ndarray  # (V, S, S) metres above the floor
+    rooms: tuple[str, ...] = ROOM_TYPES
+    here: int | None = None  # room type index of the agent's room
+
+
+class Segmenter:
+    """Segments a panorama (RGB + depth only) and describes candidates from the result."""
+
+    def __init__(self, weights: str | Path | None = None, threads: int | None = None):
+        if threads is not None:
+            torch.set_num_threads(max(int(threads), 1))
+        self.weights = Path(weights) if weights is not None else default_weights_path()
+        self.model, ckpt = load_weights(self.weights)
+        self.rooms: tuple[str, ...] = tuple(ckpt["rooms"])
+        self.input_size = int(ckpt["config"]["input_size"])
+
+    def segment(self, rgb: np.ndarray, depth: np.ndarray, hfov: float = HFOV) -> PanoramaMaps:
+        """The maps of a (V, h, w, 3) uint8 RGB and (V, H, W) metres depth panorama; nothing else is read."""
+        if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[3] != 3:
+            raise ValueError(f"rgb must be uint8 (V, H, W, 3), got {rgb.dtype} {rgb.shape}")
+        size = self.input_size
+        x = model_input(rgb, depth, size, hfov)
+        maps = predict_maps(self.model, x, batch=len(x))
+        z = sample_depth(depth, size)
+        azimuth, horiz, up = pixel_geometry(size, rgb.shape[0], hfov)
+        dist = z * horiz
+        height = CAMERA_HEIGHT + z * up
+        out = PanoramaMaps(
+            maps["cls"],
+            maps["cls_p"],
+            maps["room"],
+            maps["same"],
+            maps["colour"],
+            azimuth,
+            dist,
+            height,
+            self.rooms,
+        )
+        # the agent's room: the type its own room's pixels show, the floor around it first
+        own = (maps["cls"] != NOTHING) & (maps["same"] >= 0.5)
+        floor = own & (height < 0.05) & (dist < HERE_RADIUS)
+        for mask in (floor, own):
+            if mask.sum() >= 4:
+                out.here = int(maps["room"].transpose(0, 2, 3, 1)[mask].astype(np.float32).mean(0).argmax())
+                break
+        return out
+
+
+def _article(name: str) -> str:
+    return "an" if name[:1].lower() in "aeiou" else "a"
+
+
+def _room_name(maps: PanoramaMaps, index: int | None) -> str | None:
+    return None if index is None else maps.rooms[index].replace("_", " ")
+
+
+def describe_pixels(
+    maps: PanoramaMaps, heading: float, distance: float
+) -> tuple[str, list[SeenObject], str | None, str | None]:
+    """(text, objects towards the candidate, the agent's room, the room the candidate leads into),
+    as describe.describe gives them, from the segmenter's maps of the panorama."""
+    near = np.abs((maps.azimuth - heading + math.pi) % (2 * math.pi) - math.pi) <= WINDOW
+    per_view = maps.cls.shape[1] * maps.cls.shape[2]
+    min_pixels = max(3, round(MIN_FRACTION * per_view))
+    groups: list[tuple[int, SeenObject]] = []
+    obj = near & (maps.cls >= 2) & (maps.cls_p >= 0.3)
+    if obj.any():
+        cls = maps.cls[obj]
+        az, dist = maps.azimuth[obj], maps.dist[obj]
+        colour = maps.colour.transpose(0, 2, 3, 1)[obj].astype(np.float32)
+        conf = maps.cls_p[obj].astype(np.float32)
+        px, py = dist * np.sin(az), dist * np.cos(az)
+        for c in np.unique(cls):
+            m = cls == c
+            if m.sum() < min_pixels:
+                continue
+            gx = np.floor(px[m] / INSTANCE_CELL).astype(int)
+            gy = np.floor(py[m] / INSTANCE_CELL).astype(int)
+            gx0, gy0 = gx.min(), gy.min()
+            grid = np.zeros((gx.max() - gx0 + 1, gy.max() - gy0 + 1), bool)
+            grid[gx - gx0, gy - gy0] = True
+            lab, n = ndimage.label(grid, structure=np.ones((3, 3)))
+            inst = lab[gx - gx0, gy - gy0]
+            for k in range(1, n + 1):
+                mk = inst == k
+                count = int(mk.sum())
+                if count < min_pixels or conf[m][mk].mean() < MIN_CONFIDENCE:
+                    continue
+                name = CLASSES[int(c)].replace("_", " ")
+                p = colour[m][mk].mean(0)
+                if p.max() >= COLOUR_MIN_P:
+                    name = f"{COLOUR_WORDS[int(p.argmax())]} {name}"
+                bearing = float(np.angle(np.mean(np.exp(1j * az[m][mk]))))
+                groups.append((count, SeenObject(len(groups), name, bearing, float(np.median(dist[m][mk])))))
+    seen = [o for _, o in sorted(groups, key=lambda g: -g[0])[:MAX_OBJECTS]]
+    seen = [SeenObject(k, o.name, o.heading, o.distance) for k, o in enumerate(seen)]
+    leads = None
+    room_px = near & (maps.cls != NOTHING)
+    if room_px.any():
+        other = room_px & (maps.same < 0.5)
+        if other.sum() >= DOORWAY_SHARE * room_px.sum() and other.sum() >= min_pixels:
+            leads = int(maps.room.transpose(0, 2, 3, 1)[other].astype(np.float32).mean(0).argmax())
+            d_leads = float(np.percentile(maps.dist[other], 2))
+    here_name, leads_name = _room_name(maps, maps.here), _room_name(maps, leads)
+    parts = []
+    if leads_name is not None:
+        parts.append(
+            f"a doorway into {_article(leads_name)} {leads_name} {d_leads:.1f} m {heading_word(heading)}"
+        )
+    elif here_name is not None:
+        parts.append(f"{distance:.1f} m {heading_word(heading)} in the {here_name}")
+    else:
+        parts.append(f"{distance:.1f} m {heading_word(heading)}")
+    parts += [f"{_article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
+    return "; ".join(parts), seen, here_name, leads_name
+
+
+# ------------------------------------------------------------------------------------ train, evaluate
+
+
+def train_segmenter(
+    out_dir: str | Path | None = None,
+    epochs: int | None = None,
+    per_house: int | None = None,
+    threads: int = 1,
+    progress: Callable[[str], None] = print,
+    fit_houses: Sequence[int] = FIT_HOUSES,
+    heldout_houses: Sequence[int] = HELDOUT_HOUSES,
+    config: dict | None = None,
+    cache: bool = True,
+    command: str = "tsnav train segmenter",
+) -> dict:
+    """Render (or load cached) train-house views, fit, measure on held-out train houses and on
+    val_seen-house renders at other poses, save the weights and card.json in out_dir."""
+    torch.set_num_threads(max(int(threads), 1))
+    cfg = {**DEFAULT_CONFIG, **(config or {})}
+    epochs = DEFAULT_EPOCHS if epochs is None else int(epochs)
+    per_house = DEFAULT_PER_HOUSE if per_house is None else int(per_house)
+    out = Path(out_dir) if out_dir is not None else default_weights_path().parent
+    t0 = time.time()
+
+    def rendered(done: int, total: int) -> None:
+        progress(f"rendered {done}/{total} houses ({time.time() - t0:.0f} s)")
+
+    size = int(cfg["input_size"])
+    tr = render_dataset(fit_houses, per_house, size, progress=rendered, cache=cache)
+    ho = render_dataset(heldout_houses, per_house, size, progress=rendered, cache=cache)
+    t_data = time.time() - t0
+    progress(f"{len(tr['x'])} fitting views, {len(ho['x'])} held-out views")
+    t1 = time.time()
+    model = fit(tr["x"], tr["labels"], cfg, epochs, progress=progress)
+    t_fit = time.time() - t1
+    held = evaluate_maps(predict_maps(model, ho["x"]), ho["labels"])
+    progress(f"held-out: {json.dumps({k: v for k, v in held.items() if k != 'per_class_iou'})}")
+    save_weights(out / WEIGHTS_FILE, model, cfg)
+    card = {
+        "describer": "segmenter",
+        "format": FORMAT_VERSION,
+        "command": command
+        + (f" --epochs {epochs}" if epochs != DEFAULT_EPOCHS else "")
+        + (f" --per-house {per_house}" if per_house != DEFAULT_PER_HOUSE else "")
+        + (f" --threads {threads}" if threads != 1 else ""),
+        "architecture": (
+            f"U-Net-like CNN: conv3x3+BN+ReLU stem {cfg['channels'][0]} at full resolution, four stride-2 "
+            f"stages {list(cfg['channels'][1:])} (two convs each; the last adds a linear map of its global "
+            f"average), three decoder convs {list(cfg['decoder'])} with nearest upsampling and skips, a 1x1 "
+            "head at half resolution upsampled bilinearly: class, room type, same room, colour"
+        ),
+        "input": (
+            f"per view, {size}x{size}: RGB (cv2.INTER_AREA) - 0.5; depth / 10, horizontal distance / 10, "
+            "height above the floor / 3 (from depth and the 1.25 m, 90-degree camera), the row's elevation"
+        ),
+        "config": {"input_size": size, "channels": list(cfg["channels"]), "decoder": list(cfg["decoder"])},
+        "parameters": parameter_count(model),
+        "weights_bytes": (out / WEIGHTS_FILE).stat().st_size,
+        "classes": list(CLASSES),
+        "rooms": list(ROOM_TYPES),
+        "colours": list(COLOUR_WORDS),
+        "labels": {
+            "class": "0 nothing (door frames, no geometry), 1 room structure (floor, wall, ceiling), 2+ the "
+            "object's catalogue category; from the sim's 128x128 segmentation subsampled to the input size",
+            "room_type": "type of the room the pixel's surface or object belongs to (ignored where none)",
+            "same_room": "the pixel's room is the one whose floor lies within 1.5 m around the agent",
+            "colour": "the object's colour word (object pixels only)",
+        },
+        "data": {
+            "fit_houses": [min(fit_houses), max(fit_houses)],
+            "heldout_houses": [min(heldout_houses), max(heldout_houses)],
+            "poses": "nav-graph nodes, uniform random heading (seed [0, house, 5])",
+            "panoramas_per_house": per_house,
+            "views_per_panorama": VIEWS_KEPT,
+            "fit_views": len(tr["x"]),
+            "heldout_views": len(ho["x"]),
+            "seed": SEED,
+        },
+        "training": {
+            "epochs": epochs,
+            "optimiser": "AdamW lr 3e-3 one-cycle, weight decay 1e-4, batch 32",
+            "loss": "CE class (inverse-sqrt-frequency weights capped at 10) + 0.5 CE room type + 0.5 BCE "
+            "same room + 0.5 CE colour",
+            "augmentation": "horizontal flip, brightness x0.8-1.2",
+            "threads": threads,
+            "machine": f"{platform.machine()} {os.cpu_count()}-core CPU (shared), torch {torch.__version__}",
+            "render_s": round(t_data, 1),
+            "fit_s": round(t_fit, 1),
+            "wall_s": round(time.time() - t0, 1),
+        },
+        "heldout_train_houses": held,
+        "licence": "Apache-2.0 (as the project); trained here on renders of the project's generated houses",
+    }
+    (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    return card
+
+
+def evaluate_segmenter(
+    houses: Sequence[int],
+    per_house: int = 5,
+    weights: str | Path | None = None,
+    seed: int = 1,
+    progress: Callable[[str], None] = lambda msg: None,
+) -> dict:
+    """The maps' metrics on renders of `houses` at poses drawn with another seed than training's."""
+    seg = Segmenter(weights)
+    data = render_dataset(
+        houses,
+        per_house,
+        seg.input_size,
+        seed=seed,
+        progress=lambda d, t: progress(f"rendered {d}/{t} houses"),
+    )
+    out = evaluate_maps(predict_maps(seg.model, data["x"]), data["labels"])
+    out.update(houses=[min(houses), max(houses)], panoramas_per_house=per_house, pose_seed=seed)
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m tsnav.services.perception.segmenter", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("--train", action="store_true", help="train and save the shipped weights and card")
+    ap.add_argument("--evaluate-val-seen", action="store_true", help="measure on val_seen-house renders")
+    ap.add_argument("--epochs", type=int, default=None)
+    ap.add_argument("--per-house", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", default=None, help="output folder (default: the package's segmenter_weights/)")
+    ap.add_argument("--record", action="store_true", help="store the val_seen metrics in card.json")
+    args = ap.parse_args(argv)
+    if not (args.train or args.evaluate_val_seen):
+        ap.error("nothing to do: give --train and/or --evaluate-val-seen")
+    torch.set_num_threads(max(args.threads, 1))
+    out = Path(args.out) if args.out else default_weights_path().parent
+    if args.train:
+        train_segmenter(
+            out, args.epochs, args.per_house, args.threads, progress=lambda m: print(m, flush=True)
+        )
+    if args.evaluate_val_seen:
+        res = evaluate_segmenter(VAL_SEEN_HOUSES, 5, out / WEIGHTS_FILE, progress=print)
+        print(json.dumps({k: v for k, v in res.items() if k != "per_class_iou"}, indent=2))
+        if args.record:
+            card_path = out / CARD_FILE
+            card = json.loads(card_path.read_text())
+            card["val_seen_houses"] = res
+            card_path.write_text(json.dumps(card, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
