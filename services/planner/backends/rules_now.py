@@ -512,6 +512,19 @@ _DISTANCE_RE = re.compile(
 )
 DISTANCE_SLACK = 0.75  # a waypoint step is about this coarse
 
+# "to the end of the hall", "until it ends", "as far as you can": on until no way leads on ahead
+_END_RE = re.compile(
+    r"\b(?:to|till|until|at) the (?:very |far )?end\b|\buntil (?:it|the [a-z]+) ends\b|\bas far as (?:you|it) can\b"
+    r"|\ball the way (?:down|along|up|to)\b"
+)
+END_CONE = math.radians(50)  # a way this close to straight ahead goes on
+END_MIN = 1.0  # metres: a shorter free way is the end
+
+
+def _onward(cands: Sequence[Candidate]) -> bool:
+    """A way leads on ahead, in the same room."""
+    return any(abs(c.heading) <= END_CONE and c.distance >= END_MIN and c.leads_to is None for c in cands)
+
 
 def distance_asked(text: str) -> float | None:
     """The distance a clause asks to walk, in metres, or None ("about six metres" -> 6.0)."""
@@ -891,6 +904,18 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         (object_marks and stop_like) or any(not same_room(m, here, similarity) for m in enter)
     ):
         asked = None
+    to_the_end = bool(_END_RE.search(text.lower())) and asked is None
+    if to_the_end and (
+        (object_marks and stop_like) or any(not same_room(m, here, similarity) for m in enter)
+    ):
+        to_the_end = False  # "to the end of the hall and into the bathroom": the room decides
+    if to_the_end and walked > 0 and not _onward(cands):
+        return NowAnswer(
+            thought=f"For '{text}' no way leads on ahead in the {here or 'room'}: this is its end, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     if asked is not None and 0 < walked >= asked - DISTANCE_SLACK:
         return NowAnswer(
             thought=f"For '{text}' the agent has walked {walked:.1f} m of the {asked:.1f} m asked, so it stays.",
@@ -976,6 +1001,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         complete = s.is_goal and distance <= REACH_RADIUS
     elif object_marks and at is not None and not enter:
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
+    elif to_the_end:
+        complete = False  # until no way leads on (above)
     elif asked is not None:
         complete = walked + chosen.distance >= asked - DISTANCE_SLACK
         distance = max(0.0, asked - walked - chosen.distance)

@@ -399,3 +399,14 @@ def test_a_distance_to_walk_is_walked_before_the_sub_goal_ends() -> None:
     done = [*walked, "step 5: went straight 2.0 m towards 2.0 m ahead in the hallway"]
     here = ask(text, ahead, history=done)
     assert here.choice == HERE and here.complete
+
+
+def test_to_the_end_of_the_hall_goes_on_until_no_way_leads_on() -> None:
+    text = "Walk to the end of the hall."
+    began = f"began sub-instruction 1: '{text}'"
+    walked = [began, "step 2: went straight 2.0 m towards 2.0 m ahead in the hallway"]
+    on = ask(text, [cand(0, 0, 2.0), cand(1, 120, 2.0)], history=walked)
+    assert on.choice == 0 and not on.complete  # the hall goes on
+    end = ask(text, [cand(0, 100, 2.0), cand(1, 180, 2.0, leads_to="bedroom")], history=walked)
+    assert end.choice == HERE and end.complete  # nothing ahead: its end
+    assert ask(text, [cand(0, 100, 2.0)], history=[began]).choice != HERE  # not before a step
