@@ -74,6 +74,19 @@ HOUSEHOLD_ROOMS = (
 )
 # what a room holds: furnishings, appliances, fixtures, containers, devices
 HOUSEHOLD_THINGS = ("instrumentality.n.03", "durables.n.01", "fixture.n.01", "furnishing.n.02")
+
+
+@dataclass(frozen=True)
+class Scope:
+    """Which parts of WordNet a house is made of (the defaults above; a test passes its own)."""
+
+    things: tuple[str, ...] = THING_ROOTS
+    places: tuple[str, ...] = PLACE_ROOTS
+    plants: tuple[str, ...] = PLANTS
+    rooms: tuple[str, ...] = HOUSEHOLD_ROOMS
+    household: tuple[str, ...] = HOUSEHOLD_THINGS
+
+
 MAX_UP = 3  # ancestors kept per concept
 GENERIC_DESCENDANTS = 150  # an ancestor with more descendants than this says nothing ("furniture")
 MAX_SENSES = 3  # a lemma's in-house senses kept, most frequent first; later ones are rare readings
@@ -135,10 +148,17 @@ def _first_clause(gloss: str) -> str:
     return " " + re.sub(r"[^a-z ]", " ", gloss.split(";")[0].lower()) + " "
 
 
-def build(folder: Path) -> dict:
+def build(folder: Path, scope: Scope = Scope()) -> dict:
     synsets, index = read_wordnet(folder)
     name = names_of(synsets, index)
     by_name = {v: k for k, v in name.items()}
+    missing = [
+        n
+        for n in (*scope.things, *scope.places, *scope.plants, *scope.rooms, *scope.household)
+        if n not in by_name
+    ]
+    if missing:
+        raise SystemExit(f"{folder}: {', '.join(missing)} not in this WordNet (is it WordNet 3.0?)")
     children: dict[str, list[str]] = defaultdict(list)
     for off, s in synsets.items():
         for h in s.hypernyms:
@@ -153,8 +173,8 @@ def build(folder: Path) -> dict:
                 todo.extend(children[o])
         return seen
 
-    places = set().union(*(below(r) for r in PLACE_ROOTS))
-    kept = set().union(*(below(r) for r in THING_ROOTS)) | places | {by_name[p] for p in PLANTS}
+    places = set().union(*(below(r) for r in scope.places))
+    kept = set().union(*(below(r) for r in scope.things)) | places | {by_name[p] for p in scope.plants}
     size: dict[str, int] = {}
 
     def descendants(o: str) -> int:
@@ -173,7 +193,7 @@ def build(folder: Path) -> dict:
             out.pop()
         return out
 
-    household = set().union(*(below(r) for r in HOUSEHOLD_THINGS))
+    household = set().union(*(below(r) for r in scope.household))
 
     def holds(room: str) -> list[str]:
         """What WordNet says a room holds: its parts, and the household things whose name is a compound
@@ -200,7 +220,7 @@ def build(folder: Path) -> dict:
         if senses and not lemma[0].isdigit():
             phrases[_spaced(lemma)] = [name[o] for o in senses]
     used = {n for ids in phrases.values() for n in ids}
-    rooms = {room: holds(room) for room in HOUSEHOLD_ROOMS}
+    rooms = {room: holds(room) for room in scope.rooms}
     used |= {n for ids in rooms.values() for n in ids}
     concepts = {}
     for o in sorted(kept, key=lambda x: name[x]):

@@ -6,7 +6,8 @@ not through any table of the benchmark's: synonyms share a sense ("couch" ~ "sof
 another ("fridge" -> "refrigerator", "armchair" -> "chair"), a thing has parts ("bed" has a mattress), and
 a room holds things ("bathroom" has a bathtub; a stove is a kitchen appliance). ``lexicon.json.gz`` is
 built by ``scripts/build_lexicon.py`` from the WordNet database files and carries WordNet's licence
-(``licence`` in the file; docs/ARCHITECTURE.md, "The reasoner's lexicon").
+(``licence`` in the file, and ``WORDNET_LICENSE`` beside it; docs/ARCHITECTURE.md, "The reasoner's
+lexicon").
 
 Phrases are looked up on singular words (``vocabulary.singular``), so "stairs", "stair" and "doors" meet
 their lemmas.
