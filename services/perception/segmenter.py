@@ -65,7 +65,7 @@ FIT_HOUSES = tuple(range(1000, 1036))
 HELDOUT_HOUSES = tuple(range(1036, 1040))
 VAL_SEEN_HOUSES = tuple(range(1000, 1020))  # val_seen reuses train houses (docs/DATASET.md)
 DEFAULT_CONFIG: dict[str, Any] = {"input_size": 64, "channels": (16, 24, 48, 64, 96), "decoder": (64, 48, 32)}
-DEFAULT_EPOCHS = 8
+DEFAULT_EPOCHS = 12
 DEFAULT_PER_HOUSE = 40
 VIEWS_KEPT = 6  # of a panorama's 12 views: neighbours overlap by 60 degrees
 CAMERA_HEIGHT = 1.25
@@ -77,6 +77,7 @@ MIN_FRACTION = 24 / 128**2
 INSTANCE_CELL = 1.0  # metres: pixels of one category in touching floor cells of this size are one object
 MIN_CONFIDENCE = 0.4  # an object group's mean class probability
 COLOUR_MIN_P = 0.6  # a colour is named only when the group's mean probability reaches this
+OTHER_ROOM_P = 0.4  # a pixel whose same-room probability is below this shows another room
 HERE_RADIUS = 1.5  # metres: the floor around the agent says which room it is in (as describe.py)
 
 
@@ -325,10 +326,10 @@ def fit(
             xb[:, :3] = (xb[:, :3] + 0.5) * gain - 0.5  # brightness jitter on the colour channels
             cls, room, same, colour = model(xb)
             loss = F.cross_entropy(cls, yb[:, 0], weight=weights)
-            loss = loss + 0.5 * F.cross_entropy(room, yb[:, 1], ignore_index=-1)
+            loss = loss + F.cross_entropy(room, yb[:, 1], ignore_index=-1)
             m = yb[:, 2] >= 0
             if m.any():
-                loss = loss + 0.5 * F.binary_cross_entropy_with_logits(same[m], yb[:, 2][m].float())
+                loss = loss + F.binary_cross_entropy_with_logits(same[m], yb[:, 2][m].float())
             if (yb[:, 3] >= 0).any():
                 loss = loss + 0.5 * F.cross_entropy(colour, yb[:, 3], ignore_index=-1)
             opt.zero_grad()
@@ -509,11 +510,17 @@ class Segmenter:
         # the agent's room: the type its own room's pixels show, the floor around it first
         own = (maps["cls"] != NOTHING) & (maps["same"] >= 0.5)
         floor = own & (height < 0.05) & (dist < HERE_RADIUS)
+        room = maps["room"].transpose(0, 2, 3, 1)
         for mask in (floor, own):
             if mask.sum() >= 4:
-                out.here = int(maps["room"].transpose(0, 2, 3, 1)[mask].astype(np.float32).mean(0).argmax())
+                out.here = room_type(room[mask])
                 break
         return out
+
+
+def room_type(room: np.ndarray) -> int:
+    """The room type of a set of pixels: the model's mean room-type probability over them."""
+    return int(room.astype(np.float32).mean(0).argmax())
 
 
 def _article(name: str) -> str:
@@ -567,9 +574,9 @@ def describe_pixels(
     leads = None
     room_px = near & (maps.cls != NOTHING)
     if room_px.any():
-        other = room_px & (maps.same < 0.5)
+        other = room_px & (maps.same < OTHER_ROOM_P)
         if other.sum() >= DOORWAY_SHARE * room_px.sum() and other.sum() >= min_pixels:
-            leads = int(maps.room.transpose(0, 2, 3, 1)[other].astype(np.float32).mean(0).argmax())
+            leads = room_type(maps.room.transpose(0, 2, 3, 1)[other])
             d_leads = float(np.percentile(maps.dist[other], 2))
     here_name, leads_name = _room_name(maps, maps.here), _room_name(maps, leads)
     parts = []
@@ -666,8 +673,8 @@ def train_segmenter(
         "training": {
             "epochs": epochs,
             "optimiser": "AdamW lr 3e-3 one-cycle, weight decay 1e-4, batch 32",
-            "loss": "CE class (inverse-sqrt-frequency weights capped at 10) + 0.5 CE room type + 0.5 BCE "
-            "same room + 0.5 CE colour",
+            "loss": "CE class (inverse-sqrt-frequency weights capped at 10) + CE room type + BCE same room "
+            "+ 0.5 CE colour",
             "augmentation": "horizontal flip, brightness x0.8-1.2",
             "threads": threads,
             "machine": f"{platform.machine()} {os.cpu_count()}-core CPU (shared), torch {torch.__version__}",
@@ -679,7 +686,74 @@ def train_segmenter(
         "licence": "Apache-2.0 (as the project); trained here on renders of the project's generated houses",
     }
     (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    (out / "README.md").write_text(card_readme(card))
     return card
+
+
+def card_readme(card: dict) -> str:
+    """The model card as markdown (README.md next to the weights), from card.json."""
+    held, seen = card.get("heldout_train_houses", {}), card.get("val_seen_houses", {})
+    d, t = card["data"], card["training"]
+    lines = [
+        "# segmenter weights: model card",
+        "",
+        "The `segmenter` describer's per-pixel model (services/perception/segmenter.py). It sees only the",
+        "panorama's RGB and depth; the simulator's segmentation is used for training labels only.",
+        "Generated from card.json by `tsnav train segmenter` (and `--evaluate-val-seen --record`).",
+        "",
+        f"- **Files**: `{WEIGHTS_FILE}` (float16 state_dict, {card['weights_bytes']:,} bytes, "
+        f"{card['parameters']:,} parameters), `card.json` (everything below, machine-readable).",
+        f"- **Architecture**: {card['architecture']}.",
+        f"- **Input**: {card['input']}.",
+        f"- **Classes** ({len(card['classes'])}): `nothing` (door frames, no geometry), `structure` (floor, "
+        "walls, ceiling), and the 51 catalogue categories; plus per pixel the room type "
+        f"({', '.join(card['rooms'])}), whether that room is the agent's, and an object's colour word "
+        f"({', '.join(card['colours'])}).",
+        f"- **Data**: train houses only: {d['fit_houses'][0]}-{d['fit_houses'][1]} fitted, "
+        f"{d['heldout_houses'][0]}-{d['heldout_houses'][1]} held out; {d['poses']}; up to "
+        f"{d['panoramas_per_house']} panoramas per house, {d['views_per_panorama']} of the 12 views each "
+        f"({d['fit_views']} fitting views, {d['heldout_views']} held-out views). No val_unseen or test house "
+        "(2000-2009, 3000-3009) was rendered for training or any choice.",
+        f"- **Labels**: {'; '.join(f'{k}: {v}' for k, v in card['labels'].items())}.",
+        f"- **Training**: `{card['command']}`; {t['epochs']} epochs, {t['optimiser']}; loss {t['loss']}; "
+        f"augmentation {t['augmentation']}; {t['threads']} thread on {t['machine']}: rendering "
+        f"{t['render_s']:.0f} s, fitting {t['fit_s']:.0f} s, {t['wall_s'] / 60:.0f} minutes in all.",
+        f"- **Licence**: {card['licence']}.",
+        "",
+        "## Measured",
+        "",
+        "Pixel metrics at the input resolution. `val_seen houses` are train houses (1000-1019, the houses",
+        "val_seen's episodes use) rendered at poses drawn with another seed than training's; `held-out",
+        "train houses` (1036-1039) were never fitted.",
+        "",
+        "| metric | held-out train houses | val_seen houses |",
+        "|---|---|---|",
+    ]
+    for key in (
+        "views",
+        "pixel_accuracy",
+        "mean_iou",
+        "object_mean_iou",
+        "room_type_accuracy",
+        "same_room_accuracy",
+        "colour_accuracy_object_pixels",
+    ):
+        lines.append(f"| {key.replace('_', ' ')} | {held.get(key, '-')} | {seen.get(key, '-')} |")
+    lines += ["", "Per-class IoU (pixels of the class in the truth), commonest first:", ""]
+    lines += [
+        "| class | held-out IoU | held-out pixels | val_seen IoU | val_seen pixels |",
+        "|---|---|---|---|---|",
+    ]
+    per_h, per_s = held.get("per_class_iou", {}), seen.get("per_class_iou", {})
+    for c in sorted(set(per_h) | set(per_s), key=lambda c: -per_s.get(c, per_h.get(c, {})).get("pixels", 0)):
+        h, v = per_h.get(c, {}), per_s.get(c, {})
+        lines.append(
+            f"| {c} | {h.get('iou', '-')} | {h.get('pixels', 0)} | {v.get('iou', '-')} | {v.get('pixels', 0)} |"
+        )
+    absent = [c for c in card["classes"] if c not in per_h and c not in per_s]
+    if absent:
+        lines += ["", f"Classes with no pixel in either set: {', '.join(absent)}."]
+    return "\n".join(lines) + "\n"
 
 
 def evaluate_segmenter(
@@ -730,7 +804,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             card_path = out / CARD_FILE
             card = json.loads(card_path.read_text())
             card["val_seen_houses"] = res
+            card["val_seen_command"] = (
+                "python -m tsnav.services.perception.segmenter --evaluate-val-seen --record"
+            )
             card_path.write_text(json.dumps(card, indent=2) + "\n")
+            (out / "README.md").write_text(card_readme(card))
     return 0
 
 
