@@ -717,7 +717,9 @@ def card_readme(card: dict) -> str:
         f"- **Labels**: {'; '.join(f'{k}: {v}' for k, v in card['labels'].items())}.",
         f"- **Training**: `{card['command']}`; {t['epochs']} epochs, {t['optimiser']}; loss {t['loss']}; "
         f"augmentation {t['augmentation']}; {t['threads']} thread on {t['machine']}: rendering "
-        f"{t['render_s']:.0f} s, fitting {t['fit_s']:.0f} s, {t['wall_s'] / 60:.0f} minutes in all.",
+        f"{t['render_s']:.0f} s, fitting {t['fit_s']:.0f} s, {t['wall_s'] / 60:.0f} minutes in all"
+        + (f" ({t['render_note']})" if t.get("render_note") else "")
+        + ".",
         f"- **Licence**: {card['licence']}.",
         "",
         "## Measured",

@@ -1,0 +1,272 @@
+"""The `segmenter` describer: labels from segmentation, the model, a tiny training run, the shipped weights,
+and a describer that reads only RGB-D and writes what the reasoner parses."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from tsnav.llm.wire import candidate_from
+from tsnav.services.perception import segmenter as S
+from tsnav.services.perception.core import Perception
+from tsnav.services.planner.backends.rules_now import described_bearings, described_names
+from tsnav.services.sim.catalogue import CATALOGUE
+from tsnav.services.sim.house import ROOM_TYPES
+
+TINY = {"input_size": 16, "channels": (4, 4, 4, 4, 4), "decoder": (4, 4, 4)}
+
+
+def test_pixel_labels_from_a_synthetic_segmentation():
+    objects = np.full((1, 4, 4), -1, np.int16)
+    rooms = np.full((1, 4, 4), -1, np.int16)
+    rooms[0, :, :2] = 0  # the agent's room
+    rooms[0, :, 2:] = 1  # another, seen through a doorway
+    objects[0, 0, 0] = 1  # a sofa in room 0
+    rooms[0, 3, 3] = -1  # a door frame: nothing
+    y = S.pixel_labels(objects, rooms, 0, ["bed", "sofa"], ["red", "blue"], ["kitchen", "bedroom"])
+    assert y.shape == (1, 4, 4, 4) and y.dtype == np.int8
+    cls, rtype, same, colour = y[0]
+    assert cls[0, 0] == 2 + S.CATEGORIES.index("sofa") and colour[0, 0] == S.COLOUR_WORDS.index("blue")
+    assert cls[1, 0] == S.STRUCTURE and colour[1, 0] == -1
+    assert cls[3, 3] == S.NOTHING and rtype[3, 3] == -1 and same[3, 3] == -1
+    assert rtype[0, 0] == ROOM_TYPES.index("kitchen") and rtype[0, 3] == ROOM_TYPES.index("bedroom")
+    assert same[0, 0] == 1 and same[0, 3] == 0
+    unknown = S.pixel_labels(objects, rooms, None, ["bed", "sofa"], ["red", "blue"], ["kitchen", "bedroom"])
+    assert (unknown[0, 2] == -1).all()  # no agent's room: "same room" is not labelled
+
+
+def test_model_input_is_rgb_and_geometry_from_depth():
+    rgb = np.full((12, 32, 32, 3), 255, np.uint8)
+    depth = np.full((12, 40, 40), 2.0, np.float32)
+    x = S.model_input(rgb, depth, 8)
+    assert x.shape == (12, S.INPUT_CHANNELS, 8, 8) and x.dtype == np.float32
+    assert np.allclose(x[:, :3], 0.5) and np.allclose(x[:, 3], 0.2)
+    # a pixel below the horizon at 2 m depth is lower than the camera, one above it higher
+    assert (x[:, 5, -1] < 1.25 / 3).all() and (x[:, 5, 0] > 1.25 / 3).all()
+
+
+def test_model_output_shapes():
+    m = S.SegmenterNet(TINY["channels"], TINY["decoder"])
+    cls, room, same, colour = m(torch.rand(3, S.INPUT_CHANNELS, 16, 16))
+    assert cls.shape == (3, len(S.CLASSES), 16, 16) and room.shape == (3, len(ROOM_TYPES), 16, 16)
+    assert same.shape == (3, 16, 16) and colour.shape == (3, len(S.COLOUR_WORDS), 16, 16)
+
+
+def test_tiny_training_run_saves_and_loads_identically(tmp_path):
+    rng = np.random.default_rng(0)
+    x = rng.random((6, S.INPUT_CHANNELS, 16, 16)).astype(np.float16)
+    labels = np.stack(
+        [
+            rng.integers(0, len(S.CLASSES), (6, 16, 16)),
+            rng.integers(-1, len(ROOM_TYPES), (6, 16, 16)),
+            rng.integers(-1, 2, (6, 16, 16)),
+            rng.integers(-1, len(S.COLOUR_WORDS), (6, 16, 16)),
+        ],
+        axis=1,
+    ).astype(np.int8)
+    model = S.fit(x, labels, TINY, epochs=1, batch=3)
+    path = tmp_path / "segmenter.pt"
+    S.save_weights(path, model, TINY)
+    seg = S.Segmenter(path)
+    assert seg.input_size == 16
+    saved = model.state_dict()
+    for k, v in seg.model.state_dict().items():
+        assert torch.equal(v, saved[k]), k  # fit() already rounded the weights to float16
+    a, b = S.predict_maps(model, x), S.predict_maps(seg.model, x)
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    metrics = S.evaluate_maps(a, labels)
+    assert 0 <= metrics["mean_iou"] <= 1 and set(metrics["per_class_iou"]) <= set(S.CLASSES)
+
+
+def test_iou_table_on_a_hand_worked_case():
+    truth = np.array([0, 0, 1, 1, 2])
+    pred = np.array([0, 1, 1, 1, 0])
+    iou, support = S.iou_table(pred, truth, 4)
+    assert iou[0] == pytest.approx(1 / 3) and iou[1] == pytest.approx(2 / 3) and iou[2] == 0
+    assert math.isnan(iou[3]) and support.tolist() == [2, 2, 1, 0]
+
+
+def test_missing_weights_is_a_clear_error(tmp_path):
+    with pytest.raises(S.SegmenterWeightsError, match="tsnav train segmenter"):
+        S.Segmenter(tmp_path / "nope.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(S.SegmenterWeightsError, match="unreadable"):
+        S.Segmenter(bad)
+
+
+def _maps(cls: np.ndarray, same: float = 1.0, room: str = "kitchen", dist: float = 2.0) -> S.PanoramaMaps:
+    """Hand-made maps over a 12-view panorama of 16 x 16 pixels, every pixel `dist` m away."""
+    views, size = cls.shape[:2]
+    azimuth, _, _ = S.pixel_geometry(size, views)
+    one_hot = np.zeros((views, len(ROOM_TYPES), size, size), np.float16)
+    one_hot[:, ROOM_TYPES.index(room)] = 1
+    colour = np.zeros((views, len(S.COLOUR_WORDS), size, size), np.float16)
+    colour[:, S.COLOUR_WORDS.index("white")] = 1
+    return S.PanoramaMaps(
+        cls.astype(np.int16),
+        np.full(cls.shape, 0.9, np.float16),
+        one_hot,
+        np.full(cls.shape, same, np.float16),
+        colour,
+        azimuth,
+        np.full(cls.shape, dist, np.float32),
+        np.full(cls.shape, 0.5, np.float32),
+        here=ROOM_TYPES.index("bedroom"),
+    )
+
+
+def test_describe_pixels_names_objects_in_the_window_only():
+    cls = np.full((12, 16, 16), S.STRUCTURE)
+    fridge = 2 + S.CATEGORIES.index("refrigerator")
+    cls[0, 4:12, 6:10] = fridge  # view 0's centre: ahead
+    cls[6, 4:12, 6:10] = 2 + S.CATEGORIES.index("bed")  # behind
+    text, seen, here, leads = S.describe_pixels(_maps(cls), 0.0, 1.84)
+    assert [o.name for o in seen] == ["white refrigerator"] and here == "bedroom" and leads is None
+    assert text == "1.8 m ahead in the bedroom; a white refrigerator 2.0 m ahead"
+    assert abs(seen[0].heading) < math.radians(5)
+
+
+def test_describe_pixels_names_a_doorway_into_another_room():
+    cls = np.full((12, 16, 16), S.STRUCTURE)
+    text, seen, here, leads = S.describe_pixels(_maps(cls, same=0.0, room="kitchen"), 0.5, 2.0)
+    assert leads == "kitchen" and here == "bedroom" and seen == []
+    assert text == "a doorway into a kitchen 2.0 m slightly right"
+
+
+# --------------------------------------------------------------------------------- the shipped weights
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    if not S.default_weights_path().is_file():
+        pytest.fail(f"shipped segmenter weights missing at {S.default_weights_path()}")
+    return S.Segmenter(threads=1)
+
+
+def test_shipped_weights_are_small_and_documented(shipped):
+    path = S.default_weights_path()
+    assert path.stat().st_size < 3_000_000
+    card = json.loads((path.parent / S.CARD_FILE).read_text())
+    assert card["classes"] == list(S.CLASSES) and set(S.CATEGORIES) == set(CATALOGUE)
+    assert card["config"]["input_size"] == shipped.input_size
+    for key in ("heldout_train_houses", "val_seen_houses"):
+        assert 0 < card[key]["mean_iou"] <= 1 and card[key]["per_class_iou"]["structure"]["iou"] > 0.5
+    assert (path.parent / "README.md").is_file()
+
+
+def _strip_segmentation(pano: dict) -> dict:
+    return {k: v for k, v in pano.items() if k not in ("objects", "rooms", "labels")}
+
+
+def _garbage_segmentation(pano: dict) -> dict:
+    rng = np.random.default_rng(1)
+    out = dict(pano)
+    out["objects"] = rng.integers(-1, 50, pano["objects"].shape).astype(np.int16)
+    out["rooms"] = rng.integers(-1, 8, pano["rooms"].shape).astype(np.int16)
+    out["labels"] = {
+        "objects": {str(i): ["pink", "piano"] for i in range(50)},
+        "rooms": {str(i): "laundry" for i in range(8)},
+    }
+    return out
+
+
+def test_the_segmenter_reads_no_segmentation(shipped, observation):
+    perception = Perception()
+    perception._segmenter = shipped
+    replies = [
+        perception.candidates({"panorama": p, "describer": "segmenter"})
+        for p in (
+            observation["panorama"],
+            _strip_segmentation(observation["panorama"]),
+            _garbage_segmentation(observation["panorama"]),
+        )
+    ]
+    fields = ("description", "room", "leads_to", "objects")
+    first = [{k: c.get(k) for k in fields} for c in replies[0]["candidates"]]
+    assert first and all(c["description"] for c in first)
+    for r in replies[1:]:
+        assert r["describer"] == "segmenter"
+        assert [{k: c.get(k) for k in fields} for c in r["candidates"]] == first
+
+
+_PART = re.compile(
+    r"^(an?) ([a-z ]+) (\d+\.\d) m (ahead|slightly left|slightly right|left|right|behind left|behind right|behind)$"
+)
+
+
+def test_the_text_is_what_the_reasoner_parses(shipped, observation):
+    perception = Perception()
+    perception._segmenter = shipped
+    out = perception.candidates(
+        {"panorama": _strip_segmentation(observation["panorama"]), "describer": "segmenter"}
+    )
+    names = {c.replace("_", " ") for c in S.CATEGORIES}
+    colours = set(S.COLOUR_WORDS)
+    for k, c in enumerate(out["candidates"]):
+        cand = candidate_from(c, k)  # the planner's wire decoding accepts it
+        text = cand.description
+        assert "_" not in text
+        parts = text.split("; ")
+        head = parts[0]
+        if cand.leads_to is not None:
+            assert head.startswith(
+                f"a doorway into a{'n' if cand.leads_to[0] in 'aeiou' else ''} {cand.leads_to} "
+            )
+            assert cand.leads_to in [r.replace("_", " ") for r in ROOM_TYPES]
+        else:
+            assert head.startswith(f"{c['distance']:.1f} m {c['heading_word']}")
+        assert len(parts) - 1 == len(cand.objects) <= 5
+        parsed = [n for n, _ in described_names(text)]
+        assert parsed == ([cand.leads_to] if cand.leads_to else []) + [o.name for o in cand.objects]
+        for part, o in zip(parts[1:], cand.objects, strict=True):
+            m = _PART.match(part)
+            assert m, part
+            words = o.name.split(" ")
+            assert (" ".join(words[1:]) in names and words[0] in colours) or o.name in names
+            assert m.group(2) == o.name and float(m.group(3)) == pytest.approx(o.distance, abs=0.051)
+            assert abs((o.heading - cand.heading + math.pi) % (2 * math.pi) - math.pi) <= math.radians(26)
+        assert len(described_bearings(text)) >= len(cand.objects)
+
+
+def _facing(house_seed: int, categories: tuple[str, ...], metres: float = 2.0):
+    """A navigable pose `metres` in front of an object of one of `categories`, facing it."""
+    from tsnav.services.sim.generator import generate_house
+    from tsnav.services.sim.world import World
+
+    house = generate_house(house_seed)
+    world = World(house)
+    for o in house.objects:
+        if o.category not in categories or o.z > 0:
+            continue
+        front = np.array([-math.sin(o.yaw), math.cos(o.yaw)])
+        xy = np.array([o.x, o.y]) + front * (o.depth / 2 + metres)
+        face = np.array([o.x, o.y]) + front * (o.depth / 2 + 0.3)
+        if not (world.grid.is_navigable(xy) and world.grid.line_of_sight(xy, face)):
+            continue
+        heading = math.atan2(-front[1], -front[0])
+        world.reset(float(xy[0]), float(xy[1]), heading)
+        return world, o
+    world.close()
+    raise AssertionError(f"no pose in front of a {categories} in house {house_seed}")
+
+
+@pytest.mark.slow
+def test_a_train_house_object_in_front_is_named(shipped):
+    # house 1000 is a train house (it is also in val_seen); the model never saw this exact pose
+    world, obj = _facing(1000, ("bed", "sofa", "refrigerator", "wardrobe"))
+    pano = world.panorama(segmentation=False)
+    world.close()
+    maps = shipped.segment(pano.rgb, pano.depth)
+    text, seen, _, _ = S.describe_pixels(maps, 0.0, 2.0)
+    name = obj.category.replace("_", " ")
+    found = [o for o in seen if o.name.endswith(name)]
+    assert found, f"no {name} in {text!r}"
+    assert abs(found[0].heading) < math.radians(20)
+    assert abs(found[0].distance - 2.0) < 1.0
