@@ -5,9 +5,10 @@ would see (``NowRequest``): the sub-instruction and its landmarks, the candidate
 described objects, room and the room they lead into, and the textual history. Each candidate gets a score:
 
 (a) landmarks — every landmark of the sub-instruction (given, plus the nouns of its text) against the
-    candidate's objects, room and ``leads_to``. Names meet through concepts: the phrasings of
-    ``tsnav.dataset.speaker.SYNONYMS`` ("fridge" ~ "refrigerator", "lounge" ~ "living room"), the vocabulary
-    nouns, and a shared head noun at a lower weight ("table" ~ "coffee table"). A shared colour word
+    candidate's objects, room and ``leads_to``. Names meet through the reasoner's own WordNet lexicon
+    (``lexicon.py``: a shared sense, "couch" ~ "sofa"; a kind, "fridge" ~ "refrigerator"; a compound's
+    modifier, "the TV" ~ "TV stand"; ``lexical_similarity``), and a shared head noun or a rarer relation at
+    a lower weight ("end table" ~ "side table"). A shared colour word
     multiplies the match by ``COLOUR_BONUS``; a clash rules the object out (a green painting is not the
     brown one). An object match is weighted by
     ``cos`` of its bearing off the candidate's heading.
@@ -15,9 +16,11 @@ described objects, room and the room they lead into, and the textual history. Ea
     "turn around") against the candidate heading (clockwise-positive: left is negative); "on your left"
     without a verb is a weak cue.
 (c) rooms — "enter / into / go to the X" favours ``leads_to == X``, and, before any doorway into X shows,
-    a candidate that sees objects typical of X (``vocabulary.ROOM_OBJECTS``: a refrigerator says kitchen);
-    "exit / leave / out of the X" favours candidates that lead out of the current room X; a doorway back
-    into a room the route said to leave (this or an earlier sub-instruction of the history) loses.
+    a candidate that sees objects typical of X (``typical_rooms``, by WordNet: a stove is a kitchen
+    appliance); "exit / leave / out of the X" favours candidates that lead out of the current room X; a
+    doorway back into a room the route said to leave (this or an earlier sub-instruction of the history),
+    or into one it walks past ("past the office"), loses. A distance to walk ("about six metres") and "to
+    the end of the hall" end the sub-goal when walked (``distance_asked``, ``_onward``).
 (d) progress — a small bonus for a longer free distance, and a penalty for going straight back
     (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
 (e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked
