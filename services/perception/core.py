@@ -217,28 +217,12 @@ class Perception:
                     pano["labels"],
                     pano["hfov"],
                 )
-                cand.update(
-                    description=text,
-                    room=here,
-                    leads_to=leads,
-                    objects=[
-                        {"id": o.id, "name": o.name, "heading": o.heading, "distance": o.distance}
-                        for o in seen
-                    ],
-                )
+                _describe_as(cand, text, seen, here, leads)
             if maps is not None:
                 from tsnav.services.perception.segmenter import describe_pixels
 
                 text, seen, here, leads = describe_pixels(maps, w.heading, w.distance)
-                cand.update(
-                    description=text,
-                    room=here,
-                    leads_to=leads,
-                    objects=[
-                        {"id": o.id, "name": o.name, "heading": o.heading, "distance": o.distance}
-                        for o in seen
-                    ],
-                )
+                _describe_as(cand, text, seen, here, leads)
             elif describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags
 
@@ -256,3 +240,13 @@ class Perception:
         if describer == "mllm" and out:
             reply["caption_call"] = self.caption(out, views, deadline)
         return reply
+
+
+def _describe_as(cand: dict[str, Any], text: str, seen, here: str | None, leads: str | None) -> None:
+    """Put a describer's text, rooms and seen objects on a candidate (semantic and segmenter alike)."""
+    cand.update(
+        description=text,
+        room=here,
+        leads_to=leads,
+        objects=[{"id": o.id, "name": o.name, "heading": o.heading, "distance": o.distance} for o in seen],
+    )

@@ -42,7 +42,7 @@ def _pixel_geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.
     return (azimuth + math.pi) % (2 * math.pi) - math.pi, np.sqrt(1 + xx**2)[None], yy[None]
 
 
-def _article(name: str) -> str:
+def article(name: str) -> str:
     return "an" if name[:1].lower() in "aeiou" else "a"
 
 
@@ -96,12 +96,12 @@ def describe(
     if leads is not None and leads in room_names:
         d = float(np.min(dist[near & (rooms == leads)]))
         room = room_names[leads]
-        parts.append(f"a doorway into {_article(room)} {room} {d:.1f} m {heading_word(heading)}")
+        parts.append(f"a doorway into {article(room)} {room} {d:.1f} m {heading_word(heading)}")
     elif here is not None and here in room_names:
         parts.append(f"{distance:.1f} m {heading_word(heading)} in the {room_names[here]}")
     else:
         parts.append(f"{distance:.1f} m {heading_word(heading)}")
-    parts += [f"{_article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
+    parts += [f"{article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
     here_name = room_names.get(here) if here is not None else None
     leads_name = room_names.get(leads) if leads is not None else None
     return "; ".join(parts), seen, here_name, leads_name

@@ -48,7 +48,15 @@ from scipy import ndimage
 from torch import nn
 from torch.nn import functional as F
 
-from tsnav.services.perception.describe import DOORWAY_SHARE, MAX_OBJECTS, WINDOW, SeenObject, _pixel_geometry
+from tsnav.services.perception.checkpoints import cache_dir, read_checkpoint, restore, save_half
+from tsnav.services.perception.describe import (
+    DOORWAY_SHARE,
+    MAX_OBJECTS,
+    WINDOW,
+    SeenObject,
+    _pixel_geometry,
+    article,
+)
 from tsnav.services.perception.tagger import downsample, round_to_float16
 from tsnav.services.perception.views import heading_word
 from tsnav.services.sim.catalogue import CATALOGUE, COLOURS
@@ -87,10 +95,6 @@ class SegmenterWeightsError(RuntimeError):
 
 def default_weights_path() -> Path:
     return Path(str(resources.files("tsnav.services.perception") / "segmenter_weights" / WEIGHTS_FILE))
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("TSNAV_CACHE", Path.home() / ".cache" / "tsnav")) / "segmenter"
 
 
 # ------------------------------------------------------------------------------------------- geometry
@@ -185,7 +189,7 @@ def render_dataset(
     int8, house (N,). The labels' maps are the segmentation render subsampled to S x S."""
     key = [list(houses), per_house, size, seed, views_kept, CATEGORIES, COLOUR_WORDS, "seg-v1"]
     digest = hashlib.sha1(json.dumps(key).encode()).hexdigest()[:16]
-    path = cache_dir() / f"data_{digest}.npz"
+    path = cache_dir("segmenter") / f"data_{digest}.npz"
     if cache and path.exists():
         with np.load(path) as z:
             return {k: z[k] for k in z.files}
@@ -410,49 +414,30 @@ def evaluate_maps(maps: dict[str, np.ndarray], labels: np.ndarray) -> dict[str, 
 
 
 def save_weights(path: Path, model: SegmenterNet, config: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    torch.save(
-        {
-            "format": FORMAT_VERSION,
-            "state_dict": state,
-            "classes": list(CLASSES),
-            "rooms": list(ROOM_TYPES),
-            "colours": list(COLOUR_WORDS),
-            "config": {
-                "input_size": int(config["input_size"]),
-                "channels": list(config["channels"]),
-                "decoder": list(config["decoder"]),
-            },
-        },
+    save_half(
         path,
+        model,
+        FORMAT_VERSION,
+        classes=list(CLASSES),
+        rooms=list(ROOM_TYPES),
+        colours=list(COLOUR_WORDS),
+        config={
+            "input_size": int(config["input_size"]),
+            "channels": list(config["channels"]),
+            "decoder": list(config["decoder"]),
+        },
     )
 
 
 def load_weights(path: Path) -> tuple[SegmenterNet, dict]:
-    path = Path(path)
-    if not path.is_file():
-        raise SegmenterWeightsError(
-            f"segmenter weights not found at {path}; train them with `tsnav train segmenter` "
-            "or use the semantic describer"
-        )
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # any unreadable file is the same error to the caller
-        raise SegmenterWeightsError(f"segmenter weights at {path} are unreadable: {e}") from e
-    if ckpt.get("format") != FORMAT_VERSION:
-        raise SegmenterWeightsError(
-            f"segmenter weights at {path} have format {ckpt.get('format')}, need {FORMAT_VERSION}"
-        )
+    ckpt = read_checkpoint(
+        path, FORMAT_VERSION, SegmenterWeightsError, "segmenter", "`tsnav train segmenter`"
+    )
     if tuple(ckpt["classes"]) != CLASSES or tuple(ckpt["colours"]) != COLOUR_WORDS:
         raise SegmenterWeightsError(f"segmenter weights at {path} were trained for another catalogue")
     cfg = ckpt["config"]
     model = SegmenterNet(cfg["channels"], cfg["decoder"], len(ckpt["classes"]), len(ckpt["rooms"]))
-    model.load_state_dict(
-        {k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}
-    )
-    model.eval()
-    return model, ckpt
+    return restore(model, ckpt), ckpt
 
 
 # -------------------------------------------------------------------------------------------- describer
@@ -523,10 +508,6 @@ def room_type(room: np.ndarray) -> int:
     return int(room.astype(np.float32).mean(0).argmax())
 
 
-def _article(name: str) -> str:
-    return "an" if name[:1].lower() in "aeiou" else "a"
-
-
 def _room_name(maps: PanoramaMaps, index: int | None) -> str | None:
     return None if index is None else maps.rooms[index].replace("_", " ")
 
@@ -582,13 +563,13 @@ def describe_pixels(
     parts = []
     if leads_name is not None:
         parts.append(
-            f"a doorway into {_article(leads_name)} {leads_name} {d_leads:.1f} m {heading_word(heading)}"
+            f"a doorway into {article(leads_name)} {leads_name} {d_leads:.1f} m {heading_word(heading)}"
         )
     elif here_name is not None:
         parts.append(f"{distance:.1f} m {heading_word(heading)} in the {here_name}")
     else:
         parts.append(f"{distance:.1f} m {heading_word(heading)}")
-    parts += [f"{_article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
+    parts += [f"{article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
     return "; ".join(parts), seen, here_name, leads_name
 
 

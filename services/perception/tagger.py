@@ -23,7 +23,6 @@ import argparse
 import hashlib
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -37,6 +36,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from tsnav.services.perception.checkpoints import cache_dir, read_checkpoint, restore, save_half
+from tsnav.services.perception.describe import article
 from tsnav.services.perception.views import heading_word
 from tsnav.services.sim.catalogue import CATALOGUE
 from tsnav.services.sim.house import ROOM_TYPES
@@ -62,10 +63,6 @@ class TaggerWeightsError(RuntimeError):
 
 def default_weights_path() -> Path:
     return Path(str(resources.files("tsnav.services.perception") / "tagger_weights" / WEIGHTS_FILE))
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("TSNAV_CACHE", Path.home() / ".cache" / "tsnav")) / "tagger"
 
 
 # ---------------------------------------------------------------------------------------------- labels
@@ -108,7 +105,7 @@ def render_views(
 ) -> dict[str, np.ndarray]:
     """The 12 views of `per_house` panoramas per house: rgb (N, size, size, 3), fractions, room, house."""
     key = hashlib.sha1(json.dumps([list(houses), per_house, size, seed, CATEGORIES]).encode()).hexdigest()
-    path = cache_dir() / f"views_{key[:16]}.npz"
+    path = cache_dir("tagger") / f"views_{key[:16]}.npz"
     if cache and path.exists():
         with np.load(path) as z:
             return {k: z[k] for k in z.files}
@@ -308,42 +305,27 @@ def tune_threshold(probs: np.ndarray, truth: np.ndarray) -> float:
 
 
 def save_weights(path: Path, model: TaggerNet, vocab: Sequence[str], threshold: float, config: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
-    torch.save(
-        {
-            "format": FORMAT_VERSION,
-            "state_dict": state,
-            "vocabulary": list(vocab),
-            "rooms": list(ROOM_TYPES),
-            "threshold": float(threshold),
-            "config": {"input_size": int(config["input_size"]), "channels": list(config["channels"])},
-        },
+    save_half(
         path,
+        model,
+        FORMAT_VERSION,
+        vocabulary=list(vocab),
+        rooms=list(ROOM_TYPES),
+        threshold=float(threshold),
+        config={"input_size": int(config["input_size"]), "channels": list(config["channels"])},
     )
 
 
 def load_weights(path: Path) -> tuple[TaggerNet, dict]:
-    path = Path(path)
-    if not path.is_file():
-        raise TaggerWeightsError(
-            f"tagger weights not found at {path}; train them with "
-            "`python -m tsnav.services.perception.tagger --train` or use the semantic describer"
-        )
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # any unreadable file is the same error to the caller
-        raise TaggerWeightsError(f"tagger weights at {path} are unreadable: {e}") from e
-    if ckpt.get("format") != FORMAT_VERSION:
-        raise TaggerWeightsError(
-            f"tagger weights at {path} have format {ckpt.get('format')}, need {FORMAT_VERSION}"
-        )
-    model = TaggerNet(len(ckpt["vocabulary"]), len(ckpt["rooms"]), ckpt["config"]["channels"])
-    model.load_state_dict(
-        {k: v.float() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}
+    ckpt = read_checkpoint(
+        path,
+        FORMAT_VERSION,
+        TaggerWeightsError,
+        "tagger",
+        "`python -m tsnav.services.perception.tagger --train`",
     )
-    model.eval()
-    return model, ckpt
+    model = TaggerNet(len(ckpt["vocabulary"]), len(ckpt["rooms"]), ckpt["config"]["channels"])
+    return restore(model, ckpt), ckpt
 
 
 # ------------------------------------------------------------------------------------------- inference
@@ -378,10 +360,6 @@ class Tagger:
         return found, self.rooms[r], float(rp[r])
 
 
-def _article(name: str) -> str:
-    return "an" if name[:1].lower() in "aeiou" else "a"
-
-
 def describe_with_tags(
     tagger: Tagger, heading: float, distance: float, view_rgb: np.ndarray
 ) -> tuple[str, list[tuple[str, float]], str, None]:
@@ -395,9 +373,9 @@ def describe_with_tags(
     """
     found, room, _ = tagger.tags(view_rgb)
     room_words = room.replace("_", " ")
-    head = f"{distance:.1f} m {heading_word(heading)} towards {_article(room_words)} {room_words}"
+    head = f"{distance:.1f} m {heading_word(heading)} towards {article(room_words)} {room_words}"
     names = [c.replace("_", " ") for c, _ in found[:MAX_TAGS]]
-    text = head + ("; " + ", ".join(f"{_article(n)} {n}" for n in names) if names else "")
+    text = head + ("; " + ", ".join(f"{article(n)} {n}" for n in names) if names else "")
     return text, found, room, None
 
 
