@@ -240,7 +240,7 @@ def build(folder: Path, scope: Scope = Scope()) -> dict:
     vocabulary = sorted(
         p
         for p, ids in phrases.items()
-        if by_name_kept(ids[0], by_name) in household | places
+        if by_name[ids[0]] in household | places
         and p not in other_pos
         and len(p.split()) <= 3
         and re.fullmatch(r"[a-z][a-z -]*[a-z]", p)
@@ -254,10 +254,6 @@ def build(folder: Path, scope: Scope = Scope()) -> dict:
         "rooms": rooms,
         "vocabulary": vocabulary,
     }
-
-
-def by_name_kept(concept: str, by_name: dict[str, str]) -> str:
-    return by_name[concept]
 
 
 def main() -> None:

@@ -817,6 +817,7 @@ def _room_kinds(phrase: str) -> frozenset[str]:
     return frozenset(k[3:] for k in c.senses if k[3:] in lexicon().household_rooms)
 
 
+@lru_cache(maxsize=4096)
 def typical_rooms(name: str) -> frozenset[str]:
     """The household rooms a described thing suggests: where WordNet puts it or a kind of it (a stove is a
     kitchen appliance), or the room its compound name starts with ("bathroom sink", "office chair")."""
