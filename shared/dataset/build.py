@@ -40,6 +40,8 @@ SPLIT_SPECS: dict[str, SplitSpec] = {
     "val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "r2r", SEEN_FAMILIES, (5.0, 20.0), 12.5, 2),
     "test": SplitSpec(tuple(range(3000, 3010)), 10, "r2r", UNSEEN_FAMILIES, (5.0, 20.0), 12.5, 3),
     "rxr_val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "rxr", SEEN_FAMILIES, (8.0, 25.0), 15.0, 4),
+    # long instructions in train houses, to develop on without touching rxr_val_unseen
+    "rxr_val_seen": SplitSpec(tuple(range(1000, 1020)), 3, "rxr", SEEN_FAMILIES, (8.0, 25.0), 15.0, 5),
 }
 
 

@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "build_lexicon.py"
 
 # offset: (lemmas, pointers [(symbol, offset)], gloss)
@@ -95,6 +97,34 @@ def test_the_lexicon_says_what_wordnet_says(tmp_path: Path) -> None:
     assert data["licence"] == "Tiny WordNet licence"
 
 
+def test_everyday_names_go_ahead_of_wordnet_senses_and_join_the_vocabulary(tmp_path: Path) -> None:
+    _write_wordnet(tmp_path)
+    build = _module()
+    (tmp_path / "everyday.toml").write_text(
+        '[things]\n"cooker" = ["stove.n.01"]\n"Range" = ["refrigerator.n.01"]\n'
+    )
+    everyday = build.read_everyday(tmp_path / "everyday.toml")
+    scope = build.Scope(things=("artifact.n.01",), places=("room.n.01",), plants=(), rooms=(), household=())
+    data = build.build(tmp_path, scope, everyday)
+    assert data["phrases"]["cooker"] == ["stove.n.01"]  # a name WordNet lacks
+    assert data["phrases"]["range"] == ["refrigerator.n.01", "stove.n.01"]  # ahead of WordNet's own
+    assert {"cooker", "range"} <= set(data["vocabulary"]) and data["everyday"] == ["cooker", "range"]
+
+
+def test_a_bad_everyday_file_is_a_clear_error(tmp_path: Path) -> None:
+    _write_wordnet(tmp_path)
+    build = _module()
+    scope = build.Scope(things=("artifact.n.01",), places=("room.n.01",), plants=(), rooms=(), household=())
+    with pytest.raises(SystemExit, match=r"'hob': sofa\.n\.09 not in the lexicon's WordNet scope"):
+        build.build(tmp_path, scope, {"hob": ["sofa.n.09"]})
+    (tmp_path / "bad.toml").write_text('[things]\n"hob" = "stove.n.01"\n')
+    with pytest.raises(SystemExit, match="must be a list of WordNet sense names"):
+        build.read_everyday(tmp_path / "bad.toml")
+    (tmp_path / "broken.toml").write_text("[things\n")
+    with pytest.raises(SystemExit, match=r"broken\.toml"):
+        build.read_everyday(tmp_path / "broken.toml")
+
+
 def test_a_wordnet_without_the_default_scope_is_a_clear_error(tmp_path: Path) -> None:
     _write_wordnet(tmp_path)
     out = tmp_path / "lexicon.json.gz"
@@ -111,3 +141,4 @@ def test_the_shipped_lexicon_loads_and_carries_the_licence() -> None:
     data = json.loads(gzip.decompress(raw))
     assert "Princeton University" in data["licence"] and "WordNet 3.0" in data["source"]
     assert data["phrases"]["refrigerator"] == ["refrigerator.n.01"]
+    assert data["phrases"]["lounge"][0] == "living_room.n.01"  # scripts/lexicon_everyday.toml

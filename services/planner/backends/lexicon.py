@@ -74,6 +74,10 @@ class Lexicon:
         self._phrases = {k: tuple(v) for k, v in phrases.items()}
         self.max_words = max(len(k) for k in self._phrases)
         self.vocabulary: tuple[str, ...] = tuple(data["vocabulary"])
+        # everyday compounds ("tv stand"): descriptive names, whose first words still name a thing
+        self.compounds = frozenset(
+            tuple(singular(w) for w in p.split()) for p in data.get("everyday", ()) if " " in p
+        )
         self._holds = {room: frozenset(ids) for room, ids in data["rooms"].items()}
         self.household_rooms = frozenset(self._holds)
 

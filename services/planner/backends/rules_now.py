@@ -258,7 +258,13 @@ def concepts(phrase: str) -> Concepts:
         parents=frozenset(f"wn:{p}" for s in senses for p in lex.concept(s).parents),
         ancestors=frozenset(f"wn:{a}" for s in senses for a in lex.concept(s).ancestors),
         parts=frozenset(f"wn:{p}" for p in first.parts) if first else frozenset(),
-        modifiers=frozenset(f"wn:{ss[0]}" for _, ss in spans[:-1] if ss),
+        # the things a compound's first words name: "tv" in "TV stand", also when the lexicon knows the
+        # compound as an everyday name (WordNet's own compounds are names of their own: a table lamp)
+        modifiers=frozenset(
+            f"wn:{ss[0]}"
+            for _, ss in [*spans[:-1], *(_spans(list(head[:-1])) if head in lex.compounds else ())]
+            if ss
+        ),
         heads=frozenset(heads),
         colours=colours,
         # a room by its first sense, unless the stated object nouns say otherwise ("toilet")

@@ -34,6 +34,7 @@ def test_split_sizes(splits):
         "val_seen": 100,
         "val_unseen": 100,
         "test": 100,
+        "rxr_val_seen": 60,
         "rxr_val_unseen": 100,
         "human_dev": 60,
     }
@@ -47,7 +48,7 @@ def test_houses_are_disjoint_where_they_must_be(splits):
     assert not houses["train"] & houses["val_unseen"]
     assert not houses["train"] & houses["test"]
     assert not houses["val_unseen"] & houses["test"]
-    assert houses["val_seen"] <= houses["train"]
+    assert houses["val_seen"] <= houses["train"] and houses["rxr_val_seen"] <= houses["train"]
     train_pairs = {(e.scene, e.route[0], e.route[-1]) for e in splits["train"]}
     assert not train_pairs & {(e.scene, e.route[0], e.route[-1]) for e in splits["val_seen"]}
 
@@ -63,12 +64,12 @@ def test_distances_are_r2r_like(splits):
 
 def test_instructions_and_families(splits):
     assert {e.family for e in splits["test"]} <= set(UNSEEN_FAMILIES)
-    for s in ("train", "val_seen", "val_unseen", "rxr_val_unseen"):
+    for s in ("train", "val_seen", "val_unseen", "rxr_val_seen", "rxr_val_unseen"):
         assert {e.family for e in splits[s]} <= set(SEEN_FAMILIES)
     r2r = np.mean([len(e.instruction.split()) for e in splits["val_unseen"]])
     rxr = np.mean([len(e.instruction.split()) for e in splits["rxr_val_unseen"]])
     assert rxr > 2 * r2r
-    assert all(e.style == "rxr" for e in splits["rxr_val_unseen"])
+    assert all(e.style == "rxr" for e in splits["rxr_val_unseen"] + splits["rxr_val_seen"])
 
 
 def test_reference_paths_are_dense_and_follow_the_graph(splits):
