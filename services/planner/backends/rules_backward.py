@@ -64,6 +64,7 @@ from tsnav.services.planner.backends.rules_now import (
     is_room,
     is_structure,
     lexical_similarity,
+    names_another,
     room_goals,
     tokens,
 )
@@ -305,6 +306,16 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     arrive = destinations(request.current, enter)  # not a room to pass through on the way
     if last is not None:
         for mark in arrive:
+            if (
+                names_another(mark)
+                and began_in is not None
+                and similarity(mark, began_in) >= 0.99
+                and not any(s.room and not _in_room(mark, s, similarity) for s in mine)
+            ):  # "the other bedroom": still in the one it began in
+                missed.append(f"not in the {mark} yet")
+                return answer(
+                    "stay", 5 + bonus, f"The agent is still in the {began_in} it began in, not the {mark}."
+                )
             if _in_room(mark, last, similarity) and not objects:
                 return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
         if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in arrive):

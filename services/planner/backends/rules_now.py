@@ -462,6 +462,15 @@ def _is_bare(low: str) -> bool:
     return bool(words) and all(w in filler for w in words)
 
 
+ANOTHER = frozenset({"other", "another", "different", "second", "next"})
+
+
+def names_another(room: str) -> bool:
+    """ "The other bedroom", "another room", "the next room": a room of that kind but not the one the
+    agent is in when the sub-instruction begins, so standing in one is no arrival."""
+    return bool(set(tokens(room)[:1]) & ANOTHER)
+
+
 def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], list[str]]:
     """(rooms to enter, rooms to leave, rooms merely mentioned) among the landmarks."""
     words = tokens(text)
@@ -731,7 +740,10 @@ def _score(
     doorway: bool,
     left_rooms: Iterable[str],
     arrive: Sequence[str],
+    fresh: Sequence[str] = (),
 ) -> _Score:
+    """How well candidate ``c`` advances the sub-instruction; ``fresh`` are the "other" rooms it asks for
+    (``names_another``) not entered yet, which the room the agent stands in is not."""
     s = _Score(reasons=[])
     if doorway and c.leads_to is not None:
         s.add(DOORWAY_WEIGHT, f"goes through a doorway into the {c.leads_to}")
@@ -781,7 +793,7 @@ def _score(
                 s.room_reached = (door is None and c.distance <= 3.0) or (
                     door is not None and c.distance >= door - 0.5
                 )
-        elif c.leads_to is None and same_room(mark, c.room, similarity):
+        elif c.leads_to is None and same_room(mark, c.room, similarity) and mark not in fresh:
             s.add(1.0, f"stays in the {c.room}")
             if mark in arrive:
                 s.room_reached = True
@@ -896,7 +908,15 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room
-    arrived = next((m for m in enter if same_room(m, here, similarity) and _arrival(text, m)), None)
+    doorways = [
+        found.group(1)
+        for step in steps_since_began(request.history)
+        if (found := _DOOR_RE.search(step.towards))
+    ]
+    fresh = [m for m in enter if names_another(m) and not any(same_room(m, d, similarity) for d in doorways)]
+    arrived = next(
+        (m for m in enter if same_room(m, here, similarity) and _arrival(text, m) and m not in fresh), None
+    )
     if arrived is not None and not object_marks and not leave:
         # "go into the kitchen", already in the kitchen: done here; a step would only walk about in it
         # ("out of the hall into the kitchen" is a crossing: at the threshold the floor around the agent
@@ -990,7 +1010,18 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     arrive = destinations(text, enter)
     scores = [
         _score(
-            c, object_marks, enter, leave, mention, direction, back_penalty, similarity, doorway, away, arrive
+            c,
+            object_marks,
+            enter,
+            leave,
+            mention,
+            direction,
+            back_penalty,
+            similarity,
+            doorway,
+            away,
+            arrive,
+            fresh,
         )
         for c in cands
     ]

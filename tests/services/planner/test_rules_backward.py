@@ -296,3 +296,17 @@ def test_a_room_passed_through_is_not_the_room_the_sub_goal_asks_for() -> None:
     in_dining = step("2.0 m ahead in the dining room", room="dining room")
     ans = judge(["Leave the living room."], text, ["kitchen", "dining room"], [in_kitchen, in_dining])
     assert ans.decision == "continue"
+
+
+def test_the_other_bedroom_is_not_the_one_the_sub_goal_began_in() -> None:
+    text = "Then head through the doorway into the other bedroom."
+    here = step("2.0 m ahead in the bedroom", room="bedroom")
+    ans = judge(["Turn right."], text, ["doorway", "other bedroom"], [here, here])
+    assert ans.decision == "stay" and "other bedroom" in ans.missed
+    out, there = (
+        step("a doorway into a hallway 1.0 m ahead"),
+        step("2.0 m ahead in the bedroom", room="bedroom"),
+    )
+    assert (
+        judge(["Turn right."], text, ["doorway", "other bedroom"], [here, out, there]).decision == "continue"
+    )

@@ -410,3 +410,17 @@ def test_to_the_end_of_the_hall_goes_on_until_no_way_leads_on() -> None:
     end = ask(text, [cand(0, 100, 2.0), cand(1, 180, 2.0, leads_to="bedroom")], history=walked)
     assert end.choice == HERE and end.complete  # nothing ahead: its end
     assert ask(text, [cand(0, 100, 2.0)], history=[began]).choice != HERE  # not before a step
+
+
+def test_the_other_bedroom_is_reached_through_a_doorway_not_by_standing_in_one() -> None:
+    text = "Then head through the doorway into the other bedroom."
+    inside = [cand(0, 0, 2.0, room="bedroom"), cand(1, -90, 2.0, room="bedroom", leads_to="hallway")]
+    ans = ask(text, inside, ["doorway", "other bedroom"])
+    assert ans.choice != HERE and not ans.complete
+    assert ask("Then head into the bedroom.", inside).choice == HERE  # any bedroom will do
+    # through a doorway into a bedroom since the sub-instruction began: this one is the other
+    history = (
+        f"began sub-instruction 5: '{text}'",
+        "step 9: turned 90° left and went 2.0 m towards a doorway into a bedroom 1.8 m ahead",
+    )
+    assert ask(text, inside, ["doorway", "other bedroom"], history).choice == HERE
