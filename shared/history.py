@@ -9,6 +9,7 @@ navigator loop) and the readers (the rules reasoner) agree. docs/PROTOCOL.md lis
     step 9: no way on; turned 180° around
     looked around from step 9: beyond <way>: <description>; …
     stayed at step 10: <why the sub-goal is done where the agent stands>
+    passed at step 11: a doorway on the left into a bedroom
 
 The same goes for the notes the navigator appends to a candidate's description (`visited`, `tried`,
 `remembered_doorway`): what the agent's own odometry and earlier descriptions tell about that way, with
@@ -29,12 +30,14 @@ from dataclasses import dataclass
 BEGAN = "began sub-instruction"
 LOOKED_AROUND = "looked around from step"  # the agent came back to where it stood
 STAYED = "stayed at step"  # look now found the sub-goal done where the agent stands: no move
+PASSED = "passed at step"  # a step walked by a doorway the agent had seen, without going through it
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
 TRIED = "tried before and went back: not this way"  # a backtrack abandoned the way from here
 _TRIES = re.compile(rf"{re.escape(TRIED)}(?: \((\d+) times\))?")
 _VISITS = re.compile(rf"{re.escape(VISITED)}(?: \((\d+) times\))?")
 REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
 _BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
+_PASSED_LINE = re.compile(rf"^{PASSED} \d+: a doorway on the (left|right) into an? ([a-z ]+)$")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")
 _STEP = re.compile(
     r"^step \d+: (?:turned (\d+(?:\.\d+)?)° (left|right) and went|went straight) (\d+(?:\.\d+)?) m towards "
@@ -143,12 +146,29 @@ def _parse_step(line: str) -> Step | None:
     return Step(turn, float(found.group(3)), found.group(4))
 
 
+def passed_doorway(number: int, side: str, room: str) -> str:
+    """The line for a step (`number`) that walked by a doorway into `room` on its `side` (left/right)."""
+    return f"{PASSED} {number}: a doorway on the {side} into {'an' if room[:1] in 'aeiou' else 'a'} {room}"
+
+
+def doorways_passed(history: Sequence[str]) -> list[tuple[str, str]]:
+    """(side, room) of each doorway walked by since the last `began` line, oldest first: what "the second
+    door on the left" counts."""
+    out: list[tuple[str, str]] = []
+    for line in reversed(history):
+        if line.startswith(BEGAN):
+            break
+        if found := _PASSED_LINE.match(line):
+            out.append((found.group(1), found.group(2)))
+    return out[::-1]
+
+
 def last_step(history: Sequence[str]) -> Step | None:
     """The step that brought the agent where it stands: the last step line, looking past `began`,
     look-around and stayed lines (none leaves the agent elsewhere); None when a backtrack or a dead end
     came after it, or the history holds no step."""
     for line in reversed(history):
-        if line.startswith((BEGAN, LOOKED_AROUND, STAYED)):
+        if line.startswith((BEGAN, LOOKED_AROUND, STAYED, PASSED)):
             continue
         return _parse_step(line)
     return None

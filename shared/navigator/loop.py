@@ -44,7 +44,16 @@ import numpy as np
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import dijkstra
 
-from tsnav.history import LOOKED_AROUND, STAYED, began, remembered_doorway, tried, turn_phrase, visited
+from tsnav.history import (
+    LOOKED_AROUND,
+    STAYED,
+    began,
+    passed_doorway,
+    remembered_doorway,
+    tried,
+    turn_phrase,
+    visited,
+)
 from tsnav.navigator.config import NavConfig
 from tsnav.protocol import HERE
 
@@ -53,6 +62,9 @@ AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
 _DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
+# a doorway walked by: alongside the walk (to its end plus this), off to a side by more than the first
+# (not the one walked through) and at most the second (across a hall, not across a room)
+PASS_SLACK_M, PASS_MIN_OFFSET_M, PASS_MAX_OFFSET_M = 0.25, 0.5, 2.5
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 BLOCKED_NEAR_M = 0.5  # a way found blocked stays blocked whenever the agent stands this close to that spot
 
@@ -213,6 +225,22 @@ class Navigator:
             x, y = self._pose["x"] + d * math.cos(yaw), self._pose["y"] + d * math.sin(yaw)
             if not any(r == c["leads_to"] and math.hypot(x - a, y - b) < 1.0 for r, a, b in self._doors):
                 self._doors.append((c["leads_to"], x, y))
+
+    def _doors_passed(self, before: dict[str, float]) -> list[tuple[str, str]]:
+        """(side, room) of the remembered doorways the walk from `before` to here went by, nearest first:
+        alongside the walk (not ahead, not behind) and off to a side (not the one walked through)."""
+        dx, dy = self._pose["x"] - before["x"], self._pose["y"] - before["y"]
+        walked = math.hypot(dx, dy)
+        if walked < 0.5:
+            return []
+        ux, uy = dx / walked, dy / walked
+        out = []
+        for room, x, y in self._doors:
+            rx, ry = x - before["x"], y - before["y"]
+            along, across = rx * ux + ry * uy, ux * ry - uy * rx  # across > 0: on the left
+            if 0.0 <= along <= walked + PASS_SLACK_M and PASS_MIN_OFFSET_M < abs(across) <= PASS_MAX_OFFSET_M:
+                out.append((along, "left" if across > 0 else "right", room))
+        return [(side, room) for _, side, room in sorted(out)]
 
     def _door_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
         """{index: note} for the candidate pointing at a remembered doorway into a room none of the
@@ -463,6 +491,8 @@ class Navigator:
             f" towards {chosen.get('description') or 'the open way'}"
             + (" (blocked on the way)" if obs.get("collided") else "")
         )
+        for side, room in self._doors_passed(before):
+            history.append(passed_doorway(result.decisions, side, room))
         self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
         return cands
 

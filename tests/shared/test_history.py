@@ -11,7 +11,9 @@ from tsnav.history import (
     STAYED,
     Step,
     began,
+    doorways_passed,
     last_step,
+    passed_doorway,
     steps_since_began,
     sub_instructions_begun,
     turn_phrase,
@@ -73,3 +75,18 @@ def test_the_walks_since_the_sub_instruction_began() -> None:
     assert [round(math.degrees(w.turn)) for w in walks] == [90, -35]
     assert walks[0] == Step(math.radians(90), 1.5, "1.5 m right; a lamp 1.6 m right")
     assert len(steps_since_began(history[:1])) == 1  # no began line: every walk
+
+
+def test_doorways_walked_by_are_counted_since_the_sub_instruction_began() -> None:
+    history = [
+        passed_doorway(2, "right", "kitchen"),
+        began(2, "Take the second door on the left."),
+        "step 3: went straight 2.0 m towards the open way",
+        passed_doorway(3, "left", "office"),
+        passed_doorway(3, "right", "bathroom"),
+        "step 4: went straight 1.5 m towards the open way",
+        passed_doorway(4, "left", "Unknown room!"),  # not the grammar: not counted
+    ]
+    assert history[3] == "passed at step 3: a doorway on the left into an office"
+    assert doorways_passed(history) == [("left", "office"), ("right", "bathroom")]
+    assert last_step(history[:5]).metres == 2.0  # a passed line leaves the agent where the step ended

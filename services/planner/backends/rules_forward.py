@@ -49,7 +49,7 @@ import re
 import sys
 from dataclasses import dataclass
 
-from tsnav.services.planner.backends.vocabulary import MODIFIERS, matches, singular
+from tsnav.services.planner.backends.vocabulary import MODIFIERS, ROOMS, matches, singular
 
 MAX_SUB_INSTRUCTIONS = 40
 
@@ -393,6 +393,7 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
     return text
 
 
+_ROOM_NAMES = frozenset(ROOMS)
 _NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
 _COUNTS = frozenset({"a", "few", "couple", "of", "several", *_NUMBER_WORDS, *map(str, range(1, 21))})
 
@@ -402,11 +403,22 @@ def landmarks(clause: str) -> tuple[str, ...]:
     toks = [t for t in (_CORE.sub("", _POSSESSIVE.sub("", w.lower())) for w in clause.split()) if t]
     out: list[str] = []
     seen: set[str] = set()
-    for i, n, canon in matches([singular(t) for t in toks]):
+    found = list(matches([singular(t) for t in toks]))
+    for j, (i, n, canon) in enumerate(found):
         if canon == "step" and i > 0 and toks[i - 1] in _COUNTS:
             continue  # "about three steps", "a couple of steps": a distance, not stairs
+        if (
+            j + 1 < len(found)
+            and found[j + 1][0] == i + n
+            and canon in _ROOM_NAMES
+            and found[j + 1][2] not in _ROOM_NAMES
+        ):
+            continue  # "the hall table", "the bedroom door": a room's name before a thing's says which thing
         k = i
-        while k > 0 and i - k < 2 and toks[k - 1] in MODIFIERS:
+        if canon not in _ROOM_NAMES and j > 0 and found[j - 1][0] + found[j - 1][1] == i:
+            k = found[j - 1][0] if found[j - 1][2] in _ROOM_NAMES else k  # the room's name that says which
+        start = k
+        while k > 0 and start - k < 2 and toks[k - 1] in MODIFIERS:
             k -= 1
         if canon not in seen:
             seen.add(canon)

@@ -60,6 +60,7 @@ from functools import lru_cache
 from tsnav.history import (
     REMEMBERED_RE,
     Step,
+    doorways_passed,
     last_step,
     steps_since_began,
     sub_instructions_begun,
@@ -71,7 +72,7 @@ from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
 from tsnav.llm.stages import Candidate, NowRequest
 from tsnav.services.planner.backends.lexicon import lexicon
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
-from tsnav.services.planner.backends.vocabulary import COLOURS, OBJECTS, ROOMS, phrases, singular
+from tsnav.services.planner.backends.vocabulary import COLOURS, MODIFIERS, OBJECTS, ROOMS, phrases, singular
 
 Similarity = Callable[[str, str], float]
 
@@ -469,6 +470,73 @@ def names_another(room: str) -> bool:
     """ "The other bedroom", "another room", "the next room": a room of that kind but not the one the
     agent is in when the sub-instruction begins, so standing in one is no arrival."""
     return bool(set(tokens(room)[:1]) & ANOTHER)
+
+
+LAST = 99  # "the last door": the farthest one in view
+_ORDINALS = {"first": 1, "1st": 1, "second": 2, "2nd": 2, "third": 3, "3rd": 3, "fourth": 4, "4th": 4}
+_ORDINAL_RE = re.compile(
+    r"\b(first|1st|second|2nd|third|3rd|fourth|4th|last|final)\s+((?:[a-z-]+\s+){0,2})"
+    r"(doors?|doorways?|openings?|entrances?|rooms?|bedrooms?|bathrooms?)\b"
+    r"(?:\s+(?:on|to)\s+(?:the|your)\s+(left|right))?"
+)
+ORDINAL_WEIGHT = 4.0  # the counted doorway wins over any other doorway and a turn
+ORDINAL_SIDE = math.radians(15), math.radians(125)  # a doorway "on the left": off to that side, not behind
+
+
+@dataclass(frozen=True)
+class Ordinal:
+    """ "The second door on the left", "the last bedroom", "once you have passed the second door"."""
+
+    n: int  # 1-based, or LAST
+    side: str | None  # "left" or "right"; None: either
+    room: str | None  # "bedroom" in "the second bedroom door"
+    passing: bool  # a count of doorways to walk by, not one to take
+
+
+def ordinal_doorway(text: str, direction: Direction | None) -> Ordinal | None:
+    """The counted doorway a sub-instruction asks for, if any; its side from the phrase or the turn."""
+    low = text.lower()
+    found = _ORDINAL_RE.search(low)
+    if found is None:
+        return None
+    word, between, noun, side = found.groups()
+    if not all(w in MODIFIERS or is_room(w) for w in between.split()):
+        return None  # "first enter the bedroom" is no counted bedroom
+    n = _ORDINALS.get(word, LAST)
+    nouns = [w for w in (*between.split(), noun) if is_room(w)]
+    if side is None and direction is not None and direction.word in ("left", "right"):
+        side = direction.word
+    passing = bool(set(tokens(low[: found.start()])[-4:]) & {"past", "passed", "passing", "pass"})
+    return Ordinal(n, side, nouns[0] if nouns else None, passing)
+
+
+def _on_side(c: Candidate, side: str | None) -> bool:
+    off = abs(c.heading)
+    if not ORDINAL_SIDE[0] < off < ORDINAL_SIDE[1]:
+        return side is None and off <= ORDINAL_SIDE[0]
+    return side is None or (c.heading > 0) == (side == "right")
+
+
+def ordinal_target(
+    ordinal: Ordinal, cands: Sequence[Candidate], history: Sequence[str], similarity: Similarity
+) -> tuple[list[int], int | None, int]:
+    """(the doorway candidates on the asked side, nearest first; the counted one among them, or None when
+    it is not in view yet; how many such doorways the walk since the sub-instruction began went by)."""
+
+    def fits(room: str | None) -> bool:
+        return room is not None and (ordinal.room is None or same_room(ordinal.room, room, similarity))
+
+    passed = sum(1 for side, room in doorways_passed(history) if ordinal.side in (None, side) and fits(room))
+    doors = sorted(
+        (i for i, c in enumerate(cands) if fits(c.leads_to) and _on_side(c, ordinal.side)),
+        key=lambda i: doorway_distance(cands[i]) or cands[i].distance,
+    )
+    if not doors or ordinal.passing:
+        return doors, None, passed
+    if ordinal.n == LAST:
+        return doors, doors[-1], passed
+    ahead = ordinal.n - passed  # the counted doorway is the ahead-th one still in front
+    return doors, (doors[ahead - 1] if 1 <= ahead <= len(doors) else None), passed
 
 
 def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], list[str]]:
@@ -1025,6 +1093,28 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         )
         for c in cands
     ]
+    ordinal = ordinal_doorway(text, direction)
+    counted = None
+    if ordinal is not None:
+        doors, counted, passed = ordinal_target(ordinal, cands, request.history, similarity)
+        if ordinal.passing and passed >= ordinal.n:
+            return NowAnswer(
+                thought=f"For '{text}' the agent has walked by {passed} such doorways, so it stays.",
+                distance_m=0.0,
+                choice=HERE,
+                complete=True,
+            )
+        if counted is not None or ordinal.passing or passed < ordinal.n:
+            for i in doors:  # an earlier doorway (or any, when counting those walked by) is not the one
+                hit = i == counted
+                scores[i].add(
+                    ORDINAL_WEIGHT if hit else -ORDINAL_WEIGHT,
+                    f"is the doorway counted ({passed} walked by)" if hit else "is not the doorway counted",
+                )
+            if ordinal.side is not None:  # nor is one on the other side
+                for i, c in enumerate(cands):
+                    if c.leads_to is not None and _on_side(c, "left" if ordinal.side == "right" else "right"):
+                        scores[i].add(-ORDINAL_WEIGHT, f"is not on the {ordinal.side}")
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
     chosen, s = cands[k], scores[k]
 
@@ -1050,6 +1140,9 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     elif (enter or leave) and not (object_marks and stop_like):
         # "walk past the bed into the bathroom": the room is the goal, the bed only on the way
         complete = s.room_reached
+    elif counted == k and not object_marks:
+        door = doorway_distance(chosen)
+        complete = door is None or chosen.distance >= door - 0.5  # this step goes through it
     elif direction is None and not (marks or enter or leave):
         complete = True  # nothing to find or turn ("Proceed."): one step does it
     elif direction is not None and (direction.bare or not (marks or enter or leave)):

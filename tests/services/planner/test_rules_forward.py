@@ -179,3 +179,11 @@ def test_where_the_agent_starts_is_no_sub_instruction() -> None:
     # alone it is all there is; later on ("you are now in …") it is a check of where a step led
     assert texts("You are in the kitchen.") == ["You are in the kitchen."]
     assert texts("Walk into the bedroom. You are now in the bedroom.")[-1].endswith("now in the bedroom.")
+
+
+def test_a_rooms_name_before_a_things_says_which_thing() -> None:
+    assert landmarks("Turn right at the brown hall table.") == ("brown hall table",)
+    assert landmarks("Walk through the bedroom door.") == ("bedroom door",)
+    # apart, or two rooms, they stay two landmarks
+    assert landmarks("Go down the hall past the table.") == ("hall", "table")
+    assert landmarks("Go through the kitchen bathroom.") == ("kitchen", "bathroom")

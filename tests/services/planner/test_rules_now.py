@@ -424,3 +424,31 @@ def test_the_other_bedroom_is_reached_through_a_doorway_not_by_standing_in_one()
         "step 9: turned 90° left and went 2.0 m towards a doorway into a bedroom 1.8 m ahead",
     )
     assert ask(text, inside, ["doorway", "other bedroom"], history).choice == HERE
+
+
+def test_the_second_door_on_the_left_counts_doorways_in_view_and_walked_by() -> None:
+    near = cand(0, -90, 1.5, room="hallway", leads_to="bedroom", desc="a doorway into a bedroom 1.0 m")
+    far = cand(1, -50, 3.0, room="hallway", leads_to="bathroom", desc="a doorway into a bathroom 3.0 m")
+    ahead = cand(2, 0, 2.0, room="hallway")
+    text = "And take the second door on the left."
+    began_line = f"began sub-instruction 2: '{text}'"
+    assert ask(text, [near, far, ahead], ["second door"], [began_line]).choice == 1
+    walked_by = [
+        began_line,
+        "step 4: went straight 2.0 m towards 2.0 m",
+        "passed at step 4: a doorway on the left into an office",
+    ]
+    ans = ask(text, [near, far, ahead], ["second door"], walked_by)
+    assert ans.choice == 0 and ans.complete
+    # only the first in view: walk on rather than take it
+    assert ask(text, [near, ahead], ["second door"], [began_line]).choice == 1
+    # the last one: the farthest in view; a count to walk by is done once walked by
+    assert ask("Turn into the last door on your left.", [near, far, ahead], ["last door"]).choice == 1
+    passing = "Stop once you have passed the second door on your left."
+    two = [
+        *walked_by,
+        "step 5: went straight 2.0 m towards 2.0 m",
+        "passed at step 5: a doorway on the left into a bedroom",
+    ]
+    assert ask(passing, [near, ahead], ["second door"], [began_line]).choice == 1
+    assert ask(passing, [near, ahead], ["second door"], two).choice == HERE

@@ -260,6 +260,22 @@ def test_look_now_is_told_of_loops_and_of_doorways_out_of_view():
     assert nav._doors[-1] == ("kitchen", 1.5, 0.0)
 
 
+def test_doorways_walked_by_are_told_by_side_nearest_first():
+    nav = Navigator(None, NavConfig())
+    nav._doors = [  # the walk goes from (0, 0) to (4, 0), along +x: +y is on the left
+        ("bedroom", 3.0, 1.0),
+        ("office", 1.0, 1.2),
+        ("bathroom", 2.0, -0.9),
+        ("kitchen", 4.1, 0.1),  # the one walked up to, not by
+        ("laundry", 6.0, 1.0),  # still ahead
+        ("living room", 2.0, 5.0),  # across a room, not beside the walk
+    ]
+    nav._pose = {"x": 4.0, "y": 0.0, "heading": 0.0}
+    passed = nav._doors_passed({"x": 0.0, "y": 0.0, "heading": 0.0})
+    assert passed == [("left", "office"), ("right", "bathroom"), ("left", "bedroom")]
+    assert nav._doors_passed({"x": 3.8, "y": 0.0, "heading": 0.0}) == []  # hardly a walk
+
+
 STAY_HERE = {"choice": HERE, "complete": True, "thought": "the goal is where the agent stands"}
 
 
