@@ -49,7 +49,7 @@ import re
 import sys
 from dataclasses import dataclass
 
-from tsnav.services.planner.backends.vocabulary import MODIFIERS, ROOMS, matches, singular
+from tsnav.services.planner.backends.vocabulary import MODIFIERS, ROOMS, STRUCTURE, matches, singular
 
 MAX_SUB_INSTRUCTIONS = 40
 
@@ -394,6 +394,14 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
 
 
 _ROOM_NAMES = frozenset(ROOMS)
+
+
+def _says_which(canon: str) -> bool:
+    """A thing a room's name before it picks out ("the hall table"); not a room, and not a door: "out of
+    the bathroom door" leaves the bathroom."""
+    return canon not in _ROOM_NAMES and canon.split()[-1] not in STRUCTURE
+
+
 _NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten")
 _COUNTS = frozenset({"a", "few", "couple", "of", "several", *_NUMBER_WORDS, *map(str, range(1, 21))})
 
@@ -411,11 +419,11 @@ def landmarks(clause: str) -> tuple[str, ...]:
             j + 1 < len(found)
             and found[j + 1][0] == i + n
             and canon in _ROOM_NAMES
-            and found[j + 1][2] not in _ROOM_NAMES
+            and _says_which(found[j + 1][2])
         ):
-            continue  # "the hall table", "the bedroom door": a room's name before a thing's says which thing
+            continue  # "the hall table": a room's name before a thing's says which thing
         k = i
-        if canon not in _ROOM_NAMES and j > 0 and found[j - 1][0] + found[j - 1][1] == i:
+        if _says_which(canon) and j > 0 and found[j - 1][0] + found[j - 1][1] == i:
             k = found[j - 1][0] if found[j - 1][2] in _ROOM_NAMES else k  # the room's name that says which
         start = k
         while k > 0 and start - k < 2 and toks[k - 1] in MODIFIERS:

@@ -72,7 +72,15 @@ from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
 from tsnav.llm.stages import Candidate, NowRequest
 from tsnav.services.planner.backends.lexicon import lexicon
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
-from tsnav.services.planner.backends.vocabulary import COLOURS, MODIFIERS, OBJECTS, ROOMS, phrases, singular
+from tsnav.services.planner.backends.vocabulary import (
+    COLOURS,
+    MODIFIERS,
+    OBJECTS,
+    ROOMS,
+    STRUCTURE,
+    phrases,
+    singular,
+)
 
 Similarity = Callable[[str, str], float]
 
@@ -342,9 +350,6 @@ def angle_diff(a: float, b: float) -> float:
 
 def is_room(landmark: str) -> bool:
     return concepts(landmark).room
-
-
-STRUCTURE = frozenset({"door", "doorway", "entrance", "entryway", "opening", "archway", "exit", "threshold"})
 
 
 def is_structure(landmark: str) -> bool:

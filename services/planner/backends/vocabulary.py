@@ -243,6 +243,9 @@ OBJECTS: tuple[str, ...] = (
 )
 
 # Words kept in front of a landmark noun ("the white table" -> "white table").
+# what a description shows as "a doorway into …", not as an object
+STRUCTURE = frozenset({"door", "doorway", "entrance", "entryway", "opening", "archway", "exit", "threshold"})
+
 COLOURS: frozenset[str] = frozenset(
     {
         "white",

@@ -183,7 +183,7 @@ def test_where_the_agent_starts_is_no_sub_instruction() -> None:
 
 def test_a_rooms_name_before_a_things_says_which_thing() -> None:
     assert landmarks("Turn right at the brown hall table.") == ("brown hall table",)
-    assert landmarks("Walk through the bedroom door.") == ("bedroom door",)
-    # apart, or two rooms, they stay two landmarks
+    # apart, two rooms, or a room's door (the room to leave or enter), they stay two landmarks
+    assert landmarks("Walk out of the bathroom door.") == ("bathroom", "door")
     assert landmarks("Go down the hall past the table.") == ("hall", "table")
     assert landmarks("Go through the kitchen bathroom.") == ("kitchen", "bathroom")
