@@ -51,8 +51,6 @@ from tsnav.services.planner.backends.rules_now import (
     _DOOR_RE,
     BEYOND,
     HEAD_MATCH,
-    REACH_WORDS,
-    STOP_WORDS,
     Similarity,
     after_walking,
     all_landmarks,
@@ -61,21 +59,19 @@ from tsnav.services.planner.backends.rules_now import (
     described_names,
     destinations,
     direction_of,
+    is_description,
     is_room,
     is_structure,
     lexical_similarity,
     names_another,
     room_goals,
-    tokens,
+    walks_by,
 )
 
 RECENT_STEPS = 2
 # rooms a route crosses without naming them: halls, and the living room most houses open onto
 PASSAGES = ("hallway", "corridor", "living room")
 DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the replay describes
-# a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
-# not "turn left by the lamp")
-_PAST_RE = re.compile(r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b")
 LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
@@ -227,6 +223,12 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             c = min(c, 5)
         return BackwardAnswer(followed, "; ".join(missed) or "nothing", decision, c, reason)
 
+    if is_description(request.current):  # "the TV will be in front of you": nothing was asked to do
+        seen = bool(_sightings(targets, recent, similarity))
+        return answer(
+            "continue", (7 if seen else 6) + bonus, "A description of what is there; no move asked."
+        )
+
     # --- contradictions: backtrack. Only this sub-goal's steps count: the steps before it began were
     # right for the sub-goals they followed (a short "exit the bathroom" has not failed yet because the
     # steps that walked into the bathroom are in it)
@@ -264,10 +266,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 missed.append(f"back in the {mark} that '{text}' said to leave")
     seen = _sightings(targets, replay, similarity) if targets else []
     own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
-    low = request.current.lower()
-    passing = (
-        bool(objects) and bool(_PAST_RE.search(low)) and not set(tokens(low)) & (STOP_WORDS | REACH_WORDS)
-    )
+    passing = walks_by(request.current, objects)
     if own and passing:
         return answer("continue", 6 + bonus, f"The {targets[-1]} was passed at step {own[-1]}.")
     if own and own[-1] <= len(replay) - 1 - LOST_STEPS:
@@ -364,6 +363,8 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         return answer("stay", 4 + bonus, f"No clear '{direction.word}' turn in the last steps.")
     if not targets:
         return answer("continue", 5 + bonus, "Nothing to check in this sub-instruction; the agent moved on.")
+    if passing:  # a thing to walk by, not in view: walking on is all it asks; searching only adds path
+        return answer("continue", 5, f"The {targets[-1]} was not seen; walking by it asks nothing more.")
     missed.append(f"the {targets[-1]} not seen yet")
     walked = sum(1 for s in replay if s.sub_goal == current)
     if walked >= WANDER_STEPS:

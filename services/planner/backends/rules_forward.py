@@ -435,6 +435,10 @@ def landmarks(clause: str) -> tuple[str, ...]:
     return tuple(framed or out)  # "the sink by the far wall": the sink; "walk along the wall": the wall
 
 
+# "in front of it", "past them": the landmark is the one the clause before named
+_PRONOUN = re.compile(
+    r"\b(?:of|to|at|by|past|towards?|beside|near|behind|around|into|through|across|along|reach|enter)\s+(?:it|them)\b"
+)
 _START_STATE = re.compile(
     r"^(?:you start|you are|you're)(?: (?:standing|positioned|placed|starting))? (?:in|at|by|near|next to)\b"
     r"[^.;!?]*[.;!?]?$",
@@ -448,10 +452,13 @@ def split_instruction(text: str) -> list[SubInstruction]:
     toks = [t for t in _tokens(text) if t.raw]
     if not toks:
         raise ValueError("empty instruction")
-    out = []
+    out: list[SubInstruction] = []
     for s, e in _spans(toks):
         clause = _render(toks, s, e)
-        out.append(SubInstruction(text=clause, landmarks=landmarks(clause)))
+        marks = landmarks(clause)
+        if not marks and out and out[-1].landmarks and _PRONOUN.search(clause.lower()):
+            marks = out[-1].landmarks[-1:]  # "head towards the shelf. And stop in front of it."
+        out.append(SubInstruction(text=clause, landmarks=marks))
     head = out[0].text.strip()
     if len(out) > 1 and _START_STATE.match(head):
         del out[0]  # "You start in the kitchen.": where the agent is, nothing to do

@@ -71,6 +71,7 @@ from tsnav.history import (
 from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
 from tsnav.llm.stages import Candidate, NowRequest
 from tsnav.services.planner.backends.lexicon import lexicon
+from tsnav.services.planner.backends.rules_forward import ACTION_FORMS
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import (
     COLOURS,
@@ -477,6 +478,17 @@ def names_another(room: str) -> bool:
     return bool(set(tokens(room)[:1]) & ANOTHER)
 
 
+_SEEING = frozenset({"is", "are", "be", "see", "notice", "there"})
+
+
+def is_description(text: str) -> bool:
+    """ "The beige television stand will be in front of you.", "There is a sofa on your left.": what the
+    agent should see there, with no move asked (long instructions end and pace themselves with these)."""
+    named = {w for m in text_landmarks(text) for w in tokens(m)}  # "stand" in "the TV stand" is no verb
+    words = [w for w in tokens(text) if w not in named]
+    return bool(words) and not any(w in ACTION_FORMS for w in words) and bool(set(words) & _SEEING)
+
+
 LAST = 99  # "the last door": the farthest one in view
 _ORDINALS = {"first": 1, "1st": 1, "second": 2, "2nd": 2, "third": 3, "3rd": 3, "fourth": 4, "4th": 4}
 _ORDINAL_RE = re.compile(
@@ -566,6 +578,18 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
 
 
 _PASSING = frozenset({"past", "passing", "pass", "beyond"})
+# a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
+# not "turn left by the lamp")
+_PAST_RE = re.compile(
+    r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b|^(?:and |then )?pass\b"
+)
+
+
+def walks_by(text: str, objects: Sequence[str]) -> bool:
+    """The sub-instruction names things to walk by, with no stop ("head past the sofa", "pass the TV")."""
+    low = text.lower()
+    return bool(objects) and bool(_PAST_RE.search(low)) and not set(tokens(low)) & (STOP_WORDS | REACH_WORDS)
+
 
 # "walk about six metres", "a few steps", "ten feet": a distance to walk
 _NUMBERS = {
@@ -970,6 +994,13 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     if not cands:
         raise SchemaError("there are no candidates to choose from")
     text = request.sub_instruction
+    if is_description(text):
+        return NowAnswer(
+            thought=f"'{text}' says what the agent should see and asks no move, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     marks = all_landmarks(text, request.landmarks)
     enter, leave, mention = room_goals(text, marks)
     object_marks = [m for m in marks if not is_room(m) and not is_structure(m)]
@@ -1132,8 +1163,13 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     else:
         distance = DEFAULT_DISTANCE
 
-    complete = False
-    if object_marks and s.landmark is not None and stop_like:
+    complete, why_done = False, ""
+    if walks_by(text, object_marks) and s.landmark is None and not (enter or leave or asked or counted):
+        complete = (
+            True  # "pass the bookshelf", none in view: walking on is all it asks; a search only adds path
+        )
+        why_done = f"no {object_marks[-1]} in view, so it walks on"
+    elif object_marks and s.landmark is not None and stop_like:
         complete = s.is_goal and distance <= REACH_RADIUS
     elif object_marks and at is not None and not enter:
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
@@ -1154,7 +1190,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         # a turn with nothing else to find ("turn all the way around"): done once the choice makes it
         complete = angle_diff(chosen.heading, direction.target) <= math.radians(45)
 
-    reasons = [r for r in (s.reasons or []) if r]
+    reasons = [r for r in (s.reasons or []) if r] + ([why_done] if complete and why_done else [])
     why = ", ".join(reasons) if reasons else "nothing in the text matches, so it keeps the longest free way"
     thought = (
         f"For '{text}' candidate {chosen.index} ({chosen.heading_word}, {chosen.distance:.1f} m) {why}"

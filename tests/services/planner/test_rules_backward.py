@@ -310,3 +310,16 @@ def test_the_other_bedroom_is_not_the_one_the_sub_goal_began_in() -> None:
     assert (
         judge(["Turn right."], text, ["doorway", "other bedroom"], [here, out, there]).decision == "continue"
     )
+
+
+def test_a_description_is_nothing_to_audit() -> None:
+    here = step("2.0 m ahead in the living room", room="living room")
+    ans = judge(["Stop by the shelf."], "The beige television stand will be in front of you.", [], [here])
+    assert ans.decision == "continue"
+
+
+def test_a_thing_to_walk_by_never_seen_is_no_reason_to_look_around() -> None:
+    walks = [step("2.0 m ahead in the hallway"), step("1.5 m ahead in the hallway")]
+    ans = judge([], "Pass the black bookshelf on your right.", ["black bookshelf"], walks)
+    assert ans.decision == "continue" and ans.confidence >= 5
+    assert judge([], "Stop at the black bookshelf.", ["black bookshelf"], walks).decision == "look_around"

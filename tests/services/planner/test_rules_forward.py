@@ -187,3 +187,9 @@ def test_a_rooms_name_before_a_things_says_which_thing() -> None:
     assert landmarks("Walk out of the bathroom door.") == ("bathroom", "door")
     assert landmarks("Go down the hall past the table.") == ("hall", "table")
     assert landmarks("Go through the kitchen bathroom.") == ("kitchen", "bathroom")
+
+
+def test_it_names_the_landmark_of_the_clause_before() -> None:
+    subs = split_instruction("Finally, head towards the white shelf of books. And stop in front of it.")
+    assert [s.landmarks for s in subs] == [("white shelf",), ("white shelf",)]
+    assert split_instruction("Turn left. Stop in front of it.")[1].landmarks == ()  # nothing named before

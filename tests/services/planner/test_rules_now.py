@@ -128,8 +128,13 @@ def test_no_going_back_without_turn_around() -> None:
 
 
 def test_single_and_none() -> None:
-    ans = ask("Go past the piano.", [cand(3, 170, 1.0)])
+    ans = ask("Go to the piano.", [cand(3, 170, 1.0)])
     assert ans.choice == 0 and ans.distance_m == 5.0 and not ans.complete
+    # a thing to walk by that is nowhere in view: walking on is all it asks, not a search
+    ans = ask("Go past the piano.", [cand(3, 170, 1.0)])
+    assert ans.choice == 0 and ans.complete and "no piano in view" in ans.thought
+    ans = ask("Go past the piano.", [cand(3, 170, 1.0, objects=[("black piano", 170, 3.0)])])
+    assert not ans.complete  # in view: walk on by it first
     with pytest.raises(SchemaError):
         decide_now(NowRequest("Turn left.", (), ()))
 
@@ -452,3 +457,11 @@ def test_the_second_door_on_the_left_counts_doorways_in_view_and_walked_by() -> 
     ]
     assert ask(passing, [near, ahead], ["second door"], [began_line]).choice == 1
     assert ask(passing, [near, ahead], ["second door"], two).choice == HERE
+
+
+def test_a_description_asks_no_move() -> None:
+    cands = [cand(0, 0, 2.0, objects=[("beige television stand", 0, 2.5)]), cand(1, 90, 2.0)]
+    for text in ("The beige television stand will be in front of you.", "There is a sofa on your left."):
+        ans = ask(text, cands)
+        assert ans.choice == HERE and ans.complete, text
+    assert ask("Walk to the television stand in front of you.", cands).choice == 0  # a move is asked
