@@ -586,9 +586,11 @@ _PAST_RE = re.compile(
 
 
 def walks_by(text: str, objects: Sequence[str]) -> bool:
-    """The sub-instruction names things to walk by, with no stop ("head past the sofa", "pass the TV")."""
+    """The sub-instruction names things to walk by, with no stop ("head past the sofa", "pass the TV",
+    "proceed with the bench on your right")."""
     low = text.lower()
-    return bool(objects) and bool(_PAST_RE.search(low)) and not set(tokens(low)) & (STOP_WORDS | REACH_WORDS)
+    by = _PAST_RE.search(low) or (_SIDE_OF_PASSING_RE.search(low) and not _TURN_VERB_RE.search(low))
+    return bool(objects) and bool(by) and not set(tokens(low)) & (STOP_WORDS | REACH_WORDS)
 
 
 # "walk about six metres", "a few steps", "ten feet": a distance to walk

@@ -46,7 +46,6 @@ ROOMS: tuple[str, ...] = (
     "laundry room",
     "laundry",
     "utility room",
-    "closet",
     "walk-in closet",
     "pantry",
     "foyer",
