@@ -108,6 +108,19 @@ VERBS: frozenset[str] = frozenset(
         "pivot",
         "rotate",
         "spin",
+        # casual ones people use
+        "hop",
+        "pop",
+        "swing",
+        "scoot",
+        "wander",
+        "stroll",
+        "amble",
+        "duck",
+        "park",
+        "settle",
+        "hook",
+        "cut",
     ]
 )
 

@@ -121,6 +121,10 @@ STOP_WORDS = frozenset(
         "end",
         "finish",
         "arrive",
+        "park",  # "park yourself by the sofa", "chill next to the bed"
+        "chill",
+        "settle",
+        "freeze",
     ]
 )
 REACH_WORDS = frozenset(["reach", "reaching", "approach", "approaching"])
@@ -138,6 +142,7 @@ _ENTER_BEFORE = frozenset(
         "until",
         "reach",
         "reaching",
+        "hit",  # "till you hit the bathroom"
         "down",
         "along",
         "through",
@@ -378,7 +383,7 @@ class Direction:
 
 
 _DIR_RE = re.compile(
-    r"\b(?:(turn|turning|go|head|take|make|veer|bear|hang|walk|keep|move|swing|pivot|rotate|curve|step)\s+)?"
+    r"\b(?:(turn|turning|go|head|take|make|veer|bear|hang|walk|keep|move|swing|hook|pivot|rotate|curve|step)\s+)?"
     r"(?:(?:a|an|the|to|your|sharp|hard|quick)\s+)*"
     r"(slight(?:ly)?\s+left|slight(?:ly)?\s+right|left|right|around|back|backwards|straight|ahead|forward|forwards|u-turn)\b"
 )
@@ -574,10 +579,15 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
             enter.append(mark)
         else:
             other.append(mark)
+    if other and _GO_IN_RE.search(text.lower()):  # "the bathroom is on your right; go in"
+        enter, other = enter + other[-1:], other[:-1]
     return enter, leave, other
 
 
 _PASSING = frozenset({"past", "passing", "pass", "beyond"})
+_GO_IN_RE = re.compile(
+    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)|\benter it\b"
+)
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
 _PAST_RE = re.compile(

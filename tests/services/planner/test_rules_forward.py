@@ -193,3 +193,11 @@ def test_it_names_the_landmark_of_the_clause_before() -> None:
     subs = split_instruction("Finally, head towards the white shelf of books. And stop in front of it.")
     assert [s.landmarks for s in subs] == [("white shelf",), ("white shelf",)]
     assert split_instruction("Turn left. Stop in front of it.")[1].landmarks == ()  # nothing named before
+
+
+def test_casual_verbs_open_clauses() -> None:
+    subs = split_instruction("Okay so just swing right, hop through that doorway into the bedroom.")
+    assert [s.text for s in subs] == [
+        "Okay so just swing right.",
+        "Hop through that doorway into the bedroom.",
+    ]

@@ -15,7 +15,9 @@ from tsnav.services.planner.backends.rules_now import (
     decide_now,
     described_bearings,
     destinations,
+    direction_of,
     lexical_similarity,
+    room_goals,
 )
 
 R = math.radians
@@ -465,3 +467,15 @@ def test_a_description_asks_no_move() -> None:
         ans = ask(text, cands)
         assert ans.choice == HERE and ans.complete, text
     assert ask("Walk to the television stand in front of you.", cands).choice == 0  # a move is asked
+
+
+def test_casual_phrasing_of_turns_rooms_and_stops() -> None:
+    assert direction_of("Hook a left.").word == "left"
+    text = "The bathroom is on your right; go in."
+    assert room_goals(text, ["bathroom"])[0] == ["bathroom"]  # "go in": the room named is to enter
+    assert room_goals("Wander down the corridor till you hit the bathroom.", ["corridor", "bathroom"])[0] == [
+        "corridor",
+        "bathroom",
+    ]
+    sofa = [cand(0, 0, 2.0, objects=[("grey sofa", 0, 1.2)]), cand(1, 90, 2.0)]
+    assert ask("Park yourself by the sofa.", sofa).choice == HERE
