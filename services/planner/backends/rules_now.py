@@ -69,7 +69,7 @@ from tsnav.history import (
     visits,
 )
 from tsnav.llm.schemas import HERE, NowAnswer, SchemaError
-from tsnav.llm.stages import Candidate, NowRequest
+from tsnav.llm.stages import Candidate, NowRequest, SeenObject
 from tsnav.services.planner.backends.lexicon import lexicon
 from tsnav.services.planner.backends.rules_forward import ACTION_FORMS
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
@@ -492,6 +492,39 @@ def is_description(text: str) -> bool:
     named = {w for m in text_landmarks(text) for w in tokens(m)}  # "stand" in "the TV stand" is no verb
     words = [w for w in tokens(text) if w not in named]
     return bool(words) and not any(w in ACTION_FORMS for w in words) and bool(set(words) & _SEEING)
+
+
+_BETWEEN_RE = re.compile(r"\bbetween (.+?) and (.+?)(?=[,.;!?]|$|\s(?:on|with|near|in|facing|so|until)\b)")
+
+
+def between(text: str) -> tuple[str, str] | None:
+    """The two things a goal lies between ("stop between the bed and the wardrobe"), if any."""
+    found = _BETWEEN_RE.search(text.lower())
+    if found is None:
+        return None
+    a, b = (text_landmarks(part) for part in found.groups())
+    return (a[-1], b[-1]) if a and b else None
+
+
+def _nearest_sighting(cands: Sequence[Candidate], mark: str, similarity: Similarity) -> SeenObject | None:
+    seen = [
+        o
+        for c in cands
+        for o in c.objects
+        if similarity(mark, o.name) >= HEAD_MATCH and colour_factor(mark, o.name) >= 1.0
+    ]
+    return min(seen, key=lambda o: o.distance, default=None)
+
+
+def midpoint(cands: Sequence[Candidate], pair: tuple[str, str], similarity: Similarity) -> SeenObject | None:
+    """The point halfway between the nearest sightings of both things, as a sighting from the agent; None
+    unless both are in view."""
+    a, b = (_nearest_sighting(cands, m, similarity) for m in pair)
+    if a is None or b is None:
+        return None
+    x = (a.distance * math.sin(a.heading) + b.distance * math.sin(b.heading)) / 2
+    y = (a.distance * math.cos(a.heading) + b.distance * math.cos(b.heading)) / 2
+    return SeenObject(f"{pair[0]} and {pair[1]}", math.atan2(x, y), math.hypot(x, y))
 
 
 LAST = 99  # "the last door": the farthest one in view
@@ -1141,6 +1174,21 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         )
         for c in cands
     ]
+    pair = between(text)
+    mid = midpoint(cands, pair, similarity) if pair else None
+    if mid is not None:  # "stop between the bed and the wardrobe": the goal is the point halfway
+        if stop_like and mid.distance <= REACH_RADIUS:
+            return NowAnswer(
+                thought=f"For '{text}' the agent stands {mid.distance:.1f} m from the middle of the {mid.name}, "
+                "so it stays.",
+                distance_m=0.0,
+                choice=HERE,
+                complete=True,
+            )
+        for c, sc in zip(cands, scores, strict=True):
+            gap = waypoint_to(c, mid.heading, mid.distance)
+            sc.add(LANDMARK_WEIGHT * max(0.0, 1.0 - gap / 4.0), f"heads between the {mid.name}")
+            sc.landmark, sc.landmark_distance, sc.is_goal = mid.name, gap, True
     ordinal = ordinal_doorway(text, direction)
     counted = None
     if ordinal is not None:

@@ -479,3 +479,12 @@ def test_casual_phrasing_of_turns_rooms_and_stops() -> None:
     ]
     sofa = [cand(0, 0, 2.0, objects=[("grey sofa", 0, 1.2)]), cand(1, 90, 2.0)]
     assert ask("Park yourself by the sofa.", sofa).choice == HERE
+
+
+def test_a_goal_between_two_things_is_the_point_halfway() -> None:
+    seen = [("brown bed", -45, 3.0), ("grey wardrobe", 45, 3.0)]
+    cands = [cand(0, -45, 2.5, objects=seen), cand(1, 0, 2.0, objects=seen), cand(2, 45, 2.5, objects=seen)]
+    ans = ask("Stop between the bed and the wardrobe.", cands)
+    assert ans.choice == 1 and ans.complete and "between the bed and wardrobe" in ans.thought
+    near = [("brown bed", -90, 0.8), ("grey wardrobe", 90, 0.8)]
+    assert ask("Stop between the bed and the wardrobe.", [cand(0, 0, 2.0, objects=near)]).choice == HERE
