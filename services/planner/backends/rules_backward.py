@@ -47,7 +47,6 @@ from tsnav.llm.schemas import BackwardAnswer
 from tsnav.llm.stages import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
-    _DEFERRED_RE,
     _DOOR_RE,
     BEYOND,
     HEAD_MATCH,
@@ -65,6 +64,7 @@ from tsnav.services.planner.backends.rules_now import (
     lexical_similarity,
     names_another,
     room_goals,
+    turns_at_landmark,
     walks_by,
 )
 
@@ -276,7 +276,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             6 + bonus,
             f"The {targets[-1]} was seen at step {own[-1]} and lost for {len(replay) - 1 - own[-1]} steps.",
         )
-    deferred = bool(objects) and bool(_DEFERRED_RE.search(request.current.lower()))  # "turn left at X"
+    deferred = bool(objects) and turns_at_landmark(request.current)  # "turn left at X", "at X, turn left"
     both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", request.current.lower()))
     rooms_done = last is not None and (
         any(_in_room(m, last, similarity) for m in enter)

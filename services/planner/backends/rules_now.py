@@ -752,6 +752,20 @@ BEYOND = "beyond it:"
 _DEFERRED_RE = re.compile(
     r"\b(?:left|right|around)\s+(?:(?!and\b|then\b)[a-z]+\s+)?(?:at|by|after|past|once|when|near)\b"
 )
+# the landmark first, then the turn: "when you reach the sofa, turn left", "at the lamp, hang a right"
+_LEAD_TURN_RE = re.compile(
+    r"^(?:and |then )?(?:when|once|as soon as|as|after|upon|at|by|on)\b[^,;]*,\s*(?:then\s+|just\s+)?"
+    r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
+)
+
+
+def turns_at_landmark(text: str) -> bool:
+    """The turn is to be made at a landmark, not at once: "turn right at the lamp", "at the lamp, turn
+    right", "when you reach the sofa, turn left"."""
+    low = text.lower()
+    return bool(_DEFERRED_RE.search(low) or _LEAD_TURN_RE.search(low))
+
+
 DEFERRED_FACTOR = 0.2
 ROOM_HINT_WEIGHT = 1.5  # objects typical of the room to enter, seen that way
 ROOM_LEFT_PENALTY = 2.0  # a doorway back into a room the route left
@@ -1107,7 +1121,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         and direction.word != "straight"
         and not direction.side
         and bool(object_marks)
-        and bool(_DEFERRED_RE.search(text.lower()))
+        and turns_at_landmark(text)
     )
     if stop_like and at is not None and not turn_at:
         # "stop at the sofa", the sofa within reach: done here; any candidate would walk past it
@@ -1149,7 +1163,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             complete=turns,
         )
     direction = _still_to_turn(direction, turns_since_began(request.history))
-    if direction is not None and object_marks and _DEFERRED_RE.search(text.lower()):
+    if direction is not None and object_marks and turns_at_landmark(text):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
     passed = rooms_passed(text, mention)

@@ -488,3 +488,15 @@ def test_a_goal_between_two_things_is_the_point_halfway() -> None:
     assert ans.choice == 1 and ans.complete and "between the bed and wardrobe" in ans.thought
     near = [("brown bed", -90, 0.8), ("grey wardrobe", 90, 0.8)]
     assert ask("Stop between the bed and the wardrobe.", [cand(0, 0, 2.0, objects=near)]).choice == HERE
+
+
+def test_the_landmark_first_then_the_turn_is_a_turn_there_not_a_stop() -> None:
+    at_sofa = [cand(0, 0, 2.0, objects=[("grey sofa", 10, 0.9)]), cand(1, -90, 2.0)]
+    for text in (
+        "When you reach the sofa, turn left.",
+        "At the sofa, hang a left.",
+        "Once you get to the sofa, go left.",
+    ):
+        ans = ask(text, at_sofa, ["sofa"])
+        assert ans.choice == 1 and ans.complete, text
+    assert ask("Walk until you reach the sofa.", at_sofa, ["sofa"]).choice == HERE
