@@ -608,7 +608,7 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
             "of" in before and "out" in before
         ):
             leave.append(mark)
-        elif before & _ENTER_BEFORE:
+        elif before & _ENTER_BEFORE or ("for" in before and leave):  # "leave the bedroom for the hall"
             enter.append(mark)
         else:
             other.append(mark)

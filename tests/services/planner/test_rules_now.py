@@ -500,3 +500,7 @@ def test_the_landmark_first_then_the_turn_is_a_turn_there_not_a_stop() -> None:
         ans = ask(text, at_sofa, ["sofa"])
         assert ans.choice == 1 and ans.complete, text
     assert ask("Walk until you reach the sofa.", at_sofa, ["sofa"]).choice == HERE
+
+
+def test_leave_one_room_for_another_enters_the_other() -> None:
+    assert room_goals("Leave the bedroom for the hall.", ["bedroom", "hall"]) == (["hall"], ["bedroom"], [])
