@@ -452,6 +452,10 @@ def landmarks(clause: str) -> tuple[str, ...]:
 _PRONOUN = re.compile(
     r"\b(?:of|to|at|by|past|towards?|beside|near|behind|around|into|through|across|along|reach|enter)\s+(?:it|them)\b"
 )
+# "Go in.", "Step inside.": the room is the one the clause before led to
+_BARE_ENTRY = re.compile(
+    r"^(?:and |then )?(?:go|step|head|walk|get|come|pop|hop|move)\s+(?:in|inside)[.!]?$|^(?:and |then )?enter[.!]?$"
+)
 _START_STATE = re.compile(
     r"^(?:you start|you are|you're)(?: (?:standing|positioned|placed|starting))? (?:in|at|by|near|next to)\b"
     r"[^.;!?]*[.;!?]?$",
@@ -471,6 +475,9 @@ def split_instruction(text: str) -> list[SubInstruction]:
         marks = landmarks(clause)
         if not marks and out and out[-1].landmarks and _PRONOUN.search(clause.lower()):
             marks = out[-1].landmarks[-1:]  # "head towards the shelf. And stop in front of it."
+        elif not marks and out and out[-1].landmarks and _BARE_ENTRY.match(clause.lower()):
+            rooms = [m for m in out[-1].landmarks if m in _ROOM_NAMES or m.split()[-1] in _ROOM_NAMES]
+            marks = tuple(rooms[-1:]) or out[-1].landmarks[-1:]  # "walk down to the bathroom door. Go in."
         out.append(SubInstruction(text=clause, landmarks=marks))
     head = out[0].text.strip()
     if len(out) > 1 and _START_STATE.match(head):

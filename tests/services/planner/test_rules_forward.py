@@ -201,3 +201,9 @@ def test_casual_verbs_open_clauses() -> None:
         "Okay so just swing right.",
         "Hop through that doorway into the bedroom.",
     ]
+
+
+def test_go_in_names_the_place_the_clause_before_led_to() -> None:
+    subs = split_instruction("Walk past the bed to the bathroom at the far end. Go in. And stop at the sink.")
+    assert [s.landmarks for s in subs] == [("bed", "bathroom"), ("bathroom",), ("sink",)]
+    assert split_instruction("Walk down to the bathroom door. Go in.")[1].landmarks == ("bathroom",)
