@@ -121,6 +121,7 @@ VERBS: frozenset[str] = frozenset(
         "settle",
         "hook",
         "cut",
+        "finish",
     ]
 )
 
@@ -407,6 +408,7 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
 
 
 _ROOM_NAMES = frozenset(ROOMS)
+_NOT_LANDMARKS = frozenset({"goal", "destination", "target"})  # the task's words, not things in a house
 
 
 def _says_which(canon: str) -> bool:
@@ -428,6 +430,8 @@ def landmarks(clause: str) -> tuple[str, ...]:
     for j, (i, n, canon) in enumerate(found):
         if canon == "step" and i > 0 and toks[i - 1] in _COUNTS:
             continue  # "about three steps", "a couple of steps": a distance, not stairs
+        if canon in _NOT_LANDMARKS or (canon == "bit" and i > 0 and toks[i - 1] == "a"):
+            continue  # "your goal is the bathtub", "go forward a bit"
         if (
             j + 1 < len(found)
             and found[j + 1][0] == i + n
@@ -452,6 +456,10 @@ def landmarks(clause: str) -> tuple[str, ...]:
 _PRONOUN = re.compile(
     r"\b(?:of|to|at|by|past|towards?|beside|near|behind|around|into|through|across|along|reach|enter)\s+(?:it|them)\b"
 )
+# "And stop underneath.", "Wait there.": where the clause before led to
+_BARE_STOP = re.compile(
+    r"^(?:and |then )?(?:stop|wait|halt|stand|finish)\s+(?:there|here|underneath|beneath|below|beside|nearby|next to|in front)?[.!]?$"
+)
 # "Go in.", "Step inside.": the room is the one the clause before led to
 _BARE_ENTRY = re.compile(
     r"^(?:and |then )?(?:go|step|head|walk|get|come|pop|hop|move)\s+(?:in|inside)[.!]?$|^(?:and |then )?enter[.!]?$"
@@ -475,6 +483,8 @@ def split_instruction(text: str) -> list[SubInstruction]:
         marks = landmarks(clause)
         if not marks and out and out[-1].landmarks and _PRONOUN.search(clause.lower()):
             marks = out[-1].landmarks[-1:]  # "head towards the shelf. And stop in front of it."
+        elif not marks and out and out[-1].landmarks and _BARE_STOP.match(clause.lower()):
+            marks = out[-1].landmarks[-1:]  # "walk toward the painting and stop underneath", "stop there"
         elif not marks and out and out[-1].landmarks and _BARE_ENTRY.match(clause.lower()):
             rooms = [m for m in out[-1].landmarks if m in _ROOM_NAMES or m.split()[-1] in _ROOM_NAMES]
             marks = tuple(rooms[-1:]) or out[-1].landmarks[-1:]  # "walk down to the bathroom door. Go in."

@@ -484,6 +484,7 @@ def names_another(room: str) -> bool:
 
 
 _SEEING = frozenset({"is", "are", "be", "see", "notice", "there"})
+_GOAL_WORDS = frozenset({"goal", "destination", "target", "aim", "finish", "end"})
 
 
 def is_description(text: str) -> bool:
@@ -491,7 +492,12 @@ def is_description(text: str) -> bool:
     agent should see there, with no move asked (long instructions end and pace themselves with these)."""
     named = {w for m in text_landmarks(text) for w in tokens(m)}  # "stand" in "the TV stand" is no verb
     words = [w for w in tokens(text) if w not in named]
-    return bool(words) and not any(w in ACTION_FORMS for w in words) and bool(set(words) & _SEEING)
+    return (
+        bool(words)
+        and not any(w in ACTION_FORMS for w in words)
+        and bool(set(words) & _SEEING)
+        and not set(words) & _GOAL_WORDS  # "your goal is the bathtub": that is the task
+    )
 
 
 _BETWEEN_RE = re.compile(r"\bbetween (.+?) and (.+?)(?=[,.;!?]|$|\s(?:on|with|near|in|facing|so|until)\b)")
@@ -612,15 +618,19 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
             enter.append(mark)
         else:
             other.append(mark)
-    if other and _GO_IN_RE.search(text.lower()):  # "the bathroom is on your right; go in"
+    low = text.lower()
+    if other and _GO_IN_RE.search(low):  # "the bathroom is on your right; go in", "walk into it"
         enter, other = enter + other[-1:], other[:-1]
+    elif other and _LEAVE_IT_RE.search(low):  # "bedroom first: leave it through the door"
+        leave, other = leave + other[-1:], other[:-1]
     return enter, leave, other
 
 
 _PASSING = frozenset({"past", "passing", "pass", "beyond"})
 _GO_IN_RE = re.compile(
-    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)|\benter it\b"
+    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)|\benter it\b|\binto it\b"
 )
+_LEAVE_IT_RE = re.compile(r"\b(?:leave|exit|leaving|exiting)\s+it\b|\bout of it\b")
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
 _PAST_RE = re.compile(

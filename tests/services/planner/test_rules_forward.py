@@ -207,3 +207,11 @@ def test_go_in_names_the_place_the_clause_before_led_to() -> None:
     subs = split_instruction("Walk past the bed to the bathroom at the far end. Go in. And stop at the sink.")
     assert [s.landmarks for s in subs] == [("bed", "bathroom"), ("bathroom",), ("sink",)]
     assert split_instruction("Walk down to the bathroom door. Go in.")[1].landmarks == ("bathroom",)
+
+
+def test_bare_stops_and_task_words() -> None:
+    subs = split_instruction("A painting hangs on the wall ahead; walk toward it and stop underneath.")
+    assert [s.landmarks for s in subs][-1] == ("painting",)
+    assert split_instruction("Walk to the sofa. Stop there.")[1].landmarks == ("sofa",)
+    assert landmarks("Your goal is the bathtub.") == ("bathtub",)
+    assert landmarks("Go forward a bit, then stop at the desk.") == ("desk",)

@@ -504,3 +504,13 @@ def test_the_landmark_first_then_the_turn_is_a_turn_there_not_a_stop() -> None:
 
 def test_leave_one_room_for_another_enters_the_other() -> None:
     assert room_goals("Leave the bedroom for the hall.", ["bedroom", "hall"]) == (["hall"], ["bedroom"], [])
+
+
+def test_it_after_a_room_named_is_that_room() -> None:
+    text = "The kitchen is straight ahead; walk into it."
+    assert room_goals(text, ["kitchen"])[0] == ["kitchen"]
+    assert room_goals("Bedroom first: leave it through the door ahead.", ["bedroom", "door"])[1] == [
+        "bedroom"
+    ]
+    here = [cand(0, 0, 2.0, objects=[("white bathtub", 0, 3.0)]), cand(1, 90, 2.0)]
+    assert ask("Your goal is the bathtub in the bathroom.", here).choice == 0  # the task, not a description
