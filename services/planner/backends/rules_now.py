@@ -33,6 +33,15 @@ described objects, room and the room they lead into, and the textual history. Ea
     up to its landmark, a turn at it is due at full weight and never straight back, and a step from
     there that made it ends the sub-goal (``tsnav.history.steps_since_began``). "The lamp on your
     left" names a side, not a turn (``Direction.side``).
+(f) counts and places — "the second door on the left", "the last bedroom" take the n-th doorway on that
+    side, counting those the history says were walked by (``tsnav.history.doorways_passed``) and those
+    in view, nearest first (``ordinal_doorway``, ``ordinal_target``); "the other bedroom" is not the one
+    the agent stands in until a doorway into one was walked through (``names_another``); "between the
+    bed and the wardrobe" is the point halfway between their nearest sightings (``midpoint``).
+
+A description ("the TV stand will be in front of you", ``is_description``) asks no move: ``HERE``. A
+thing to walk by that is nowhere in view ("pass the bookshelf", ``walks_by``) is walked on by: the step
+completes the sub-goal.
 
 ``distance_m`` is the distance from the chosen waypoint to the matched landmark (law of cosines from the
 agent's bearings), 0 when the agent already stands in the target room, ``DEFAULT_DISTANCE`` when nothing
