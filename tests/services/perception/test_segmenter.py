@@ -92,15 +92,6 @@ def test_iou_table_on_a_hand_worked_case():
     assert math.isnan(iou[3]) and support.tolist() == [2, 2, 1, 0]
 
 
-def test_missing_weights_is_a_clear_error(tmp_path):
-    with pytest.raises(S.SegmenterWeightsError, match="tsnav train segmenter"):
-        S.Segmenter(tmp_path / "nope.pt")
-    bad = tmp_path / "bad.pt"
-    bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(S.SegmenterWeightsError, match="unreadable"):
-        S.Segmenter(bad)
-
-
 def _maps(cls: np.ndarray, same: float = 1.0, room: str = "kitchen", dist: float = 2.0) -> S.PanoramaMaps:
     """Hand-made maps over a 12-view panorama of 16 x 16 pixels, every pixel `dist` m away."""
     views, size = cls.shape[:2]

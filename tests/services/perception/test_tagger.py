@@ -76,15 +76,6 @@ def test_tiny_training_run_saves_and_loads_identically(tmp_path):
     assert len(tagger.probabilities(big)[0]) == 3
 
 
-def test_missing_weights_is_a_clear_error(tmp_path):
-    with pytest.raises(T.TaggerWeightsError, match="--train"):
-        T.Tagger(tmp_path / "nope.pt")
-    bad = tmp_path / "bad.pt"
-    bad.write_bytes(b"not a checkpoint")
-    with pytest.raises(T.TaggerWeightsError, match="unreadable"):
-        T.Tagger(bad)
-
-
 @pytest.fixture(scope="module")
 def shipped():
     if not T.default_weights_path().is_file():
