@@ -472,6 +472,16 @@ _START_STATE = re.compile(
 _FIRST_SENTENCE = re.compile(r"^(.*?[.;!?])\s+(\S.*)$", re.S)
 
 
+def _inherited(clause: str, before: tuple[str, ...]) -> tuple[str, ...]:
+    """The landmark a clause that names none takes from the clause before: "stop in front of it", "stop
+    there", and for "Go in." the room that clause led to ("walk down to the bathroom door. Go in.")."""
+    low = clause.lower()
+    if _BARE_ENTRY.match(low):
+        rooms = [m for m in before if m in _ROOM_NAMES or m.split()[-1] in _ROOM_NAMES]
+        return tuple(rooms[-1:]) or before[-1:]
+    return before[-1:] if _PRONOUN.search(low) or _BARE_STOP.match(low) else ()
+
+
 def split_instruction(text: str) -> list[SubInstruction]:
     """Ordered atomic sub-instructions of ``text``; ``ValueError`` on an empty instruction."""
     toks = [t for t in _tokens(text) if t.raw]
@@ -480,14 +490,7 @@ def split_instruction(text: str) -> list[SubInstruction]:
     out: list[SubInstruction] = []
     for s, e in _spans(toks):
         clause = _render(toks, s, e)
-        marks = landmarks(clause)
-        if not marks and out and out[-1].landmarks and _PRONOUN.search(clause.lower()):
-            marks = out[-1].landmarks[-1:]  # "head towards the shelf. And stop in front of it."
-        elif not marks and out and out[-1].landmarks and _BARE_STOP.match(clause.lower()):
-            marks = out[-1].landmarks[-1:]  # "walk toward the painting and stop underneath", "stop there"
-        elif not marks and out and out[-1].landmarks and _BARE_ENTRY.match(clause.lower()):
-            rooms = [m for m in out[-1].landmarks if m in _ROOM_NAMES or m.split()[-1] in _ROOM_NAMES]
-            marks = tuple(rooms[-1:]) or out[-1].landmarks[-1:]  # "walk down to the bathroom door. Go in."
+        marks = landmarks(clause) or (_inherited(clause, out[-1].landmarks) if out else ())
         out.append(SubInstruction(text=clause, landmarks=marks))
     head = out[0].text.strip()
     if len(out) > 1 and _START_STATE.match(head):

@@ -569,14 +569,14 @@ def ordinal_doorway(text: str, direction: Direction | None) -> Ordinal | None:
     found = _ORDINAL_RE.search(low)
     if found is None:
         return None
-    word, between, noun, side = found.groups()
-    if not all(w in MODIFIERS or is_room(w) for w in between.split()):
+    word, before_noun, noun, side = found.groups()
+    if not all(w in MODIFIERS or is_room(w) for w in before_noun.split()):
         return None  # "first enter the bedroom" is no counted bedroom
     n = _ORDINALS.get(word, LAST)
-    nouns = [w for w in (*between.split(), noun) if is_room(w)]
+    nouns = [w for w in (*before_noun.split(), noun) if is_room(w)]
     if side is None and direction is not None and direction.word in ("left", "right"):
         side = direction.word
-    passing = bool(set(tokens(low[: found.start()])[-4:]) & {"past", "passed", "passing", "pass"})
+    passing = bool(set(tokens(low[: found.start()])[-4:]) & (_PASSING | {"passed"}))
     return Ordinal(n, side, nouns[0] if nouns else None, passing)
 
 
@@ -1257,11 +1257,10 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         distance = DEFAULT_DISTANCE
 
     complete, why_done = False, ""
-    if walks_by(text, object_marks) and s.landmark is None and not (enter or leave or asked or counted):
-        complete = (
-            True  # "pass the bookshelf", none in view: walking on is all it asks; a search only adds path
-        )
-        why_done = f"no {object_marks[-1]} in view, so it walks on"
+    walk_on = s.landmark is None and not (enter or leave) and asked is None and counted is None
+    if walk_on and walks_by(text, object_marks):
+        # "pass the bookshelf", none in view: walking on is all it asks; a search only adds path
+        complete, why_done = True, f"no {object_marks[-1]} in view, so it walks on"
     elif object_marks and s.landmark is not None and stop_like:
         complete = s.is_goal and distance <= REACH_RADIUS
     elif object_marks and at is not None and not enter:
