@@ -327,20 +327,9 @@ class Navigator:
             began_at = result.decisions
             history.append(began(k + 1, goal["text"]))
             while result.decisions < budget:
+                cands = self._open(cands)
                 if not cands:
-                    # a dead end (pressed against furniture, say): turn around and look, then walk
-                    # back to the previous viewpoint; with no way from there either, give up
-                    result.decisions += 1
-                    obs = self.s.move_to(self.worker, math.pi, 0.0)
-                    self._pose = obs["pose"]
-                    cands = self._perceive(obs)
-                    what = "turned 180° around"
-                    if not cands and len(tau) > 1:
-                        obs = self._drive_to(tau[-2].x, tau[-2].y, panorama=True)
-                        cands = self._perceive(obs)
-                        what = "turned around and walked back to the previous viewpoint"
-                    history.append(f"step {result.decisions}: no way on; {what}")
-                    self._emit("decision", sub_goal=k, choice=None, thought=f"no candidates: {what}")
+                    cands = self._dead_end(k, tau, history, result)
                     if not cands:
                         result.end = "no way"
                         break
@@ -573,6 +562,38 @@ class Navigator:
                 if o["distance"] <= AROUND_M:
                     near[o["name"]] = min(near.get(o["name"], math.inf), o["distance"])
         return tuple(f"{n} {d:.1f} m" for n, d in sorted(near.items(), key=lambda kv: kv[1])[:AROUND_MAX])
+
+    def _open(self, cands: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        """The candidates, or none when every one points along a way found blocked from here: an agent
+        wedged against furniture would otherwise pick its one blocked way again and again."""
+        return [] if cands and len(self._blocked_notes(cands)) == len(cands) else cands
+
+    def _dead_end(
+        self, k: int, tau: list[Visit], history: list[str], result: NavResult
+    ) -> list[dict[str, Any]]:
+        """No open way: turn around and look; with none there either, walk back to the newest viewpoint
+        stood at away from here (the last one may be this very spot when the agent never got off it).
+        Returns the open candidates found, none when that fails too."""
+        result.decisions += 1
+        obs = self.s.move_to(self.worker, math.pi, 0.0)
+        self._pose = obs["pose"]
+        cands = self._open(self._perceive(obs))
+        what = "turned 180° around"
+        back = next(
+            (
+                v
+                for v in reversed(tau)
+                if math.hypot(v.x - self._pose["x"], v.y - self._pose["y"]) >= BLOCKED_NEAR_M
+            ),
+            None,
+        )
+        if not cands and back is not None:
+            obs = self._drive_to(back.x, back.y, panorama=True)
+            cands = self._open(self._perceive(obs))
+            what = "turned around and walked back to the previous viewpoint"
+        history.append(f"step {result.decisions}: no way on; {what}")
+        self._emit("decision", sub_goal=k, choice=None, thought=f"no candidates: {what}")
+        return cands
 
     def _blocked_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
         """{index: note} for candidates along a way found blocked from about where the agent stands."""

@@ -13,7 +13,7 @@ from tsnav.history import STAYED, TRIED, VISITED, tried, tries, visited, visits
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
-from tsnav.navigator.loop import Navigator, Visit, way_back
+from tsnav.navigator.loop import Navigator, NavResult, Visit, way_back
 from tsnav.protocol import HERE
 
 EPISODE = "val_unseen:val_unseen_0003"
@@ -310,3 +310,22 @@ def test_a_blocked_way_stays_blocked_whenever_the_agent_is_back_at_that_spot(ser
     assert nav._blocked_notes(ways) == {}
     nav._pose = {"x": 1.0, "y": 2.2, "heading": math.pi / 2}  # back, facing +y: yaw 0 is on its right
     assert nav._blocked_notes(ways) == {1: "blocked: not this way"}
+
+
+def test_an_agent_whose_every_way_is_blocked_walks_back_to_a_viewpoint_elsewhere(services, episode):
+    nav = Navigator(services, NavConfig())
+    nav._ep, nav._doors, nav._tried, nav._calls = episode.episode_id, [], [], []
+    nav._pose = start = services.reset(0, spec_of(episode).reset_map())["pose"]
+    way = max(nav._perceive(services.move_to(0, 0.0, 0.0)), key=lambda c: c["distance"])
+    nav._pose = here = services.move_to(0, way["heading"], way["distance"])["pose"]
+    assert math.hypot(here["x"] - start["x"], here["y"] - start["y"]) > 0.5
+    # wedged: every world yaw from here was tried and did not move, and the newest visit is this spot
+    nav._blocked = [(here["x"], here["y"], 2 * math.pi * j / 12) for j in range(12)]
+    tau = [Visit(start["x"], start["y"], start["heading"])] + [
+        Visit(here["x"], here["y"], here["heading"])
+    ] * 2
+    assert nav._open(nav._perceive(services.move_to(0, 0.0, 0.0))) == []
+    history: list[str] = []
+    cands = nav._dead_end(0, tau, history, NavResult(episode.episode_id, stopped=False, end="step budget"))
+    assert cands and history[-1].endswith("walked back to the previous viewpoint")
+    assert math.hypot(nav._pose["x"] - start["x"], nav._pose["y"] - start["y"]) < 0.3
