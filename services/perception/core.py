@@ -108,6 +108,10 @@ class Perception:
         self.cfg = cfg or PerceptionConfig()
         self.llm = llm or LLMConfig()
         self.predictor = make_predictor(self.cfg.predictor, self.cfg.threads)
+        # the fallback when the configured predictor finds no way (see candidates)
+        self.geometric = (
+            self.predictor if isinstance(self.predictor, GeometricPredictor) else GeometricPredictor()
+        )
         if self.cfg.describer not in DESCRIBERS:
             raise ValueError(f"unknown describer {self.cfg.describer!r} ({', '.join(DESCRIBERS)})")
         self._tagger = None
@@ -188,7 +192,13 @@ class Perception:
             )
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
-        waypoints = self.predictor.predict(pano["depth"], pano["rgb"])
+        predictor = self.predictor
+        waypoints = predictor.predict(pano["depth"], pano["rgb"])
+        if not waypoints and predictor is not self.geometric:
+            # the learned predictor can find no way at all in a cramped spot (wedged between furniture);
+            # the depth still shows where the floor is free, so the weight-free predictor answers
+            predictor = self.geometric
+            waypoints = predictor.predict(pano["depth"], pano["rgb"])
         maps = None
         if describer == "segmenter" and waypoints:  # one pass over the panorama's RGB-D for all candidates
             maps = self.segmenter.segment(pano["rgb"], pano["depth"], pano["hfov"])
@@ -236,7 +246,7 @@ class Perception:
             elif describer == "none":
                 cand["description"] = ""
             out.append(cand)
-        reply: dict[str, Any] = {"candidates": out, "predictor": self.predictor.name, "describer": describer}
+        reply: dict[str, Any] = {"candidates": out, "predictor": predictor.name, "describer": describer}
         if describer == "mllm" and out:
             reply["caption_call"] = self.caption(out, views, deadline)
         return reply

@@ -175,6 +175,27 @@ def test_without_descriptions(observation):
     assert all(c["description"] == "" for c in out["candidates"])
 
 
+class FindsNoWay(GeometricPredictor):
+    """A test double for the learned predictor wedged in a corner, where it finds no waypoint at all."""
+
+    name = "learned"
+
+    def predict(self, depth, rgb=None):
+        return []
+
+
+def test_a_predictor_that_finds_no_way_is_backed_by_the_geometric_one(observation):
+    perception = Perception()
+    perception.predictor = FindsNoWay()
+    out = perception.candidates({"panorama": observation["panorama"], "describer": "semantic"})
+    pano = read_panorama({"panorama": observation["panorama"]})
+    expected = Perception().geometric.predict(pano["depth"], pano["rgb"])
+    assert out["predictor"] == "geometric" and expected
+    assert [c["heading"] for c in out["candidates"]] == [w.heading for w in expected]
+    assert all(c["description"] for c in out["candidates"])
+    assert Perception().candidates({"panorama": observation["panorama"]})["predictor"] == "learned"
+
+
 def test_an_unknown_describer_is_a_bad_request(observation):
     with pytest.raises(protocol.ProtocolError, match="unknown describer") as err:
         Perception().candidates({"panorama": observation["panorama"], "describer": "poetry"})
