@@ -18,12 +18,13 @@ median metric distance; the room the agent is in (its "same room" pixels), or "a
 kitchen" when another room fills DOORWAY_SHARE of the window's room pixels. So the reasoner reads it
 unchanged.
 
-Data (train houses only, see tsnav.dataset.build.SPLIT_SPECS): panoramas at nav-graph nodes with a
-random heading, as the tagger's; every other view of each (6 of 12, at a random offset). Labels come
+Data (never an evaluation house, see tsnav.dataset.build.SPLIT_SPECS): panoramas at nav-graph nodes
+with a random heading, as the tagger's; every other view of each (6 of 12, at a random offset), in the
+train houses and in EXTRA_HOUSES, more houses from the same generator with seeds no split uses. Labels come
 free from the 128x128 segmentation render (object and room ids, each object's category and colour,
 each room's type; the agent's room is the one whose floor lies around it). Houses 1000-1035 are
-fitted, 1036-1039 held out (checkpoint and threshold choices); val_unseen and test houses are never
-used. Rendered data is cached under ~/.cache/tsnav/segmenter.
+fitted with houses 5000-5119, 1036-1039 held out (checkpoint and threshold choices); val_unseen and
+test houses are never used. Rendered data is cached under ~/.cache/tsnav/segmenter.
 """
 
 from __future__ import annotations
@@ -70,10 +71,14 @@ COLOUR_WORDS: tuple[str, ...] = tuple(COLOURS)
 NOTHING, STRUCTURE = 0, 1  # class ids; category k is class 2 + k
 CLASSES: tuple[str, ...] = ("nothing", "structure", *CATEGORIES)
 FIT_HOUSES = tuple(range(1000, 1036))
+# more houses from the same generator, with seeds no split uses (tsnav.dataset.build.SPLIT_SPECS): on the
+# train split's 36 houses alone the room-type head learnt the houses (0.98 of their panoramas' rooms
+# right, 0.92 on held-out train houses), so it is fitted on these too; no evaluation house is among them
+EXTRA_HOUSES = tuple(range(5000, 5120))
 HELDOUT_HOUSES = tuple(range(1036, 1040))
 VAL_SEEN_HOUSES = tuple(range(1000, 1020))  # val_seen reuses train houses (docs/DATASET.md)
 DEFAULT_CONFIG: dict[str, Any] = {"input_size": 64, "channels": (16, 24, 48, 64, 96), "decoder": (64, 48, 32)}
-DEFAULT_EPOCHS = 12
+DEFAULT_EPOCHS = 4  # over 156 houses; 12 when it was 36
 DEFAULT_PER_HOUSE = 40
 VIEWS_KEPT = 6  # of a panorama's 12 views: neighbours overlap by 60 degrees
 CAMERA_HEIGHT = 1.25
@@ -587,6 +592,7 @@ def train_segmenter(
     config: dict | None = None,
     cache: bool = True,
     command: str = "tsnav train segmenter",
+    extra_houses: Sequence[int] = EXTRA_HOUSES,
 ) -> dict:
     """Render (or load cached) train-house views, fit, measure on held-out train houses and on
     val_seen-house renders at other poses, save the weights and card.json in out_dir."""
@@ -601,7 +607,10 @@ def train_segmenter(
         progress(f"rendered {done}/{total} houses ({time.time() - t0:.0f} s)")
 
     size = int(cfg["input_size"])
-    tr = render_dataset(fit_houses, per_house, size, progress=rendered, cache=cache)
+    parts = [render_dataset(fit_houses, per_house, size, progress=rendered, cache=cache)]
+    if extra_houses:
+        parts.append(render_dataset(extra_houses, per_house, size, progress=rendered, cache=cache))
+    tr = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     ho = render_dataset(heldout_houses, per_house, size, progress=rendered, cache=cache)
     t_data = time.time() - t0
     progress(f"{len(tr['x'])} fitting views, {len(ho['x'])} held-out views")
@@ -643,6 +652,9 @@ def train_segmenter(
         },
         "data": {
             "fit_houses": [min(fit_houses), max(fit_houses)],
+            "extra_houses": [min(extra_houses), max(extra_houses)] if extra_houses else [],
+            "extra_note": "generated like every house, with seeds that no split uses (none is an "
+            "evaluation house); fitted with the train houses",
             "heldout_houses": [min(heldout_houses), max(heldout_houses)],
             "poses": "nav-graph nodes, uniform random heading (seed [0, house, 5])",
             "panoramas_per_house": per_house,
