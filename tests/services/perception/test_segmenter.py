@@ -84,7 +84,6 @@ def test_tiny_training_run_saves_and_loads_identically(tmp_path):
     assert 0 <= metrics["mean_iou"] <= 1 and set(metrics["per_class_iou"]) <= set(S.CLASSES)
 
 
-
 def test_no_house_the_segmenter_is_fitted_on_is_an_evaluation_house():
     from tsnav.dataset.build import SPLIT_SPECS
 
@@ -94,6 +93,7 @@ def test_no_house_the_segmenter_is_fitted_on_is_an_evaluation_house():
         if split not in ("train", "val_seen", "rxr_val_seen"):  # those reuse the train houses
             assert not fitted & set(spec.houses), split
         assert not set(S.EXTRA_HOUSES) & set(spec.houses), split
+
 
 def test_iou_table_on_a_hand_worked_case():
     truth = np.array([0, 0, 1, 1, 2])
