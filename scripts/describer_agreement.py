@@ -1,0 +1,116 @@
+"""How close the pixels-only `segmenter` describer comes to `semantic`'s text, direction by direction.
+
+Renders panoramas at nav-graph nodes of the given houses (by default the train houses no perception
+model is fitted on, 1036-1039), describes the 12 view-centre directions of each with both describers,
+and scores the segmenter against `semantic` (the reference, since it reads the simulator's labels):
+the agent's room, the room a direction leads into (accuracy, recall and precision of named doorways),
+and the object categories named (recall, precision, F1; colour words ignored).
+
+    MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 15
+    MUJOCO_GL=egl python scripts/describer_agreement.py --weights runs/seg2/segmenter.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections import Counter
+from collections.abc import Iterable, Sequence
+
+import numpy as np
+
+from tsnav.services.perception import segmenter as S
+from tsnav.services.perception.describe import SeenObject, describe
+
+Described = tuple[str, list[SeenObject], str | None, str | None]  # describe()'s (text, seen, here, leads)
+
+
+def category(name: str) -> str:
+    """An object's name without its colour word ("white refrigerator" -> "refrigerator")."""
+    first, _, rest = name.partition(" ")
+    return rest if rest and first in S.COLOUR_WORDS else name
+
+
+def agreement(pairs: Iterable[tuple[Described, Described]]) -> dict[str, float]:
+    """Scores of (reference, candidate) descriptions of the same directions."""
+    n = Counter()
+    for (_, ref_seen, ref_here, ref_leads), (_, seen, here, leads) in pairs:
+        n["directions"] += 1
+        n["here"] += ref_here == here
+        n["leads"] += ref_leads == leads
+        n["doors_ref"] += ref_leads is not None
+        n["doors"] += leads is not None
+        n["doors_hit"] += ref_leads is not None and ref_leads == leads
+        ref_objects, objects = {category(o.name) for o in ref_seen}, {category(o.name) for o in seen}
+        n["objects_ref"] += len(ref_objects)
+        n["objects"] += len(objects)
+        n["objects_hit"] += len(ref_objects & objects)
+    recall = n["objects_hit"] / max(n["objects_ref"], 1)
+    precision = n["objects_hit"] / max(n["objects"], 1)
+    return {
+        "directions": n["directions"],
+        "here_room": n["here"] / max(n["directions"], 1),
+        "leads_into": n["leads"] / max(n["directions"], 1),
+        "doorway_recall": n["doors_hit"] / max(n["doors_ref"], 1),
+        "doorway_precision": n["doors_hit"] / max(n["doors"], 1),
+        "object_recall": recall,
+        "object_precision": precision,
+        "object_f1": 2 * recall * precision / max(recall + precision, 1e-9),
+    }
+
+
+def view_headings(views: int = 12) -> list[float]:
+    """The centre of each view, radians clockwise from ahead, in (-pi, pi]."""
+    return [math.remainder(2 * math.pi * k / views, 2 * math.pi) for k in range(views)]
+
+
+def described_pairs(
+    houses: Sequence[int], per_house: int, weights: str | None = None, seed: int = 7
+) -> list[tuple[Described, Described]]:
+    from tsnav.services.sim.generator import generate_house
+    from tsnav.services.sim.navgraph import build_navgraph
+    from tsnav.services.sim.world import World
+
+    seg = S.Segmenter(weights)
+    pairs = []
+    for h in houses:
+        house = generate_house(h)
+        world = World(house)
+        graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
+        rng = np.random.default_rng([seed, h])
+        labels = {
+            "objects": {str(i): [o.colour, o.category] for i, o in enumerate(house.objects)},
+            "rooms": {str(i): r.type for i, r in enumerate(house.rooms)},
+        }
+        for node in rng.permutation(len(graph.nodes))[:per_house]:
+            x, y = graph.nodes[node]
+            world.reset(float(x), float(y), float(rng.uniform(0, 2 * math.pi)))
+            pano = world.panorama(segmentation=True)
+            maps = seg.segment(pano.rgb, pano.depth)
+            for heading in view_headings(pano.rgb.shape[0]):
+                ref = describe(heading, 2.0, pano.depth, pano.objects, pano.rooms, labels)
+                pairs.append((ref, S.describe_pixels(maps, heading, 2.0)))
+        world.close()
+    return pairs
+
+
+def _houses(text: str) -> list[int]:
+    first, _, last = text.partition("-")
+    return list(range(int(first), int(last or first) + 1))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--houses", default="1036-1039", help="a house seed or a range, e.g. 1036-1039")
+    ap.add_argument("--per-house", type=int, default=15, help="panoramas per house")
+    ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
+    args = ap.parse_args(argv)
+    scores = agreement(described_pairs(_houses(args.houses), args.per_house, args.weights))
+    for key, value in scores.items():
+        print(f"{key:18s} {value:.3f}" if isinstance(value, float) else f"{key:18s} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,57 @@
+"""scripts/describer_agreement.py: its scores on hand-made descriptions, and one real house end to end."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from tsnav.services.perception.describe import SeenObject
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "describer_agreement.py"
+
+
+@pytest.fixture(scope="module")
+def script():
+    spec = importlib.util.spec_from_file_location("describer_agreement", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _seen(*names: str) -> list[SeenObject]:
+    return [SeenObject(k, n, 0.0, 2.0) for k, n in enumerate(names)]
+
+
+def test_scores_on_hand_made_descriptions(script):
+    pairs = [
+        # the same room, a doorway the segmenter missed, one object of two found (colour aside)
+        (
+            ("", _seen("white refrigerator", "brown table"), "kitchen", "hallway"),
+            ("", _seen("refrigerator"), "kitchen", None),
+        ),
+        # a wrong room, a doorway named where there is none, one object right and one extra
+        (("", _seen("red sofa"), "living room", None), ("", _seen("grey sofa", "bed"), "bedroom", "bedroom")),
+    ]
+    s = script.agreement(pairs)
+    assert s["directions"] == 2 and s["here_room"] == 0.5 and s["leads_into"] == 0.0
+    assert s["doorway_recall"] == 0.0 and s["doorway_precision"] == 0.0
+    assert s["object_recall"] == pytest.approx(2 / 3) and s["object_precision"] == pytest.approx(2 / 3)
+    assert s["object_f1"] == pytest.approx(2 / 3)
+    assert script.category("navy bath mat") == "bath mat" and script.category("bed") == "bed"
+
+
+def test_view_headings_are_the_view_centres(script):
+    h = script.view_headings(12)
+    assert len(h) == 12 and h[0] == 0.0 and h[3] == pytest.approx(math.pi / 2)
+    assert all(-math.pi <= x <= math.pi for x in h)
+
+
+def test_one_house_end_to_end(script, capsys):
+    assert script.main(["--houses", "1036", "--per-house", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "directions         12" in out and "object_f1" in out
