@@ -653,8 +653,7 @@ def train_segmenter(
         "data": {
             "fit_houses": [min(fit_houses), max(fit_houses)],
             "extra_houses": [min(extra_houses), max(extra_houses)] if extra_houses else [],
-            "extra_note": "generated like every house, with seeds that no split uses (none is an "
-            "evaluation house); fitted with the train houses",
+            "extra_note": "the same generator, seeds no split uses: none is an evaluation house",
             "heldout_houses": [min(heldout_houses), max(heldout_houses)],
             "poses": "nav-graph nodes, uniform random heading (seed [0, house, 5])",
             "panoramas_per_house": per_house,
@@ -702,8 +701,13 @@ def card_readme(card: dict) -> str:
         "walls, ceiling), and the 51 catalogue categories; plus per pixel the room type "
         f"({', '.join(card['rooms'])}), whether that room is the agent's, and an object's colour word "
         f"({', '.join(card['colours'])}).",
-        f"- **Data**: train houses only: {d['fit_houses'][0]}-{d['fit_houses'][1]} fitted, "
-        f"{d['heldout_houses'][0]}-{d['heldout_houses'][1]} held out; {d['poses']}; up to "
+        f"- **Data**: train houses {d['fit_houses'][0]}-{d['fit_houses'][1]} fitted"
+        + (
+            f" with generated houses {d['extra_houses'][0]}-{d['extra_houses'][1]} ({d['extra_note']})"
+            if d.get("extra_houses")
+            else ""
+        )
+        + f", train houses {d['heldout_houses'][0]}-{d['heldout_houses'][1]} held out; {d['poses']}; up to "
         f"{d['panoramas_per_house']} panoramas per house, {d['views_per_panorama']} of the 12 views each "
         f"({d['fit_views']} fitting views, {d['heldout_views']} held-out views). No val_unseen or test house "
         "(2000-2009, 3000-3009) was rendered for training or any choice.",

@@ -160,7 +160,8 @@ def test_shipped_weights_are_small_and_documented(shipped):
     assert card["config"]["input_size"] == shipped.input_size
     for key in ("heldout_train_houses", "val_seen_houses"):
         assert 0 < card[key]["mean_iou"] <= 1 and card[key]["per_class_iou"]["structure"]["iou"] > 0.5
-    assert (path.parent / "README.md").is_file()
+    assert (path.parent / "README.md").read_text() == S.card_readme(card)  # the card, as markdown
+    assert card["data"]["extra_houses"] == [min(S.EXTRA_HOUSES), max(S.EXTRA_HOUSES)]
 
 
 def _strip_segmentation(pano: dict) -> dict:
