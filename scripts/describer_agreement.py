@@ -60,7 +60,7 @@ def agreement(pairs: Iterable[tuple[Described, Described]]) -> dict[str, float]:
     }
 
 
-def view_headings(views: int = 12) -> list[float]:
+def view_centres(views: int = 12) -> list[float]:
     """The centre of each view, radians clockwise from ahead, in (-pi, pi]."""
     return [math.remainder(2 * math.pi * k / views, 2 * math.pi) for k in range(views)]
 
@@ -88,7 +88,7 @@ def described_pairs(
             world.reset(float(x), float(y), float(rng.uniform(0, 2 * math.pi)))
             pano = world.panorama(segmentation=True)
             maps = seg.segment(pano.rgb, pano.depth)
-            for heading in view_headings(pano.rgb.shape[0]):
+            for heading in view_centres(pano.rgb.shape[0]):
                 ref = describe(heading, 2.0, pano.depth, pano.objects, pano.rooms, labels)
                 pairs.append((ref, S.describe_pixels(maps, heading, 2.0)))
         world.close()

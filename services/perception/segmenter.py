@@ -594,8 +594,8 @@ def train_segmenter(
     command: str = "tsnav train segmenter",
     extra_houses: Sequence[int] = EXTRA_HOUSES,
 ) -> dict:
-    """Render (or load cached) train-house views, fit, measure on held-out train houses and on
-    val_seen-house renders at other poses, save the weights and card.json in out_dir."""
+    """Render (or load cached) views of the train houses and the extra generated houses, fit, measure on
+    held-out train houses, save the weights and card.json in out_dir."""
     torch.set_num_threads(max(int(threads), 1))
     cfg = {**DEFAULT_CONFIG, **(config or {})}
     epochs = DEFAULT_EPOCHS if epochs is None else int(epochs)

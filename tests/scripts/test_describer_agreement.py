@@ -45,8 +45,8 @@ def test_scores_on_hand_made_descriptions(script):
     assert script.category("navy bath mat") == "bath mat" and script.category("bed") == "bed"
 
 
-def test_view_headings_are_the_view_centres(script):
-    h = script.view_headings(12)
+def test_view_centres_are_evenly_spaced_from_ahead(script):
+    h = script.view_centres(12)
     assert len(h) == 12 and h[0] == 0.0 and h[3] == pytest.approx(math.pi / 2)
     assert all(-math.pi <= x <= math.pi for x in h)
 
