@@ -360,6 +360,10 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             return answer("continue", 7 + bonus, f"The {direction.word} turn was made.")
         if direction.word == "straight" and replay:
             return answer("continue", 6 + bonus, "The agent walked on.")
+        if mine and not any(t * direction.target < 0 for t in _turns(mine)):
+            # no way the waypoints offered turned that way, and look now let the turn go: waiting here
+            # for one that never shows only adds path; the next sub-goal's landmarks lead on
+            return answer("continue", 4 + bonus, f"No way turned {direction.word}; the agent kept its line.")
         return answer("stay", 4 + bonus, f"No clear '{direction.word}' turn in the last steps.")
     if not targets:
         return answer("continue", 5 + bonus, "Nothing to check in this sub-instruction; the agent moved on.")

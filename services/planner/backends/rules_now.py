@@ -1066,6 +1066,22 @@ def _reached_since_began(
     return None if r is None else (since, r)
 
 
+BARE_TURN_STEPS = 1  # steps a lone turn walks on, waiting for its way, before the next sub-goal leads
+BARE_TURN_AHEAD = math.radians(35)  # waiting for the turn, a way this close to straight on keeps the line
+LINE_KEPT = math.radians(40)  # a step that turned less than this (the judge's least turn) kept the line
+
+
+def _bare_turn_made(direction: Direction, c: Candidate) -> bool:
+    """Whether taking ``c`` makes a lone turn: within TURN_TOLERANCE of it, and a slight turn no nearer
+    than its own angle (a way straight on makes no slight left)."""
+    return angle_diff(c.heading, direction.target) < min(TURN_TOLERANCE, abs(direction.target))
+
+
+def _keeps_line(direction: Direction, c: Candidate) -> bool:
+    """A way that goes on while a lone turn waits for its way: near straight on or to the turn's side."""
+    return abs(c.heading) <= BARE_TURN_AHEAD or (abs(c.heading) <= BACK_ANGLE and c.heading * direction.target > 0)
+
+
 def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
     """Choose the candidate that best advances ``request.sub_instruction``; SchemaError without candidates."""
     cands = request.candidates
@@ -1245,6 +1261,36 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
                     if c.leads_to is not None and _on_side(c, "left" if ordinal.side == "right" else "right"):
                         scores[i].add(-ORDINAL_WEIGHT, f"is not on the {ordinal.side}")
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
+    lone_turn = direction is not None and direction.bare and direction.word != "straight" and not marks
+    if lone_turn and not _bare_turn_made(direction, cands[k]):
+        # "turn left" and no way leads left: the turn is further on ("down the hall. Turn left."), so the
+        # agent keeps its line for BARE_TURN_STEPS steps, then lets the turn go and the next
+        # sub-instruction leads, instead of searching for a way the waypoints may never show
+        since = steps_since_began(request.history)
+        kept_line = all(abs(step.turn) < LINE_KEPT or step.turn * direction.target > 0 for step in since)
+        if len(since) >= BARE_TURN_STEPS and kept_line:  # a step the other way is a turn missed: search on
+            return NowAnswer(
+                thought=f"For '{text}' no way has led {direction.word} since it began: the turn is let go here "
+                "and the next sub-instruction leads.",
+                distance_m=0.0,
+                choice=HERE,
+                complete=True,
+            )
+        onward = [  # a way a backtrack abandoned, or found blocked, does not keep the line
+            i
+            for i, c in enumerate(cands)
+            if _keeps_line(direction, c) and not (tries(c.description.lower()) or BLOCKED in c.description.lower())
+        ]
+        if onward:
+            k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
+            chosen = cands[k]
+            return NowAnswer(
+                thought=f"For '{text}' no way leads {direction.word} from here, so candidate {chosen.index} "
+                f"({chosen.heading_word}, {chosen.distance:.1f} m) keeps the line until one does.",
+                distance_m=DEFAULT_DISTANCE,
+                choice=k,
+                complete=False,
+            )
     chosen, s = cands[k], scores[k]
 
     if s.landmark is not None and s.landmark_distance is not None and s.is_goal:
@@ -1278,6 +1324,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         complete = door is None or chosen.distance >= door - 0.5  # this step goes through it
     elif direction is None and not (marks or enter or leave):
         complete = True  # nothing to find or turn ("Proceed."): one step does it
+    elif lone_turn:
+        complete = _bare_turn_made(direction, chosen)
     elif direction is not None and (direction.bare or not (marks or enter or leave)):
         # a turn with nothing else to find ("turn all the way around"): done once the choice makes it
         complete = angle_diff(chosen.heading, direction.target) <= math.radians(45)

@@ -323,3 +323,11 @@ def test_a_thing_to_walk_by_never_seen_is_no_reason_to_look_around() -> None:
     ans = judge([], "Pass the black bookshelf on your right.", ["black bookshelf"], walks)
     assert ans.decision == "continue" and ans.confidence >= 5
     assert judge([], "Stop at the black bookshelf.", ["black bookshelf"], walks).decision == "look_around"
+
+
+def test_a_lone_turn_let_go_without_a_turn_the_other_way_continues() -> None:
+    walked_on = [ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 10.0, sub_goal=1)]
+    ans = judge(["Walk down the hall."], "Turn right.", [], walked_on)
+    assert ans.decision == "continue"
+    turned_left = [ReplayStep("2.0 m left in the hallway", "hallway", 2.0, -90.0, sub_goal=1)]
+    assert judge(["Walk down the hall."], "Turn right.", [], turned_left).decision == "backtrack"

@@ -94,6 +94,30 @@ def test_turn_left() -> None:
     assert ask("Walk straight ahead.", cands).choice == 0
 
 
+def test_a_lone_turn_with_no_way_that_way_keeps_the_line_then_lets_the_next_sub_goal_lead() -> None:
+    # the only ways: straight on, and one that doubles back to the left
+    cands = [cand(0, 10, 2.0), cand(1, -140, 2.2)]
+    began = ["began sub-instruction 2: 'Turn right.'"]
+    first = ask("Turn right.", cands, history=began)
+    assert first.choice == 0 and not first.complete  # never against the turn's side nor back
+    walked = [*began, "step 4: went straight 2.0 m towards 2.0 m ahead in the hallway"]
+    then = ask("Turn right.", cands, history=walked)
+    assert then.choice == HERE and then.complete and then.distance_m == 0.0
+    # a way that does turn right is taken, and makes the turn
+    turned = ask("Turn right.", [*cands, cand(2, 75, 1.5)], history=walked)
+    assert turned.choice == 2 and turned.complete
+    # a step that went the other way is a turn missed, not a line kept: the search goes on
+    went_left = [*began, "step 4: turned 90° left and went 2.0 m towards 2.0 m left in the hallway"]
+    assert ask("Turn right.", cands, history=went_left).choice != HERE
+
+
+def test_a_slight_turn_is_not_made_by_a_way_straight_on() -> None:
+    cands = [cand(0, 0, 3.0), cand(1, -25, 2.0)]
+    assert ask("Take a slight left.", cands).choice == 1 and ask("Take a slight left.", cands).complete
+    ahead = ask("Take a slight left.", [cand(0, 0, 3.0)])
+    assert ahead.choice == 0 and not ahead.complete
+
+
 def test_enter_kitchen() -> None:
     cands = [
         cand(0, 0, 3.0, desc="3.0 m ahead in the hallway"),
