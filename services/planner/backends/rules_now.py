@@ -1079,7 +1079,9 @@ def _bare_turn_made(direction: Direction, c: Candidate) -> bool:
 
 def _keeps_line(direction: Direction, c: Candidate) -> bool:
     """A way that goes on while a lone turn waits for its way: near straight on or to the turn's side."""
-    return abs(c.heading) <= BARE_TURN_AHEAD or (abs(c.heading) <= BACK_ANGLE and c.heading * direction.target > 0)
+    return abs(c.heading) <= BARE_TURN_AHEAD or (
+        abs(c.heading) <= BACK_ANGLE and c.heading * direction.target > 0
+    )
 
 
 def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
@@ -1279,7 +1281,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         onward = [  # a way a backtrack abandoned, or found blocked, does not keep the line
             i
             for i, c in enumerate(cands)
-            if _keeps_line(direction, c) and not (tries(c.description.lower()) or BLOCKED in c.description.lower())
+            if _keeps_line(direction, c)
+            and not (tries(c.description.lower()) or BLOCKED in c.description.lower())
         ]
         if onward:
             k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
