@@ -30,7 +30,7 @@ from tsnav.protocol import MALFORMED, ProtocolError
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
-from tsnav.services.perception.waypoints.base import WaypointPredictor
+from tsnav.services.perception.waypoints.base import MAX_WAYPOINTS, Waypoint, WaypointPredictor, wrap
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
 
 if TYPE_CHECKING:
@@ -40,6 +40,8 @@ log = logging.getLogger("tsnav.perception")
 
 VIEWS = 12
 DESCRIBERS = ("semantic", "segmenter", "tagger", "mllm", "none")
+MIN_WAYS = 2  # fewer from the configured predictor and the geometric one adds its own
+OTHER_WAY = np.radians(45)  # a geometric waypoint this far from every learned one is another way
 
 
 def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
@@ -183,6 +185,25 @@ class Perception:
                 c["description"] = texts[k]
         return record
 
+    def _waypoints(self, depth: np.ndarray, rgb: np.ndarray) -> tuple[list[Waypoint], str]:
+        """The configured predictor's waypoints and the name of what made them. The learned predictor
+        can find no way at all, or only the way back, in a cramped spot (wedged between furniture, a
+        bedroom corner); the agent then walks to and fro between two points. The depth still shows where
+        the floor is free, so the weight-free predictor adds the ways it finds that are not already there."""
+        waypoints = self.predictor.predict(depth, rgb)
+        if len(waypoints) >= MIN_WAYS or self.predictor is self.geometric:
+            return waypoints, self.predictor.name
+        others = [
+            w
+            for w in self.geometric.predict(depth, rgb)
+            if all(abs(wrap(w.heading - v.heading)) > OTHER_WAY for v in waypoints)
+        ]
+        if not others:
+            return waypoints, self.predictor.name
+        if not waypoints:
+            return others, self.geometric.name
+        return [*waypoints, *others][:MAX_WAYPOINTS], f"{self.predictor.name}+{self.geometric.name}"
+
     def candidates(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
         pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
@@ -192,13 +213,7 @@ class Perception:
             )
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
-        predictor = self.predictor
-        waypoints = predictor.predict(pano["depth"], pano["rgb"])
-        if not waypoints and predictor is not self.geometric:
-            # the learned predictor can find no way at all in a cramped spot (wedged between furniture);
-            # the depth still shows where the floor is free, so the weight-free predictor answers
-            predictor = self.geometric
-            waypoints = predictor.predict(pano["depth"], pano["rgb"])
+        waypoints, made_by = self._waypoints(pano["depth"], pano["rgb"])
         maps = None
         if describer == "segmenter" and waypoints:  # one pass over the panorama's RGB-D for all candidates
             maps = self.segmenter.segment(pano["rgb"], pano["depth"], pano["hfov"])
@@ -246,7 +261,7 @@ class Perception:
             elif describer == "none":
                 cand["description"] = ""
             out.append(cand)
-        reply: dict[str, Any] = {"candidates": out, "predictor": predictor.name, "describer": describer}
+        reply: dict[str, Any] = {"candidates": out, "predictor": made_by, "describer": describer}
         if describer == "mllm" and out:
             reply["caption_call"] = self.caption(out, views, deadline)
         return reply

@@ -9,10 +9,17 @@ import numpy as np
 import pytest
 
 from tsnav import protocol
-from tsnav.services.perception.core import Perception, read_panorama
+from tsnav.services.perception.core import OTHER_WAY, Perception, read_panorama
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
-from tsnav.services.perception.waypoints.base import Waypoint, angle_bin, bin_heading, relative, to_world
+from tsnav.services.perception.waypoints.base import (
+    Waypoint,
+    angle_bin,
+    bin_heading,
+    relative,
+    to_world,
+    wrap,
+)
 from tsnav.services.perception.waypoints.data import free_steps, ground_truth, is_open
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
 from tsnav.services.perception.waypoints.metrics import MAX_PENALTY, panorama_metrics
@@ -194,6 +201,26 @@ def test_a_predictor_that_finds_no_way_is_backed_by_the_geometric_one(observatio
     assert [c["heading"] for c in out["candidates"]] == [w.heading for w in expected]
     assert all(c["description"] for c in out["candidates"])
     assert Perception().candidates({"panorama": observation["panorama"]})["predictor"] == "learned"
+
+
+class FindsOnlyTheWayBack(GeometricPredictor):
+    """A test double for the learned predictor in a bedroom corner, where it offers only the way back."""
+
+    name = "learned"
+
+    def predict(self, depth, rgb=None):
+        return [Waypoint(heading=math.pi - 0.1, distance=1.5, score=0.9)]
+
+
+def test_a_predictor_that_finds_one_way_only_gets_the_geometric_ways_beside_it(observation):
+    perception = Perception()
+    perception.predictor = FindsOnlyTheWayBack()
+    out = perception.candidates({"panorama": observation["panorama"], "describer": "semantic"})
+    headings = [c["heading"] for c in out["candidates"]]
+    assert out["predictor"] == "learned+geometric" and len(headings) >= 2
+    assert headings[0] == pytest.approx(math.pi - 0.1)  # the learned way stays first
+    # each added way is another way, not the learned one again
+    assert all(abs(wrap(h - headings[0])) > OTHER_WAY for h in headings[1:])
 
 
 def test_an_unknown_describer_is_a_bad_request(observation):
