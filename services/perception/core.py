@@ -42,6 +42,7 @@ VIEWS = 12
 DESCRIBERS = ("semantic", "segmenter", "tagger", "mllm", "none")
 MIN_WAYS = 2  # fewer from the configured predictor and the geometric one adds its own
 OTHER_WAY = np.radians(45)  # a geometric waypoint this far from every learned one is another way
+OTHER_WAY_MIN_M = 1.0  # and at least this long: a shorter free way is a gap by furniture, not a way on
 
 
 def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
@@ -189,19 +190,22 @@ class Perception:
         """The configured predictor's waypoints and the name of what made them. The learned predictor
         can find no way at all, or only the way back, in a cramped spot (wedged between furniture, a
         bedroom corner); the agent then walks to and fro between two points. The depth still shows where
-        the floor is free, so the weight-free predictor adds the ways it finds that are not already there."""
+        the floor is free, so the weight-free predictor answers, or adds the ways it finds that are not
+        already there and lead at least OTHER_WAY_MIN_M on."""
         waypoints = self.predictor.predict(depth, rgb)
         if len(waypoints) >= MIN_WAYS or self.predictor is self.geometric:
             return waypoints, self.predictor.name
+        found = self.geometric.predict(depth, rgb)
+        if not waypoints:
+            return found, self.geometric.name
         others = [
             w
-            for w in self.geometric.predict(depth, rgb)
-            if all(abs(wrap(w.heading - v.heading)) > OTHER_WAY for v in waypoints)
+            for w in found
+            if w.distance >= OTHER_WAY_MIN_M
+            and all(abs(wrap(w.heading - v.heading)) > OTHER_WAY for v in waypoints)
         ]
         if not others:
             return waypoints, self.predictor.name
-        if not waypoints:
-            return others, self.geometric.name
         return [*waypoints, *others][:MAX_WAYPOINTS], f"{self.predictor.name}+{self.geometric.name}"
 
     def candidates(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:

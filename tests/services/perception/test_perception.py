@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tsnav import protocol
-from tsnav.services.perception.core import OTHER_WAY, Perception, read_panorama
+from tsnav.services.perception.core import OTHER_WAY, OTHER_WAY_MIN_M, Perception, read_panorama
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
 from tsnav.services.perception.waypoints.base import (
@@ -221,6 +221,7 @@ def test_a_predictor_that_finds_one_way_only_gets_the_geometric_ways_beside_it(o
     assert headings[0] == pytest.approx(math.pi - 0.1)  # the learned way stays first
     # each added way is another way, not the learned one again
     assert all(abs(wrap(h - headings[0])) > OTHER_WAY for h in headings[1:])
+    assert all(c["distance"] >= OTHER_WAY_MIN_M for c in out["candidates"][1:])
 
 
 def test_an_unknown_describer_is_a_bad_request(observation):
