@@ -16,10 +16,10 @@ class PerceptionConfig:
         "waypoint predictor: learned (CWP-style, shipped weights) or geometric (no weights)", "learned"
     )
     describer: str = _help(
-        "candidate descriptions: semantic (the sim's segmentation + depth: privileged), segmenter (a "
-        "per-pixel model over the panorama's RGB-D only), tagger (a model over the view), mllm (view "
-        "captions from the [llm] endpoint), none",
-        "semantic",
+        "candidate descriptions: segmenter (a per-pixel model over the panorama's RGB-D only), semantic "
+        "(the sim's segmentation + depth: privileged, named so in every result), tagger (a model over "
+        "the view), mllm (view captions from the [llm] endpoint), none",
+        "segmenter",
     )
     view_size: int = _help("width and height of each candidate's view, pixels", 224)
     view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)

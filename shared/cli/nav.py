@@ -329,7 +329,7 @@ def evaluate(
     todo = len([e for e in eps if e.episode_id not in done])
     console.print(
         f"[bold]{agent}[/] on {run['dataset']}: {len(eps)} episodes ({len(eps) - todo} done), "
-        f"stages {run['stages']}, backends {backends}, out {folder_path}"
+        f"stages {run['stages']}, backends {backends}, describer {run['describer']}, out {folder_path}"
     )
     runner = functools.partial(run_episode, agent=agent)
     t0 = time.monotonic()

@@ -20,6 +20,14 @@ RATES = ("nDTW", "OSR", "SR", "SPL", "SDTW")
 PLOTTED = ("SR", "SPL", "nDTW")
 STAGE_ORDER = {"forward": 0, "now": 1, "backward": 2}
 COLOURS = ((200, 120, 40), (60, 160, 60), (40, 90, 200))  # BGR per plotted metric
+# what each describer reads, named in every row: the semantic one reads the simulator's ground truth
+DESCRIBER_SEES = {
+    "semantic": "privileged",
+    "segmenter": "pixels-only",
+    "tagger": "pixels-only",
+    "mllm": "pixels-only",
+    "none": "no descriptions",
+}
 
 
 @dataclass(frozen=True)
@@ -34,7 +42,10 @@ class Run:
         if r.get("agent", "three-step") != "three-step":
             return f"{r['agent']} baseline" + (" (oracle: reads ground truth)" if r.get("oracle") else "")
         backends = set((r.get("backends") or {}).values())
-        return f"{r.get('stages')} ({', '.join(sorted(backends)) or '?'})"
+        parts = [", ".join(sorted(backends)) or "?"]
+        if r.get("describer"):  # what the reasoner's descriptions were made from, privileged or not
+            parts.append(f"{r['describer']}: {DESCRIBER_SEES.get(r['describer'], 'unknown input')}")
+        return f"{r.get('stages')} ({', '.join(parts)})"
 
 
 def read_run(folder: Path) -> Run:

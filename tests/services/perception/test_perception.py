@@ -131,7 +131,7 @@ def test_a_doorway_is_named_once_the_other_room_fills_a_tenth_of_the_window():
 
 
 def test_candidates_only_mention_what_is_in_view(observation):
-    out = Perception().candidates({"panorama": observation["panorama"]})
+    out = Perception().candidates({"panorama": observation["panorama"], "describer": "semantic"})
     labels = observation["panorama"]["labels"]["objects"]
     assert 1 <= len(out["candidates"]) <= 5 and out["predictor"] == "learned"  # the default
     for c in out["candidates"]:

@@ -84,7 +84,8 @@ def test_eval_brings_a_system_up_writes_results_refuses_reuse_and_resumes(tmp_pa
 
     report = tsnav("report", str(out_dir), "--plot", str(tmp_path / "chart.png"))
     assert report.returncode == 0, report.stderr
-    assert "| forward,now,backward (rules) | val_unseen | 2 |" in report.stdout
+    # the default describer sees pixels only, and the row says so
+    assert "| forward,now,backward (rules, segmenter: pixels-only) | val_unseen | 2 |" in report.stdout
     assert (tmp_path / "chart.png").stat().st_size > 1000
 
 
