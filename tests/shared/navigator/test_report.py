@@ -25,6 +25,14 @@ STATS = {
     "output_tokens_per_episode": 0,
 }
 
+RULES_RUN = {
+    "split": "val_unseen",
+    "dataset": "tsnav-r2r-1.0/val_unseen@x",
+    "agent": "three-step",
+    "stages": "forward,now,backward",
+    "backends": {"forward": "rules", "now": "rules", "backward": "rules"},
+}
+
 
 def folder(tmp_path, name, run, stats):
     d = tmp_path / name
@@ -35,15 +43,8 @@ def folder(tmp_path, name, run, stats):
 
 
 def test_rows_name_the_describer_and_whether_it_is_privileged(tmp_path):
-    run = {
-        "split": "val_unseen",
-        "dataset": "tsnav-r2r-1.0/val_unseen@x",
-        "agent": "three-step",
-        "stages": "forward,now,backward",
-        "backends": {"forward": "rules", "now": "rules", "backward": "rules"},
-    }
-    semantic = folder(tmp_path, "semantic", {**run, "describer": "semantic"}, STATS)
-    segmenter = folder(tmp_path, "segmenter", {**run, "describer": "segmenter"}, STATS)
+    semantic = folder(tmp_path, "semantic", {**RULES_RUN, "describer": "semantic"}, STATS)
+    segmenter = folder(tmp_path, "segmenter", {**RULES_RUN, "describer": "segmenter"}, STATS)
     assert read_run(semantic).label == "forward,now,backward (rules, semantic: privileged)"
     assert read_run(segmenter).label == "forward,now,backward (rules, segmenter: pixels-only)"
 
@@ -52,13 +53,7 @@ def test_rows_label_stages_backends_and_flag_the_oracle(tmp_path):
     full = folder(
         tmp_path,
         "full",
-        {
-            "split": "val_unseen",
-            "dataset": "tsnav-r2r-1.0/val_unseen@x",
-            "agent": "three-step",
-            "stages": "forward,now,backward",
-            "backends": {"forward": "rules", "now": "rules", "backward": "rules"},
-        },
+        RULES_RUN,
         STATS,
     )
     oracle = folder(
