@@ -20,7 +20,8 @@ from tsnav.local import free_port
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.core import Perception
 
-GEOMETRIC = PerceptionConfig(predictor="geometric")  # no weights to load; the same candidates every time
+# no weights to load; the same candidates every time; the semantic text the mllm describer falls back on
+GEOMETRIC = PerceptionConfig(predictor="geometric", describer="semantic")
 MLLM = PerceptionConfig(predictor="geometric", describer="mllm", caption_max_tokens=24)
 SEMANTIC_FIELDS = ("room", "leads_to", "objects")
 
