@@ -85,10 +85,8 @@ def test_an_unfinished_folder_is_refused(tmp_path):
 
 def test_the_model_table_names_backends_models_and_costs_like_the_papers_table_5(tmp_path):
     run = {
-        "split": "val_unseen",
+        **RULES_RUN,
         "dataset": "d",
-        "agent": "three-step",
-        "stages": "forward,now,backward",
         "backends": {"forward": "openai", "now": "openai", "backward": "rules"},
         "llm": {"forward": {"model": "gpt-4o"}, "now": {"model": "gpt-4o"}, "backward": {"model": None}},
     }
