@@ -50,6 +50,7 @@ from tsnav.services.planner.backends.rules_now import (
     _DOOR_RE,
     BEYOND,
     HEAD_MATCH,
+    TURN_MIN_DEG,
     Similarity,
     after_walking,
     all_landmarks,
@@ -75,7 +76,6 @@ DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the repla
 LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
-TURN_MIN_DEG = 40.0
 AT_LANDMARK_TRIES = 3  # steps at a landmark on its sub-goal after which a turn not seen is let go
 WANDER_STEPS = 4  # steps on a sub-goal without ever seeing its landmark: going on beats going back
 BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a return there

@@ -1068,7 +1068,7 @@ def _reached_since_began(
 
 BARE_TURN_STEPS = 1  # steps a lone turn walks on, waiting for its way, before the next sub-goal leads
 BARE_TURN_AHEAD = math.radians(35)  # waiting for the turn, a way this close to straight on keeps the line
-LINE_KEPT = math.radians(40)  # a step that turned less than this (the judge's least turn) kept the line
+TURN_MIN_DEG = 40.0  # a step that turned less kept its line: no turn (look now and the judge alike)
 
 
 def _bare_turn_made(direction: Direction, c: Candidate) -> bool:
@@ -1269,7 +1269,9 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         # agent keeps its line for BARE_TURN_STEPS steps, then lets the turn go and the next
         # sub-instruction leads, instead of searching for a way the waypoints may never show
         since = steps_since_began(request.history)
-        kept_line = all(abs(step.turn) < LINE_KEPT or step.turn * direction.target > 0 for step in since)
+        kept_line = all(
+            abs(step.turn) < math.radians(TURN_MIN_DEG) or step.turn * direction.target > 0 for step in since
+        )
         if len(since) >= BARE_TURN_STEPS and kept_line:  # a step the other way is a turn missed: search on
             return NowAnswer(
                 thought=f"For '{text}' no way has led {direction.word} since it began: the turn is let go here "
