@@ -15,7 +15,11 @@ from tsnav.config import load
 
 
 class SlowService(QueuedService):
-    """A test double: each request holds a worker for `hold` seconds and counts what it served."""
+    """A test double: each request holds a worker for `hold` seconds and counts what it served.
+
+    With several workers, a request first waits (up to 5 s) for a second one to be in service, so
+    serving at once is observed however loaded the machine is, and is missed only if it never happens.
+    """
 
     name = "slow"
     hold = 0.6
@@ -26,6 +30,7 @@ class SlowService(QueuedService):
         self.served: list[str] = []
         self.active = self.peak = 0
         self.lock = threading.Lock()
+        self.together = threading.Event()
 
     def concurrency(self) -> int:
         return self.workers
@@ -38,6 +43,10 @@ class SlowService(QueuedService):
             with self.lock:
                 self.active += 1
                 self.peak = max(self.peak, self.active)
+                if self.active >= 2:
+                    self.together.set()
+            if self.workers > 1:
+                self.together.wait(5.0)
             time.sleep(self.hold)
             with self.lock:
                 self.active -= 1
