@@ -45,7 +45,14 @@ class NavConfig:
         "candidates a look-around visits (nearest the agent's heading first; the way back last)", 2
     )
     look_around_confidence: int = _help(
-        "a continue verdict with a confidence below this becomes a look-around (while any are left)", 3
+        "a continue verdict with a confidence below this becomes a look-around (while any are left; once"
+        " per sub-goal)",
+        3,
+    )
+    look_around_steps: int = _help(
+        "decisions after a look-around before the sub-goal's next audit: enough to take the way it showed,"
+        " not a second search",
+        3,
     )
     send_views: bool = _help(
         "send candidate view images to the planner (set with llm.images for multimodal models)", False

@@ -324,6 +324,7 @@ class Navigator:
             goal = plan[k]
             stays = 0
             steps_here = 0
+            looked = False  # a look-around on this sub-goal: a doubtful continue then goes on
             began_at = result.decisions
             history.append(began(k + 1, goal["text"]))
             while result.decisions < budget:
@@ -380,7 +381,7 @@ class Navigator:
                 if "backward" not in self.stages:
                     k += 1
                     break
-                verdict = self._audit(plan, k, tau, reliable, result)
+                verdict = self._audit(plan, k, tau, reliable, result, may_look=not looked)
                 if verdict != "continue" and result.decisions - began_at >= cfg.max_subgoal_decisions:
                     # searched long enough: the later sub-goals' landmarks get their chance
                     self._emit("escalation", skill=verdict, to="continue")
@@ -419,7 +420,8 @@ class Navigator:
                         )
                         notes = {i: f"beyond it: {t}" for i, (_, t) in sightings.items()}
                         self._emit("skill", skill="look_around", seen={str(i): t for i, t in notes.items()})
-                        steps_here = 0
+                        looked = True
+                        steps_here = max(0, cfg.max_subgoal_steps - cfg.look_around_steps)
                         continue
                 if verdict == "stay":
                     stays += 1
@@ -486,7 +488,11 @@ class Navigator:
         return cands
 
     # ------------------------------------------------------------------ meta-skills
-    def _audit(self, plan: list[dict], k: int, tau: list[Visit], reliable: int, result: NavResult) -> str:
+    def _audit(
+        self, plan: list[dict], k: int, tau: list[Visit], reliable: int, result: NavResult, may_look: bool
+    ) -> str:
+        """The judge's verdict on sub-goal k, as applied: a continue it doubts becomes a look-around
+        when `may_look` (not yet on this sub-goal) and the episode has look-arounds left."""
         v = self.s.backward(
             finished=[p["text"] for p in plan[:k]],
             current=plan[k]["text"],
@@ -497,6 +503,7 @@ class Navigator:
         decision = v["decision"]
         if (
             decision == "continue"
+            and may_look
             and v["confidence"] < self.cfg.look_around_confidence
             and result.look_arounds < self.cfg.max_look_arounds
         ):

@@ -59,6 +59,7 @@ from tsnav.services.planner.backends.rules_now import (
     described_names,
     destinations,
     direction_of,
+    goal_last,
     is_description,
     is_room,
     is_structure,
@@ -129,6 +130,11 @@ def _sightings(
 
 def _in_room(mark: str, step: ReplayStep, similarity: Similarity) -> bool:
     return bool(step.room) and similarity(mark, step.room) >= 0.99  # type: ignore[arg-type]
+
+
+def _changed_room(prev: ReplayStep, step: ReplayStep, similarity: Similarity) -> bool:
+    """`step` walked from one known room into another."""
+    return bool(prev.room and step.room) and similarity(prev.room, step.room) < 0.99  # type: ignore[arg-type]
 
 
 def _strayed(room: str, began_in: str | None, texts: Sequence[str], similarity: Similarity) -> bool:
@@ -210,7 +216,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     in_order, followed, missed = _audit(request.finished, replay, similarity)
     marks = all_landmarks(request.current, request.current_landmarks)
     enter, leave, _ = room_goals(request.current, marks)
-    objects = [m for m in marks if not is_room(m) and not is_structure(m)]
+    objects = goal_last(request.current, [m for m in marks if not is_room(m) and not is_structure(m)])
     targets = objects or [m for m in marks if m not in leave]
     direction = direction_of(request.current)
     recent = replay[-RECENT_STEPS:]
@@ -236,6 +242,12 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     mine = [s for s in replay if s.sub_goal in (None, current)]
     before = replay[len(replay) - len(mine) - 1] if len(mine) < len(replay) else None
     began_in = before.room if before is not None else (mine[0].room if mine else None)
+    # the step that ended the sub-goal before walked from another room into this one
+    entered_then = (
+        before is not None
+        and len(mine) + 1 < len(replay)
+        and _changed_room(replay[len(replay) - len(mine) - 2], before, similarity)
+    )
     for mark in leave:
         tail = mine[-STUCK_STEPS:]
         if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):
@@ -309,8 +321,9 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 names_another(mark)
                 and began_in is not None
                 and similarity(mark, began_in) >= 0.99
+                and not entered_then
                 and not any(s.room and not _in_room(mark, s, similarity) for s in mine)
-            ):  # "the other bedroom": still in the one it began in
+            ):  # "the other bedroom": still in the one it began in, not one the step before entered
                 missed.append(f"not in the {mark} yet")
                 return answer(
                     "stay", 5 + bonus, f"The agent is still in the {began_in} it began in, not the {mark}."

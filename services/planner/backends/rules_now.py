@@ -83,6 +83,7 @@ from tsnav.services.planner.backends.lexicon import lexicon
 from tsnav.services.planner.backends.rules_forward import ACTION_FORMS
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.vocabulary import (
+    COLOUR_FAMILIES,
     COLOURS,
     MODIFIERS,
     OBJECTS,
@@ -265,7 +266,7 @@ def concepts(phrase: str) -> Concepts:
     """What a name means, for matching: its lexicon senses, kinds, parts, head words and colours."""
     lex = lexicon()
     raw = tokens(phrase)
-    colours = frozenset("grey" if w == "gray" else w for w in raw if w in COLOURS)
+    colours = frozenset().union(*(COLOUR_FAMILIES[w] for w in raw if w in COLOUR_FAMILIES))
     words = [singular(w) for w in raw if w not in COLOURS and w not in _ARTICLES]
     spans = _spans(words)
     if not spans:
@@ -408,9 +409,35 @@ _TURN_VERB_RE = re.compile(
 )
 
 
+# a sentence after the first that says where things are, not where to go: "The red bed is on your
+# right.", "You will see the sink ahead of you."
+_SCENE_SENTENCE_RE = re.compile(
+    r"^(?:the|a|an|there|it|this|that|you(?:'ll| will| should| can)?)\b[^.;]*?"
+    r"\b(?:is|are|was|will be|should be|would be|be|see|notice|find|spot)\b"
+)
+
+
+def _way_sentences(text: str) -> str:
+    """The text without its later scene sentences, whose "on your right" places a landmark at the stop."""
+    sentences = [p.strip() for p in re.split(r"(?<=[.!?])\s+", text.lower()) if p.strip()]
+    kept = sentences[:1] + [
+        p for p in sentences[1:] if not (_SCENE_SENTENCE_RE.match(p) and not _TURN_VERB_RE.search(p))
+    ]
+    return " ".join(kept)
+
+
+def goal_last(text: str, marks: Sequence[str]) -> list[str]:
+    """`marks` with the goal last: the landmarks of the text's later scene sentences ("Stop on the
+    orange rug. The wardrobe is ahead of you.") go first, as context, not as where to stop."""
+    way = set(tokens(_way_sentences(text)))
+    scene = [m for m in marks if not set(tokens(m)) <= way]
+    return scene + [m for m in marks if m not in scene]
+
+
 def direction_of(text: str) -> Direction | None:
-    """The first direction phrase of a sub-instruction, or None."""
-    low = text.lower()
+    """The first direction phrase of a sub-instruction, or None; a later sentence that only places a
+    landmark ("The bed is on your right.") asks no turn."""
+    low = _way_sentences(text)
     if re.search(
         r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"
         r"|\bopposite (?:direction|way)\b|\bthe other way\b|\babout[- ]face\b|\b180\b",
@@ -1099,7 +1126,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         )
     marks = all_landmarks(text, request.landmarks)
     enter, leave, mention = room_goals(text, marks)
-    object_marks = [m for m in marks if not is_room(m) and not is_structure(m)]
+    object_marks = goal_last(text, [m for m in marks if not is_room(m) and not is_structure(m)])
     doorway = any(is_structure(m) for m in marks)
     direction = direction_of(text)
     went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
@@ -1108,11 +1135,10 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room
-    doorways = [
-        found.group(1)
-        for step in steps_since_began(request.history)
-        if (found := _DOOR_RE.search(step.towards))
-    ]
+    # the doorways walked through on this sub-goal, and by the step that ended the one before ("turn
+    # left" through the bedroom door, then "go into the other bedroom": that bedroom is the other one)
+    walks = steps_since_began(request.history) or [s for s in [last_step(request.history)] if s]
+    doorways = [found.group(1) for step in walks if (found := _DOOR_RE.search(step.towards))]
     fresh = [m for m in enter if names_another(m) and not any(same_room(m, d, similarity) for d in doorways)]
     arrived = next(
         (m for m in enter if same_room(m, here, similarity) and _arrival(text, m) and m not in fresh), None

@@ -245,28 +245,49 @@ OBJECTS: tuple[str, ...] = (
 # what a description shows as "a doorway into …", not as an object
 STRUCTURE = frozenset({"door", "doorway", "entrance", "entryway", "opening", "archway", "exit", "threshold"})
 
-COLOURS: frozenset[str] = frozenset(
-    {
-        "white",
-        "black",
-        "red",
-        "blue",
-        "green",
-        "yellow",
-        "brown",
-        "grey",
-        "gray",
-        "orange",
-        "pink",
-        "purple",
-        "beige",
-        "tan",
-        "gold",
-        "golden",
-        "silver",
-        "cream",
-    }
-)
+# Colour words and the plain colours each may be called: a navy chair is also "the blue chair", a
+# teal rug a green or blue one; an orange rug is neither, so "the orange carpet" is not a teal rug.
+COLOUR_FAMILIES: dict[str, frozenset[str]] = {
+    word: frozenset(family)
+    for word, family in {
+        "white": {"white"},
+        "ivory": {"ivory", "white", "cream"},
+        "cream": {"cream", "white", "beige"},
+        "black": {"black"},
+        "charcoal": {"charcoal", "grey", "black"},
+        "grey": {"grey"},
+        "gray": {"grey"},
+        "silver": {"silver", "grey"},
+        "red": {"red"},
+        "crimson": {"crimson", "red"},
+        "maroon": {"maroon", "red", "brown"},
+        "burgundy": {"burgundy", "red"},
+        "pink": {"pink"},
+        "magenta": {"magenta", "pink", "purple"},
+        "purple": {"purple"},
+        "violet": {"violet", "purple"},
+        "lavender": {"lavender", "purple"},
+        "blue": {"blue"},
+        "navy": {"navy", "blue"},
+        "turquoise": {"turquoise", "blue", "green"},
+        "teal": {"teal", "blue", "green"},
+        "cyan": {"cyan", "blue"},
+        "green": {"green"},
+        "olive": {"olive", "green"},
+        "yellow": {"yellow"},
+        "gold": {"gold", "yellow"},
+        "golden": {"gold", "yellow"},
+        "orange": {"orange"},
+        "peach": {"peach", "orange", "pink"},
+        "brown": {"brown"},
+        "tan": {"tan", "beige", "brown"},
+        "beige": {"beige", "tan", "cream"},
+        "khaki": {"khaki", "beige"},
+        "copper": {"copper", "brown", "orange"},
+        "bronze": {"bronze", "brown"},
+    }.items()
+}
+COLOURS: frozenset[str] = frozenset(COLOUR_FAMILIES)
 # words kept in front of a landmark noun: colours, sizes, materials, positions
 MODIFIERS: frozenset[str] = COLOURS | frozenset(
     {

@@ -331,3 +331,14 @@ def test_a_lone_turn_let_go_without_a_turn_the_other_way_continues() -> None:
     assert ans.decision == "continue"
     turned_left = [ReplayStep("2.0 m left in the hallway", "hallway", 2.0, -90.0, sub_goal=1)]
     assert judge(["Walk down the hall."], "Turn right.", [], turned_left).decision == "backtrack"
+
+
+def test_the_other_bedroom_entered_by_the_step_that_ended_the_sub_goal_before() -> None:
+    text = "Go through the door into the other bedroom."
+    hall = ReplayStep("1.8 m ahead in the hallway", "hallway", 1.8, 0.0, (), 0)
+    into = ReplayStep("a doorway into a bedroom 0.9 m left", "bedroom", 1.5, -75.0, (), 0)
+    assert judge(["And turn left."], text, ["door", "other bedroom"], [hall, into]).decision == "continue"
+    stayed_in = ReplayStep("1.5 m left in the bedroom", "bedroom", 1.5, -75.0, (), 0)
+    began_in = ReplayStep("2.0 m ahead in the bedroom", "bedroom", 2.0, 0.0, (), 0)
+    ans = judge(["And turn left."], text, ["door", "other bedroom"], [began_in, stayed_in])
+    assert ans.decision == "stay"

@@ -538,3 +538,42 @@ def test_it_after_a_room_named_is_that_room() -> None:
     ]
     here = [cand(0, 0, 2.0, objects=[("white bathtub", 0, 3.0)]), cand(1, 90, 2.0)]
     assert ask("Your goal is the bathtub in the bathroom.", here).choice == 0  # the task, not a description
+
+
+def test_the_other_bedroom_entered_by_the_step_that_ended_the_sub_goal_before() -> None:
+    # "And turn left." went through the bedroom door; "into the other bedroom" is then already done
+    text = "Go through the door into the other bedroom."
+    inside = [cand(0, 0, 2.0, room="bedroom"), cand(1, 170, 2.0, room="bedroom", leads_to="hallway")]
+    history = (
+        "began sub-instruction 7: 'And turn left.'",
+        "step 8: turned 75° left and went 1.5 m towards a doorway into a bedroom 0.9 m left; a red bed 2.4 m left",
+        f"began sub-instruction 8: '{text}'",
+    )
+    assert ask(text, inside, ["door", "other bedroom"], history).choice == HERE
+    walked_in_hall = (history[0], "step 8: turned 75° left and went 1.5 m towards 1.5 m left", history[2])
+    assert ask(text, inside, ["door", "other bedroom"], walked_in_hall).choice != HERE
+
+
+def test_a_scene_sentence_after_the_stop_asks_no_turn_and_names_no_goal() -> None:
+    text = "And stop on the orange carpet. The red bed is on your right. The wardrobe is ahead of you."
+    assert direction_of(text) is None
+    assert direction_of("The bathroom is on your right. Go in.") is not None  # the first sentence leads
+    near_rug = [
+        cand(0, 180, 2.0, [("orange rug", 170, 1.4), ("red bed", 150, 2.0)], room="bedroom"),
+        cand(1, 90, 3.0, [("black wardrobe", 80, 4.5)], room="bedroom"),
+    ]
+    ans = ask(text, near_rug, ["orange carpet", "red bed", "wardrobe"])
+    assert ans.choice == HERE and ans.complete  # on the carpet: the wardrobe only places it
+
+
+def test_colour_families_match_navy_to_blue_but_not_teal_to_orange() -> None:
+    cands = [
+        cand(0, 0, 2.0, [("teal rug", 0, 3.0)], room="bedroom"),
+        cand(1, -90, 2.0, [("orange rug", -90, 3.0)], room="bedroom"),
+    ]
+    assert ask("Walk to the orange carpet.", cands, ["orange carpet"]).choice == 1
+    chairs = [
+        cand(0, 0, 2.0, [("red armchair", 0, 3.0)]),
+        cand(1, 90, 2.0, [("navy armchair", 90, 3.0)]),
+    ]
+    assert ask("Walk to the blue armchair.", chairs, ["blue armchair"]).choice == 1

@@ -54,8 +54,10 @@ class Recording:
     def backward(self, **fields):
         self.log.append(("backward", fields))
         answer = self.inner.backward(**fields)
-        if self.verdicts:
-            answer = {**answer, "decision": self.verdicts.pop(0), "confidence": 9}
+        if self.verdicts:  # a decision, or (decision, confidence)
+            scripted = self.verdicts.pop(0)
+            decision, confidence = scripted if isinstance(scripted, tuple) else (scripted, 9)
+            answer = {**answer, "decision": decision, "confidence": confidence}
         return answer
 
     def pose(self) -> np.ndarray:
@@ -220,6 +222,26 @@ def test_look_around_visits_candidates_returns_and_tells_look_now(services, epis
     later = nows[asked]
     assert any("beyond it:" in c["description"] for c in later["candidates"])
     assert any(h.startswith("looked around") for h in later["history"])
+
+
+def test_a_doubtful_continue_looks_around_once_then_takes_a_few_steps_and_goes_on(services, episode):
+    cfg = NavConfig()
+    walk_on = {"choice": 0, "complete": False, "distance_m": 5.0}
+    done = {**walk_on, "complete": True}
+    _, result, events = run(
+        services,
+        episode,
+        verdicts=[("continue", 1), ("continue", 1)],
+        nows=[done] + [walk_on] * (cfg.look_around_steps + 4),
+        max_steps=12,
+    )
+    verdicts = [e for e in events if e["type"] == "verdict"]
+    assert [v["applied"] for v in verdicts[:2]] == ["look_around", "continue"]  # once per sub-goal
+    assert verdicts[0]["sub_goal"] == verdicts[1]["sub_goal"] == 0 and result.look_arounds == 1
+    looked = next(i for i, e in enumerate(events) if e.get("skill") == "look_around")
+    second = events.index(verdicts[1])
+    between = [e for e in events[looked:second] if e["type"] == "decision"]
+    assert len(between) == cfg.look_around_steps  # the way it showed, not a second search
 
 
 def test_backtracking_and_looking_around_count_in_the_path_length(services, episode):
