@@ -240,14 +240,11 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     # steps that walked into the bathroom are in it)
     current = len(request.finished)
     mine = [s for s in replay if s.sub_goal in (None, current)]
-    before = replay[len(replay) - len(mine) - 1] if len(mine) < len(replay) else None
+    start = len(replay) - len(mine)  # the first step of this sub-goal
+    before = replay[start - 1] if start >= 1 else None
     began_in = before.room if before is not None else (mine[0].room if mine else None)
     # the step that ended the sub-goal before walked from another room into this one
-    entered_then = (
-        before is not None
-        and len(mine) + 1 < len(replay)
-        and _changed_room(replay[len(replay) - len(mine) - 2], before, similarity)
-    )
+    entered_then = start >= 2 and _changed_room(replay[start - 2], replay[start - 1], similarity)
     for mark in leave:
         tail = mine[-STUCK_STEPS:]
         if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):

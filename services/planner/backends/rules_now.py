@@ -417,6 +417,7 @@ _SCENE_SENTENCE_RE = re.compile(
 )
 
 
+@lru_cache(maxsize=1024)
 def _way_sentences(text: str) -> str:
     """The text without its later scene sentences, whose "on your right" places a landmark at the stop."""
     sentences = [p.strip() for p in re.split(r"(?<=[.!?])\s+", text.lower()) if p.strip()]
