@@ -73,6 +73,7 @@ from tsnav.services.planner.backends.rules_now import (
 RECENT_STEPS = 2
 # rooms a route crosses without naming them: halls, and the living room most houses open onto
 PASSAGES = ("hallway", "corridor", "living room")
+DOOR_CROSSED_M = 0.5  # a step this far past a doorway it walked towards stands beyond it
 DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the replay describes
 LOST_STEPS = 3
 STUCK_STEPS = 3
@@ -135,6 +136,15 @@ def _in_room(mark: str, step: ReplayStep, similarity: Similarity) -> bool:
 def _changed_room(prev: ReplayStep, step: ReplayStep, similarity: Similarity) -> bool:
     """`step` walked from one known room into another."""
     return bool(prev.room and step.room) and similarity(prev.room, step.room) < 0.99  # type: ignore[arg-type]
+
+
+def _walked_through(mark: str, step: ReplayStep, similarity: Similarity) -> bool:
+    """`step` went through the doorway into the ``mark`` room that its view showed, and beyond it: the
+    room was crossed (a waypoint past a narrow hall's doorway stands in the room across the hall)."""
+    return any(
+        similarity(mark, m.group(1)) >= 0.99 and step.distance_m >= float(m.group(2)) + DOOR_CROSSED_M
+        for m in _DOOR_RE.finditer(step.seen.lower())
+    )
 
 
 def _strayed(room: str, began_in: str | None, texts: Sequence[str], similarity: Similarity) -> bool:
@@ -328,6 +338,11 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             if _in_room(mark, last, similarity) and not objects:
                 return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
         if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in arrive):
+            crossed = next((m for m in arrive if _walked_through(m, last, similarity)), None)
+            if crossed is not None:  # a narrow hall, crossed in one step: it was entered, and the walk went on
+                return answer(
+                    "continue", 6 + bonus, f"The agent went through the {crossed} into the {last.room}."
+                )
             missed.append(f"not in the {arrive[-1]} yet")
             if _strayed(last.room, began_in, (*request.finished, request.current), similarity):
                 missed.append(f"walked into the {last.room}")

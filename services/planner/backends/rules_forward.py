@@ -157,6 +157,9 @@ _SENT_END = re.compile(r"[.!?;]+[\"')\]]*$")
 _CLAUSE_PUNCT = re.compile(r"[,:]+[\"')\]]*$|^[-–—]+$")
 # nouns that place a landmark rather than name one ("the sink by the far wall", "the lamp in the corner")
 FRAME_NOUNS = frozenset({"wall", "corner", "floor", "ceiling"})
+# what holds a thing and gives it its look: "the plant in the blue pot" is a blue plant, not a pot
+HOLDERS = frozenset({"pot", "planter", "vase"})
+_HELD_BY = frozenset({"in", "inside"})
 _CORE = re.compile(r"^[^a-z0-9']+|[^a-z0-9']+$")
 _POSSESSIVE = re.compile(r"['\u2019]s?$")  # "the bed's foot", "the kids' room": the owner is the landmark
 
@@ -427,6 +430,7 @@ def landmarks(clause: str) -> tuple[str, ...]:
     out: list[str] = []
     seen: set[str] = set()
     found = list(matches([singular(t) for t in toks]))
+    held: tuple[int, int] | None = None  # the token span of the landmark just added
     for j, (i, n, canon) in enumerate(found):
         if canon == "step" and i > 0 and toks[i - 1] in _COUNTS:
             continue  # "about three steps", "a couple of steps": a distance, not stairs
@@ -445,9 +449,17 @@ def landmarks(clause: str) -> tuple[str, ...]:
         start = k
         while k > 0 and start - k < 2 and toks[k - 1] in MODIFIERS:
             k -= 1
+        if canon in HOLDERS and held and toks[held[1] : k] in (["in", t] for t in ("the", "a", "an")):
+            # "the plant in the blue pot": the pot's colour is the plant's, and the pot is no landmark
+            mods = [t for t in toks[k:i] if t not in toks[held[0] : held[1]]]
+            out[-1] = " ".join([*mods, *out[-1].split()])
+            held = None
+            continue
+        held = None
         if canon not in seen:
             seen.add(canon)
             out.append(" ".join(toks[k : i + n]))
+            held = (k, i + n)
     framed = [m for m in out if singular(m.split()[-1]) not in FRAME_NOUNS]
     return tuple(framed or out)  # "the sink by the far wall": the sink; "walk along the wall": the wall
 

@@ -1094,6 +1094,7 @@ def _reached_since_began(
     return None if r is None else (since, r)
 
 
+TURN_SEARCH_STEPS = 3  # steps a turn at a landmark walks with the landmark in no view before it is let go
 BARE_TURN_STEPS = 1  # steps a lone turn walks on, waiting for its way, before the next sub-goal leads
 BARE_TURN_AHEAD = math.radians(35)  # waiting for the turn, a way this close to straight on keeps the line
 TURN_MIN_DEG = 40.0  # a step that turned less kept its line: no turn (look now and the judge alike)
@@ -1103,6 +1104,28 @@ def _bare_turn_made(direction: Direction, c: Candidate) -> bool:
     """Whether taking ``c`` makes a lone turn: within TURN_TOLERANCE of it, and a slight turn no nearer
     than its own angle (a way straight on makes no slight left)."""
     return angle_diff(c.heading, direction.target) < min(TURN_TOLERANCE, abs(direction.target))
+
+
+def _in_sight(cands: Sequence[Candidate], steps: Sequence[Step], mark: str, similarity: Similarity) -> bool:
+    """Whether any candidate's view shows `mark`, or any of `steps` walked towards a view that did."""
+    if any(
+        similarity(mark, o.name) > 0 and colour_factor(mark, o.name) >= 1 for c in cands for o in c.objects
+    ):
+        return True
+    return any(
+        similarity(mark, name) > 0 and colour_factor(mark, name) >= 1
+        for step in steps
+        for name, _ in described_names(step.towards)
+    )
+
+
+def _goes_on(c: Candidate, came: Step | None) -> bool:
+    """The way leads on: not to where the agent has been, nor back the way its last step `came` (at the
+    start, with no step walked, a way behind is as good as any)."""
+    low = c.description.lower()
+    return (came is None or abs(c.heading) <= BACK_ANGLE) and not (
+        visits(low) or tries(low) or BLOCKED in low
+    )
 
 
 def _keeps_line(direction: Direction, c: Candidate) -> bool:
@@ -1226,6 +1249,18 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=k,
             complete=turns,
         )
+    if turn_at and at is None and reached is None:
+        since = steps_since_began(request.history)
+        if len(since) >= TURN_SEARCH_STEPS and not _in_sight(cands, since, object_marks[-1], similarity):
+            # "turn left at the piano", and no piano has shown in any view for that many steps: the
+            # turn's place is not here; the next sub-instruction leads instead of a search for it
+            return NowAnswer(
+                thought=f"For '{text}' no {object_marks[-1]} has come into view in {len(since)} steps: the "
+                "turn is let go here and the next sub-instruction leads.",
+                distance_m=0.0,
+                choice=HERE,
+                complete=True,
+            )
     direction = _still_to_turn(direction, turns_since_began(request.history))
     if direction is not None and object_marks and turns_at_landmark(text):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
@@ -1336,6 +1371,19 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
 
     complete, why_done = False, ""
     walk_on = s.landmark is None and not (enter or leave) and asked is None and counted is None
+    passing = walks_by(text, object_marks) and not (enter or leave) and asked is None and counted is None
+    if passing and (walk_on or at is not None) and not _goes_on(chosen, came=last_step(request.history)):
+        # "head past the fridge", beside it already or none in view, and the best way turns back or
+        # loops: the pass is done here (a step back walks away from it), and the next sub-goal leads
+        seen = (
+            f"the {at} is within {AT_RADIUS:.0f} m" if at is not None else f"no {object_marks[-1]} is in view"
+        )
+        return NowAnswer(
+            thought=f"For '{text}' {seen} and no way leads on, so it stays and the next sub-instruction leads.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     if walk_on and walks_by(text, object_marks):
         # "pass the bookshelf", none in view: walking on is all it asks; a search only adds path
         complete, why_done = True, f"no {object_marks[-1]} in view, so it walks on"

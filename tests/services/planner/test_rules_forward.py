@@ -98,6 +98,14 @@ def test_landmarks_colours_and_multiword() -> None:
     assert landmarks("turn left") == ()
 
 
+def test_a_plant_takes_the_colour_of_the_pot_it_stands_in() -> None:
+    # the pot is what the plant looks like from across a room, not a landmark of its own
+    assert landmarks("Turn left at the potted plant in the beige pot.") == ("beige potted plant",)
+    assert landmarks("Walk to the houseplant in a yellow pot") == ("yellow houseplant",)
+    assert landmarks("Pass the table and the plant in the pot.") == ("table", "plant")
+    assert landmarks("Go past the pot.") == ("pot",)  # a pot on its own is still one
+
+
 def test_deterministic() -> None:
     ins = "Exit the room, turn left and walk past the table. Stop at the second door on the right."
     assert split_instruction(ins) == split_instruction(ins)

@@ -111,6 +111,47 @@ def test_a_lone_turn_with_no_way_that_way_keeps_the_line_then_lets_the_next_sub_
     assert ask("Turn right.", cands, history=went_left).choice != HERE
 
 
+def test_a_pass_with_no_way_on_is_done_where_the_agent_stands() -> None:
+    # walked through the kitchen door with the fridge 2.0 m to the right: it is beside the agent now,
+    # and the ways left lead back through the door or to where the agent has been
+    came = "step 9: turned 87° right and went 3.0 m towards a doorway into a kitchen 1.3 m right; a silver refrigerator 2.0 m right"
+    history = [came, "began sub-instruction 6: 'Head past the silver refrigerator.'"]
+    back = [
+        cand(
+            0,
+            -172,
+            1.5,
+            room="kitchen",
+            leads_to="dining room",
+            desc="a doorway into a dining room 2.3 m behind",
+        ),
+        cand(1, 90, 2.2, room="kitchen", desc="2.2 m right in the kitchen; been here before"),
+    ]
+    ans = ask("Head past the silver refrigerator.", back, history=history)
+    assert ans.choice == HERE and ans.complete and "no way leads on" in ans.thought
+    # a way on is walked, and does the pass
+    on = ask("Head past the silver refrigerator.", [*back, cand(2, 20, 2.0, room="kitchen")], history=history)
+    assert on.choice == 2 and on.complete
+    # nothing walked yet: the way behind is the way on
+    assert ask("Head past the silver refrigerator.", back[:1]).choice == 0
+
+
+def test_a_turn_at_a_landmark_that_never_comes_into_view_is_let_go() -> None:
+    began = "began sub-instruction 4: 'Turn left at the piano.'"
+    walks = [
+        f"step {k}: went straight 2.0 m towards 2.0 m ahead in the hallway; a bench 3.0 m ahead"
+        for k in (5, 6)
+    ]
+    cands = [cand(0, 0, 2.0, [("bench", 0, 1.5)]), cand(1, -90, 2.0)]
+    assert ask("Turn left at the piano.", cands, history=[began, *walks]).choice != HERE  # two steps: on
+    walks.append("step 7: went straight 2.0 m towards 2.0 m ahead in the hallway")
+    gone = ask("Turn left at the piano.", cands, history=[began, *walks])
+    assert gone.choice == HERE and gone.complete and "let go" in gone.thought
+    # the piano in some view: the search for it goes on
+    seen = [cand(0, 0, 2.0, [("black piano", 10, 4.0)]), cand(1, -90, 2.0)]
+    assert ask("Turn left at the piano.", seen, history=[began, *walks]).choice != HERE
+
+
 def test_a_slight_turn_is_not_made_by_a_way_straight_on() -> None:
     cands = [cand(0, 0, 3.0), cand(1, -25, 2.0)]
     assert ask("Take a slight left.", cands).choice == 1 and ask("Take a slight left.", cands).complete
