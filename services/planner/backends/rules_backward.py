@@ -51,6 +51,7 @@ from tsnav.services.planner.backends.rules_now import (
     BEYOND,
     HEAD_MATCH,
     TURN_MIN_DEG,
+    TURN_SEARCH_STEPS,
     Similarity,
     after_walking,
     all_landmarks,
@@ -73,13 +74,15 @@ from tsnav.services.planner.backends.rules_now import (
 RECENT_STEPS = 2
 # rooms a route crosses without naming them: halls, and the living room most houses open onto
 PASSAGES = ("hallway", "corridor", "living room")
-DOOR_CROSSED_M = 0.5  # a step this far past a doorway it walked towards stands beyond it
+DOOR_CROSSED_M = 1.0  # a step this far past a doorway it walked towards stood beyond the room it opens on
 DOOR_NAMES = ("doorway", "door")  # what a landmark may call a doorway the replay describes
 LOST_STEPS = 3
 STUCK_STEPS = 3
 NEAR_M = 3.0
 AT_LANDMARK_TRIES = 3  # steps at a landmark on its sub-goal after which a turn not seen is let go
-WANDER_STEPS = 4  # steps on a sub-goal without ever seeing its landmark: going on beats going back
+# steps on a sub-goal without ever seeing its landmark: going on beats going back (as many as look now
+# walks a turn at an unseen landmark before letting it go, so that the audit then agrees)
+WANDER_STEPS = TURN_SEARCH_STEPS
 BACK_IN_STEPS = 2  # steps in a room the plan left before the judge calls it a return there
 
 
@@ -144,6 +147,17 @@ def _walked_through(mark: str, step: ReplayStep, similarity: Similarity) -> bool
     return any(
         similarity(mark, m.group(1)) >= 0.99 and step.distance_m >= float(m.group(2)) + DOOR_CROSSED_M
         for m in _DOOR_RE.finditer(step.seen.lower())
+    )
+
+
+def _along(text: str, room: str) -> bool:
+    """ "Down the hallway", "along the corridor": a walk along the room's length, not across it."""
+    return (
+        re.search(
+            rf"\b(?:down|along|up|the length of)\s+(?:the\s+|this\s+|that\s+)?{re.escape(room)}\b",
+            text.lower(),
+        )
+        is not None
     )
 
 
@@ -338,8 +352,17 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             if _in_room(mark, last, similarity) and not objects:
                 return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
         if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in arrive):
-            crossed = next((m for m in arrive if _walked_through(m, last, similarity)), None)
-            if crossed is not None:  # a narrow hall, crossed in one step: it was entered, and the walk went on
+            crossed = next(
+                (
+                    m
+                    for m in arrive
+                    if not _along(request.current, m) and _walked_through(m, last, similarity)
+                ),
+                None,
+            )
+            if (
+                crossed is not None
+            ):  # a narrow hall, crossed in one step: it was entered, and the walk went on
                 return answer(
                     "continue", 6 + bonus, f"The agent went through the {crossed} into the {last.room}."
                 )

@@ -350,6 +350,11 @@ def test_a_narrow_hall_crossed_in_one_step_was_entered() -> None:
     across = ReplayStep("a doorway into a hallway 1.1 m behind right", "bedroom", 2.3, 160.0, (), 4)
     ans = judge(["And turn right."], "Head into the hallway.", ["hallway"], [lounge, across])
     assert ans.decision == "continue" and "through the hallway into the bedroom" in ans.reasoning
+    # down the hall is along it: a step out of it into another room is no crossing
+    assert (
+        judge(["And turn right."], "Go down the hallway.", ["hallway"], [lounge, across]).decision
+        != "continue"
+    )
     # a step that stopped short of that doorway and stands in another room did not enter the hall
     short = ReplayStep(
         "a doorway into a hallway 3.0 m behind right; 2.0 m in the bedroom", "bedroom", 2.0, 160.0, (), 4
@@ -358,3 +363,15 @@ def test_a_narrow_hall_crossed_in_one_step_was_entered() -> None:
         judge(["And turn right."], "Head into the hallway.", ["hallway"], [lounge, short]).decision
         != "continue"
     )
+
+
+def test_a_turn_at_a_landmark_look_now_let_go_is_not_searched_again() -> None:
+    # look now walks a turn at an unseen landmark as many steps as the audit needs to let it go too
+    from tsnav.services.planner.backends.rules_now import TURN_SEARCH_STEPS
+
+    walks = [
+        ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 0.0, (), 0) for _ in range(TURN_SEARCH_STEPS)
+    ]
+    ans = judge([], "Turn left at the piano.", ["piano"], walks)
+    assert ans.decision == "continue" and "never seen" in ans.reasoning
+    assert judge([], "Turn left at the piano.", ["piano"], walks[:-1]).decision == "look_around"

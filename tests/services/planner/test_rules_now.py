@@ -140,11 +140,11 @@ def test_a_turn_at_a_landmark_that_never_comes_into_view_is_let_go() -> None:
     began = "began sub-instruction 4: 'Turn left at the piano.'"
     walks = [
         f"step {k}: went straight 2.0 m towards 2.0 m ahead in the hallway; a bench 3.0 m ahead"
-        for k in (5, 6)
+        for k in (5, 6, 7)
     ]
     cands = [cand(0, 0, 2.0, [("bench", 0, 1.5)]), cand(1, -90, 2.0)]
-    assert ask("Turn left at the piano.", cands, history=[began, *walks]).choice != HERE  # two steps: on
-    walks.append("step 7: went straight 2.0 m towards 2.0 m ahead in the hallway")
+    assert ask("Turn left at the piano.", cands, history=[began, *walks]).choice != HERE  # three steps: on
+    walks.append("step 8: went straight 2.0 m towards 2.0 m ahead in the hallway")
     gone = ask("Turn left at the piano.", cands, history=[began, *walks])
     assert gone.choice == HERE and gone.complete and "let go" in gone.thought
     # the piano in some view: the search for it goes on
