@@ -66,6 +66,8 @@ _DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 # (not the one walked through) and at most the second (across a hall, not across a room)
 PASS_SLACK_M, PASS_MIN_OFFSET_M, PASS_MAX_OFFSET_M = 0.25, 0.5, 2.5
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
+DEAD_END_TRIES = 3  # viewpoints walked back to, newest first, to get out of a spot with no open way
+SAME_SPOT_M = 0.2  # a viewpoint this close to where the agent stands is that spot
 BLOCKED_NEAR_M = 0.5  # a way found blocked stays blocked whenever the agent stands this close to that spot
 
 
@@ -579,25 +581,28 @@ class Navigator:
         self, k: int, tau: list[Visit], history: list[str], result: NavResult
     ) -> list[dict[str, Any]]:
         """No open way: turn around and look; with none there either, walk back to the newest viewpoint
-        stood at away from here (the last one may be this very spot when the agent never got off it).
-        Returns the open candidates found, none when that fails too."""
+        stood at away from here (the last one may be this very spot when the agent never got off it),
+        and on to older ones while the straight way to one is blocked too (wedged between furniture, the
+        way the agent came may be the only way out). Returns the open candidates found, none when every
+        try fails."""
         result.decisions += 1
         obs = self.s.move_to(self.worker, math.pi, 0.0)
         self._pose = obs["pose"]
         cands = self._open(self._perceive(obs))
         what = "turned 180° around"
-        back = next(
-            (
-                v
-                for v in reversed(tau)
-                if math.hypot(v.x - self._pose["x"], v.y - self._pose["y"]) >= BLOCKED_NEAR_M
-            ),
-            None,
-        )
-        if not cands and back is not None:
-            obs = self._drive_to(back.x, back.y, panorama=True)
+        tried: list[tuple[float, float]] = []
+        here = (self._pose["x"], self._pose["y"])
+        for v in reversed(tau):
+            if cands or len(tried) == DEAD_END_TRIES:
+                break
+            if any(math.hypot(v.x - p[0], v.y - p[1]) < SAME_SPOT_M for p in [*tried, here]):
+                continue  # this very spot, or one tried already
+            tried.append((v.x, v.y))
+            obs = self._drive_to(v.x, v.y, panorama=True)
             cands = self._open(self._perceive(obs))
-            what = "turned around and walked back to the previous viewpoint"
+            what = "turned around and walked back to the previous viewpoint" + (
+                f" ({len(tried)} tried)" if len(tried) > 1 else ""
+            )
         history.append(f"step {result.decisions}: no way on; {what}")
         self._emit("decision", sub_goal=k, choice=None, thought=f"no candidates: {what}")
         return cands

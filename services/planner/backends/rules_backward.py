@@ -360,9 +360,10 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
                 ),
                 None,
             )
-            if (
-                crossed is not None
-            ):  # a narrow hall, crossed in one step: it was entered, and the walk went on
+            if any(similarity(last.room, r) >= 0.99 for r in (began_in, *leave) if r):
+                crossed = None  # back in the room it was to leave, or began in: no crossing
+            # a narrow hall, crossed in one step: it was entered, and the walk went on
+            if crossed is not None:
                 return answer(
                     "continue", 6 + bonus, f"The agent went through the {crossed} into the {last.room}."
                 )

@@ -346,10 +346,16 @@ def test_the_other_bedroom_entered_by_the_step_that_ended_the_sub_goal_before() 
 
 def test_a_narrow_hall_crossed_in_one_step_was_entered() -> None:
     # the step walked 2.3 m towards the hall's doorway 1.1 m off, and stands in the bedroom across it
-    lounge = ReplayStep("1.5 m right in the living room", "living room", 1.5, 90.0, (), 3)
-    across = ReplayStep("a doorway into a hallway 1.1 m behind right", "bedroom", 2.3, 160.0, (), 4)
+    lounge = ReplayStep("1.5 m right in the living room", "living room", 1.5, 90.0, (), 0)
+    across = ReplayStep("a doorway into a hallway 1.1 m behind right", "bedroom", 2.3, 160.0, (), 1)
     ans = judge(["And turn right."], "Head into the hallway.", ["hallway"], [lounge, across])
     assert ans.decision == "continue" and "through the hallway into the bedroom" in ans.reasoning
+    # a step past the doorway that still stands in the room the sub-goal began in crossed nothing
+    still = ReplayStep("a doorway into a hallway 1.1 m behind right", "living room", 2.3, 160.0, (), 1)
+    assert (
+        judge(["And turn right."], "Head into the hallway.", ["hallway"], [lounge, still]).decision
+        != "continue"
+    )
     # down the hall is along it: a step out of it into another room is no crossing
     assert (
         judge(["And turn right."], "Go down the hallway.", ["hallway"], [lounge, across]).decision
@@ -357,7 +363,7 @@ def test_a_narrow_hall_crossed_in_one_step_was_entered() -> None:
     )
     # a step that stopped short of that doorway and stands in another room did not enter the hall
     short = ReplayStep(
-        "a doorway into a hallway 3.0 m behind right; 2.0 m in the bedroom", "bedroom", 2.0, 160.0, (), 4
+        "a doorway into a hallway 3.0 m behind right; 2.0 m in the bedroom", "bedroom", 2.0, 160.0, (), 1
     )
     assert (
         judge(["And turn right."], "Head into the hallway.", ["hallway"], [lounge, short]).decision
