@@ -159,7 +159,6 @@ _CLAUSE_PUNCT = re.compile(r"[,:]+[\"')\]]*$|^[-–—]+$")
 FRAME_NOUNS = frozenset({"wall", "corner", "floor", "ceiling"})
 # what holds a thing and gives it its look: "the plant in the blue pot" is a blue plant, not a pot
 HOLDERS = frozenset({"pot", "planter", "vase"})
-_HELD_BY = frozenset({"in", "inside"})
 _CORE = re.compile(r"^[^a-z0-9']+|[^a-z0-9']+$")
 _POSSESSIVE = re.compile(r"['\u2019]s?$")  # "the bed's foot", "the kids' room": the owner is the landmark
 
