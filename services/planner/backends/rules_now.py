@@ -1384,7 +1384,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
-    if walk_on and walks_by(text, object_marks):
+    if walk_on and passing:
         # "pass the bookshelf", none in view: walking on is all it asks; a search only adds path
         complete, why_done = True, f"no {object_marks[-1]} in view, so it walks on"
     elif object_marks and s.landmark is not None and stop_like:
