@@ -95,9 +95,15 @@ def visits(text: str) -> int:
     return _count(_VISITS, text)
 
 
-def remembered_doorway(room: str, distance: float) -> str:
-    """The note on a candidate that points at a doorway into `room` described earlier, `distance` m away."""
-    return f"towards the doorway into {'an' if room[:1] in 'aeiou' else 'a'} {room} seen before, {distance:.1f} m"
+def remembered_doorway(room: str, distance: float | None = None, via: str | None = None) -> str:
+    """The note on a candidate that sets off towards a doorway into `room` described earlier: `distance`
+    m away by the way walked, or through `via`, the room this candidate leads into on the way there."""
+    note = f"towards the doorway into {_a(room)} {room} seen before"
+    return f"{note}, through the {via}" if via else f"{note}, {distance:.1f} m"
+
+
+def _a(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
 
 
 def turn_phrase(heading: float) -> str:

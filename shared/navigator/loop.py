@@ -27,7 +27,8 @@ After `max_subgoal_decisions` decisions on one sub-goal any verdict but continue
 Look now is told what the agent itself knows: the history (`tsnav.history`: where each sub-goal began,
 how each step turned) and notes on the candidates — beyond it (look-around), tried and abandoned
 (backtrack), blocked (a collision, remembered with where it happened), been here before (odometry), a
-doorway into a room seen before (the doorways it has described, kept with their positions). Look now
+doorway into a room seen before (the doorways it has described, kept with their positions, and the
+way there back through the places it stood at). Look now
 may answer `protocol.HERE`: the sub-goal is done where the agent stands, and it does not move.
 """
 
@@ -36,6 +37,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -69,6 +71,9 @@ BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share 
 DEAD_END_TRIES = 3  # viewpoints walked back to, newest first, to get out of a spot with no open way
 SAME_SPOT_M = 0.2  # a viewpoint this close to where the agent stands is that spot
 BLOCKED_NEAR_M = 0.5  # a way found blocked stays blocked whenever the agent stands this close to that spot
+# a remembered doorway's way sets off towards the first spot on it this far away, through the candidate
+# pointing within the cone of it
+ROUTE_HOP_M, ROUTE_CONE = 1.0, math.radians(35)
 
 
 class Services(Protocol):
@@ -173,20 +178,50 @@ def way_back(visits: list[Visit]) -> list[Visit]:
     The way is the one walked, but a spot stood at twice (closer than REVISIT_M: odometry says it is the
     same place) joins the two passes, so a loop walked on the way out is not walked again on the way back.
     """
-    n = len(visits)
-    pts = np.array([(v.x, v.y) for v in visits])
-    gap = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+    _, before = walked_routes(np.array([(v.x, v.y) for v in visits]))
+    return [visits[i] for i in route_to(before, 0)[1:]]
+
+
+def walked_routes(places: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(metres, predecessors) of the shortest ways from the last of `places` to each, along the straight
+    lines walked between consecutive ones, with spots closer than REVISIT_M joined (odometry says they
+    are one place). Unreachable places get infinite metres."""
+    n = len(places)
+    gap = np.linalg.norm(places[:, None] - places[None], axis=-1)
     order = np.arange(n)
-    walked = np.abs(order[:, None] - order[None]) == 1  # the steps taken, in either direction
+    walked = np.abs(order[:, None] - order[None]) == 1
     i, j = np.nonzero((walked | (gap < REVISIT_M)) & (order[:, None] != order[None]))
-    # a zero-length step still joins two nodes: csgraph reads an explicit 0 as no edge
     graph = coo_array((np.maximum(gap[i, j], 1e-6), (i, j)), shape=(n, n)).tocsr()
-    _, before = dijkstra(graph, indices=n - 1, return_predecessors=True)
-    out, at = [], 0
-    while at != n - 1:
-        out.append(visits[at])
-        at = int(before[at])
+    metres, before = dijkstra(graph, indices=n - 1, return_predecessors=True)
+    return metres, before
+
+
+def route_to(before: np.ndarray, target: int) -> list[int]:
+    """The place indices from the route's source (the last place) to `target`, in walking order."""
+    out = [target]
+    while before[out[-1]] >= 0:
+        out.append(int(before[out[-1]]))
     return out[::-1]
+
+
+def room_path(links: dict[str, set[str]], start: str | None, goal: str) -> list[str]:
+    """The fewest rooms from `start` to `goal` (both included) through the doorways seen between
+    them, [] when none is known. Rooms are known by kind, so two bedrooms are one node: a coarse map,
+    but the one a person keeps from glimpses ("the kitchen was off the dining room")."""
+    came: dict[str, str | None] = {start: None} if start else {}
+    frontier = deque([start] if start else [])
+    while frontier:
+        room = frontier.popleft()
+        if room == goal:
+            out = [room]
+            while (prev := came[out[-1]]) is not None:
+                out.append(prev)
+            return out[::-1]
+        for nxt in sorted(links.get(room, ())):
+            if nxt not in came:
+                came[nxt] = room
+                frontier.append(nxt)
+    return []
 
 
 def clockwise_to(pose: dict[str, float], x: float, y: float) -> tuple[float, float]:
@@ -210,6 +245,13 @@ class Navigator:
         if self.sink is not None:
             self.sink({"type": kind, "episode_id": self._ep, "t": round(time.time(), 3), **fields})
 
+    def _start_map(self) -> None:
+        """Forgets the last episode's map: what the agent knows of a house it learns by walking it."""
+        self._doors: list[tuple[str, float, float]] = []  # (room, x, y) of every doorway described
+        self._places: list[tuple[float, float]] = []  # every spot stood at, in the order walked
+        self._sightings: list[tuple[int, int]] = []  # (doorway, place it was described from)
+        self._links: dict[str, set[str]] = {}  # room: the rooms a doorway seen from it leads into
+
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
         cands = self.s.candidates(obs["panorama"], self.cfg.describer, self._calls)
         self._remember_doors(cands)
@@ -218,15 +260,39 @@ class Navigator:
     def _remember_doors(self, cands: list[dict[str, Any]]) -> None:
         """Keeps where each doorway described from here is (pose + its bearing and distance): the agent's
         own map of the rooms it has glimpsed, for when the route asks for one no longer in view."""
+        here = cands[0].get("room") if cands else None
         for c in cands:
+            if here and c.get("leads_to") and c["leads_to"] != here:
+                self._links.setdefault(here, set()).add(c["leads_to"])
+                self._links.setdefault(c["leads_to"], set()).add(here)
             found = _DOOR_RE.search(c.get("description", "").lower())
             if found is None or not c.get("leads_to"):
                 continue
             yaw = self._pose["heading"] - c["heading"]
             d = float(found.group(1))
             x, y = self._pose["x"] + d * math.cos(yaw), self._pose["y"] + d * math.sin(yaw)
-            if not any(r == c["leads_to"] and math.hypot(x - a, y - b) < 1.0 for r, a, b in self._doors):
+            door = next(
+                (
+                    i
+                    for i, (r, a, b) in enumerate(self._doors)
+                    if r == c["leads_to"] and math.hypot(x - a, y - b) < 1.0
+                ),
+                None,
+            )
+            if door is None:
+                door = len(self._doors)
                 self._doors.append((c["leads_to"], x, y))
+            if (door, len(self._places) - 1) not in self._sightings:
+                self._sightings.append((door, len(self._places) - 1))
+
+    def _moved(self, obs: dict[str, Any]) -> dict[str, Any]:
+        """Takes the pose of an observation and keeps the spot in the places walked through (an edge of
+        the agent's own map from the previous one: it walked that straight line)."""
+        self._pose = obs["pose"]
+        here = (self._pose["x"], self._pose["y"])
+        if not self._places or math.dist(here, self._places[-1]) > SAME_SPOT_M:
+            self._places.append(here)
+        return obs
 
     def _doors_passed(self, before: dict[str, float]) -> list[tuple[str, str]]:
         """(side, room) of the remembered doorways the walk from `before` to here went by, nearest first:
@@ -245,19 +311,43 @@ class Navigator:
         return [(side, room) for _, side, room in sorted(out)]
 
     def _door_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
-        """{index: note} for the candidate pointing at a remembered doorway into a room none of the
-        candidates here leads into."""
+        """{index: note} for the candidates that set off towards a remembered doorway into a room none of
+        the candidates here leads into. By the agent's map of rooms (which doorways it saw from which
+        room) when the way there goes through a room a candidate here leads into: "the kitchen, by way
+        of the dining room". Else by the way it walked: back through the places it stood at to the one
+        it described the doorway from, then straight to it (a straight line to a doorway behind walls
+        points at the wall). Several rooms reached the same way share a candidate's note, nearest first."""
         here = cands[0].get("room") if cands else None
         shown = {c.get("leads_to") for c in cands}
+        if not cands or not self._sightings:
+            return {}
+        pts = np.array(self._places)
+        metres, before = walked_routes(pts)
+        best: dict[str, tuple[float, int, int]] = {}  # room: (metres, doorway, place described from)
+        for door, place in self._sightings:
+            room, x, y = self._doors[door]
+            total = metres[place] + math.dist((x, y), self._places[place])
+            if room not in shown and room != here and total > 1.0 and total < best.get(room, (math.inf,))[0]:
+                best[room] = (total, door, place)
         out: dict[int, str] = {}
-        for room, x, y in self._doors:
-            if room in shown or room == here:
+
+        def add(j: int, note: str) -> None:
+            out[j] = f"{out[j]}; {note}" if j in out else note
+
+        for room, (total, door, place) in sorted(best.items(), key=lambda kv: kv[1][0]):
+            rooms = room_path(self._links, here, room)
+            if len(rooms) > 2 and rooms[1] in shown:
+                for j, c in enumerate(cands):
+                    if c.get("leads_to") == rooms[1]:
+                        add(j, remembered_doorway(room, via=rooms[1]))
                 continue
-            rel, dist = clockwise_to(self._pose, x, y)
+            way = [self._places[i] for i in route_to(before, place)] + [self._doors[door][1:]]
+            hop = next((p for p in way if math.dist(p, way[0]) >= ROUTE_HOP_M), way[-1])
+            rel, _ = clockwise_to(self._pose, *hop)
             off = [abs(wrap(c["heading"] - rel)) for c in cands]
             j = min(range(len(cands)), key=off.__getitem__)
-            if off[j] < math.radians(35) and j not in out and dist > 1.0:
-                out[j] = remembered_doorway(room, dist)
+            if off[j] < ROUTE_CONE:
+                add(j, remembered_doorway(room, total))
         return out
 
     def _for_planner(self, cands: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -269,14 +359,15 @@ class Navigator:
     def _drive_to(self, x: float, y: float, panorama: bool) -> dict[str, Any]:
         heading, distance = clockwise_to(self._pose, x, y)
         obs = self.s.move_to(self.worker, heading, distance, panorama=panorama)
-        self._pose = obs["pose"]
+        self._moved(obs)
         self._emit("move", to=[round(x, 3), round(y, 3)], pose=self._pose, collided=obs.get("collided"))
         return obs
 
     def _face(self, world_heading: float) -> dict[str, Any]:
         """Turns in place to a world heading (no distance, so nothing added to TL) and looks."""
-        obs = self.s.move_to(self.worker, wrap(self._pose["heading"] - world_heading), 0.0, panorama=True)
-        self._pose = obs["pose"]
+        obs = self._moved(
+            self.s.move_to(self.worker, wrap(self._pose["heading"] - world_heading), 0.0, panorama=True)
+        )
         return obs
 
     def _retrace(self, visits: list[Visit]) -> dict[str, Any]:
@@ -289,12 +380,11 @@ class Navigator:
     # ------------------------------------------------------------------ the loop
     def run(self, spec: EpisodeSpec) -> NavResult:
         self._ep = spec.episode_id
-        self._doors: list[tuple[str, float, float]] = []  # (room, x, y) of every doorway described
+        self._start_map()
         cfg = self.cfg
         result = NavResult(spec.episode_id, stopped=False, end="step budget")
         self._calls = result.calls  # the describer's calls go in with the stages'
-        obs = self.s.reset(self.worker, spec.reset_map())
-        self._pose = obs["pose"]
+        obs = self._moved(self.s.reset(self.worker, spec.reset_map()))
         cands = self._perceive(obs)
 
         planned = None
@@ -337,16 +427,15 @@ class Navigator:
                         result.end = "no way"
                         break
                     continue
-                shown = self._annotated(
-                    cands,
-                    {
-                        **self._door_notes(cands),
-                        **self._revisits(cands, tau, been),
-                        **notes,
-                        **self._tried_notes(cands),
-                        **self._blocked_notes(cands),
-                    },
-                )
+                learnt = {
+                    **self._revisits(cands, tau, been),
+                    **notes,
+                    **self._tried_notes(cands),
+                    **self._blocked_notes(cands),
+                }
+                for j, way in self._door_notes(cands).items():  # the way to a room goes with any other note
+                    learnt[j] = f"{way}; {learnt[j]}" if j in learnt else way
+                shown = self._annotated(cands, learnt)
                 d = self.s.now(
                     sub_instruction=goal["text"],
                     landmarks=goal["landmarks"],
@@ -457,8 +546,7 @@ class Navigator:
         """Drives to the chosen candidate and records the step (tau, history, blocked ways, the move
         event); returns the candidates seen from where the agent ends."""
         before = dict(self._pose)
-        obs = self.s.move_to(self.worker, chosen["heading"], chosen["distance"])
-        self._pose = obs["pose"]
+        obs = self._moved(self.s.move_to(self.worker, chosen["heading"], chosen["distance"]))
         cands = self._perceive(obs)
         moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
         if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
@@ -541,8 +629,7 @@ class Navigator:
         visit = sorted(cands, key=lambda c: abs(c["heading"]))[: self.cfg.look_around_candidates]
         for i, c in enumerate(visit):
             yaw = home["heading"] - c["heading"]
-            obs = self.s.move_to(self.worker, wrap(self._pose["heading"] - yaw), c["distance"])
-            self._pose = obs["pose"]
+            obs = self._moved(self.s.move_to(self.worker, wrap(self._pose["heading"] - yaw), c["distance"]))
             self._emit("move", pose=self._pose, collided=obs.get("collided"), look_around=i)
             ahead = sorted(self._perceive(obs), key=lambda t: abs(t["heading"]))[:2]
             text = "; ".join(t["description"] for t in ahead if t.get("description")) or "nothing new"
@@ -586,8 +673,7 @@ class Navigator:
         way the agent came may be the only way out). Returns the open candidates found, none when every
         try fails."""
         result.decisions += 1
-        obs = self.s.move_to(self.worker, math.pi, 0.0)
-        self._pose = obs["pose"]
+        obs = self._moved(self.s.move_to(self.worker, math.pi, 0.0))
         cands = self._open(self._perceive(obs))
         what = "turned 180° around"
         tried: list[tuple[float, float]] = []

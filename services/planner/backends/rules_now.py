@@ -974,11 +974,18 @@ def _score(
             for n, _ in past
         ]
         s.add(max(hits, default=0.0), "shows a landmark beyond it")
-    remembered = REMEMBERED_RE.search(low)
-    if remembered is not None and any(same_room(m, remembered.group(1), similarity) for m in enter + mention):
+    remembered = next(
+        (
+            found.group(1)
+            for found in REMEMBERED_RE.finditer(low)
+            if any(same_room(m, found.group(1), similarity) for m in enter + mention)
+        ),
+        None,
+    )
+    if remembered is not None:
         s.add(
             ROOM_TRANSITION_WEIGHT * REMEMBERED_FACTOR,
-            f"heads for the doorway into the {remembered.group(1)} seen before",
+            f"heads for the doorway into the {remembered} seen before",
         )
     times = visits(low)
     if times:

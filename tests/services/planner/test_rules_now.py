@@ -324,6 +324,17 @@ def test_what_the_agent_remembers_steers_the_choice() -> None:
     cands = [cand(0, 0, 2.0), cand(1, -150, 2.0, desc=remembered)]
     ans = ask("Go into the bathroom.", cands)
     assert ans.choice == 1 and "seen before" in ans.thought
+    # the way back through a room already walked, with a nearer room's note before the one asked for
+    via = (
+        "a doorway into a dining room 2.0 m left; towards the doorway into a hallway seen before, 3.0 m;"
+        " towards the doorway into a kitchen seen before, through the dining room; been here before"
+    )
+    cands = [
+        cand(0, 10, 2.0, desc="2.0 m ahead in the hallway"),
+        cand(1, -90, 2.0, leads_to="dining room", desc=via),
+    ]
+    ans = ask("Go through the door into the kitchen.", cands)
+    assert ans.choice == 1 and "kitchen seen before" in ans.thought
 
 
 def test_a_landmark_walked_up_to_is_where_the_agent_stands() -> None:

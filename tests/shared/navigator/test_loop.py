@@ -273,13 +273,49 @@ def test_look_now_is_told_of_loops_and_of_doorways_out_of_view():
     # stood there three times (each walk from it is one), and once 2 m to the left
     notes = nav._revisits(cands, [], [(2.0, 0.1), (1.9, -0.1), (2.2, 0.0), (0.0, 2.0)])
     assert notes == {0: visited(3), 1: VISITED} and visits(notes[0]) == 3
-    nav._doors = [("bathroom", 0.1, 4.0), ("hallway", 3.0, 0.0)]
+    # the bathroom's doorway was described from 4 m to the left; the hallway is where the agent is
+    nav._places, nav._links = [(0.0, 4.0), (0.0, 0.0)], {}
+    nav._doors = [("bathroom", 0.1, 4.5), ("hallway", 3.0, 0.0)]
+    nav._sightings = [(0, 0), (1, 0)]
     notes = nav._door_notes(cands)
-    assert list(notes) == [1] and "doorway into a bathroom seen before, 4.0 m" in notes[1]
+    assert list(notes) == [1] and "doorway into a bathroom seen before, 4.5 m" in notes[1]
     nav._remember_doors(
         [{**cands[0], "leads_to": "kitchen", "description": "a doorway into a kitchen 1.5 m ahead"}]
     )
-    assert nav._doors[-1] == ("kitchen", 1.5, 0.0)
+    assert nav._doors[-1] == ("kitchen", 1.5, 0.0) and nav._sightings[-1] == (2, 1)
+    assert nav._links == {"hallway": {"kitchen"}, "kitchen": {"hallway"}}
+
+
+def test_a_remembered_doorway_is_reached_by_the_way_walked_not_through_the_wall():
+    nav = Navigator(None, NavConfig())
+    # out along +x, left to (3, 3) where the kitchen's doorway was described at (5, 3), and back
+    nav._places = [(0.0, 0.0), (3.0, 0.0), (3.0, 3.0), (3.0, 0.1), (0.1, 0.0)]
+    nav._doors, nav._sightings, nav._links = [("kitchen", 5.0, 3.0)], [(0, 2)], {}
+    nav._pose = {"x": 0.1, "y": 0.0, "heading": 0.0}
+    cands = [
+        {"heading": 0.0, "distance": 2.0, "room": "hallway", "leads_to": None},
+        {"heading": -0.54, "distance": 2.0, "room": "hallway", "leads_to": None},  # straight at it
+    ]
+    notes = nav._door_notes(cands)
+    assert list(notes) == [0] and "kitchen seen before, 7.8 m" in notes[0]
+
+
+def test_a_room_seen_off_another_is_reached_through_the_one_in_view():
+    nav = Navigator(None, NavConfig())
+    nav._places = [(0.0, 0.0), (0.0, -6.0), (0.0, 0.0)]  # a walk out to the right and back
+    nav._doors, nav._sightings = [("kitchen", 0.0, -8.0)], [(0, 1)]
+    nav._links = {
+        "hallway": {"dining room"},
+        "dining room": {"hallway", "kitchen"},
+        "kitchen": {"dining room"},
+    }
+    nav._pose = {"x": 0.0, "y": 0.0, "heading": 0.0}
+    cands = [
+        {"heading": 0.0, "distance": 2.0, "room": "hallway", "leads_to": "dining room"},
+        {"heading": math.pi / 2, "distance": 2.0, "room": "hallway", "leads_to": None},
+    ]
+    notes = nav._door_notes(cands)
+    assert notes == {0: "towards the doorway into a kitchen seen before, through the dining room"}
 
 
 def test_doorways_walked_by_are_told_by_side_nearest_first():
@@ -336,7 +372,8 @@ def test_a_blocked_way_stays_blocked_whenever_the_agent_is_back_at_that_spot(ser
 
 def test_an_agent_whose_every_way_is_blocked_walks_back_to_a_viewpoint_elsewhere(services, episode):
     nav = Navigator(services, NavConfig())
-    nav._ep, nav._doors, nav._tried, nav._calls = episode.episode_id, [], [], []
+    nav._start_map()
+    nav._ep, nav._tried, nav._calls = episode.episode_id, [], []
     nav._pose = start = services.reset(0, spec_of(episode).reset_map())["pose"]
     way = max(nav._perceive(services.move_to(0, 0.0, 0.0)), key=lambda c: c["distance"])
     nav._pose = here = services.move_to(0, way["heading"], way["distance"])["pose"]
