@@ -178,6 +178,18 @@ def test_exit_room() -> None:
     assert ask("Exit the bedroom.", cands, ["bedroom"]).choice == 1
 
 
+def test_a_room_to_leave_that_the_agent_is_out_of_already_is_done_where_it_stands() -> None:
+    # out in the hall already: a step through the doorway ahead would carry it on into the living room
+    out = [cand(0, 30, 1.5, leads_to="living room"), cand(1, -80, 2.0, room="hallway")]
+    ans = ask("Head out of the bedroom.", out, ["bedroom"])
+    assert ans.choice == HERE and ans.complete and ans.distance_m == 0.0
+    # still inside it, or leaving for a named room, or with a turn to make: the step is still to take
+    inside = [cand(0, 0, 3.0, room="bedroom"), cand(1, 60, 2.0, room="bedroom", leads_to="hallway")]
+    assert ask("Head out of the bedroom.", inside, ["bedroom"]).choice == 1
+    assert ask("Head out of the bedroom into the living room.", out, ["bedroom"]).choice == 0
+    assert ask("Head out of the bedroom and turn left.", out, ["bedroom"]).choice != HERE
+
+
 def test_colour_clash() -> None:
     cands = [
         cand(0, -30, 2.0, [("blue sofa", -30, 2.5)]),
