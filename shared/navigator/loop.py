@@ -69,6 +69,7 @@ _DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 PASS_SLACK_M, PASS_MIN_OFFSET_M, PASS_MAX_OFFSET_M = 0.25, 0.5, 2.5
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
 DEAD_END_TRIES = 3  # viewpoints walked back to, newest first, to get out of a spot with no open way
+LOOKED_NEAR_M = 0.5  # a look-around from this close to an earlier one sees what that one saw
 SAME_SPOT_M = 0.2  # a viewpoint this close to where the agent stands is that spot
 BLOCKED_NEAR_M = 0.5  # a way found blocked stays blocked whenever the agent stands this close to that spot
 # a remembered doorway's way sets off towards the first spot on it this far away, through the candidate
@@ -251,6 +252,7 @@ class Navigator:
         self._places: list[tuple[float, float]] = []  # every spot stood at, in the order walked
         self._sightings: list[tuple[int, int]] = []  # (doorway, place it was described from)
         self._links: dict[str, set[str]] = {}  # room: the rooms a doorway seen from it leads into
+        self._looked_from: list[tuple[float, float]] = []  # every spot a look-around started from
 
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
         cands = self.s.candidates(obs["panorama"], self.cfg.describer, self._calls)
@@ -502,8 +504,14 @@ class Navigator:
                 if verdict == "look_around":
                     if result.look_arounds >= cfg.max_look_arounds:
                         verdict = "continue"
+                    elif self._looked_here():
+                        # the views beyond every way from this spot are in the history already: a second
+                        # look shows the same, and each round trip only adds path
+                        self._emit("escalation", skill="look_around", to="continue", why="looked from here")
+                        verdict = "continue"
                     else:
                         result.look_arounds += 1
+                        self._looked_from.append((self._pose["x"], self._pose["y"]))
                         sightings, cands = self._look_around(cands)
                         history.append(
                             f"{LOOKED_AROUND} {result.decisions}: "
@@ -610,6 +618,11 @@ class Navigator:
             call=v["call"],
         )
         return decision
+
+    def _looked_here(self) -> bool:
+        """Whether a look-around already started from where the agent stands."""
+        x, y = self._pose["x"], self._pose["y"]
+        return any(math.hypot(x - a, y - b) <= LOOKED_NEAR_M for a, b in self._looked_from)
 
     def _escalate(self, skill: str, result: NavResult) -> str:
         """A stay or backtrack beyond its budget: look around while any are left, else continue."""

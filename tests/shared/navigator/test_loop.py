@@ -244,6 +244,20 @@ def test_a_doubtful_continue_looks_around_once_then_takes_a_few_steps_and_goes_o
     assert len(between) == cfg.look_around_steps  # the way it showed, not a second search
 
 
+def test_a_second_look_around_from_the_same_spot_goes_on_instead(services, episode):
+    # look now holds the sub-goal done where the agent stands, so it never moves: the judge's second
+    # look-around would see what the first saw, and only add its round trips to the path
+    here = {"choice": HERE, "complete": True, "distance_m": 0.0}
+    _, result, events = run(services, episode, verdicts=["look_around"] * 2, nows=[here] * 2, max_steps=4)
+    verdicts = [e for e in events if e["type"] == "verdict"]
+    assert [v["decision"] for v in verdicts[:2]] == ["look_around", "look_around"]
+    assert result.look_arounds == 1
+    assert any(e["type"] == "escalation" and e.get("why") == "looked from here" for e in events)
+    assert verdicts[1]["sub_goal"] == 0 and any(
+        e["type"] == "skill" and e["skill"] == "continue" and e["sub_goal"] == 0 for e in events
+    )
+
+
 def test_backtracking_and_looking_around_count_in_the_path_length(services, episode):
     plain, _ = run_episode(services, NavConfig(max_steps=6, stages="forward,now"), episode)
     rec = Recording(services, ["look_around"])
