@@ -1184,17 +1184,16 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
-    if leave and here is not None and not (enter or object_marks or direction):
-        if not any(same_room(m, here, similarity) for m in leave):
-            # "head out of the bedroom", standing in the hall already: done here; a step would only
-            # carry the agent on into whatever room lies ahead, past where the next sub-goal begins
-            return NowAnswer(
-                thought=f"For '{text}' the agent already stands in the {here}, out of the {leave[0]}, so it "
-                "stays.",
-                distance_m=0.0,
-                choice=HERE,
-                complete=True,
-            )
+    out_already = here is not None and not any(same_room(m, here, similarity) for m in leave)
+    if leave and out_already and not (enter or object_marks or direction):
+        # "head out of the bedroom", standing in the hall already: done here; a step would only carry
+        # the agent on into whatever room lies ahead, past where the next sub-goal begins
+        return NowAnswer(
+            thought=f"For '{text}' the agent already stands in the {here}, out of the {leave[0]}, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     walked = sum(step.metres for step in steps_since_began(request.history))
     # "walk about six metres (down the corridor)": a distance to cover where no new room or stop decides
     asked = distance_asked(text)
