@@ -948,7 +948,9 @@ def _score(
     """How well candidate ``c`` advances the sub-instruction; ``fresh`` are the "other" rooms it asks for
     (``names_another``) not entered yet, which the room the agent stands in is not."""
     s = _Score(reasons=[])
-    if doorway and c.leads_to is not None:
+    named = not enter or any(same_room(m, c.leads_to, similarity) for m in enter)
+    if doorway and c.leads_to is not None and named:
+        # "go through the door": any doorway; "through the door into the bathroom": that room's only
         s.add(DOORWAY_WEIGHT, f"goes through a doorway into the {c.leads_to}")
     best = 0.0
     for k, mark in enumerate(objects_marks):

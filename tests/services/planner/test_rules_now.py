@@ -170,6 +170,17 @@ def test_enter_kitchen() -> None:
     assert ans.distance_m < 0.5
 
 
+def test_the_door_into_a_named_room_is_that_rooms_doorway_not_any() -> None:
+    office = cand(0, 0, 2.0, leads_to="office", desc="a doorway into an office 1.0 m ahead")
+    on = cand(1, -60, 2.0, desc="2.0 m left in the hallway")
+    # "the door into the bathroom" names which door: the office's is no better than walking on
+    ans = ask("Head through the doorway into the bathroom.", [office, on], ["doorway", "bathroom"])
+    assert "doorway into the office" not in ans.thought
+    # with no room named, any doorway is the one
+    ans = ask("Go through the doorway.", [office, on], ["doorway"])
+    assert ans.choice == 0 and "goes through a doorway into the office" in ans.thought
+
+
 def test_exit_room() -> None:
     cands = [
         cand(0, 0, 3.0, room="bedroom"),
