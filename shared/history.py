@@ -143,6 +143,18 @@ def steps_since_began(history: Sequence[str]) -> list[Step]:
     return steps[::-1]
 
 
+def recent_steps(history: Sequence[str], n: int) -> list[Step]:
+    """The last `n` walks of the history, oldest first, across sub-goals, up to the last "went back" line
+    (a backtrack leaves the agent where those walks began, not where they ended)."""
+    steps: list[Step] = []
+    for line in reversed(history):
+        if len(steps) == n or line.startswith("went back"):
+            break
+        if (step := _parse_step(line)) is not None:
+            steps.append(step)
+    return steps[::-1]
+
+
 def _parse_step(line: str) -> Step | None:
     found = _STEP.match(line)
     if found is None:

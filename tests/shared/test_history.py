@@ -14,6 +14,7 @@ from tsnav.history import (
     doorways_passed,
     last_step,
     passed_doorway,
+    recent_steps,
     steps_since_began,
     sub_instructions_begun,
     turn_phrase,
@@ -90,3 +91,16 @@ def test_doorways_walked_by_are_counted_since_the_sub_instruction_began() -> Non
     assert history[3] == "passed at step 3: a doorway on the left into an office"
     assert doorways_passed(history) == [("left", "office"), ("right", "bathroom")]
     assert last_step(history[:5]).metres == 2.0  # a passed line leaves the agent where the step ended
+
+
+def test_recent_steps_cross_sub_goals_but_not_a_way_back():
+    history = [
+        "began sub-instruction 1: 'Walk down the hall.'",
+        "step 1: went straight 2.0 m towards 2.0 m ahead in the hallway",
+        "began sub-instruction 2: 'Enter the kitchen.'",
+        "step 2: turned 30° left and went 1.5 m towards a doorway into a kitchen 1.0 m slightly left",
+    ]
+    assert [s.metres for s in recent_steps(history, 4)] == [2.0, 1.5]
+    assert [s.metres for s in recent_steps(history, 1)] == [1.5]
+    back = [*history, "went back to where step 1 ended: the way taken from there was wrong"]
+    assert recent_steps(back, 4) == []

@@ -17,12 +17,17 @@ described objects, room and the room they lead into, and the textual history. Ea
     without a verb is a weak cue.
 (c) rooms — "enter / into / go to the X" favours ``leads_to == X``, and, before any doorway into X shows,
     a candidate that sees objects typical of X (``typical_rooms``, by WordNet: a stove is a kitchen
-    appliance); "exit / leave / out of the X" favours candidates that lead out of the current room X; a
+    appliance); "through the door" favours any doorway, "through the door into the X" only X's;
+    "exit / leave / out of the X" favours candidates that lead out of the current room X, and is done
+    where the agent stands once the room it stands in is another; a
     doorway back into a room the route said to leave (this or an earlier sub-instruction of the history),
     or into one it walks past ("past the office"), loses. A distance to walk ("about six metres") and "to
     the end of the hall" end the sub-goal when walked (``distance_asked``, ``_onward``).
 (d) progress — a small bonus for a longer free distance, and a penalty for going straight back
-    (|heading| > 150°) unless the text says turn around / back (larger right after a "went back" line).
+    (|heading| > 150°) unless the text says turn around / back, or the way back leads into the room
+    the text asks for and the last walks went through that room (``rooms_walked``: the agent overshot
+    the hall and turns back for it; a hall it never stood in may be another one) — larger right after
+    a "went back" line.
 (e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked
     — which loses to any open way, whatever it shows —, "been here before", a doorway into the target
     room "seen before"; an abandonment and a visit cost once for each time the note counts), and the
@@ -71,6 +76,7 @@ from tsnav.history import (
     Step,
     doorways_passed,
     last_step,
+    recent_steps,
     steps_since_began,
     sub_instructions_begun,
     tries,
@@ -860,6 +866,23 @@ def _walked_up_to(step: Step, goal: str, similarity: Similarity) -> bool:
     )
 
 
+_IN_ROOM_RE = re.compile(r"^\d+(?:\.\d+)? m [a-z ]+? in the ([a-z ]+)$")
+RECENT_WALKS = 4  # the walks an overshoot is looked for in
+
+
+def rooms_walked(history: Sequence[str]) -> list[str]:
+    """The rooms the agent stood in or walked into on its last few walks (``RECENT_WALKS``), as their
+    descriptions said: "2.0 m ahead in the hallway", or a doorway into one no farther than the walk."""
+    out: list[str] = []
+    for step in recent_steps(history, RECENT_WALKS):
+        first = step.towards.split(BEYOND, 1)[0].split(";")[0].strip().lower()
+        if (door := _DOOR_RE.search(first)) and step.metres >= float(door.group(2)):
+            out.append(door.group(1))
+        elif inside := _IN_ROOM_RE.match(first):
+            out.append(inside.group(1))
+    return out
+
+
 def described_names(text: str) -> list[tuple[str, float | None]]:
     """(name, metres) of each part of a description ("a white sofa 2.1 m ahead; a doorway into a
     kitchen 3.0 m slightly left" -> white sofa 2.1, kitchen 3.0)."""
@@ -944,6 +967,7 @@ def _score(
     left_rooms: Iterable[str],
     arrive: Sequence[str],
     fresh: Sequence[str] = (),
+    recent_rooms: Sequence[str] = (),
 ) -> _Score:
     """How well candidate ``c`` advances the sub-instruction; ``fresh`` are the "other" rooms it asks for
     (``names_another``) not entered yet, which the room the agent stands in is not."""
@@ -1034,7 +1058,12 @@ def _score(
             DIRECTION_WEIGHT * direction.weight * closeness,
             f"matches '{direction.word}'" if closeness > 0.5 else None,
         )
-    if abs(c.heading) > BACK_ANGLE and (direction is None or direction.word != "around"):
+    # a way back into the room the text asks for, which the last walks went through, is the way there:
+    # the agent overshot it ("the hallway is behind me"); one it never stood in may be another of its kind
+    asked = any(same_room(m, c.leads_to, similarity) for m in enter + mention)
+    target = remembered or (c.leads_to if asked else None)
+    overshot = target is not None and any(same_room(target, r, similarity) for r in recent_rooms)
+    if abs(c.heading) > BACK_ANGLE and (direction is None or direction.word != "around") and not overshot:
         s.add(-back_penalty)
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
     s.add(AHEAD_WEIGHT * math.cos(c.heading))  # keep going the way the agent faces when all else is equal
@@ -1289,6 +1318,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     away = [m for m in rooms_left(request.history, text) if not any(same_room(m, e) for e in enter + mention)]
     away += passed  # "down the hall, past the office": the office is not the way
     arrive = destinations(text, enter)
+    recent_rooms = rooms_walked(request.history)
     scores = [
         _score(
             c,
@@ -1303,6 +1333,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             away,
             arrive,
             fresh,
+            recent_rooms,
         )
         for c in cands
     ]

@@ -18,6 +18,7 @@ from tsnav.services.planner.backends.rules_now import (
     direction_of,
     lexical_similarity,
     room_goals,
+    rooms_walked,
 )
 
 R = math.radians
@@ -179,6 +180,33 @@ def test_the_door_into_a_named_room_is_that_rooms_doorway_not_any() -> None:
     # with no room named, any doorway is the one
     ans = ask("Go through the doorway.", [office, on], ["doorway"])
     assert ans.choice == 0 and "goes through a doorway into the office" in ans.thought
+
+
+def test_a_way_back_into_the_room_asked_for_is_not_shunned_once_the_agent_overshot_it() -> None:
+    # the last walks went through the hallway into the living room: the hallway's doorway behind is the
+    # way there; a remembered one the agent never stood in may be another hallway: going on wins
+    through = (
+        "step 1: turned 10° right and went 2.0 m towards a doorway into a hallway 0.9 m ahead",
+        "step 2: went straight 2.0 m towards a doorway into a living room 1.0 m ahead",
+    )
+    back = cand(
+        0, 180, 1.5, room="living room", leads_to="hallway", desc="a doorway into a hallway 0.8 m behind"
+    )
+    on = cand(1, 10, 2.0, room="living room", desc="2.0 m ahead in the living room")
+    assert ask("Head down the hallway.", [back, on], ["hallway"], through).choice == 0
+    remembered = "1.5 m behind in the bedroom; towards the doorway into a hallway seen before, 2.6 m"
+    stood = ("step 4: went straight 1.5 m towards 1.5 m ahead in the hallway",)
+    back = cand(0, 180, 1.5, room="bedroom", desc=remembered)
+    side = cand(1, 120, 1.1, room="bedroom", desc="1.1 m right in the bedroom")
+    assert ask("Then continue along the hallway.", [back, side], ["hallway"], stood).choice == 0
+    assert ask("Then continue along the hallway.", [back, side], ["hallway"]).choice == 1
+    # a way back into a room nobody asked for still loses to one on
+    back = cand(
+        0, 180, 1.5, room="living room", leads_to="kitchen", desc="a doorway into a kitchen 0.8 m behind"
+    )
+    assert ask("Head down the hallway.", [back, on], ["hallway"], through).choice == 1
+    assert rooms_walked(through) == ["hallway", "living room"]
+    assert rooms_walked(("went back to where step 1 ended: the way taken from there was wrong",)) == []
 
 
 def test_exit_room() -> None:
