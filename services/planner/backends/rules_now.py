@@ -441,6 +441,17 @@ def goal_last(text: str, marks: Sequence[str]) -> list[str]:
     return scene + [m for m in marks if m not in scene]
 
 
+def named_after(text: str, later: str, earlier: str) -> bool:
+    """Whether the text names `later` after `earlier` (by where each one's last word last occurs)."""
+    words = tokens(text)
+
+    def at(phrase: str) -> int:
+        last = tokens(phrase)[-1:]
+        return max((i for i, w in enumerate(words) if last and w == last[0]), default=-1)
+
+    return at(later) > at(earlier) >= 0
+
+
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None; a later sentence that only places a
     landmark ("The bed is on your right.") asks no turn."""
@@ -1195,6 +1206,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
+    if stop_like and enter and object_marks and named_after(text, enter[-1], object_marks[-1]):
+        stop_like = False  # "past the fridge until you reach the dining area": the room ends it
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room
     # the doorways walked through on this sub-goal, and by the step that ended the one before ("turn

@@ -17,6 +17,7 @@ from tsnav.services.planner.backends.rules_now import (
     destinations,
     direction_of,
     lexical_similarity,
+    named_after,
     room_goals,
     rooms_walked,
 )
@@ -207,6 +208,20 @@ def test_a_way_back_into_the_room_asked_for_is_not_shunned_once_the_agent_oversh
     assert ask("Head down the hallway.", [back, on], ["hallway"], through).choice == 1
     assert rooms_walked(through) == ["hallway", "living room"]
     assert rooms_walked(("went back to where step 1 ended: the way taken from there was wrong",)) == []
+
+
+def test_a_room_named_after_the_thing_passed_is_where_the_sub_goal_ends() -> None:
+    fridge = ("black fridge", 70, 1.2)  # beside the agent, as a thing passed is
+    by_fridge = cand(0, 0, 2.0, objects=[fridge], room="kitchen", desc="2.0 m ahead in the kitchen")
+    door = cand(1, 40, 2.0, room="kitchen", leads_to="dining room", desc="a doorway into a dining room 1.2 m")
+    text = "And then walk past the black fridge until you reach the dining area."
+    ans = ask(text, [by_fridge, door], ["black fridge", "dining area"])
+    assert ans.choice == 1 and ans.complete  # not a stop at the fridge within reach
+    # the room first, then the thing: the thing is where it ends
+    text = "Walk into the kitchen and stop at the black fridge."
+    assert ask(text, [by_fridge, door], ["kitchen", "black fridge"]).choice == HERE
+    assert named_after("past the fridge until the dining area", "dining area", "fridge")
+    assert not named_after("into the kitchen and stop at the fridge", "kitchen", "fridge")
 
 
 def test_exit_room() -> None:
