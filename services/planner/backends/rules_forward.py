@@ -24,7 +24,10 @@ small deterministic grammar, no model and no lookups:
      end, ...", or any verbless one) joins the clause after it;
    - any other clause without an action verb (``VERBS`` and their inflections, no tagger) joins the
      previous one, so every sub-instruction holds an action, unless the whole instruction holds none: then
-     it is one sub-instruction.
+     it is one sub-instruction. A move said without its verb, at a sentence's start or after a comma,
+     counts as the action ("Left into the bedroom", "…, then straight on into the hall", "Out of the
+     bedroom": ``_opens_move``), the way people write in a hurry; it opens no new clause inside a
+     sentence ("walk past the table, through the door" stays one, as FG-R2R's annotators keep it).
 5. At most ``MAX_SUB_INSTRUCTIONS`` (40) sub-instructions: the tail beyond is merged into the last one.
 6. A first sentence that only says where the agent starts ("You start in the kitchen.", "You are
    standing in the bedroom next to the bed.", RxR's usual opening) is no sub-instruction: it asks for
@@ -241,6 +244,42 @@ def _opens_action(toks: list[_Tok], j: int, end: int) -> bool:
     return j < end and toks[j].core in CLAUSE_VERBS
 
 
+# a move said without its verb, as people write in a hurry: "Left into the bedroom", "straight on
+# into the hall", "down past the bed to the bathroom", "through the door"
+MOVE_HEADS = frozenset(
+    {"left", "right", "straight", "down", "up", "through", "into", "past", "along", "across"}
+)
+MOVE_PARTICLES = frozenset(
+    {
+        "into",
+        "through",
+        "past",
+        "down",
+        "along",
+        "across",
+        "out",
+        "onto",
+        "on",
+        "to",
+        "towards",
+        "toward",
+        "the",
+    }
+)
+
+
+def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
+    """Does a verbless move start at ``j`` (after coordinators and adverbs, "straight" kept)?"""
+    while (
+        j < end and toks[j].core != "straight" and (toks[j].core in ADVERBS or toks[j].core in COORDINATORS)
+    ):
+        j += 1
+    if j + 1 >= end or toks[j].clause_punct:
+        return False
+    head, then = toks[j].core, toks[j + 1].core
+    return (head in MOVE_HEADS and then in MOVE_PARTICLES) or (head == "out" and then == "of")
+
+
 def _opens_subclause(toks: list[_Tok], j: int, end: int) -> bool:
     """'until you reach ...', 'once at the top', 'after passing ...': a temporal clause starts at j."""
     if j >= end or toks[j].core not in SUBORDINATORS:
@@ -252,7 +291,7 @@ def _opens_subclause(toks: list[_Tok], j: int, end: int) -> bool:
 
 
 def _has_action(toks: list[_Tok], a: int, b: int) -> bool:
-    return any(toks[k].core in ACTION_FORMS for k in range(a, b))
+    return any(toks[k].core in ACTION_FORMS for k in range(a, b)) or _opens_move(toks, a, b)
 
 
 def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
@@ -271,7 +310,7 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
         if split:
             starts.append(i)
             seen_action = False
-        if t.core in ACTION_FORMS:
+        if t.core in ACTION_FORMS or (i == a and _opens_move(toks, i, b)):
             seen_action = True
     # A bare orientation ("turn left", "walk straight", "make a right") stays with the action it is chained to.
     # ... unless a lead clause ("Once at the top, turn left | and walk ...") already anchors it.
@@ -380,11 +419,14 @@ def _spans(toks: list[_Tok]) -> list[tuple[int, int]]:
     merged: list[tuple[int, int]] = []
     pending: tuple[int, int] | None = None  # lead clause that waits for the next one
     for s, e, lead in spans:
+        # a verbless move of its own ("Left into the bedroom", "…, then straight on into the hall"), read
+        # before a verbless clause waiting is put in front of it
+        moves = any(_opens_move(toks, k, e) for k in range(s, e) if k == s or toks[k - 1].clause_punct)
         if pending is not None:
             s = pending[0]
             pending = None
-        acts = _has_action(toks, s, e)
-        if lead and _is_lead(toks, s, e):
+        acts = _has_action(toks, s, e) or moves
+        if lead and not moves and _is_lead(toks, s, e):
             pending = (s, e)  # "Once in the room, walk ..." / "After exiting the bedroom, take ..."
         elif acts or not merged:
             if not acts:

@@ -83,6 +83,26 @@ def test_verbless_fragments_merge() -> None:
     assert len(subs) == 1 and words(subs[0].text) == words("The big white table in the living room.")
 
 
+def test_a_move_written_without_its_verb_is_a_sub_instruction_of_its_own() -> None:
+    # the hurried style people write in: each move a sentence or a clause, few verbs
+    text = (
+        "Kitchen behind you, then straight on into the living room. Left into the bedroom, down past the "
+        "bed to the bathroom, and stop at the toilet."
+    )
+    assert texts(split_instruction(text)) == [
+        "Kitchen behind you, then straight on into the living room.",
+        "Left into the bedroom, down past the bed to the bathroom.",
+        "And stop at the toilet.",
+    ]
+    assert texts(split_instruction("Out of the bedroom. Left down the hall, and stop at the door.")) == [
+        "Out of the bedroom.",
+        "Left down the hall.",
+        "And stop at the door.",
+    ]
+    # within a sentence a move after a verb stays with it ("walk past the table, through the door")
+    assert len(split_instruction("Walk past the table, through the door and into the kitchen.")) == 1
+
+
 def test_landmarks_colours_and_multiword() -> None:
     assert landmarks("Stop by the white table in the living room next to the dining table.") == (
         "white table",
