@@ -452,6 +452,20 @@ def named_after(text: str, later: str, earlier: str) -> bool:
     return at(later) > at(earlier) >= 0
 
 
+_ONWARD_TO = frozenset({"reach", "reaching", "until", "till", "into", "to", "enter", "entering", "get"})
+
+
+def room_after(text: str, room: str, thing: str) -> bool:
+    """Whether the text goes on past `thing` to `room` ("past the fridge until you reach the dining
+    area", "past the bed into the bathroom"), not only places the thing in it ("the fridge in the
+    kitchen")."""
+    if not named_after(text, room, thing):
+        return False
+    words, first = tokens(text), tokens(room)[:1]
+    pos = max((i for i, w in enumerate(words) if first and w == first[0]), default=-1)
+    return bool(set(words[max(0, pos - 3) : pos]) & _ONWARD_TO)
+
+
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None; a later sentence that only places a
     landmark ("The bed is on your right.") asks no turn."""
@@ -1206,7 +1220,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
     stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
-    if stop_like and enter and object_marks and named_after(text, enter[-1], object_marks[-1]):
+    if stop_like and enter and object_marks and room_after(text, enter[-1], object_marks[-1]):
         stop_like = False  # "past the fridge until you reach the dining area": the room ends it
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room

@@ -220,6 +220,9 @@ def test_a_room_named_after_the_thing_passed_is_where_the_sub_goal_ends() -> Non
     # the room first, then the thing: the thing is where it ends
     text = "Walk into the kitchen and stop at the black fridge."
     assert ask(text, [by_fridge, door], ["kitchen", "black fridge"]).choice == HERE
+    # the room only says where the thing is: the stop at it, within reach, is done here
+    text = "Stop next to the black fridge in the kitchen."
+    assert ask(text, [by_fridge, door], ["black fridge", "kitchen"]).choice == HERE
     assert named_after("past the fridge until the dining area", "dining area", "fridge")
     assert not named_after("into the kitchen and stop at the fridge", "kitchen", "fridge")
 
