@@ -319,17 +319,18 @@ class Navigator:
         of the dining room". Else by the way it walked: back through the places it stood at to the one
         it described the doorway from, then straight to it (a straight line to a doorway behind walls
         points at the wall). Several rooms reached the same way share a candidate's note, nearest first."""
-        here = cands[0].get("room") if cands else None
-        shown = {c.get("leads_to") for c in cands}
         if not cands or not self._sightings:
             return {}
+        here = cands[0].get("room")
+        shown = {c.get("leads_to") for c in cands}
         pts = np.array(self._places)
         metres, before = walked_routes(pts)
         best: dict[str, tuple[float, int, int]] = {}  # room: (metres, doorway, place described from)
         for door, place in self._sightings:
             room, x, y = self._doors[door]
             total = metres[place] + math.dist((x, y), self._places[place])
-            if room not in shown and room != here and total > 1.0 and total < best.get(room, (math.inf,))[0]:
+            far = total > ROUTE_HOP_M  # a doorway within a step needs no note: it is in view, or just passed
+            if room not in shown and room != here and far and total < best.get(room, (math.inf,))[0]:
                 best[room] = (total, door, place)
         out: dict[int, str] = {}
 

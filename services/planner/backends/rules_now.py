@@ -441,15 +441,16 @@ def goal_last(text: str, marks: Sequence[str]) -> list[str]:
     return scene + [m for m in marks if m not in scene]
 
 
+def _last_named(words: list[str], phrase: str) -> int:
+    """Where `words` last hold the last word of `phrase` (-1: nowhere)."""
+    last = tokens(phrase)[-1:]
+    return max((i for i, w in enumerate(words) if last and w == last[0]), default=-1)
+
+
 def named_after(text: str, later: str, earlier: str) -> bool:
     """Whether the text names `later` after `earlier` (by where each one's last word last occurs)."""
     words = tokens(text)
-
-    def at(phrase: str) -> int:
-        last = tokens(phrase)[-1:]
-        return max((i for i, w in enumerate(words) if last and w == last[0]), default=-1)
-
-    return at(later) > at(earlier) >= 0
+    return _last_named(words, later) > _last_named(words, earlier) >= 0
 
 
 _ONWARD_TO = frozenset({"reach", "reaching", "until", "till", "into", "to", "enter", "entering", "get"})
@@ -459,11 +460,9 @@ def room_after(text: str, room: str, thing: str) -> bool:
     """Whether the text goes on past `thing` to `room` ("past the fridge until you reach the dining
     area", "past the bed into the bathroom"), not only places the thing in it ("the fridge in the
     kitchen")."""
-    if not named_after(text, room, thing):
-        return False
-    words, first = tokens(text), tokens(room)[:1]
-    pos = max((i for i, w in enumerate(words) if first and w == first[0]), default=-1)
-    return bool(set(words[max(0, pos - 3) : pos]) & _ONWARD_TO)
+    words = tokens(text)
+    at = _last_named(words, room) - len(tokens(room)) + 1  # the room name's first word
+    return named_after(text, room, thing) and bool(set(words[max(0, at - 3) : at]) & _ONWARD_TO)
 
 
 def direction_of(text: str) -> Direction | None:
