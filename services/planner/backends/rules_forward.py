@@ -28,6 +28,9 @@ small deterministic grammar, no model and no lookups:
      counts as the action ("Left into the bedroom", "…, then straight on into the hall", "Out of the
      bedroom": ``_opens_move``), the way people write in a hurry; it opens no new clause inside a
      sentence ("walk past the table, through the door" stays one, as FG-R2R's annotators keep it).
+   - a verb none of the lists names still acts when a particle of motion follows it ("carry on into the
+     hall", "nip past the bed": ``_unknown_verb``), unless it is a thing, an adverb, a function word or
+     a form of a listed verb ("the sofa on your left", "slowly through", "walking past").
 5. At most ``MAX_SUB_INSTRUCTIONS`` (40) sub-instructions: the tail beyond is merged into the last one.
 6. A first sentence that only says where the agent starts ("You start in the kitchen.", "You are
    standing in the bedroom next to the bed.", RxR's usual opening) is no sub-instruction: it asks for
@@ -52,7 +55,14 @@ import re
 import sys
 from dataclasses import dataclass
 
-from tsnav.services.planner.backends.vocabulary import MODIFIERS, ROOMS, STRUCTURE, matches, singular
+from tsnav.services.planner.backends.vocabulary import (
+    MODIFIERS,
+    ROOMS,
+    STRUCTURE,
+    match_at,
+    matches,
+    singular,
+)
 
 MAX_SUB_INSTRUCTIONS = 40
 
@@ -241,7 +251,7 @@ def _skip_adverbs(toks: list[_Tok], j: int, end: int) -> int:
 def _opens_action(toks: list[_Tok], j: int, end: int) -> bool:
     """Does an imperative action verb start at ``j`` (after coordinators / adverbs)?"""
     j = _skip_adverbs(toks, j, end)
-    return j < end and toks[j].core in CLAUSE_VERBS
+    return j < end and (toks[j].core in CLAUSE_VERBS or _unknown_verb(toks, j, end))
 
 
 # a move said without its verb, as people write in a hurry: "Left into the bedroom", "straight on
@@ -268,8 +278,63 @@ MOVE_PARTICLES = frozenset(
 )
 
 
+# what follows a verb of motion that no list here names: "carry on into the hall", "nip through the door"
+VERB_PARTICLES = frozenset(
+    {
+        "on",
+        "into",
+        "through",
+        "past",
+        "down",
+        "up",
+        "along",
+        "across",
+        "out",
+        "over",
+        "round",
+        "around",
+        "off",
+    }
+)
+# words that open a clause and are no verb: "once through the door", "this way into the hall"
+_FUNCTION_WORDS = """a an the this that these those your my its their his her which who what where here there way
+    back all both each every some any no not with without from at by in of for as is are be been being was
+    were will would should can could may might must do does did has have had once also further farther
+    again inside outside upstairs downstairs ahead forward forwards onward onwards halfway partway right
+    left straight about almost nearly just only even still yet"""
+_NOT_VERBS = (
+    COORDINATORS
+    | ADVERBS
+    | SUBORDINATORS
+    | SUBJECTS
+    | MOVE_HEADS
+    | MOVE_PARTICLES
+    | VERB_PARTICLES
+    | frozenset(_FUNCTION_WORDS.split())
+)
+
+
+def _unknown_verb(toks: list[_Tok], j: int, end: int) -> bool:
+    """A word none of these lists names, followed by a particle of motion, read as the imperative it is
+    ("carry on", "nip into", "shuffle past"): people's verbs outnumber any list, their grammar does not."""
+    if j + 1 >= end or toks[j].clause_punct:
+        return False
+    word = toks[j].core
+    return (
+        toks[j + 1].core in VERB_PARTICLES
+        and word.isalpha()
+        and len(word) > 2
+        and not word.endswith(("ly", "ing", "ed"))  # "slowly", "going past": no imperative
+        and word not in _NOT_VERBS
+        and word not in ACTION_FORMS  # a verb the lists name already opens a clause only where it may
+        and word not in MODIFIERS
+        and match_at([singular(word)], 0) is None  # "the sofa on your left": a thing
+    )
+
+
 def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
-    """Does a verbless move start at ``j`` (after coordinators and adverbs, "straight" kept)?"""
+    """Does a move start at ``j`` (after coordinators and adverbs, "straight" kept): said without its verb,
+    or with a verb the lists lack?"""
     while (
         j < end and toks[j].core != "straight" and (toks[j].core in ADVERBS or toks[j].core in COORDINATORS)
     ):
@@ -277,7 +342,8 @@ def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
     if j + 1 >= end or toks[j].clause_punct:
         return False
     head, then = toks[j].core, toks[j + 1].core
-    return (head in MOVE_HEADS and then in MOVE_PARTICLES) or (head == "out" and then == "of")
+    moves = (head in MOVE_HEADS and then in MOVE_PARTICLES) or (head == "out" and then == "of")
+    return moves or _unknown_verb(toks, j, end)
 
 
 def _opens_subclause(toks: list[_Tok], j: int, end: int) -> bool:
@@ -297,7 +363,7 @@ def _has_action(toks: list[_Tok], a: int, b: int) -> bool:
 def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
     """Start indices of the clauses in the sentence ``toks[a:b]`` (always includes ``a``)."""
     starts = [a]
-    seen_action = toks[a].core in ACTION_FORMS
+    seen_action = toks[a].core in ACTION_FORMS or _opens_move(toks, a, b)
     for i in range(a + 1, b):
         t, prev = toks[i], toks[i - 1]
         split = False
@@ -309,8 +375,8 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
             split = seen_action and _opens_subclause(toks, i, b) and t.core in _SPLIT_SUBORDINATORS
         if split:
             starts.append(i)
-            seen_action = False
-        if t.core in ACTION_FORMS or (i == a and _opens_move(toks, i, b)):
+            seen_action = t.core not in SUBORDINATORS  # a clause split off opens with its action
+        if t.core in ACTION_FORMS:
             seen_action = True
     # A bare orientation ("turn left", "walk straight", "make a right") stays with the action it is chained to.
     # ... unless a lead clause ("Once at the top, turn left | and walk ...") already anchors it.

@@ -1339,6 +1339,16 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     if direction is not None and object_marks and turns_at_landmark(text):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
+    # "once through the door, turn left": the turn comes after a doorway, which the way leads through first
+    door_turn = (
+        direction is not None
+        and direction.word != "straight"
+        and doorway
+        and not (object_marks or enter or leave)
+        and bool(_LEAD_TURN_RE.search(text.lower()))
+    )
+    if door_turn and direction is not None and not doorways:
+        direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
     passed = rooms_passed(text, mention)
     mention = [m for m in mention if m not in passed]
     away = [m for m in rooms_left(request.history, text) if not any(same_room(m, e) for e in enter + mention)]
@@ -1480,6 +1490,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         complete = door is None or chosen.distance >= door - 0.5  # this step goes through it
     elif direction is None and not (marks or enter or leave):
         complete = True  # nothing to find or turn ("Proceed."): one step does it
+    elif door_turn and direction is not None:
+        complete = bool(doorways) and angle_diff(chosen.heading, direction.target) <= TURN_MADE
     elif lone_turn:
         complete = _bare_turn_made(direction, chosen)
     elif direction is not None and (direction.bare or not (marks or enter or leave)):

@@ -231,6 +231,26 @@ def test_casual_verbs_open_clauses() -> None:
     ]
 
 
+def test_a_verb_no_list_names_acts_by_the_particle_after_it() -> None:
+    # "carry on", "nip past", "shuffle out": the word before a particle of motion is the imperative
+    text = "With the sofa on your left, carry on into the hallway. Once through the doorway, swing left."
+    assert texts(split_instruction(text)) == [
+        "With the sofa on your left, carry on into the hallway.",
+        "Once through the doorway, swing left.",
+    ]
+    assert texts(
+        split_instruction("Nip past the bed and shuffle out of the bedroom, then carry on down the hall.")
+    ) == [
+        "Nip past the bed.",
+        "And shuffle out of the bedroom.",
+        "Then carry on down the hall.",
+    ]
+    # a thing before the particle is no verb, nor is an adverb or a verb's other forms
+    assert len(split_instruction("Walk past the sofa and chairs on the left.")) == 1
+    assert len(split_instruction("Walk down the hall, slowly through the door.")) == 1
+    assert len(split_instruction("Exit the bathroom, walking past the foot of the bed.")) == 1
+
+
 def test_go_in_names_the_place_the_clause_before_led_to() -> None:
     subs = split_instruction("Walk past the bed to the bathroom at the far end. Go in. And stop at the sink.")
     assert [s.landmarks for s in subs] == [("bed", "bathroom"), ("bathroom",), ("sink",)]

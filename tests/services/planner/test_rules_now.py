@@ -6,6 +6,7 @@ import math
 
 import pytest
 
+from tsnav.history import BEGAN
 from tsnav.llm.schemas import SchemaError, parse_now
 from tsnav.llm.stages import Candidate, NowRequest, SeenObject
 from tsnav.protocol import HERE
@@ -698,3 +699,19 @@ def test_colour_families_match_navy_to_blue_but_not_teal_to_orange() -> None:
         cand(1, 90, 2.0, [("navy armchair", 90, 3.0)]),
     ]
     assert ask("Walk to the blue armchair.", chairs, ["blue armchair"]).choice == 1
+
+
+def test_once_through_the_door_the_turn_waits_for_the_doorway() -> None:
+    # "once through the door, turn left": the doorway first; after a step through one, the turn ends it
+    ways = [
+        cand(0, 0, 2.0, leads_to="bedroom", desc="a doorway into a bedroom 1.5 m ahead"),
+        cand(1, -90, 2.0),
+        cand(2, 90, 2.0),
+    ]
+    text = "Once through the door, turn left."
+    before = ask(text, ways, history=[f"{BEGAN} 2: '{text}'"])
+    assert (before.choice, before.complete) == (0, False)
+    through = "step 5: went straight 2.0 m towards a doorway into a hallway 0.9 m ahead"
+    for history in ([f"{BEGAN} 2: '{text}'", through], [through, f"{BEGAN} 2: '{text}'"]):
+        after = ask(text, ways, history=history)
+        assert (after.choice, after.complete) == (1, True)
