@@ -1156,7 +1156,7 @@ def _reached_since_began(
     return None if r is None else (since, r)
 
 
-TURN_SEARCH_STEPS = 4  # steps a turn at a landmark walks with the landmark in no view before it is let go
+TURN_SEARCH_STEPS = 2  # steps a turn at a landmark walks with the landmark in no view before it is let go
 BARE_TURN_STEPS = 1  # steps a lone turn walks on, waiting for its way, before the next sub-goal leads
 BARE_TURN_AHEAD = math.radians(35)  # waiting for the turn, a way this close to straight on keeps the line
 TURN_MIN_DEG = 40.0  # a step that turned less kept its line: no turn (look now and the judge alike)

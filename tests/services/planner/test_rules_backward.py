@@ -14,7 +14,7 @@ from tsnav.llm.stages import (
     SeenObject,
 )
 from tsnav.services.planner.backends.rules import RulesBackend
-from tsnav.services.planner.backends.rules_backward import decide_backward
+from tsnav.services.planner.backends.rules_backward import WANDER_STEPS, decide_backward
 
 
 def step(seen, room="hallway", dist=2.0, turn=0.0, objects=()):
@@ -193,11 +193,11 @@ def test_a_turn_at_a_landmark_is_done_only_with_the_turn() -> None:
 
 
 def test_a_landmark_never_seen_after_several_steps_goes_on_with_low_confidence() -> None:
-    wander = [ReplayStep(f"{d} m ahead", "hallway", 2.0, 0.0, (), 1) for d in (2, 3, 2, 2)]
+    wander = [ReplayStep(f"{2 + k % 2} m ahead", "hallway", 2.0, 0.0, (), 1) for k in range(WANDER_STEPS)]
     ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander)
-    assert ans.decision == "continue" and "never seen in 4 steps" in ans.reasoning
+    assert ans.decision == "continue" and f"never seen in {WANDER_STEPS} steps" in ans.reasoning
     assert ans.confidence <= 3
-    ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander[:2])
+    ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander[:-1])
     assert ans.decision == "look_around"
 
 

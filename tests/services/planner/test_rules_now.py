@@ -12,6 +12,7 @@ from tsnav.llm.stages import Candidate, NowRequest, SeenObject
 from tsnav.protocol import HERE
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
+    TURN_SEARCH_STEPS,
     after_walking,
     decide_now,
     described_bearings,
@@ -143,11 +144,11 @@ def test_a_turn_at_a_landmark_that_never_comes_into_view_is_let_go() -> None:
     began = "began sub-instruction 4: 'Turn left at the piano.'"
     walks = [
         f"step {k}: went straight 2.0 m towards 2.0 m ahead in the hallway; a bench 3.0 m ahead"
-        for k in (5, 6, 7)
+        for k in range(5, 4 + TURN_SEARCH_STEPS)
     ]
     cands = [cand(0, 0, 2.0, [("bench", 0, 1.5)]), cand(1, -90, 2.0)]
-    assert ask("Turn left at the piano.", cands, history=[began, *walks]).choice != HERE  # three steps: on
-    walks.append("step 8: went straight 2.0 m towards 2.0 m ahead in the hallway")
+    assert ask("Turn left at the piano.", cands, history=[began, *walks]).choice != HERE  # one step short: on
+    walks.append(f"step {4 + TURN_SEARCH_STEPS}: went straight 2.0 m towards 2.0 m ahead in the hallway")
     gone = ask("Turn left at the piano.", cands, history=[began, *walks])
     assert gone.choice == HERE and gone.complete and "let go" in gone.thought
     # the piano in some view: the search for it goes on
