@@ -701,7 +701,8 @@ _LEAVE_IT_RE = re.compile(r"\b(?:leave|exit|leaving|exiting)\s+it\b|\bout of it\
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
 _PAST_RE = re.compile(
-    r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b|^(?:and |then )?pass\b"
+    r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b"
+    r"|(?:^|[,;:]\s*|\b(?:and|then|you)\s+)pass(?:es|ing)?\b"  # "turn left, pass the mirror", "and pass it"
 )
 
 

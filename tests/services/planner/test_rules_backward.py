@@ -217,6 +217,9 @@ def test_a_landmark_to_walk_by_is_passed_not_lost() -> None:
     assert ans.decision == "backtrack"  # to reach, not to pass: walking away is wrong
     ans = judge(["Enter the living room."], "Stop by the red sofa.", ["red sofa"], [sofa, *on])
     assert ans.decision == "backtrack"  # "stop by" is a stop, not a walk-by
+    for text in ("Go straight, pass the red sofa.", "Turn left and pass the red sofa on your right."):
+        ans = judge(["Enter the living room."], text, ["red sofa"], [sofa, *on])
+        assert ans.decision == "continue" and "passed" in ans.reasoning  # "pass" after a comma, "and"
 
 
 def test_only_the_current_sub_goals_steps_can_contradict_it() -> None:
