@@ -22,7 +22,7 @@ from tsnav.dataset.episodes import dataset_id, load_split
 from tsnav.dataset.human import source_ids
 from tsnav.errors import UserError
 from tsnav.navigator.evaluate import summarise
-from tsnav.navigator.report import Run, markdown, read_run
+from tsnav.navigator.report import DESCRIBER_SEES, Run, markdown, read_run
 
 app = typer.Typer(add_completion=False, no_args_is_help=True)
 
@@ -35,6 +35,13 @@ def _records(folder: Path) -> dict[str, dict]:
             rec = json.loads(line)
             out[rec["episode_id"]] = rec
     return out
+
+
+def _row_name(name: str, kind: str, run: Run) -> str:
+    """The row's name with what its describer saw: a privileged input is named in every result."""
+    describer = run.run.get("describer")
+    seen = f"; {describer}: {DESCRIBER_SEES.get(describer, 'unknown input')}" if describer else ""
+    return f"{name} ({kind}{seen})"
 
 
 @app.command()
@@ -80,8 +87,8 @@ def table(
             summarise([spk[source_of[i]] for i in sorted(source_of)]),
         )
         lines = markdown([h, merged]).split("\n\n")[0].splitlines()
-        lines[2] = lines[2].replace("| " + h.label, "| human_dev (human-written)", 1)
-        lines[3] = lines[3].replace("| " + merged.label, "| speaker (template)", 1)
+        lines[2] = lines[2].replace("| " + h.label, f"| {_row_name('human_dev', 'human-written', h)}", 1)
+        lines[3] = lines[3].replace("| " + merged.label, f"| {_row_name('speaker', 'template', merged)}", 1)
         typer.echo("\n".join(lines))
         typer.echo("")
         won = {i: bool(hum[i].get("metrics", {}).get("SR")) for i in source_of}

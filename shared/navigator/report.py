@@ -55,6 +55,8 @@ def read_run(folder: Path) -> Run:
         stats = json.loads((folder / "stats.json").read_text())
     except FileNotFoundError as exc:
         raise UserError(f"{folder} is not a finished tsnav eval folder: {exc.filename} is missing") from exc
+    except NotADirectoryError as exc:
+        raise UserError(f"{folder} is not a folder: give the run folders tsnav eval wrote") from exc
     except json.JSONDecodeError as exc:
         raise UserError(f"{folder}: {exc}") from exc
     return Run(folder, run, stats)

@@ -31,6 +31,7 @@ def fake_run(folder: Path, split: str, outcomes: dict[str, bool]) -> Path:
     stats = {"episodes": len(recs), "errors": 0, "TL": 10.0, "NE": 3.0, "nDTW": 0.5, "OSR": sr, "SR": sr}
     stats |= {"SPL": 0.5 * sr, "SDTW": 0.4 * sr}
     run = {"split": split, "stages": "forward,now,backward", "backends": BACKENDS, "dataset": f"x/{split}@0"}
+    run["describer"] = "semantic"
     (folder / "run.json").write_text(json.dumps(run))
     (folder / "stats.json").write_text(json.dumps(stats))
     return folder
@@ -60,6 +61,7 @@ def test_table_merges_the_speaker_runs_and_pairs_outcomes(tmp_path):
         if line.startswith("| human_dev") or line.startswith("| speaker")
     ]
     assert len(rows) == 2
+    assert rows[0].startswith("| human_dev (human-written; semantic: privileged) |")  # what it saw, named
     cells = [c.strip() for c in rows[1].split("|")]
     assert cells[2] == "val_seen + train (same paths)" and cells[3] == "60" and cells[9] == "50.0"  # SR
     assert [c.strip() for c in rows[0].split("|")][9] == "50.0"
@@ -67,3 +69,11 @@ def test_table_merges_the_speaker_runs_and_pairs_outcomes(tmp_path):
     # a speaker run that misses half the sources is refused, not averaged
     out = run_script("table", str(h), str(s1))
     assert out.returncode == 2 and "cover 30 of human_dev's 60" in out.stderr
+
+
+def test_a_file_given_for_a_run_folder_is_a_clear_error(tmp_path):
+    human = load_split("human_dev")
+    h = fake_run(tmp_path / "h", "human_dev", {e.episode_id: True for e in human})
+    (tmp_path / "s.log").write_text("not a run")
+    out = run_script("table", str(h), str(tmp_path / "s.log"))
+    assert out.returncode == 2 and "s.log is not a folder" in out.stderr and "Traceback" not in out.stderr
