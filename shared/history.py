@@ -31,6 +31,7 @@ BEGAN = "began sub-instruction"
 LOOKED_AROUND = "looked around from step"  # the agent came back to where it stood
 STAYED = "stayed at step"  # look now found the sub-goal done where the agent stands: no move
 PASSED = "passed at step"  # a step walked by a doorway the agent had seen, without going through it
+WENT_BACK = "went back to where step"  # a backtrack: the agent stands where that step ended
 VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agent stood at
 TRIED = "tried before and went back: not this way"  # a backtrack abandoned the way from here
 _TRIES = re.compile(rf"{re.escape(TRIED)}(?: \((\d+) times\))?")
@@ -144,11 +145,11 @@ def steps_since_began(history: Sequence[str]) -> list[Step]:
 
 
 def recent_steps(history: Sequence[str], n: int) -> list[Step]:
-    """The last `n` walks of the history, oldest first, across sub-goals, up to the last "went back" line
-    (a backtrack leaves the agent where those walks began, not where they ended)."""
+    """The last `n` walks of the history, oldest first, across sub-goals, up to the last backtrack line
+    (``WENT_BACK``: a backtrack leaves the agent where those walks began, not where they ended)."""
     steps: list[Step] = []
     for line in reversed(history):
-        if len(steps) == n or line.startswith("went back"):
+        if len(steps) == n or line.startswith(WENT_BACK):
             break
         if (step := _parse_step(line)) is not None:
             steps.append(step)

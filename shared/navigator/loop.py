@@ -49,6 +49,7 @@ from scipy.sparse.csgraph import dijkstra
 from tsnav.history import (
     LOOKED_AROUND,
     STAYED,
+    WENT_BACK,
     began,
     passed_doorway,
     remembered_doorway,
@@ -496,9 +497,7 @@ class Navigator:
                         cands = self._perceive(obs)
                         self._tried.append((origin.x, origin.y, wrong_yaw))
                         notes = {}
-                        history.append(
-                            f"went back to where step {reliable} ended: the way taken from there was wrong"
-                        )
+                        history.append(f"{WENT_BACK} {reliable} ended: the way taken from there was wrong")
                         history.append(began(k + 1, goal["text"], again=True))
                         self._emit("skill", skill="backtrack", to=reliable, pose=self._pose)
                         continue
