@@ -22,7 +22,7 @@ from tsnav.dataset.episodes import dataset_id, load_split
 from tsnav.dataset.human import source_ids
 from tsnav.errors import UserError
 from tsnav.navigator.evaluate import summarise
-from tsnav.navigator.report import DESCRIBER_SEES, Run, markdown, read_run
+from tsnav.navigator.report import Run, markdown, read_run
 
 app = typer.Typer(add_completion=False, no_args_is_help=True)
 
@@ -39,9 +39,7 @@ def _records(folder: Path) -> dict[str, dict]:
 
 def _row_name(name: str, kind: str, run: Run) -> str:
     """The row's name with what its describer saw: a privileged input is named in every result."""
-    describer = run.run.get("describer")
-    seen = f"; {describer}: {DESCRIBER_SEES.get(describer, 'unknown input')}" if describer else ""
-    return f"{name} ({kind}{seen})"
+    return f"{name} ({kind}{f'; {run.sees}' if run.sees else ''})"
 
 
 @app.command()

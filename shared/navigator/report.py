@@ -37,14 +37,18 @@ class Run:
     stats: dict[str, Any]
 
     @property
+    def sees(self) -> str | None:
+        """What the reasoner's descriptions were made from, privileged or not ("semantic: privileged")."""
+        describer = self.run.get("describer")
+        return f"{describer}: {DESCRIBER_SEES.get(describer, 'unknown input')}" if describer else None
+
+    @property
     def label(self) -> str:
         r = self.run
         if r.get("agent", "three-step") != "three-step":
             return f"{r['agent']} baseline" + (" (oracle: reads ground truth)" if r.get("oracle") else "")
         backends = set((r.get("backends") or {}).values())
-        parts = [", ".join(sorted(backends)) or "?"]
-        if r.get("describer"):  # what the reasoner's descriptions were made from, privileged or not
-            parts.append(f"{r['describer']}: {DESCRIBER_SEES.get(r['describer'], 'unknown input')}")
+        parts = [", ".join(sorted(backends)) or "?", *([self.sees] if self.sees else [])]
         return f"{r.get('stages')} ({', '.join(parts)})"
 
 
