@@ -72,6 +72,11 @@ BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share 
 DEAD_END_TRIES = 3  # viewpoints walked back to, newest first, to get out of a spot with no open way
 LOOKED_NEAR_M = 0.5  # a look-around from this close to an earlier one sees what that one saw
 SAME_SPOT_M = 0.2  # a viewpoint this close to where the agent stands is that spot
+# the last way out of a spot with no open way and no viewpoint to walk back to: a short step towards each
+# side in turn (behind first), as a robot's recovery backs off; far enough that the ways found blocked
+# here no longer apply (BLOCKED_NEAR_M)
+ESCAPE_M = 0.75
+ESCAPE_SIDES = tuple(math.radians(d) for d in (180, 135, -135, 90, -90, 45, -45, 0))
 BLOCKED_NEAR_M = 0.5  # a way found blocked stays blocked whenever the agent stands this close to that spot
 # a remembered doorway's way sets off towards the first spot on it this far away, through the candidate
 # pointing within the cone of it
@@ -702,9 +707,32 @@ class Navigator:
             what = "turned around and walked back to the previous viewpoint" + (
                 f" ({len(tried)} tried)" if len(tried) > 1 else ""
             )
+        if not cands:
+            cands = self._escape()
+            if cands:
+                what += "; then stepped off that spot"
         history.append(f"step {result.decisions}: no way on; {what}")
         self._emit("decision", sub_goal=k, choice=None, thought=f"no candidates: {what}")
         return cands
+
+    def _escape(self) -> list[dict[str, Any]]:
+        """Short steps towards each side in turn (ESCAPE_SIDES, from the heading the agent has now); the
+        first that gets it off this spot, sliding along furniture if need be, looks around there. The
+        waypoint predictor may propose no way out of a corner or a gap between furniture that the agent's
+        body still fits out of. Returns the open candidates found, none when no side lets it move."""
+        facing = self._pose["heading"]
+        for side in ESCAPE_SIDES:
+            start = (self._pose["x"], self._pose["y"])
+            obs = self._moved(
+                self.s.move_to(self.worker, wrap(self._pose["heading"] - facing + side), ESCAPE_M)
+            )
+            self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
+            if math.dist(start, (self._pose["x"], self._pose["y"])) < SAME_SPOT_M:
+                continue
+            cands = self._open(self._perceive(self._face(self._pose["heading"])))
+            if cands:
+                return cands
+        return []
 
     def _blocked_notes(self, cands: list[dict[str, Any]]) -> dict[int, str]:
         """{index: note} for candidates along a way found blocked from about where the agent stands."""

@@ -13,7 +13,7 @@ from tsnav.history import STAYED, TRIED, VISITED, tried, tries, visited, visits
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
-from tsnav.navigator.loop import Navigator, NavResult, Visit, way_back
+from tsnav.navigator.loop import SAME_SPOT_M, Navigator, NavResult, Visit, way_back
 from tsnav.protocol import HERE
 
 EPISODE = "val_unseen:val_unseen_0003"
@@ -402,3 +402,20 @@ def test_an_agent_whose_every_way_is_blocked_walks_back_to_a_viewpoint_elsewhere
     cands = nav._dead_end(0, tau, history, NavResult(episode.episode_id, stopped=False, end="step budget"))
     assert cands and history[-1].endswith("walked back to the previous viewpoint")
     assert math.hypot(nav._pose["x"] - start["x"], nav._pose["y"] - start["y"]) < 0.3
+
+
+def test_an_agent_with_no_open_way_and_no_viewpoint_elsewhere_steps_off_the_spot(services, episode):
+    """A corner where the predictor proposes only a way found blocked, and no other viewpoint to walk
+    back to (the episode's start, or a backtrack's end): a short step to a side gets the agent off it."""
+    nav = Navigator(services, NavConfig())
+    nav._start_map()
+    nav._ep, nav._tried, nav._calls = episode.episode_id, [], []
+    nav._pose = here = services.reset(0, spec_of(episode).reset_map())["pose"]
+    nav._blocked = [(here["x"], here["y"], 2 * math.pi * j / 12) for j in range(12)]
+    assert nav._open(nav._perceive(services.move_to(0, 0.0, 0.0))) == []
+    history: list[str] = []
+    tau = [Visit(here["x"], here["y"], here["heading"])]
+    cands = nav._dead_end(0, tau, history, NavResult(episode.episode_id, stopped=False, end="step budget"))
+    assert cands and history[-1].endswith("then stepped off that spot")
+    assert math.hypot(nav._pose["x"] - here["x"], nav._pose["y"] - here["y"]) >= SAME_SPOT_M
+    assert nav._open(cands) == cands  # none of them is a way found blocked
