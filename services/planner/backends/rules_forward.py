@@ -531,12 +531,27 @@ _NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight",
 _COUNTS = frozenset({"a", "few", "couple", "of", "several", *_NUMBER_WORDS, *map(str, range(1, 21))})
 
 
+_DETERMINERS = frozenset({"the", "a", "an", "this", "that", "its", "your"})
+
+
+def _determined(toks: list[str], i: int) -> bool:
+    """Whether a determiner, maybe with one modifier between, comes before token i ("the far landing")."""
+    return (i > 0 and toks[i - 1] in _DETERMINERS) or (
+        i > 1 and toks[i - 1] in MODIFIERS and toks[i - 2] in _DETERMINERS
+    )
+
+
 def landmarks(clause: str) -> tuple[str, ...]:
     """Room and object nouns of a clause, multi-word first, modifiers kept, in order, deduplicated."""
     toks = [t for t in (_CORE.sub("", _POSSESSIVE.sub("", w.lower())) for w in clause.split()) if t]
     out: list[str] = []
     seen: set[str] = set()
-    found = list(matches([singular(t) for t in toks]))
+    found = [
+        (i, n, canon)
+        for i, n, canon in matches([singular(t) for t in toks])
+        # "stopping by the wardrobe", "keep heading for the door": a verb, not a thing
+        if not (n == 1 and toks[i].endswith("ing") and toks[i] in ACTION_FORMS and not _determined(toks, i))
+    ]
     held: tuple[int, int] | None = None  # the token span of the landmark just added
     for j, (i, n, canon) in enumerate(found):
         if canon == "step" and i > 0 and toks[i - 1] in _COUNTS:

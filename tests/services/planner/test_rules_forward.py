@@ -193,6 +193,13 @@ def test_a_count_of_steps_is_a_distance_not_a_landmark() -> None:
     assert landmarks("Go up the steps.") == ("steps",)
 
 
+def test_a_verbs_ing_form_is_no_landmark_though_the_lexicon_names_it() -> None:
+    # WordNet has "stopping" (a filling) and "heading" (a title) as nouns
+    assert landmarks("Head into the kitchen, stopping next to the fridge.") == ("kitchen", "fridge")
+    assert landmarks("Keep heading towards the bathroom.") == ("bathroom",)
+    assert landmarks("Walk to the far landing.") == ("far landing",)
+
+
 def test_where_the_agent_starts_is_no_sub_instruction() -> None:
     texts = lambda instruction: [s.text for s in split_instruction(instruction)]  # noqa: E731
     assert texts("You start in the kitchen. Turn left and leave the kitchen.") == [
