@@ -69,6 +69,7 @@ _DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 # (not the one walked through) and at most the second (across a hall, not across a room)
 PASS_SLACK_M, PASS_MIN_OFFSET_M, PASS_MAX_OFFSET_M = 0.25, 0.5, 2.5
 BLOCKED_FRACTION = 0.5  # a move that collided and covered less than this share of its distance was blocked
+NUDGE_DEG = 20.0  # a blocked way is tried again this far either side of its end point (Navigator._nudge)
 DEAD_END_TRIES = 3  # viewpoints walked back to, newest first, to get out of a spot with no open way
 LOOKED_NEAR_M = 0.5  # a look-around from this close to an earlier one sees what that one saw
 SAME_SPOT_M = 0.2  # a viewpoint this close to where the agent stands is that spot
@@ -560,8 +561,11 @@ class Navigator:
         event); returns the candidates seen from where the agent ends."""
         before = dict(self._pose)
         obs = self._moved(self.s.move_to(self.worker, chosen["heading"], chosen["distance"]))
-        cands = self._perceive(obs)
         moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
+        if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
+            obs = self._nudge(before, chosen, obs)
+            moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
+        cands = self._perceive(obs)
         if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
             # hardly moved: this way is blocked (the sim's collision feedback)
             self._blocked.append((before["x"], before["y"], before["heading"] - chosen["heading"]))
@@ -589,6 +593,22 @@ class Navigator:
             history.append(passed_doorway(result.decisions, side, room))
         self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
         return cands
+
+    def _nudge(self, before: dict[str, float], chosen: dict[str, Any], obs: dict[str, Any]) -> dict[str, Any]:
+        """A way blocked in its first stretch (a door frame, a table's corner the straight line grazes)
+        tried again from where the agent stopped, NUDGE_DEG either side of its end point, until a try
+        gets it at least half way there. Returns the last observation (`obs` when none was made)."""
+        yaw = before["heading"] - chosen["heading"]
+        end = (
+            before["x"] + chosen["distance"] * math.cos(yaw),
+            before["y"] + chosen["distance"] * math.sin(yaw),
+        )
+        for offset in (NUDGE_DEG, -NUDGE_DEG):
+            rel, left = clockwise_to(self._pose, *end)
+            obs = self._moved(self.s.move_to(self.worker, rel + math.radians(offset), left))
+            if math.dist((self._pose["x"], self._pose["y"]), end) <= BLOCKED_FRACTION * chosen["distance"]:
+                break
+        return obs
 
     # ------------------------------------------------------------------ meta-skills
     def _audit(

@@ -419,3 +419,24 @@ def test_an_agent_with_no_open_way_and_no_viewpoint_elsewhere_steps_off_the_spot
     assert cands and history[-1].endswith("then stepped off that spot")
     assert math.hypot(nav._pose["x"] - here["x"], nav._pose["y"] - here["y"]) >= SAME_SPOT_M
     assert nav._open(cands) == cands  # none of them is a way found blocked
+
+
+def test_a_way_blocked_in_its_first_stretch_is_tried_again_at_a_small_angle(services):
+    """In house 1000 the straight line from this spot into the bedroom doorway catches the door frame
+    at once (found by human_dev_0020); 20 degrees to one side of its end point it goes through."""
+    reset = {"scene": 1000, "start_position": [9.924, 3.772], "start_heading": 4.0618, "episode_id": "nudge"}
+    way = {"heading": math.radians(15), "distance": 1.8, "description": "a doorway into a bedroom"}
+    start = services.reset(0, reset)["pose"]
+    plain = services.move_to(0, way["heading"], way["distance"], panorama=False)
+    assert (
+        plain["collided"]
+        and math.dist((start["x"], start["y"]), (plain["pose"]["x"], plain["pose"]["y"])) < 0.9
+    )
+    nav = Navigator(services, NavConfig())
+    nav._start_map()
+    nav._ep, nav._tried, nav._calls, nav._blocked = "nudge", [], [], []
+    nav._pose = services.reset(0, reset)["pose"]
+    tau = [Visit(start["x"], start["y"], start["heading"])]
+    nav._walk(way, 0, tau, [], [], NavResult("nudge", stopped=False, end="step budget"))
+    assert math.dist((start["x"], start["y"]), (nav._pose["x"], nav._pose["y"])) >= 0.9
+    assert nav._blocked == [] and tau[-1].distance_m >= 0.9
