@@ -36,6 +36,7 @@ class ProtocolError(Exception):
 
 # planner/now's `choice` for "the sub-goal is done where the agent stands": no move (every index walks)
 HERE = -1
+MAX_MOVE_M = 10.0  # the longest move_to a sim carries out in one request
 
 
 # error codes (docs/PROTOCOL.md lists them with their meaning)

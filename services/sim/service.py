@@ -98,9 +98,13 @@ class SimWorker:
             move = protocol.field(msg, "move_to", dict)
             heading = protocol.field(move, "heading", float)
             distance = protocol.field(move, "distance", float)
-            if not (math.isfinite(heading) and math.isfinite(distance)) or not 0 <= distance <= 10:
+            if (
+                not (math.isfinite(heading) and math.isfinite(distance))
+                or not 0 <= distance <= protocol.MAX_MOVE_M
+            ):
                 raise protocol.ProtocolError(
-                    protocol.BAD_REQUEST, "move_to needs a finite heading and 0-10 m distance"
+                    protocol.BAD_REQUEST,
+                    f"move_to needs a finite heading and 0-{protocol.MAX_MOVE_M:.0f} m distance",
                 )
             result = world.move_to(heading, distance)
             collided, steps = result.collided, result.steps

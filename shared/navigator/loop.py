@@ -58,7 +58,7 @@ from tsnav.history import (
     visited,
 )
 from tsnav.navigator.config import NavConfig
-from tsnav.protocol import HERE
+from tsnav.protocol import HERE, MAX_MOVE_M
 
 EventSink = Callable[[dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
@@ -367,7 +367,15 @@ class Navigator:
         return [{k: v for k, v in c.items() if k not in ("view", "view_jpeg")} for c in cands]
 
     def _drive_to(self, x: float, y: float, panorama: bool) -> dict[str, Any]:
+        """Drives straight to (x, y), in pieces of at most the sim's longest move (a backtrack may join
+        viewpoints farther apart than that when the way between them was not recorded in tau)."""
         heading, distance = clockwise_to(self._pose, x, y)
+        while distance > MAX_MOVE_M:
+            self._moved(self.s.move_to(self.worker, heading, MAX_MOVE_M, panorama=False))
+            left = distance
+            heading, distance = clockwise_to(self._pose, x, y)
+            if distance > left - SAME_SPOT_M:  # blocked on the way: the last piece goes as far as it can
+                distance = min(distance, MAX_MOVE_M)
         obs = self.s.move_to(self.worker, heading, distance, panorama=panorama)
         self._moved(obs)
         self._emit("move", to=[round(x, 3), round(y, 3)], pose=self._pose, collided=obs.get("collided"))

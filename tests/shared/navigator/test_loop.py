@@ -14,7 +14,7 @@ from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
 from tsnav.navigator.loop import SAME_SPOT_M, Navigator, NavResult, Visit, way_back
-from tsnav.protocol import HERE
+from tsnav.protocol import HERE, MAX_MOVE_M
 
 EPISODE = "val_unseen:val_unseen_0003"
 
@@ -440,3 +440,15 @@ def test_a_way_blocked_in_its_first_stretch_is_tried_again_at_a_small_angle(serv
     nav._walk(way, 0, tau, [], [], NavResult("nudge", stopped=False, end="step budget"))
     assert math.dist((start["x"], start["y"]), (nav._pose["x"], nav._pose["y"])) >= 0.9
     assert nav._blocked == [] and tau[-1].distance_m >= 0.9
+
+
+def test_a_drive_farther_than_the_sims_longest_move_goes_in_pieces(services, episode):
+    """A backtrack can join viewpoints more than MAX_MOVE_M apart (the walks of a dead end are not in
+    tau); the sim refuses such a move_to, so the drive goes in pieces and ends where it is blocked."""
+    nav = Navigator(services, NavConfig())
+    nav._start_map()
+    nav._pose = start = services.reset(0, spec_of(episode).reset_map())["pose"]
+    yaw = start["heading"]
+    far = (start["x"] + 1.5 * MAX_MOVE_M * math.cos(yaw), start["y"] + 1.5 * MAX_MOVE_M * math.sin(yaw))
+    obs = nav._drive_to(*far, panorama=True)
+    assert "panorama" in obs and nav._pose == obs["pose"]
