@@ -77,8 +77,14 @@ FIT_HOUSES = tuple(range(1000, 1036))
 EXTRA_HOUSES = tuple(range(5000, 5120))
 HELDOUT_HOUSES = tuple(range(1036, 1040))
 VAL_SEEN_HOUSES = tuple(range(1000, 1020))  # val_seen reuses train houses (docs/DATASET.md)
-DEFAULT_CONFIG: dict[str, Any] = {"input_size": 64, "channels": (16, 24, 48, 64, 96), "decoder": (64, 48, 32)}
-DEFAULT_EPOCHS = 4  # over 156 houses; 12 when it was 36
+# the two deepest stages and the first decoder were 64, 96 and 64 wide: widening them (417,885 ->
+# 720,317 parameters, about a quarter more compute) took held-out object mean IoU from 0.483 to 0.518
+DEFAULT_CONFIG: dict[str, Any] = {
+    "input_size": 64,
+    "channels": (16, 24, 48, 96, 128),
+    "decoder": (96, 48, 32),
+}
+DEFAULT_EPOCHS = 5  # over 156 houses (4 before the deep stages widened; 12 over 36 houses)
 DEFAULT_PER_HOUSE = 40
 VIEWS_KEPT = 6  # of a panorama's 12 views: neighbours overlap by 60 degrees
 CAMERA_HEIGHT = 1.25
@@ -89,6 +95,7 @@ SEED = 0
 MIN_FRACTION = 24 / 128**2
 INSTANCE_CELL = 1.0  # metres: pixels of one category in touching floor cells of this size are one object
 MIN_CONFIDENCE = 0.4  # an object group's mean class probability
+PIXEL_MIN_P = 0.3  # an object pixel counts when its class probability reaches this
 COLOUR_MIN_P = 0.6  # a colour is named only when the group's mean probability reaches this
 OTHER_ROOM_P = 0.4  # a pixel whose same-room probability is below this shows another room
 HERE_RADIUS = 1.5  # metres: the floor around the agent says which room it is in (as describe.py)
@@ -526,7 +533,7 @@ def describe_pixels(
     per_view = maps.cls.shape[1] * maps.cls.shape[2]
     min_pixels = max(3, round(MIN_FRACTION * per_view))
     groups: list[tuple[int, SeenObject]] = []
-    obj = near & (maps.cls >= 2) & (maps.cls_p >= 0.3)
+    obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
     if obj.any():
         cls = maps.cls[obj]
         az, dist = maps.azimuth[obj], maps.dist[obj]
