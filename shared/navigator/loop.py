@@ -751,9 +751,8 @@ class Navigator:
         facing = self._pose["heading"]
         for side in ESCAPE_SIDES:
             start = (self._pose["x"], self._pose["y"])
-            obs = self._moved(
-                self.s.move_to(self.worker, wrap(self._pose["heading"] - facing + side), ESCAPE_M)
-            )
+            turn = wrap(self._pose["heading"] - facing + side)
+            obs = self._moved(self.s.move_to(self.worker, turn, ESCAPE_M, panorama=False))
             self._emit("move", pose=self._pose, collided=obs.get("collided"), steps=obs.get("steps"))
             if math.dist(start, (self._pose["x"], self._pose["y"])) < SAME_SPOT_M:
                 continue
