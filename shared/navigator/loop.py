@@ -570,11 +570,13 @@ class Navigator:
         before = dict(self._pose)
         obs = self._moved(self.s.move_to(self.worker, chosen["heading"], chosen["distance"]))
         moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
-        if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
+        blocked = bool(obs.get("collided")) and moved < BLOCKED_FRACTION * chosen["distance"]
+        if blocked:
             obs = self._nudge(before, chosen, obs)
             moved = math.hypot(self._pose["x"] - before["x"], self._pose["y"] - before["y"])
+            blocked = bool(obs.get("collided")) and moved < BLOCKED_FRACTION * chosen["distance"]
         cands = self._perceive(obs)
-        if obs.get("collided") and moved < BLOCKED_FRACTION * chosen["distance"]:
+        if blocked:
             # hardly moved: this way is blocked (the sim's collision feedback)
             self._blocked.append((before["x"], before["y"], before["heading"] - chosen["heading"]))
         been.append((before["x"], before["y"]))
