@@ -479,12 +479,14 @@ class Navigator:
                     history.append(f"{STAYED} {result.decisions}: {d['thought']}")
                     reached = True
                 else:
+                    ways_blocked = len(self._blocked)
                     cands = self._walk(cands[d["choice"]], k, tau, been, history, result)
                     notes = {}
                     # `now` mode stops when the model says complete; with a plan, a sub-goal is also
-                    # ready when its landmark is estimated closer than the threshold (paper section 3.4)
+                    # ready when its landmark is estimated closer than the threshold (paper section 3.4).
+                    # Neither holds for a way found blocked: the agent never got to the waypoint judged
                     near = "forward" in self.stages and d["distance_m"] < cfg.distance_threshold_m
-                    reached = d["complete"] or near
+                    reached = (d["complete"] or near) and len(self._blocked) == ways_blocked
                 if not reached and steps_here < cfg.max_subgoal_steps:
                     continue
                 if "backward" not in self.stages:

@@ -30,7 +30,8 @@ described objects, room and the room they lead into, and the textual history. Ea
     a "went back" line.
 (e) memory — what the navigator noted on a candidate (looked beyond it, tried and abandoned, blocked
     — which loses to any open way, whatever it shows —, "been here before", a doorway into the target
-    room "seen before"; an abandonment and a visit cost once for each time the note counts), and the
+    room "seen before", as good as one in view and no "straight back" when it is within a step,
+    REMEMBERED_NEAR_M, by the way walked; an abandonment and a visit cost once for each time the note counts), and the
     history: a turn one step of this sub-instruction has made is not asked again
     (``tsnav.history.turns_since_began``), and a landmark the last step walked up to is where the agent
     stands even when no candidate's view shows it any more (``tsnav.history.last_step``,
@@ -43,6 +44,11 @@ described objects, room and the room they lead into, and the textual history. Ea
     in view, nearest first (``ordinal_doorway``, ``ordinal_target``); "the other bedroom" is not the one
     the agent stands in until a doorway into one was walked through (``names_another``); "between the
     bed and the wardrobe" is the point halfway between their nearest sightings (``midpoint``).
+
+A stop whose landmark is nowhere in view is looked for in the room the agent stands in, when that is the
+room the route last named (or it named none): a doorway out loses ``STAY_IN_ROOM_PENALTY``. A way found
+blocked is never the turn that is due, and a stop landmark along one within ``BLOCKED_AT_RADIUS`` is as
+near as the agent can get: it stands there.
 
 A description ("the TV stand will be in front of you", ``is_description``) asks no move: ``HERE``. A
 thing to walk by that is nowhere in view ("pass the bookshelf", ``walks_by``) is walked on by: the step
@@ -850,10 +856,14 @@ ROOM_LEFT_PENALTY = 2.0  # a doorway back into a room the route left
 TURN_MADE = math.radians(45)  # a step this close to the asked turn made it
 TURN_TOLERANCE = math.radians(60)  # a candidate this close to the asked direction makes the turn
 AT_RADIUS = 2.0  # a landmark this close to the agent is where it stands ("turn left at the lamp")
+BLOCKED_AT_RADIUS = 3.0  # ...and this close along a way found blocked: the agent can get no nearer
 DOORWAY_WEIGHT = 1.0
 BEYOND_WEIGHT = 0.6  # a landmark seen past a candidate (by looking around) counts less than one in view
 TRIED_PENALTY = 2.5  # for each backtrack that abandoned the way
+STAY_IN_ROOM_PENALTY = 1.0  # a doorway out of the room while looking for where to stop
 REMEMBERED_FACTOR = 0.7  # a doorway remembered from earlier counts a little less than one in view
+REMEMBERED_NEAR_M = 2.0  # ...unless it is within a waypoint step back: the agent just went by it
+_REMEMBERED_AT = re.compile(r", (\d+(?:\.\d+)?) m\b")
 VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at, for each time it was
 BLOCKED = "blocked:"
 BLOCKED_PENALTY = 20.0  # a way the agent could not move along loses to any open one, whatever it shows
@@ -862,7 +872,8 @@ BLOCKED_PENALTY = 20.0  # a way the agent could not move along loses to any open
 def _standing_at(
     cands: Iterable[Candidate], marks: list[str], similarity: Similarity, came: Step | None = None
 ) -> str | None:
-    """The sub-instruction's last object landmark if some candidate sees it within AT_RADIUS of the agent,
+    """The sub-instruction's last object landmark if some candidate sees it within AT_RADIUS of the agent
+    (BLOCKED_AT_RADIUS along a way found blocked),
     or the last step walked up to it (it was described on the way taken and the walk left it that close:
     a painting on the wall ahead shows in no candidate's view once the agent stands at it)."""
     if not marks:
@@ -871,12 +882,10 @@ def _standing_at(
     if came is not None and _walked_up_to(came, goal, similarity):
         return goal
     for c in cands:
+        # along a way found blocked the agent gets no nearer: a little farther is as near as it can stand
+        radius = BLOCKED_AT_RADIUS if BLOCKED in c.description.lower() else AT_RADIUS
         for o in c.objects:
-            if (
-                o.distance <= AT_RADIUS
-                and similarity(goal, o.name) >= 0.99
-                and colour_factor(goal, o.name) >= 1
-            ):
+            if o.distance <= radius and similarity(goal, o.name) >= 0.99 and colour_factor(goal, o.name) >= 1:
                 return goal
     return None
 
@@ -1025,17 +1034,21 @@ def _score(
             for n, _ in past
         ]
         s.add(max(hits, default=0.0), "shows a landmark beyond it")
-    remembered = next(
+    found = next(
         (
-            found.group(1)
+            found
             for found in REMEMBERED_RE.finditer(low)
             if any(same_room(m, found.group(1), similarity) for m in enter + mention)
         ),
         None,
     )
+    remembered = found.group(1) if found else None
+    # a doorway a few steps back by the way walked is one the agent just went by: as good as one in view
+    close = found is not None and (metres := _REMEMBERED_AT.match(low, found.end())) is not None
+    close = close and float(metres.group(1)) <= REMEMBERED_NEAR_M
     if remembered is not None:
         s.add(
-            ROOM_TRANSITION_WEIGHT * REMEMBERED_FACTOR,
+            ROOM_TRANSITION_WEIGHT * (1.0 if close else REMEMBERED_FACTOR),
             f"heads for the doorway into the {remembered} seen before",
         )
     times = visits(low)
@@ -1087,7 +1100,7 @@ def _score(
     # the agent overshot it ("the hallway is behind me"); one it never stood in may be another of its kind
     asked = any(same_room(m, c.leads_to, similarity) for m in enter + mention)
     target = remembered or (c.leads_to if asked else None)
-    overshot = target is not None and any(same_room(target, r, similarity) for r in recent_rooms)
+    overshot = close or (target is not None and any(same_room(target, r, similarity) for r in recent_rooms))
     if abs(c.heading) > BACK_ANGLE and (direction is None or direction.word != "around") and not overshot:
         s.add(-back_penalty)
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
@@ -1135,6 +1148,16 @@ def _room_hint(c: Candidate, room: str) -> tuple[float, str]:
             if value > best:
                 best, why = value, f"shows a {o.name}, as {room}s have"
     return best, why
+
+
+def last_room_named(history: Iterable[str]) -> str | None:
+    """The room the route's sub-instructions so far last named to be in or go to ("in the dining room go
+    around the table"), None when they named none."""
+    for t in reversed(sub_instructions_begun(history)):
+        entered, _, mentioned = room_goals(t, all_landmarks(t, ()))
+        if entered or mentioned:
+            return (entered or mentioned)[-1]
+    return None
 
 
 def rooms_left(history: Iterable[str], text: str) -> list[str]:
@@ -1311,9 +1334,12 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     if at is not None and direction is not None and not direction.side:
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         # (not "pass the lamp on your left": that names a side, and walking on past it does it);
-        # a way straight back is no turn unless the text asks for one
-        ways = [i for i, c in enumerate(cands) if abs(c.heading) <= BACK_ANGLE or direction.word == "around"]
-        k = min(ways or range(len(cands)), key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
+        # a way straight back is no turn unless the text asks for one, and a way found blocked none at all
+        free = [i for i, c in enumerate(cands) if BLOCKED not in c.description.lower()] or list(
+            range(len(cands))
+        )
+        ways = [i for i in free if abs(cands[i].heading) <= BACK_ANGLE or direction.word == "around"]
+        k = min(ways or free, key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
         c = cands[k]
         turns = angle_diff(c.heading, direction.target) <= TURN_TOLERANCE
         return NowAnswer(
@@ -1374,6 +1400,18 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         )
         for c in cands
     ]
+    if (
+        stop_like
+        and object_marks
+        and not (enter or leave or mention)
+        and not _in_sight(cands, (), object_marks[-1], similarity)
+        and ((named := last_room_named(request.history)) is None or same_room(named, here, similarity))
+    ):
+        # "stop in front of the lamp", the lamp nowhere in view: it is in the room the route has come to,
+        # since a route tells a room change; a doorway out of it is not where to look
+        for c, sc in zip(cands, scores, strict=True):
+            if c.leads_to is not None and not same_room(c.leads_to, here, similarity):
+                sc.add(-STAY_IN_ROOM_PENALTY, f"leaves the {here or 'room'}, which the text does not")
     pair = between(text)
     mid = midpoint(cands, pair, similarity) if pair else None
     if mid is not None:  # "stop between the bed and the wardrobe": the goal is the point halfway

@@ -716,3 +716,60 @@ def test_once_through_the_door_the_turn_waits_for_the_doorway() -> None:
     for history in ([f"{BEGAN} 2: '{text}'", through], [through, f"{BEGAN} 2: '{text}'"]):
         after = ask(text, ways, history=history)
         assert (after.choice, after.complete) == (1, True)
+
+
+def test_a_doorway_just_walked_by_is_worth_turning_back_for() -> None:
+    # the doorway into the bedroom is a step back by the way walked: as good as one in view, and going
+    # back for it is no "straight back"; a way into a room nobody asked for loses to it
+    def ways(metres: float) -> list[Candidate]:
+        back = cand(
+            0,
+            180,
+            1.5,
+            desc=f"1.5 m behind in the hallway; towards the doorway into a bedroom seen before, {metres} m;"
+            " been here before (2 times)",
+        )
+        return [
+            back,
+            cand(1, 130, 2.0, leads_to="living room", desc="a doorway into a living room 0.9 m right"),
+        ]
+
+    assert ask("Go through the door into the bedroom.", ways(1.9)).choice == 0
+    # farther back, it is a doorway of the route before, which the agent may have left on purpose
+    assert ask("Go through the door into the bedroom.", ways(2.9)).choice == 1
+
+
+def test_where_to_stop_unseen_is_looked_for_in_the_room_the_route_came_to() -> None:
+    out = cand(0, -100, 3.0, room="bedroom", leads_to="hallway", desc="a doorway into a hallway 0.8 m left")
+    stay = cand(1, 120, 1.5, room="bedroom", desc="1.5 m right in the bedroom")
+    text = "And stop in front of the green floor lamp. The green bed is on your right."
+    ans = ask(text, [out, stay], ["green floor lamp", "green bed"])
+    assert ans.choice == 1 and not ans.complete
+    # the route's last room is another one: the way there may be the doorway
+    begun = [f"{BEGAN} 1: 'Go into the hallway.'"]
+    assert ask(text, [out, stay], ["green floor lamp", "green bed"], begun).choice == 0
+    # and a doorway that shows the landmark is the way to it
+    lamp = cand(
+        0,
+        -100,
+        3.0,
+        room="bedroom",
+        leads_to="hallway",
+        objects=[("green floor lamp", -100, 4.5)],
+        desc="a doorway into a hallway 0.8 m left",
+    )
+    assert ask(text, [lamp, stay], ["green floor lamp", "green bed"]).choice == 0
+
+
+def test_a_way_found_blocked_is_neither_the_turn_nor_nearer_the_stop() -> None:
+    blocked = "1.8 m slightly right; blocked: not this way"
+    ways = [cand(0, 20, 1.8, objects=[("blue bench", 60, 1.2)], desc=blocked), cand(1, -40, 1.5)]
+    ans = ask("And proceed with the blue bench on your right.", ways, ["blue bench"])
+    assert ans.choice == 1
+    # a chair in the way to the plant 2.5 m off: the agent stands as near as it can get
+    ways = [cand(0, 20, 1.5, objects=[("teal potted plant", 25, 2.5)], desc=blocked), cand(1, 150, 1.8)]
+    text = "Continue towards the plant and come to a stop directly in front of it."
+    ans = ask(text, ways, ["plant"])
+    assert ans.choice == HERE and ans.complete
+    ways[0] = cand(0, 20, 1.5, objects=[("teal potted plant", 25, 2.5)], desc="1.5 m slightly right")
+    assert ask(text, ways, ["plant"]).choice == 0

@@ -13,7 +13,7 @@ from tsnav.history import STAYED, TRIED, VISITED, tried, tries, visited, visits
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
 from tsnav.navigator.inprocess import InProcessServices
-from tsnav.navigator.loop import SAME_SPOT_M, Navigator, NavResult, Visit, way_back
+from tsnav.navigator.loop import SAME_SPOT_M, EpisodeSpec, Navigator, NavResult, Visit, way_back
 from tsnav.protocol import HERE, MAX_MOVE_M
 
 EPISODE = "val_unseen:val_unseen_0003"
@@ -452,3 +452,33 @@ def test_a_drive_farther_than_the_sims_longest_move_goes_in_pieces(services, epi
     far = (start["x"] + 1.5 * MAX_MOVE_M * math.cos(yaw), start["y"] + 1.5 * MAX_MOVE_M * math.sin(yaw))
     obs = nav._drive_to(*far, panorama=True)
     assert "panorama" in obs and nav._pose == obs["pose"]
+
+
+class WallWay(Recording):
+    """The real services, with one more way offered at the first look: 30 degrees left from this spot in
+    house 1000, where a wall stops the agent at once (also 20 degrees either side, so the nudge fails)."""
+
+    def candidates(self, panorama, describer="", calls=None):
+        cands = self.inner.candidates(panorama, describer, calls)
+        if not self.calls("move_to"):
+            wall = {**cands[0], "index": len(cands), "heading": math.radians(-30), "distance": 2.0}
+            cands = [
+                *cands,
+                {**wall, "description": "2.0 m slightly left; a grey wardrobe 1.5 m slightly left"},
+            ]
+        return cands
+
+
+def test_a_sub_goal_judged_done_along_a_way_found_blocked_goes_on(services):
+    """The waypoint judged to complete the sub-goal was never reached: the agent looks again instead of
+    taking the next sub-goal (here there is none, so it would stop where the wall stopped it)."""
+    spec = EpisodeSpec("wall", 1000, (9.924, 3.772), 4.0618, "Walk to the wardrobe and stop.")
+    offered = services.candidates(services.reset(0, spec.reset_map())["panorama"])
+    rec = WallWay(services, nows=[{"choice": len(offered), "complete": True, "distance_m": 0.0}])
+    events: list[dict] = []
+    nav = Navigator(rec, NavConfig(stages="forward,now", max_steps=4), 0, events.append)
+    nav.run(spec)
+    moves = [e for e in events if e["type"] == "move"]
+    assert moves[0]["collided"] and nav._blocked  # the wall: found blocked, nudge and all
+    decisions = [e for e in events if e["type"] == "decision"]
+    assert len(decisions) >= 2 and decisions[1]["sub_goal"] == decisions[0]["sub_goal"] == 0
