@@ -36,7 +36,8 @@ VISITED = "been here before"  # the candidate's waypoint is a viewpoint the agen
 TRIED = "tried before and went back: not this way"  # a backtrack abandoned the way from here
 _TRIES = re.compile(rf"{re.escape(TRIED)}(?: \((\d+) times\))?")
 _VISITS = re.compile(rf"{re.escape(VISITED)}(?: \((\d+) times\))?")
-REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before")
+# a remembered doorway's note (`remembered_doorway`): the room, and the metres by the way walked if given
+REMEMBERED_RE = re.compile(r"towards the doorway into an? ([a-z ]+?) seen before(?:, (\d+(?:\.\d+)?) m\b)?")
 _BEGAN_LINE = re.compile(rf"^{BEGAN} \d+(?: again)?: '(.*)'$")
 _PASSED_LINE = re.compile(rf"^{PASSED} \d+: a doorway on the (left|right) into an? ([a-z ]+)$")
 _TURNED = re.compile(r"\bturned (\d+(?:\.\d+)?)° (left|right|around)\b")

@@ -863,7 +863,6 @@ TRIED_PENALTY = 2.5  # for each backtrack that abandoned the way
 STAY_IN_ROOM_PENALTY = 1.0  # a doorway out of the room while looking for where to stop
 REMEMBERED_FACTOR = 0.7  # a doorway remembered from earlier counts a little less than one in view
 REMEMBERED_NEAR_M = 2.0  # ...unless it is within a waypoint step back: the agent just went by it
-_REMEMBERED_AT = re.compile(r", (\d+(?:\.\d+)?) m\b")
 VISITED_PENALTY = 1.0  # a loop back to a viewpoint already stood at, for each time it was
 BLOCKED = "blocked:"
 BLOCKED_PENALTY = 20.0  # a way the agent could not move along loses to any open one, whatever it shows
@@ -1043,9 +1042,8 @@ def _score(
         None,
     )
     remembered = found.group(1) if found else None
-    # a doorway a few steps back by the way walked is one the agent just went by: as good as one in view
-    close = found is not None and (metres := _REMEMBERED_AT.match(low, found.end())) is not None
-    close = close and float(metres.group(1)) <= REMEMBERED_NEAR_M
+    # a doorway a step back by the way walked is one the agent just went by: as good as one in view
+    close = found is not None and found.group(2) is not None and float(found.group(2)) <= REMEMBERED_NEAR_M
     if remembered is not None:
         s.add(
             ROOM_TRANSITION_WEIGHT * (1.0 if close else REMEMBERED_FACTOR),
