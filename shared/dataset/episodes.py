@@ -20,10 +20,19 @@ from tsnav.errors import UserError
 
 DATASET_NAME = "tsnav-r2r"
 DATASET_VERSION = "1.0"
-SPLITS = ("train", "val_seen", "val_unseen", "test", "rxr_val_seen", "rxr_val_unseen", "human_dev")
+SPLITS = (
+    "train",
+    "val_seen",
+    "val_unseen",
+    "test",
+    "rxr_val_seen",
+    "rxr_val_unseen",
+    "human_dev",
+    "reworded_dev",
+)
 # Splits whose instructions people wrote for paths of generated splits (shared/dataset/human.py): they are
 # assembled from their annotation files, not generated from seeds, so `tsnav dataset build` skips them.
-HUMAN_SPLITS = ("human_dev",)
+HUMAN_SPLITS = ("human_dev", "reworded_dev")
 GENERATED_SPLITS = tuple(s for s in SPLITS if s not in HUMAN_SPLITS)
 
 

@@ -69,6 +69,7 @@ from tsnav.services.planner.backends.rules_now import (
     room_goals,
     turns_at_landmark,
     walks_by,
+    without_emphasis,
 )
 
 RECENT_STEPS = 2
@@ -310,7 +311,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
             f"The {targets[-1]} was seen at step {own[-1]} and lost for {len(replay) - 1 - own[-1]} steps.",
         )
     deferred = bool(objects) and turns_at_landmark(request.current)  # "turn left at X", "at X, turn left"
-    both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", request.current.lower()))
+    both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", without_emphasis(request.current)))
     rooms_done = last is not None and (
         any(_in_room(m, last, similarity) for m in enter)
         or (

@@ -203,6 +203,7 @@ _IRREGULAR_FORMS = {
     "found",
     "wound",
     "goes",
+    "done",  # "you're done by the sink": where the route ends
 }
 ACTION_FORMS: frozenset[str] = frozenset(
     {f for v in VERBS for f in _inflect(v)} | (_IRREGULAR_FORMS - {"left"})
@@ -257,7 +258,7 @@ def _opens_action(toks: list[_Tok], j: int, end: int) -> bool:
 # a move said without its verb, as people write in a hurry: "Left into the bedroom", "straight on
 # into the hall", "down past the bed to the bathroom", "through the door"
 MOVE_HEADS = frozenset(
-    {"left", "right", "straight", "down", "up", "through", "into", "past", "along", "across"}
+    {"left", "right", "straight", "down", "up", "through", "into", "past", "along", "across", "off"}
 )
 MOVE_PARTICLES = frozenset(
     {
@@ -317,11 +318,12 @@ _NOT_VERBS = (
 def _unknown_verb(toks: list[_Tok], j: int, end: int) -> bool:
     """A word none of these lists names, followed by a particle of motion, read as the imperative it is
     ("carry on", "nip into", "shuffle past"): people's verbs outnumber any list, their grammar does not."""
-    if j + 1 >= end or toks[j].clause_punct:
+    k = j + 2 if j + 2 < end and toks[j + 1].core == "straight" else j + 1  # "carry straight through"
+    if k >= end or toks[j].clause_punct:
         return False
     word = toks[j].core
     return (
-        toks[j + 1].core in VERB_PARTICLES
+        toks[k].core in VERB_PARTICLES
         and word.isalpha()
         and len(word) > 2
         and not word.endswith(("ly", "ing", "ed"))  # "slowly", "going past": no imperative
@@ -339,10 +341,18 @@ def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
         j < end and toks[j].core != "straight" and (toks[j].core in ADVERBS or toks[j].core in COORDINATORS)
     ):
         j += 1
+    if (
+        j < end
+        and toks[j].core in ("left", "right")
+        and (j == 0 or toks[j - 1].sent_end)
+        and (j + 1 == end or toks[j].clause_punct or toks[j].sent_end)
+    ):
+        return True  # "Left, and off down the hall."
     if j + 1 >= end or toks[j].clause_punct:
         return False
     head, then = toks[j].core, toks[j + 1].core
     moves = (head in MOVE_HEADS and then in MOVE_PARTICLES) or (head == "out" and then == "of")
+    moves |= head in ("left", "right") and then == "again"  # "Right again, and left by the picture."
     return moves or _unknown_verb(toks, j, end)
 
 
@@ -391,6 +401,18 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
             continue
         kept.append(starts[k])
     return kept
+
+
+NEGATIONS = frozenset({"don't", "dont", "never", "avoid"})
+
+
+def _is_negated(toks: list[_Tok], a: int, b: int) -> bool:
+    """A clause that says what not to do ("don't go into the bedroom", "do not take the stairs")."""
+    words = [t.core for t in toks[a:b]]
+    while words and (words[0] in COORDINATORS or words[0] in ADVERBS):
+        words.pop(0)
+    negative = bool(words) and (words[0] in NEGATIONS or words[:2] == ["do", "not"])
+    return negative and not {"instead", "rather", "but"} & set(words)  # "…, instead go through …" acts
 
 
 def _is_lead(toks: list[_Tok], a: int, b: int) -> bool:
@@ -488,12 +510,15 @@ def _spans(toks: list[_Tok]) -> list[tuple[int, int]]:
         # a verbless move of its own ("Left into the bedroom", "…, then straight on into the hall"), read
         # before a verbless clause waiting is put in front of it
         moves = any(_opens_move(toks, k, e) for k in range(s, e) if k == s or toks[k - 1].clause_punct)
+        negated = _is_negated(toks, s, e) and e < n
         if pending is not None:
             s = pending[0]
             pending = None
         acts = _has_action(toks, s, e) or moves
-        if lead and not moves and _is_lead(toks, s, e):
-            pending = (s, e)  # "Once in the room, walk ..." / "After exiting the bedroom, take ..."
+        if (lead and not moves and _is_lead(toks, s, e)) or negated:
+            # "Once in the room, walk ..." / "After exiting the bedroom, take ..." / "Don't go into the
+            # bedroom; keep on to the bathroom": a condition of the clause after it, not a step
+            pending = (s, e)
         elif acts or not merged:
             if not acts:
                 pending = (s, e)
@@ -549,8 +574,13 @@ def landmarks(clause: str) -> tuple[str, ...]:
     found = [
         (i, n, canon)
         for i, n, canon in matches([singular(t) for t in toks])
-        # "stopping by the wardrobe", "keep heading for the door": a verb, not a thing
-        if not (n == 1 and toks[i].endswith("ing") and toks[i] in ACTION_FORMS and not _determined(toks, i))
+        # "stopping by the wardrobe", "keep heading for the door", "step out of the room": a verb, not a thing
+        if not (
+            n == 1
+            and toks[i] in ACTION_FORMS
+            and not _determined(toks, i)
+            and (toks[i].endswith("ing") or all(t in COORDINATORS or t in ADVERBS for t in toks[:i]))
+        )
     ]
     held: tuple[int, int] | None = None  # the token span of the landmark just added
     for j, (i, n, canon) in enumerate(found):

@@ -172,6 +172,8 @@ _ENTER_BEFORE = frozenset(
         "via",
     }
 )
+_NEGATIONS = frozenset({"don't", "dont", "not", "never", "avoid", "instead", "without"})
+_MAKE_FOR = frozenset({"head", "heading", "make", "making", "aim", "go", "walk", "run"})
 _TURN_VERBS = frozenset(
     [
         "turn",
@@ -421,6 +423,21 @@ _TURN_VERB_RE = re.compile(
 )
 
 
+# "right" that stresses where, not a side: "stop right in front of the sofa", "the desk is where you
+# stop, right next to it", "go through the door right away"
+_EMPHATIC_RIGHT_RE = re.compile(
+    r"(\b(?:stop|stopping|wait|halt|park|stand|standing|finish|be|is|are|it|up|yourself)|'s|,)\s+right"
+    r"(?=\s+(?:in front|next to|beside|by|at|there|here|behind|near|under|underneath|opposite|outside"
+    r"|inside|on top|against|up against|in the (?:middle|centre|center|corner))\b)"
+    r"|\bright\s+(?:away|now)\b"
+)
+
+
+def without_emphasis(text: str) -> str:
+    """The lower-cased text without the "right" that only stresses a place or a moment."""
+    return _EMPHATIC_RIGHT_RE.sub(lambda m: m.group(1) or "", text.lower())
+
+
 # a sentence after the first that says where things are, not where to go: "The red bed is on your
 # right.", "You will see the sink ahead of you."
 _SCENE_SENTENCE_RE = re.compile(
@@ -432,7 +449,7 @@ _SCENE_SENTENCE_RE = re.compile(
 @lru_cache(maxsize=1024)
 def _way_sentences(text: str) -> str:
     """The text without its later scene sentences, whose "on your right" places a landmark at the stop."""
-    sentences = [p.strip() for p in re.split(r"(?<=[.!?])\s+", text.lower()) if p.strip()]
+    sentences = [p.strip() for p in re.split(r"(?<=[.!?])\s+", without_emphasis(text)) if p.strip()]
     kept = sentences[:1] + [
         p for p in sentences[1:] if not (_SCENE_SENTENCE_RE.match(p) and not _TURN_VERB_RE.search(p))
     ]
@@ -476,7 +493,8 @@ def direction_of(text: str) -> Direction | None:
     landmark ("The bed is on your right.") asks no turn."""
     low = _way_sentences(text)
     if re.search(
-        r"\bturn(?:ing)?\s+(?:yourself\s+)?(?:around|back)\b|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"
+        r"\b(?:turn|turning|spin|flip|swing|whip|pivot)\s+(?:yourself\s+)?(?:around|round|back)\b"
+        r"|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"
         r"|\bopposite (?:direction|way)\b|\bthe other way\b|\babout[- ]face\b|\b180\b",
         low,
     ):
@@ -683,16 +701,25 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
         first = tokens(mark)[:1]
         pos = next((i for i, w in enumerate(words) if first and w == first[0]), None)
         before = set(words[max(0, (pos or 0) - 3) : pos or 0]) if pos is not None else set()
-        if before & {"exit", "exiting", "leave", "leaving", "outside"} or (
-            "of" in before and "out" in before
+        just_before = words[max(0, pos - 2) : pos] if pos is not None else []
+        if before & _NEGATIONS or (pos is not None and set(words[max(0, pos - 5) : pos]) & _NEGATIONS):
+            other.append(mark)  # "don't go into the bedroom": a room to keep out of, not the goal
+        elif (
+            before & {"exit", "exiting", "leave", "leaving", "outside"}
+            or ("of" in before and "out" in before)
+            or "from" in just_before  # "from the dining area, head into the hall"
         ):
             leave.append(mark)
-        elif before & _ENTER_BEFORE or ("for" in before and leave):  # "leave the bedroom for the hall"
+        elif before & _ENTER_BEFORE or ("for" in before and (leave or before & _MAKE_FOR)):
+            # "leave the bedroom for the hall", "head for the kitchen"
             enter.append(mark)
         else:
             other.append(mark)
     low = text.lower()
-    if other and _GO_IN_RE.search(low):  # "the bathroom is on your right; go in", "walk into it"
+    go_in = _GO_IN_RE.search(low)
+    if go_in and set(tokens(low[: go_in.start()])[-3:]) & _NEGATIONS:
+        go_in = None  # "without going into it"
+    if other and go_in:  # "the bathroom is on your right; go in", "walk into it"
         enter, other = enter + other[-1:], other[:-1]
     elif other and _LEAVE_IT_RE.search(low):  # "bedroom first: leave it through the door"
         leave, other = leave + other[-1:], other[:-1]
@@ -809,8 +836,9 @@ def _arrival(text: str, room: str) -> bool:
 def destinations(text: str, enter: Sequence[str]) -> list[str]:
     """The rooms of ``enter`` the text asks to end up in ("through the kitchen into the dining room": the
     dining room, not the kitchen it crosses on the way); all of them when none is an arrival ("down the
-    hallway")."""
-    return [m for m in enter if _arrival(text, m)] or list(enter)
+    hallway"). Of several arrivals the last is where the sub-instruction ends ("into the living room, then
+    through the door to the dining area")."""
+    return [m for m in enter if _arrival(text, m)][-1:] or list(enter)
 
 
 def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
@@ -842,12 +870,19 @@ _LEAD_TURN_RE = re.compile(
     r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
 )
 
+# the landmark named as the place of the turn: "the mirror is where you go left", "the painting is your
+# cue to turn right"
+_WHERE_TURN_RE = re.compile(
+    r"(?:\b(?:is|are)|'s)\s+(?:where|when|your cue to|the cue to)\s+(?:you\s+)?(?:\w+\s+)?"
+    r"(?:turn|take|make|go|hang|hook|veer|bear|swing|head)\b"
+)
+
 
 def turns_at_landmark(text: str) -> bool:
     """The turn is to be made at a landmark, not at once: "turn right at the lamp", "at the lamp, turn
     right", "when you reach the sofa, turn left"."""
-    low = text.lower()
-    return bool(_DEFERRED_RE.search(low) or _LEAD_TURN_RE.search(low))
+    low = without_emphasis(text)
+    return bool(_DEFERRED_RE.search(low) or _LEAD_TURN_RE.search(low) or _WHERE_TURN_RE.search(low))
 
 
 DEFERRED_FACTOR = 0.2

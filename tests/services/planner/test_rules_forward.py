@@ -270,3 +270,27 @@ def test_bare_stops_and_task_words() -> None:
     assert split_instruction("Walk to the sofa. Stop there.")[1].landmarks == ("sofa",)
     assert landmarks("Your goal is the bathtub.") == ("bathtub",)
     assert landmarks("Go forward a bit, then stop at the desk.") == ("desk",)
+
+
+def test_casual_sentences_that_hide_their_verb_are_sub_instructions_of_their_own() -> None:
+    text = "Get out of the bedroom and go left. Carry straight through the kitchen to the dining area."
+    assert texts(split_instruction(text))[-1] == "Carry straight through the kitchen to the dining area."
+    text = "Go to the hallway. Right again, and left by the brown picture."
+    assert texts(split_instruction(text)) == [
+        "Go to the hallway.",
+        "Right again, and left by the brown picture.",
+    ]
+    text = "Left, and off down the hallway. Then go right through the doorway into the living room."
+    assert texts(split_instruction(text)) == [
+        "Left, and off down the hallway.",
+        "Then go right through the doorway into the living room.",
+    ]
+    # where the route ends, said without a stop verb
+    subs = split_instruction("Go through the door into the bathroom. You're done next to the sink.")
+    assert texts(subs)[-1] == "You're done next to the sink." and subs[-1].landmarks == ("sink",)
+
+
+def test_a_clause_opening_verb_is_no_landmark() -> None:
+    assert landmarks("Step out of the bedroom into the hallway.") == ("bedroom", "hallway")
+    assert landmarks("And step out of it into the living room.") == ("living room",)
+    assert landmarks("Climb the steps to the landing.")[:1] == ("steps",)

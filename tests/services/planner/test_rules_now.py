@@ -22,6 +22,8 @@ from tsnav.services.planner.backends.rules_now import (
     named_after,
     room_goals,
     rooms_walked,
+    turns_at_landmark,
+    without_emphasis,
 )
 
 R = math.radians
@@ -773,3 +775,44 @@ def test_a_way_found_blocked_is_neither_the_turn_nor_nearer_the_stop() -> None:
     assert ans.choice == HERE and ans.complete
     ways[0] = cand(0, 20, 1.5, objects=[("teal potted plant", 25, 2.5)], desc="1.5 m slightly right")
     assert ask(text, ways, ["plant"]).choice == 0
+
+
+def test_right_that_stresses_a_place_is_no_turn() -> None:
+    for text in (
+        "Stop right in front of the TV stand.",
+        "The wardrobe's where you stop, right next to it.",
+        "Stop when the sideboard is right in front of you.",
+        "Go through the door right away.",
+    ):
+        assert direction_of(text) is None, text
+        assert not turns_at_landmark(text), text
+    assert without_emphasis("Stop right beside the shoe rack.") == "stop beside the shoe rack."
+    assert direction_of("Turn right at the lamp.").word == "right" and turns_at_landmark(
+        "Turn right at the lamp."
+    )
+    assert direction_of("Go right by the sofa.").word == "right"  # a turn there, with its verb
+    # a stop "right by" the thing is made where the thing is, not after a turn
+    sofa = [cand(0, 0, 2.0, objects=[("grey sofa", 0, 1.0)]), cand(1, 90, 2.0)]
+    assert ask("Stop right by the sofa.", sofa, ["sofa"]).choice == HERE
+
+
+def test_the_landmark_named_as_the_place_of_the_turn() -> None:
+    for text in (
+        "The shoe rack is where you go left, through the door into the other bedroom.",
+        "The mirror's where you go left.",
+        "The brown painting is your cue to go right.",
+    ):
+        assert turns_at_landmark(text), text
+    assert not turns_at_landmark("The bedroom is where you stop.")
+
+
+def test_turning_round_is_turning_around_and_from_a_room_is_leaving_it() -> None:
+    for text in ("Spin round.", "Turn round and get out of the bedroom.", "Flip around."):
+        assert direction_of(text).word == "around", text
+    assert direction_of("Go round the bed to the door.") is None  # a way past the bed, not a turn
+    text = "From the dining area, head out into the living room and then off down the hallway."
+    assert room_goals(text, ["dining area", "living room", "hallway"]) == (
+        ["living room", "hallway"],
+        ["dining area"],
+        [],
+    )

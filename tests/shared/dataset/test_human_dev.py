@@ -65,7 +65,7 @@ def trigram_share(text: str, other: str) -> float:
 
 
 def test_the_split_is_listed_apart_from_the_generated_ones():
-    assert "human_dev" in SPLITS and HUMAN_SPLITS == ("human_dev",)
+    assert "human_dev" in SPLITS and HUMAN_SPLITS == ("human_dev", "reworded_dev")
     assert "human_dev" not in GENERATED_SPLITS and set(GENERATED_SPLITS) | set(HUMAN_SPLITS) == set(SPLITS)
 
 
