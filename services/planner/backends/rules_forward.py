@@ -403,6 +403,7 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
     return kept
 
 
+PLACE_LEADS = frozenset({"past", "beyond"})
 NEGATIONS = frozenset({"don't", "dont", "never", "avoid"})
 
 
@@ -416,9 +417,13 @@ def _is_negated(toks: list[_Tok], a: int, b: int) -> bool:
 
 
 def _is_lead(toks: list[_Tok], a: int, b: int) -> bool:
-    """A sentence-initial clause that belongs to the next one: verbless, or "Once ..., " / "After ..., "."""
+    """A sentence-initial clause that belongs to the next one: verbless, "Once ..., " / "After ..., ", or
+    where the next one happens ("Just past the fridge, turn right")."""
     if not _has_action(toks, a, b):
         return True
+    head = _skip_adverbs(toks, a, b)
+    if head < b and toks[head].core in PLACE_LEADS and toks[b - 1].clause_punct:
+        return not any(toks[k].core in ACTION_FORMS for k in range(a, b))
     return toks[a].core in LEAD_SUBORDINATORS and toks[b - 1].clause_punct
 
 
@@ -515,7 +520,8 @@ def _spans(toks: list[_Tok]) -> list[tuple[int, int]]:
             s = pending[0]
             pending = None
         acts = _has_action(toks, s, e) or moves
-        if (lead and not moves and _is_lead(toks, s, e)) or negated:
+        place_lead = lead and _is_lead(toks, s, e) and toks[_skip_adverbs(toks, s, e)].core in PLACE_LEADS
+        if (lead and not moves and _is_lead(toks, s, e)) or place_lead or negated:
             # "Once in the room, walk ..." / "After exiting the bedroom, take ..." / "Don't go into the
             # bedroom; keep on to the bathroom": a condition of the clause after it, not a step
             pending = (s, e)

@@ -734,7 +734,7 @@ _LEAVE_IT_RE = re.compile(r"\b(?:leave|exit|leaving|exiting)\s+it\b|\bout of it\
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",
 # not "turn left by the lamp")
 _PAST_RE = re.compile(
-    r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass)(?:ing)? by\b"
+    r"\b(?:past|beyond|alongside)\b|\b(?:walk|go|head|move|pass|carry|keep)(?:ing)?(?: on)? by\b"
     r"|(?:^|[,;:]\s*|\b(?:and|then|you)\s+)pass(?:es|ing)?\b"  # "turn left, pass the mirror", "and pass it"
 )
 
@@ -866,7 +866,8 @@ _DEFERRED_RE = re.compile(
 )
 # the landmark first, then the turn: "when you reach the sofa, turn left", "at the lamp, hang a right"
 _LEAD_TURN_RE = re.compile(
-    r"^(?:and |then )?(?:when|once|as soon as|as|after|upon|at|by|on)\b[^,;]*,\s*(?:then\s+|just\s+)?"
+    r"^(?:and |then )?(?:just |right )?(?:when|once|as soon as|as|after|upon|at|by|on|past|beyond)\b[^,;]*,"
+    r"\s*(?:then\s+|just\s+)?"
     r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
 )
 
