@@ -135,6 +135,7 @@ VERBS: frozenset[str] = frozenset(
         "hook",
         "cut",
         "finish",
+        "halt",
     ]
 )
 
@@ -377,6 +378,14 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
     for i in range(a + 1, b):
         t, prev = toks[i], toks[i - 1]
         split = False
+        if prev.clause_punct and t.core in LEAD_SUBORDINATORS and prev.core in COORDINATORS:
+            # "walk down the hall and, once you spot the mirror, carry on past it": the lead goes with
+            # the clause after it (the split is at the coordinator, so no clause ends in "and")
+            split = seen_action and _opens_subclause(toks, i, b)
+            if split:
+                starts.append(i - 1)
+                seen_action = False
+                continue
         if prev.clause_punct:
             split = _opens_action(toks, i, b)
         elif t.core in COORDINATORS and prev.core not in COORDINATORS:
@@ -417,11 +426,13 @@ def _is_negated(toks: list[_Tok], a: int, b: int) -> bool:
 
 
 def _is_lead(toks: list[_Tok], a: int, b: int) -> bool:
-    """A sentence-initial clause that belongs to the next one: verbless, "Once ..., " / "After ..., ", or
-    where the next one happens ("Just past the fridge, turn right")."""
+    """A clause that belongs to the next one: verbless, "Once ..., " / "After ..., ", or where the next one
+    happens ("Just past the fridge, turn right")."""
     if not _has_action(toks, a, b):
         return True
     head = _skip_adverbs(toks, a, b)
+    if head < b and toks[head].core in LEAD_SUBORDINATORS and head > a and toks[b - 1].clause_punct:
+        return True  # "…, and, once you spot the mirror, | carry on beyond it"
     if head < b and toks[head].core in PLACE_LEADS and toks[b - 1].clause_punct:
         return not any(toks[k].core in ACTION_FORMS for k in range(a, b))
     return toks[a].core in LEAD_SUBORDINATORS and toks[b - 1].clause_punct
@@ -507,7 +518,9 @@ def _spans(toks: list[_Tok]) -> list[tuple[int, int]]:
             starts = _clause_starts(toks, a, i + 1)
             ends = [*starts[1:], i + 1]
             for k, (s, e) in enumerate(zip(starts, ends, strict=True)):
-                spans.append((s, e, k == 0 and len(starts) > 1))
+                opens = _skip_adverbs(toks, s, e)
+                mid_lead = k > 0 and opens > s and opens < e and toks[opens].core in LEAD_SUBORDINATORS
+                spans.append((s, e, (k == 0 and len(starts) > 1) or (mid_lead and k + 1 < len(starts))))
             a = i + 1
     merged: list[tuple[int, int]] = []
     pending: tuple[int, int] | None = None  # lead clause that waits for the next one
@@ -549,7 +562,8 @@ def _render(toks: list[_Tok], s: int, e: int) -> str:
 
 
 _ROOM_NAMES = frozenset(ROOMS)
-_NOT_LANDMARKS = frozenset({"goal", "destination", "target"})  # the task's words, not things in a house
+# the task's words and idioms, not things in a house ("your goal", "catch sight of", "that's your spot")
+_NOT_LANDMARKS = frozenset({"goal", "destination", "target", "sight", "spot"})
 
 
 def _says_which(canon: str) -> bool:
@@ -624,7 +638,8 @@ def landmarks(clause: str) -> tuple[str, ...]:
 
 # "in front of it", "past them": the landmark is the one the clause before named
 _PRONOUN = re.compile(
-    r"\b(?:of|to|at|by|past|towards?|beside|near|behind|around|into|through|across|along|reach|enter)\s+(?:it|them)\b"
+    r"\b(?:of|to|at|by|past|beyond|towards?|beside|near|behind|around|into|through|across|along|reach|enter)"
+    r"\s+(?:it|them)\b"
 )
 # "And stop underneath.", "Wait there.": where the clause before led to
 _BARE_STOP = re.compile(

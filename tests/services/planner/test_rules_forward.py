@@ -294,3 +294,31 @@ def test_a_clause_opening_verb_is_no_landmark() -> None:
     assert landmarks("Step out of the bedroom into the hallway.") == ("bedroom", "hallway")
     assert landmarks("And step out of it into the living room.") == ("living room",)
     assert landmarks("Climb the steps to the landing.")[:1] == ("steps",)
+
+
+def test_a_lead_clause_goes_with_the_clause_it_conditions() -> None:
+    text = "Make your way down the corridor and, once you spot the mirror, carry on beyond it. Pull up by the bed."
+    subs = split_instruction(text)
+    assert texts(subs) == [
+        "Make your way down the corridor.",
+        "And, once you spot the mirror, carry on beyond it.",
+        "Pull up by the bed.",
+    ]
+    assert subs[1].landmarks == ("mirror",)
+    text = "Just past the fridge, turn right and walk into the dining room. Wait beside the chairs."
+    assert texts(split_instruction(text))[0] == "Just past the fridge, turn right."
+    # a clause that says what not to do conditions the next one; one that says what to do instead acts
+    text = "Don't go into the bedroom, keep going to the bathroom and stop at the toilet."
+    assert texts(split_instruction(text)) == [
+        "Don't go into the bedroom, keep going to the bathroom.",
+        "And stop at the toilet.",
+    ]
+    text = "Do not go through the red door, instead go through the door on your right. Turn left."
+    assert len(split_instruction(text)) == 2
+    assert split_instruction("As soon as you catch sight of the piano, swing right.")[0].landmarks == (
+        "piano",
+    )
+    assert texts(split_instruction("Go into the bathroom; halt beside the tub.")) == [
+        "Go into the bathroom.",
+        "Halt beside the tub.",
+    ]

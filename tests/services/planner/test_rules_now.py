@@ -816,3 +816,14 @@ def test_turning_round_is_turning_around_and_from_a_room_is_leaving_it() -> None
         ["dining area"],
         [],
     )
+
+
+def test_a_room_not_to_enter_is_no_goal_and_of_several_arrivals_the_last_is() -> None:
+    text = "Don't go into the bedroom, keep going to the bathroom."
+    assert room_goals(text, ["bedroom", "bathroom"]) == (["bathroom"], [], ["bedroom"])
+    text = "Walk past the kitchen without going into it and enter the hall."
+    assert room_goals(text, ["kitchen", "hall"])[0] == ["hall"]
+    assert room_goals("Head for the kitchen.", ["kitchen"])[0] == ["kitchen"]
+    text = "Into the living room, then through the door to the dining area."
+    assert destinations(text, ["living room", "dining area"]) == ["dining area"]
+    assert destinations("Walk down the hallway.", ["hallway"]) == ["hallway"]
