@@ -408,7 +408,7 @@ class Direction:
 
 _DIR_RE = re.compile(
     r"\b(?:(turn|turning|go|head|take|make|veer|bear|hang|walk|keep|move|swing|hook|pivot|rotate|curve|step)\s+)?"
-    r"(?:(?:a|an|the|to|your|sharp|hard|quick)\s+)*"
+    r"(?:(?:a|an|the|to|your|sharp|hard|quick|next|first|second|third|immediate|off|over)\s+)*"
     r"(slight(?:ly)?\s+left|slight(?:ly)?\s+right|left|right|around|back|backwards|straight|ahead|forward|forwards|u-turn)\b"
 )
 
@@ -488,10 +488,16 @@ def room_after(text: str, room: str, thing: str) -> bool:
     return named_after(text, room, thing) and bool(set(words[max(0, at - 3) : at]) & _ONWARD_TO)
 
 
+# "slightly to the left", "a bit to the right": a slight turn, however it is said
+_SLIGHT_RE = re.compile(
+    r"\b(?:slight(?:ly)?|a (?:little )?bit|a little)\s+(?:to\s+)?(?:the|your)\s+(left|right)\b"
+)
+
+
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None; a later sentence that only places a
     landmark ("The bed is on your right.") asks no turn."""
-    low = _way_sentences(text)
+    low = _SLIGHT_RE.sub(r"slightly \1", _way_sentences(text))
     if re.search(
         r"\b(?:turn|turning|spin|flip|swing|whip|pivot)\s+(?:yourself\s+)?(?:around|round|back)\b"
         r"|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"

@@ -827,3 +827,16 @@ def test_a_room_not_to_enter_is_no_goal_and_of_several_arrivals_the_last_is() ->
     text = "Into the living room, then through the door to the dining area."
     assert destinations(text, ["living room", "dining area"]) == ["dining area"]
     assert destinations("Walk down the hallway.", ["hallway"]) == ["hallway"]
+
+
+def test_turns_said_with_an_ordinal_or_a_degree_are_turns_not_sides() -> None:
+    for text, word in (
+        ("Take the next left.", "left"),
+        ("Take your first right into the hall.", "right"),
+        ("Veer off to the left.", "left"),
+        ("Turn slightly to the left.", "slightly left"),
+        ("Head a bit to the right.", "slightly right"),
+    ):
+        found = direction_of(text)
+        assert (found.word, found.side) == (word, False), text
+    assert direction_of("Walk towards the window on the left.").side  # where a thing is, not a turn
