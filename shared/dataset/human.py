@@ -1,7 +1,9 @@
-"""Splits of human-written instructions for paths of the generated splits (`human_dev`).
+"""Splits of human-written instructions for paths of the generated splits (`human_dev`, `reworded_dev`).
 
-A person looked at each source episode's map and first-person panoramas (scripts/annotate_views.py,
-which never shows the speaker's instruction) and wrote an instruction for its path. The annotation
+For `human_dev` a person looked at each source episode's map and first-person panoramas
+(scripts/annotate_views.py, which never shows the speaker's instruction) and wrote an instruction for
+its path; for `reworded_dev` a person reworded the source's speaker instruction in another voice, so
+that only the phrasing differs (docs/DATASET.md). The annotation
 file `annotations/<split>.jsonl` holds one JSON object per line: `source_episode` (an id of `train`
 or `val_seen`), `instruction`, and the annotator's `styles` and `note` (what was seen and decided),
 which are the record of how it was written and do not go into the split file.
