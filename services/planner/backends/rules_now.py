@@ -1293,7 +1293,12 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     doorways = [found.group(1) for step in walks if (found := _DOOR_RE.search(step.towards))]
     fresh = [m for m in enter if names_another(m) and not any(same_room(m, d, similarity) for d in doorways)]
     arrived = next(
-        (m for m in enter if same_room(m, here, similarity) and _arrival(text, m) and m not in fresh), None
+        (
+            m
+            for m in destinations(text, enter)
+            if same_room(m, here, similarity) and _arrival(text, m) and m not in fresh
+        ),
+        None,
     )
     if arrived is not None and not object_marks and not leave:
         # "go into the kitchen", already in the kitchen: done here; a step would only walk about in it

@@ -840,3 +840,14 @@ def test_turns_said_with_an_ordinal_or_a_degree_are_turns_not_sides() -> None:
         found = direction_of(text)
         assert (found.word, found.side) == (word, False), text
     assert direction_of("Walk towards the window on the left.").side  # where a thing is, not a turn
+
+
+def test_standing_in_the_first_of_two_rooms_to_enter_is_not_arriving() -> None:
+    text = "Into the living room, then through the door to the dining area."
+    cands = [
+        cand(0, 0, 2.0, room="living room", leads_to="dining room", desc="a doorway into a dining room 2.0 m"),
+        cand(1, 180, 2.0, room="living room"),
+    ]
+    ans = ask(text, cands, ["living room", "door", "dining area"])
+    assert ans.choice == 0
+    assert ask("Go into the living room.", cands, ["living room"]).choice == HERE
