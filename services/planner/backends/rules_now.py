@@ -497,7 +497,7 @@ _SLIGHT_RE = re.compile(
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None; a later sentence that only places a
     landmark ("The bed is on your right.") asks no turn."""
-    low = _SLIGHT_RE.sub(r"slightly \1", _way_sentences(text))
+    low = _SLIGHT_RE.sub(r"slightly \1", _way_sentences(text)).replace("go ahead and ", "")  # a filler
     if re.search(
         r"\b(?:turn|turning|spin|flip|swing|whip|pivot)\s+(?:yourself\s+)?(?:around|round|back)\b"
         r"|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"

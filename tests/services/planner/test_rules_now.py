@@ -851,3 +851,8 @@ def test_standing_in_the_first_of_two_rooms_to_enter_is_not_arriving() -> None:
     ans = ask(text, cands, ["living room", "door", "dining area"])
     assert ans.choice == 0
     assert ask("Go into the living room.", cands, ["living room"]).choice == HERE
+
+
+def test_go_ahead_and_is_a_filler_not_a_way() -> None:
+    assert direction_of("Go ahead and stop at the sink.") is None
+    assert direction_of("Go ahead into the kitchen.").word == "straight"
