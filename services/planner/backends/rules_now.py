@@ -885,11 +885,18 @@ _WHERE_TURN_RE = re.compile(
 )
 
 
+# ... said without the comma: "by the side table go right", "at the piano turn left"
+_PLACE_TURN_RE = re.compile(
+    r"^(?:and |then )?(?:at|by|near|beside)\s+(?:the|a|an)\s+[^,;.]*?\b(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
+    r"[^,;.]*?\b(?:left|right|around)\b"
+)
+
+
 def turns_at_landmark(text: str) -> bool:
     """The turn is to be made at a landmark, not at once: "turn right at the lamp", "at the lamp, turn
     right", "when you reach the sofa, turn left"."""
     low = without_emphasis(text)
-    return bool(_DEFERRED_RE.search(low) or _LEAD_TURN_RE.search(low) or _WHERE_TURN_RE.search(low))
+    return any(r.search(low) for r in (_DEFERRED_RE, _LEAD_TURN_RE, _WHERE_TURN_RE, _PLACE_TURN_RE))
 
 
 DEFERRED_FACTOR = 0.2

@@ -804,6 +804,10 @@ def test_the_landmark_named_as_the_place_of_the_turn() -> None:
     ):
         assert turns_at_landmark(text), text
     assert not turns_at_landmark("The bedroom is where you stop.")
+    assert turns_at_landmark("By the beige side table go right.")  # the place first, with no comma
+    assert turns_at_landmark("At the piano turn left.") and not turns_at_landmark(
+        "At the end go into the kitchen."
+    )
 
 
 def test_turning_round_is_turning_around_and_from_a_room_is_leaving_it() -> None:
@@ -845,7 +849,9 @@ def test_turns_said_with_an_ordinal_or_a_degree_are_turns_not_sides() -> None:
 def test_standing_in_the_first_of_two_rooms_to_enter_is_not_arriving() -> None:
     text = "Into the living room, then through the door to the dining area."
     cands = [
-        cand(0, 0, 2.0, room="living room", leads_to="dining room", desc="a doorway into a dining room 2.0 m"),
+        cand(
+            0, 0, 2.0, room="living room", leads_to="dining room", desc="a doorway into a dining room 2.0 m"
+        ),
         cand(1, 180, 2.0, room="living room"),
     ]
     ans = ask(text, cands, ["living room", "door", "dining area"])
