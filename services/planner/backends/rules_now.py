@@ -488,16 +488,10 @@ def room_after(text: str, room: str, thing: str) -> bool:
     return named_after(text, room, thing) and bool(set(words[max(0, at - 3) : at]) & _ONWARD_TO)
 
 
-# "slightly to the left", "a bit to the right": a slight turn, however it is said
-_SLIGHT_RE = re.compile(
-    r"\b(?:slight(?:ly)?|a (?:little )?bit|a little)\s+(?:to\s+)?(?:the|your)\s+(left|right)\b"
-)
-
-
 def direction_of(text: str) -> Direction | None:
     """The first direction phrase of a sub-instruction, or None; a later sentence that only places a
     landmark ("The bed is on your right.") asks no turn."""
-    low = _SLIGHT_RE.sub(r"slightly \1", _way_sentences(text)).replace("go ahead and ", "")  # a filler
+    low = _way_sentences(text).replace("go ahead and ", "")  # a filler, not a way
     if re.search(
         r"\b(?:turn|turning|spin|flip|swing|whip|pivot)\s+(?:yourself\s+)?(?:around|round|back)\b"
         r"|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"
