@@ -476,7 +476,9 @@ def named_after(text: str, later: str, earlier: str) -> bool:
     return _last_named(words, later) > _last_named(words, earlier) >= 0
 
 
-_ONWARD_TO = frozenset({"reach", "reaching", "until", "till", "into", "to", "enter", "entering", "get"})
+_ONWARD_TO = frozenset(
+    {"reach", "reaching", "until", "till", "into", "to", "enter", "entering", "get", "arrive", "arriving"}
+)
 
 
 def room_after(text: str, room: str, thing: str) -> bool:

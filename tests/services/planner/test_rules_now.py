@@ -20,6 +20,7 @@ from tsnav.services.planner.backends.rules_now import (
     direction_of,
     lexical_similarity,
     named_after,
+    room_after,
     room_goals,
     rooms_walked,
     turns_at_landmark,
@@ -862,3 +863,22 @@ def test_standing_in_the_first_of_two_rooms_to_enter_is_not_arriving() -> None:
 def test_go_ahead_and_is_a_filler_not_a_way() -> None:
     assert direction_of("Go ahead and stop at the sink.") is None
     assert direction_of("Go ahead into the kitchen.").word == "straight"
+
+
+def test_a_thing_beside_the_way_until_a_room_leaves_the_room_as_the_goal() -> None:
+    text = "Proceed with the black sideboard on your right until you arrive in the living room."
+    assert room_after(text, "living room", "black sideboard")
+    assert not room_after("Stop by the fridge in the kitchen.", "kitchen", "fridge")
+    cands = [
+        cand(
+            0,
+            0,
+            2.0,
+            objects=[("black sideboard", 60, 1.2)],
+            room="dining room",
+            leads_to="living room",
+            desc="a doorway into a living room 2.0 m",
+        ),
+        cand(1, 180, 2.0, room="dining room"),
+    ]
+    assert ask(text, cands, ["black sideboard", "living room"]).choice == 0
