@@ -251,9 +251,18 @@ def _skip_adverbs(toks: list[_Tok], j: int, end: int) -> int:
 
 
 def _opens_action(toks: list[_Tok], j: int, end: int) -> bool:
-    """Does an imperative action verb start at ``j`` (after coordinators / adverbs)?"""
+    """Does an imperative action verb start at ``j`` (after coordinators / adverbs), or one said to "you"
+    with a modal ("and you'll stop by the sink", "and you wanna stop in front of the TV")?"""
     j = _skip_adverbs(toks, j, end)
+    if j < end and toks[j].core in ("you", "you'll"):
+        k = j + 1
+        while k < end and toks[k].core in MODALS:
+            k += 1
+        j = k if k > j + 1 or toks[j].core == "you'll" else j
     return j < end and (toks[j].core in CLAUSE_VERBS or _unknown_verb(toks, j, end))
+
+
+MODALS = frozenset({"will", "should", "want", "to", "wanna", "need", "have", "gotta", "can", "must", "just"})
 
 
 # a move said without its verb, as people write in a hurry: "Left into the bedroom", "straight on

@@ -322,3 +322,10 @@ def test_a_lead_clause_goes_with_the_clause_it_conditions() -> None:
         "Go into the bathroom.",
         "Halt beside the tub.",
     ]
+
+
+def test_a_clause_said_to_you_with_a_modal_is_a_sub_instruction() -> None:
+    text = "From there it's a left, into the lounge, and you wanna stop in front of the TV."
+    assert texts(split_instruction(text))[-1] == "And you wanna stop in front of the TV."
+    assert len(split_instruction("Go into the kitchen and you'll stop by the sink.")) == 2
+    assert len(split_instruction("Go into the kitchen and you'll see the sink.")) == 1  # what is seen
