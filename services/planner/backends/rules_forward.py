@@ -270,6 +270,7 @@ MODALS = frozenset({"will", "should", "want", "to", "wanna", "need", "have", "go
 MOVE_HEADS = frozenset(
     {"left", "right", "straight", "down", "up", "through", "into", "past", "along", "across", "off"}
 )
+ON_WHERE = frozenset({"into", "through", "past", "down", "along", "across", "to", "towards", "toward"})
 MOVE_PARTICLES = frozenset(
     {
         "into",
@@ -355,14 +356,15 @@ def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
         j < end
         and toks[j].core in ("left", "right")
         and (j == 0 or toks[j - 1].sent_end)
-        and (j + 1 == end or toks[j].clause_punct or toks[j].sent_end)
+        and (j + 1 == end or toks[j].clause_punct or toks[j].sent_end or toks[j + 1].core in ADVERBS)
     ):
-        return True  # "Left, and off down the hall."
+        return True  # "Left, and off down the hall.", "Right first, then left by the table."
     if j + 1 >= end or toks[j].clause_punct:
         return False
     head, then = toks[j].core, toks[j + 1].core
     moves = (head in MOVE_HEADS and then in MOVE_PARTICLES) or (head == "out" and then == "of")
     moves |= head in ("left", "right") and then == "again"  # "Right again, and left by the picture."
+    moves |= head == "on" and then in ON_WHERE  # "On into the kitchen, and wait by the sink."
     return moves or _unknown_verb(toks, j, end)
 
 
@@ -656,7 +658,8 @@ _BARE_STOP = re.compile(
 )
 # "Go in.", "Step inside.": the room is the one the clause before led to
 _BARE_ENTRY = re.compile(
-    r"^(?:and |then )?(?:go|step|head|walk|get|come|pop|hop|move)\s+(?:in|inside)[.!]?$|^(?:and |then )?enter[.!]?$"
+    r"^(?:and |then )?(?:go|step|head|walk|get|come|pop|hop|move)\s+(?:on\s+)?(?:in|inside)[.!]?$"
+    r"|^(?:and |then )?enter[.!]?$|^(?:and |then )?in you go[.!]?$"
 )
 _START_STATE = re.compile(
     r"^(?:you start|you are|you're)(?: (?:standing|positioned|placed|starting))? (?:in|at|by|near|next to)\b"

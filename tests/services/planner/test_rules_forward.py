@@ -329,3 +329,13 @@ def test_a_clause_said_to_you_with_a_modal_is_a_sub_instruction() -> None:
     assert texts(split_instruction(text))[-1] == "And you wanna stop in front of the TV."
     assert len(split_instruction("Go into the kitchen and you'll stop by the sink.")) == 2
     assert len(split_instruction("Go into the kitchen and you'll see the sink.")) == 1  # what is seen
+
+
+def test_moves_said_with_on_or_a_bare_side_first() -> None:
+    text = "Go through the doorway to the lounge. On into the kitchen, and wait by the sink."
+    assert texts(split_instruction(text))[1:] == ["On into the kitchen.", "And wait by the sink."]
+    text = "Right first, then left by the brown dining table. Out of the dining room into the lounge."
+    assert len(split_instruction(text)) == 2
+    assert len(split_instruction("On the left there's a sofa.")) == 1  # where a thing is
+    subs = split_instruction("Through the doorway is the lounge; in you go, and stop by the sofa.")
+    assert [s.landmarks for s in subs] == [("doorway", "lounge"), ("lounge",), ("sofa",)]

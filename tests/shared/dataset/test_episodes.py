@@ -37,7 +37,7 @@ def test_split_sizes(splits):
         "rxr_val_seen": 60,
         "rxr_val_unseen": 100,
         "human_dev": 60,
-        "reworded_dev": 50,
+        "reworded_dev": 100,
     }
     assert len({e.scene for e in splits["val_unseen"]}) == 10
     ids = [e.episode_id for s in splits.values() for e in s]

@@ -36,8 +36,9 @@ def trigrams(text: str) -> set[tuple[str, ...]]:
     return {tuple(words[i : i + 3]) for i in range(len(words) - 2)}
 
 
-def test_it_holds_50_val_seen_paths_from_every_val_seen_house(reworded, speaker):
-    assert [e.episode_id for e in reworded] == [f"{SPLIT}_{k:04d}" for k in range(50)]
+def test_it_holds_every_val_seen_path(reworded, speaker):
+    assert [e.episode_id for e in reworded] == [f"{SPLIT}_{k:04d}" for k in range(100)]
+    assert [e.source_episode for e in reworded] == sorted(speaker)
     assert set(source_ids(reworded)) == {"val_seen"}
     assert {e.scene for e in reworded} == {e.scene for e in speaker.values()}
     sources = [e.source_episode for e in reworded]
@@ -80,4 +81,4 @@ def test_the_file_is_its_annotations_and_the_manifest_its_digest():
     blob = split_path(SPLIT).read_bytes()
     assert encode_split(SPLIT, build_human_split(SPLIT), GENERATOR_VERSION) == blob
     manifest = json.loads((data_root() / "manifest.json").read_text())
-    assert manifest[SPLIT] == {"episodes": 50, "sha256": hashlib.sha256(blob).hexdigest()}
+    assert manifest[SPLIT] == {"episodes": 100, "sha256": hashlib.sha256(blob).hexdigest()}
