@@ -77,3 +77,21 @@ def test_a_file_given_for_a_run_folder_is_a_clear_error(tmp_path):
     (tmp_path / "s.log").write_text("not a run")
     out = run_script("table", str(h), str(tmp_path / "s.log"))
     assert out.returncode == 2 and "s.log is not a folder" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_reworded_split_pairs_with_val_seen(tmp_path):
+    reworded = load_split("reworded_dev")
+    out = run_script("ids", str(tmp_path / "ids"), "--split", "reworded_dev")
+    assert out.returncode == 0, out.stderr
+    lines = [x for x in (tmp_path / "ids" / "val_seen.ids").read_text().splitlines() if not x.startswith("#")]
+    assert lines == [e.source_episode for e in reworded]
+    h = fake_run(tmp_path / "h", "reworded_dev", {e.episode_id: True for e in reworded})
+    s = fake_run(tmp_path / "s", "val_seen", {e.source_episode: False for e in reworded})
+    out = run_script("table", str(h), str(s), "--split", "reworded_dev")
+    assert out.returncode == 0, out.stderr
+    assert "| reworded_dev (reworded by hand; semantic: privileged) |" in out.stdout
+    assert "only human: 100; only speaker: 0" in out.stdout
+    # the human_dev default refuses a reworded run, and an unknown split is named
+    assert run_script("table", str(h), str(s)).returncode == 2
+    out = run_script("ids", str(tmp_path), "--split", "val_seen")
+    assert out.returncode == 2 and "not a human split" in out.stderr
