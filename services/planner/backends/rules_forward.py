@@ -398,7 +398,10 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
                 seen_action = False
                 continue
         if prev.clause_punct:
-            split = _opens_action(toks, i, b)
+            # "…, then through the dining area to the lounge": a verbless move after a clause that acted
+            split = _opens_action(toks, i, b) or (
+                seen_action and t.core == "then" and _opens_move(toks, i, b)
+            )
         elif t.core in COORDINATORS and prev.core not in COORDINATORS:
             split = seen_action and _opens_action(toks, i, b)
         elif t.core in SUBORDINATORS:

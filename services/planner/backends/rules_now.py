@@ -495,7 +495,8 @@ def direction_of(text: str) -> Direction | None:
     landmark ("The bed is on your right.") asks no turn."""
     low = _way_sentences(text).replace("go ahead and ", "")  # a filler, not a way
     if re.search(
-        r"\b(?:turn|turning|spin|flip|swing|whip|pivot)\s+(?:yourself\s+)?(?:around|round|back)\b"
+        r"\b(?:turn|turning|spin|flip|swing|whip|pivot)\s+(?:yourself\s+)?(?:all the way\s+|right\s+)?"
+        r"(?:around|round|back)\b"
         r"|\bu-turn\b|\bgo\s+back\b|\bbehind you\b"
         r"|\bopposite (?:direction|way)\b|\bthe other way\b|\babout[- ]face\b|\b180\b",
         low,
@@ -878,6 +879,8 @@ _LEAD_TURN_RE = re.compile(
 _WHERE_TURN_RE = re.compile(
     r"(?:\b(?:is|are)|'s)\s+(?:where|when|your cue to|the cue to)\s+(?:you\s+)?(?:\w+\s+)?"
     r"(?:turn|take|make|go|hang|hook|veer|bear|swing|head)\b"
+    r"|^(?:and |then )?(?:the|a|an)\s+[^,;:.]+:\s*(?:then\s+)?(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
+    r"[^,;.]*?\b(?:left|right|around)\b"  # "the brown painting: go left there"
 )
 
 

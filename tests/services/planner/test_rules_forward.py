@@ -339,3 +339,13 @@ def test_moves_said_with_on_or_a_bare_side_first() -> None:
     assert len(split_instruction("On the left there's a sofa.")) == 1  # where a thing is
     subs = split_instruction("Through the doorway is the lounge; in you go, and stop by the sofa.")
     assert [s.landmarks for s in subs] == [("doorway", "lounge"), ("lounge",), ("sofa",)]
+
+
+def test_then_and_a_verbless_move_after_a_clause_that_acted_is_a_new_sub_instruction() -> None:
+    text = "Go left and leave the dining room for the kitchen, then through the dining area to the lounge."
+    assert texts(split_instruction(text)) == [
+        "Go left and leave the dining room for the kitchen.",
+        "Then through the dining area to the lounge.",
+    ]
+    # a list of moves with no verb stays one
+    assert len(split_instruction("Kitchen behind you, then straight on into the living room.")) == 1

@@ -882,3 +882,11 @@ def test_a_thing_beside_the_way_until_a_room_leaves_the_room_as_the_goal() -> No
         cand(1, 180, 2.0, room="dining room"),
     ]
     assert ask(text, cands, ["black sideboard", "living room"]).choice == 0
+
+
+def test_all_the_way_round_and_a_landmark_before_a_colon() -> None:
+    assert direction_of("Turn all the way round.").word == "around"
+    assert direction_of("Turn right round and then go right.").word == "around"  # British: turn round
+    assert direction_of("Turn right and go round the bed.").word == "right"
+    assert turns_at_landmark("The brown painting: go left there.")
+    assert not turns_at_landmark("The bathroom: go in.")
