@@ -665,7 +665,8 @@ _BARE_ENTRY = re.compile(
     r"|^(?:and |then )?enter[.!]?$|^(?:and |then )?in you go[.!]?$"
 )
 _START_STATE = re.compile(
-    r"^(?:you start|you are|you're)(?: (?:standing|positioned|placed|starting))? (?:in|at|by|near|next to)\b"
+    r"^(?:you start|you begin|you are|you're|you'll be|you will be)"
+    r"(?: (?:standing|positioned|placed|starting|beginning))? (?:in|at|by|near|next to)\b"
     r"[^.;!?]*[.;!?]?$",
     re.I,
 )

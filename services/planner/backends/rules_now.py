@@ -513,6 +513,8 @@ def direction_of(text: str) -> Direction | None:
         verb, word = m.group(1), re.sub(r"\s+", " ", m.group(2))
         before = low[: m.start(2)].split()[-2:]
         weak = verb is None and bool({"on", "your", "the"} & set(before))
+        if word == "around" and re.match(r"\s+(?:the|a|an|it|them|your)\b", low[m.end(2) :]):
+            continue  # "walk around the bed": a way round it, not a turn
         if word in ("around", "u-turn", "backwards"):
             return Direction(math.pi, 1.0, "around", _is_bare(low))
         if word == "back":
@@ -732,6 +734,7 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
 _PASSING = frozenset({"past", "passing", "pass", "beyond"})
 _GO_IN_RE = re.compile(
     r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)|\benter it\b|\binto it\b"
+    r"|\b(?:go|head|walk|get)\s+(?:over\s+)?there\b"  # "the bathroom is down the hall; head there"
 )
 _LEAVE_IT_RE = re.compile(r"\b(?:leave|exit|leaving|exiting)\s+it\b|\bout of it\b")
 # a landmark to walk by, not to reach: "head past the sofa", "walk by the piano" (not "stop by the sink",

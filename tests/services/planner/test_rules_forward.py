@@ -349,3 +349,8 @@ def test_then_and_a_verbless_move_after_a_clause_that_acted_is_a_new_sub_instruc
     ]
     # a list of moves with no verb stays one
     assert len(split_instruction("Kitchen behind you, then straight on into the living room.")) == 1
+
+
+def test_where_you_will_be_starting_is_no_step() -> None:
+    subs = split_instruction("You'll be starting in the kitchen. Head out the door on your left.")
+    assert texts(subs) == ["Head out the door on your left."]

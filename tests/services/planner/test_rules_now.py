@@ -890,3 +890,11 @@ def test_all_the_way_round_and_a_landmark_before_a_colon() -> None:
     assert direction_of("Turn right and go round the bed.").word == "right"
     assert turns_at_landmark("The brown painting: go left there.")
     assert not turns_at_landmark("The bathroom: go in.")
+
+
+def test_around_a_thing_is_a_way_round_it_and_head_there_enters_the_room_named() -> None:
+    assert direction_of("Walk around the bed.") is None
+    assert direction_of("Go around the navy bed to the door.") is None
+    assert direction_of("Spin around and leave.").word == "around"
+    text = "The bathroom is down the hall on your right; head there."
+    assert "bathroom" in room_goals(text, ["bathroom", "hall"])[0]
