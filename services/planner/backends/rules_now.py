@@ -733,7 +733,8 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
 
 _PASSING = frozenset({"past", "passing", "pass", "beyond"})
 _GO_IN_RE = re.compile(
-    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)|\benter it\b|\binto it\b"
+    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)"
+    r"|\b(?:enter|into|down|along|through|across|follow)\s+it\b"  # "the hallway's ahead, so go down it"
     r"|\b(?:go|head|walk|get)\s+(?:over\s+)?there\b"  # "the bathroom is down the hall; head there"
 )
 _LEAVE_IT_RE = re.compile(r"\b(?:leave|exit|leaving|exiting)\s+it\b|\bout of it\b")

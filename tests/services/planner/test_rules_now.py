@@ -898,3 +898,4 @@ def test_around_a_thing_is_a_way_round_it_and_head_there_enters_the_room_named()
     assert direction_of("Spin around and leave.").word == "around"
     text = "The bathroom is down the hall on your right; head there."
     assert "bathroom" in room_goals(text, ["bathroom", "hall"])[0]
+    assert room_goals("The hallway's in front of you, so go down it.", ["hallway"])[0] == ["hallway"]
