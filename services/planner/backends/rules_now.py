@@ -873,7 +873,7 @@ _DEFERRED_RE = re.compile(
 )
 # the landmark first, then the turn: "when you reach the sofa, turn left", "at the lamp, hang a right"
 _LEAD_TURN_RE = re.compile(
-    r"^(?:and |then )?(?:just |right )?(?:when|once|as soon as|as|after|upon|at|by|on|past|beyond)\b[^,;]*,"
+    r"^(?:and,? |then,? )?(?:just |right )?(?:when|once|as soon as|as|after|upon|at|by|on|past|beyond)\b[^,;]*,"
     r"\s*(?:then\s+|just\s+)?"
     r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
 )

@@ -163,6 +163,8 @@ OBJECTS: tuple[str, ...] = (
     "kitchen island",
     "island",
     "bookshelf",
+    "coat rack",  # WordNet's "coatrack" sense, said as two words
+    "coatrack",
     "bookcase",
     "shelf",
     "shelves",

@@ -354,3 +354,11 @@ def test_then_and_a_verbless_move_after_a_clause_that_acted_is_a_new_sub_instruc
 def test_where_you_will_be_starting_is_no_step() -> None:
     subs = split_instruction("You'll be starting in the kitchen. Head out the door on your left.")
     assert texts(subs) == ["Head out the door on your left."]
+
+
+def test_every_name_the_describer_gives_a_thing_is_a_landmark() -> None:
+    from tsnav.services.perception.segmenter import CATEGORIES  # the sim's catalogue, as described
+
+    for category in CATEGORIES:
+        name = category.replace("_", " ")
+        assert landmarks(f"Walk past the {name}."), name

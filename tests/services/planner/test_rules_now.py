@@ -899,3 +899,7 @@ def test_around_a_thing_is_a_way_round_it_and_head_there_enters_the_room_named()
     text = "The bathroom is down the hall on your right; head there."
     assert "bathroom" in room_goals(text, ["bathroom", "hall"])[0]
     assert room_goals("The hallway's in front of you, so go down it.", ["hallway"])[0] == ["hallway"]
+
+
+def test_a_lead_after_and_with_a_comma_defers_the_turn() -> None:
+    assert turns_at_landmark("And, when you're basically at it, swing left into the kitchen.")
