@@ -258,7 +258,8 @@ def _opens_action(toks: list[_Tok], j: int, end: int) -> bool:
         k = j + 1
         while k < end and toks[k].core in MODALS:
             k += 1
-        j = k if k > j + 1 or toks[j].core == "you'll" else j
+        if k > j + 1 or toks[j].core == "you'll":  # a bare "you" is a subject with no modal: no imperative
+            j = k
     return j < end and (toks[j].core in CLAUSE_VERBS or _unknown_verb(toks, j, end))
 
 
@@ -445,11 +446,11 @@ def _is_lead(toks: list[_Tok], a: int, b: int) -> bool:
     if not _has_action(toks, a, b):
         return True
     head = _skip_adverbs(toks, a, b)
-    if head < b and toks[head].core in LEAD_SUBORDINATORS and head > a and toks[b - 1].clause_punct:
-        return True  # "…, and, once you spot the mirror, | carry on beyond it"
-    if head < b and toks[head].core in PLACE_LEADS and toks[b - 1].clause_punct:
+    if head == b or not toks[b - 1].clause_punct:
+        return False
+    if toks[head].core in PLACE_LEADS:  # "Just past the fridge, | turn right"
         return not any(toks[k].core in ACTION_FORMS for k in range(a, b))
-    return toks[a].core in LEAD_SUBORDINATORS and toks[b - 1].clause_punct
+    return toks[head].core in LEAD_SUBORDINATORS  # "Once …, ", "…, and, once you spot the mirror, | carry on"
 
 
 ORIENT_VERBS = frozenset(
@@ -547,8 +548,9 @@ def _spans(toks: list[_Tok]) -> list[tuple[int, int]]:
             s = pending[0]
             pending = None
         acts = _has_action(toks, s, e) or moves
-        place_lead = lead and _is_lead(toks, s, e) and toks[_skip_adverbs(toks, s, e)].core in PLACE_LEADS
-        if (lead and not moves and _is_lead(toks, s, e)) or place_lead or negated:
+        head = _skip_adverbs(toks, s, e)
+        place_lead = head < e and toks[head].core in PLACE_LEADS  # a move, and yet a lead: "Just past X, …"
+        if (lead and (not moves or place_lead) and _is_lead(toks, s, e)) or negated:
             # "Once in the room, walk ..." / "After exiting the bedroom, take ..." / "Don't go into the
             # bedroom; keep on to the bathroom": a condition of the clause after it, not a step
             pending = (s, e)

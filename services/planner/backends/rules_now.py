@@ -706,13 +706,12 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
         first = tokens(mark)[:1]
         pos = next((i for i, w in enumerate(words) if first and w == first[0]), None)
         before = set(words[max(0, (pos or 0) - 3) : pos or 0]) if pos is not None else set()
-        just_before = words[max(0, pos - 2) : pos] if pos is not None else []
-        if before & _NEGATIONS or (pos is not None and set(words[max(0, pos - 5) : pos]) & _NEGATIONS):
+        if pos is not None and set(words[max(0, pos - 5) : pos]) & _NEGATIONS:
             other.append(mark)  # "don't go into the bedroom": a room to keep out of, not the goal
         elif (
             before & {"exit", "exiting", "leave", "leaving", "outside"}
             or ("of" in before and "out" in before)
-            or "from" in just_before  # "from the dining area, head into the hall"
+            or (pos is not None and "from" in words[max(0, pos - 2) : pos])  # "from the dining area, …"
         ):
             leave.append(mark)
         elif before & _ENTER_BEFORE or ("for" in before and (leave or before & _MAKE_FOR)):
@@ -872,26 +871,28 @@ _DEFERRED_RE = re.compile(
     r"\b(?:left|right|around)\s+(?:(?!and\b|then\b)[a-z]+\s+)?(?:at|by|after|past|once|when|near)\b"
 )
 # the landmark first, then the turn: "when you reach the sofa, turn left", "at the lamp, hang a right"
+_TURN_VERB = r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
 _LEAD_TURN_RE = re.compile(
     r"^(?:and,? |then,? )?(?:just |right )?(?:when|once|as soon as|as|after|upon|at|by|on|past|beyond)\b[^,;]*,"
-    r"\s*(?:then\s+|just\s+)?"
-    r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
+    r"\s*(?:then\s+|just\s+)?" + _TURN_VERB
 )
 
 # the landmark named as the place of the turn: "the mirror is where you go left", "the painting is your
 # cue to turn right"
 _WHERE_TURN_RE = re.compile(
-    r"(?:\b(?:is|are)|'s)\s+(?:where|when|your cue to|the cue to)\s+(?:you\s+)?(?:\w+\s+)?"
-    r"(?:turn|take|make|go|hang|hook|veer|bear|swing|head)\b"
-    r"|^(?:and |then )?(?:the|a|an)\s+[^,;:.]+:\s*(?:then\s+)?(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
-    r"[^,;.]*?\b(?:left|right|around)\b"  # "the brown painting: go left there"
+    r"(?:\b(?:is|are)|'s)\s+(?:where|when|your cue to|the cue to)\s+(?:you\s+)?(?:\w+\s+)?(?:head\b|"
+    + _TURN_VERB
+    + r")|^(?:and |then )?(?:the|a|an)\s+[^,;:.]+:\s*(?:then\s+)?"
+    + _TURN_VERB
+    + r"[^,;.]*?\b(?:left|right|around)\b"  # "the brown painting: go left there"
 )
 
 
 # ... said without the comma: "by the side table go right", "at the piano turn left"
 _PLACE_TURN_RE = re.compile(
-    r"^(?:and |then )?(?:at|by|near|beside)\s+(?:the|a|an)\s+[^,;.]*?\b(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
-    r"[^,;.]*?\b(?:left|right|around)\b"
+    r"^(?:and |then )?(?:at|by|near|beside)\s+(?:the|a|an)\s+[^,;.]*?\b"
+    + _TURN_VERB
+    + r"[^,;.]*?\b(?:left|right|around)\b"
 )
 
 
