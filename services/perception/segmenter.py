@@ -85,6 +85,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
     "decoder": (96, 48, 32),
 }
 DEFAULT_EPOCHS = 5  # over 156 houses (4 before the deep stages widened; 12 over 36 houses)
+DEFAULT_LR = 3e-3
 DEFAULT_PER_HOUSE = 40
 VIEWS_KEPT = 6  # of a panorama's 12 views: neighbours overlap by 60 degrees
 CAMERA_HEIGHT = 1.25
@@ -316,12 +317,15 @@ def fit(
     epochs: int,
     seed: int = SEED,
     batch: int = 32,
-    lr: float = 3e-3,
+    lr: float = DEFAULT_LR,
     progress: Callable[[str], None] = lambda msg: None,
+    init: SegmenterNet | None = None,
 ) -> SegmenterNet:
+    """Fit a new model, or go on fitting `init` (its weights are changed in place)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    model = SegmenterNet(config["channels"], config["decoder"])
+    model = init if init is not None else SegmenterNet(config["channels"], config["decoder"])
+    model.float()
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
     steps = max(epochs * math.ceil(len(x) / batch), 1)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.15)
@@ -600,11 +604,22 @@ def train_segmenter(
     cache: bool = True,
     command: str = "tsnav train segmenter",
     extra_houses: Sequence[int] = EXTRA_HOUSES,
+    init: str | Path | None = None,
+    lr: float | None = None,
 ) -> dict:
-    """Render (or load cached) views of the train houses and the extra generated houses, fit, measure on
-    held-out train houses, save the weights and card.json in out_dir."""
+    """Render (or load cached) views of the train houses and the extra generated houses, fit (from the
+    weights at `init` when given: the same data, more epochs), measure on held-out train houses, save the
+    weights and card.json in out_dir."""
     torch.set_num_threads(max(int(threads), 1))
     cfg = {**DEFAULT_CONFIG, **(config or {})}
+    lr = DEFAULT_LR if lr is None else float(lr)
+    start, before = None, None
+    if init is not None:
+        init = Path(init)
+        start, ckpt = load_weights(init)
+        cfg = {**cfg, **ckpt["config"]}  # the architecture and input size are the weights'
+        card_before = init.parent / CARD_FILE
+        before = json.loads(card_before.read_text()) if card_before.exists() else None
     epochs = DEFAULT_EPOCHS if epochs is None else int(epochs)
     per_house = DEFAULT_PER_HOUSE if per_house is None else int(per_house)
     out = Path(out_dir) if out_dir is not None else default_weights_path().parent
@@ -622,7 +637,7 @@ def train_segmenter(
     t_data = time.time() - t0
     progress(f"{len(tr['x'])} fitting views, {len(ho['x'])} held-out views")
     t1 = time.time()
-    model = fit(tr["x"], tr["labels"], cfg, epochs, progress=progress)
+    model = fit(tr["x"], tr["labels"], cfg, epochs, lr=lr, progress=progress, init=start)
     t_fit = time.time() - t1
     held = evaluate_maps(predict_maps(model, ho["x"]), ho["labels"])
     progress(f"held-out: {json.dumps({k: v for k, v in held.items() if k != 'per_class_iou'})}")
@@ -633,7 +648,12 @@ def train_segmenter(
         "command": command
         + (f" --epochs {epochs}" if epochs != DEFAULT_EPOCHS else "")
         + (f" --per-house {per_house}" if per_house != DEFAULT_PER_HOUSE else "")
-        + (f" --threads {threads}" if threads != 1 else ""),
+        + (f" --threads {threads}" if threads != 1 else "")
+        + (
+            f" --init {init} --lr {lr:g}"
+            if init is not None
+            else (f" --lr {lr:g}" if lr != DEFAULT_LR else "")
+        ),
         "architecture": (
             f"U-Net-like CNN: conv3x3+BN+ReLU stem {cfg['channels'][0]} at full resolution, four stride-2 "
             f"stages {list(cfg['channels'][1:])} (two convs each; the last adds a linear map of its global "
@@ -671,7 +691,15 @@ def train_segmenter(
         },
         "training": {
             "epochs": epochs,
-            "optimiser": "AdamW lr 3e-3 one-cycle, weight decay 1e-4, batch 32",
+            "optimiser": f"AdamW lr {lr:g} one-cycle, weight decay 1e-4, batch 32",
+            "init": None
+            if init is None
+            else {
+                "weights": init.name,
+                "command": before.get("command") if before else None,
+                "epochs": before.get("training", {}).get("epochs") if before else None,
+                "wall_s": before.get("training", {}).get("wall_s") if before else None,
+            },
             "loss": "CE class (inverse-sqrt-frequency weights capped at 10) + CE room type + BCE same room "
             "+ 0.5 CE colour",
             "augmentation": "horizontal flip, brightness x0.8-1.2",
@@ -792,6 +820,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--epochs", type=int, default=None)
     ap.add_argument("--per-house", type=int, default=None)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--init", default=None, help="go on fitting these weights (same data, more epochs)")
+    ap.add_argument("--lr", type=float, default=None, help=f"peak learning rate (default {DEFAULT_LR:g})")
     ap.add_argument("--out", default=None, help="output folder (default: the package's segmenter_weights/)")
     ap.add_argument("--record", action="store_true", help="store the val_seen metrics in card.json")
     args = ap.parse_args(argv)
@@ -801,7 +831,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out) if args.out else default_weights_path().parent
     if args.train:
         train_segmenter(
-            out, args.epochs, args.per_house, args.threads, progress=lambda m: print(m, flush=True)
+            out,
+            args.epochs,
+            args.per_house,
+            args.threads,
+            progress=lambda m: print(m, flush=True),
+            init=args.init,
+            lr=args.lr,
         )
     if args.evaluate_val_seen:
         res = evaluate_segmenter(VAL_SEEN_HOUSES, 5, out / WEIGHTS_FILE, progress=print)

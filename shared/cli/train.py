@@ -76,9 +76,15 @@ def segmenter(
     epochs: int | None = typer.Option(None, help="Training epochs (default: the shipped recipe's)."),
     per_house: int | None = typer.Option(None, help="Panoramas per train house (default: the recipe's)."),
     threads: int = typer.Option(1, min=1, help="CPU threads."),
+    init: Path | None = typer.Option(
+        None, "--init", help="Go on fitting these weights (segmenter.pt) instead of starting afresh."
+    ),
+    lr: float | None = typer.Option(None, "--lr", help="Peak learning rate (default: the recipe's, 3e-3)."),
 ) -> None:
     """Render RGB-D panoramas with their segmentation in the train houses and train the segmenter
     describer's per-pixel model (classes, room type, same room, colour).
+
+    With --init the fit goes on from earlier weights, on the same data (card.json records both steps).
 
     With the defaults this reproduces services/perception/segmenter_weights/ (card.json records the
     recipe, the data, the time it took and per-class IoU on held-out train houses and val_seen houses).
@@ -89,6 +95,12 @@ def segmenter(
 
     with console.status("training") as status:
         card = train_segmenter(
-            out_dir, epochs, per_house, threads, progress=lambda msg: status.update(str(msg))
+            out_dir,
+            epochs,
+            per_house,
+            threads,
+            progress=lambda msg: status.update(str(msg)),
+            init=init,
+            lr=lr,
         )
     console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})

@@ -84,6 +84,22 @@ def test_tiny_training_run_saves_and_loads_identically(tmp_path):
     assert 0 <= metrics["mean_iou"] <= 1 and set(metrics["per_class_iou"]) <= set(S.CLASSES)
 
 
+def test_fitting_goes_on_from_saved_weights(tmp_path):
+    rng = np.random.default_rng(1)
+    x = rng.random((6, S.INPUT_CHANNELS, 16, 16)).astype(np.float16)
+    labels = np.zeros((6, 4, 16, 16), np.int8)
+    labels[:, 0] = S.STRUCTURE  # one class everywhere: more fitting can only make it surer
+    labels[:, 1:] = -1
+    first = S.fit(x, labels, TINY, epochs=1, batch=3, lr=1e-2)
+    path = tmp_path / "segmenter.pt"
+    S.save_weights(path, first, TINY)
+    before = S.predict_maps(first, x)["cls_p"].astype(np.float32).mean()
+    start, _ = S.load_weights(path)
+    again = S.fit(x, labels, TINY, epochs=3, batch=3, lr=1e-2, init=start)
+    assert again is start  # the loaded model was fitted further, not a fresh one
+    assert S.predict_maps(again, x)["cls_p"].astype(np.float32).mean() > before
+
+
 def test_no_house_the_segmenter_is_fitted_on_is_an_evaluation_house():
     from tsnav.dataset.build import SPLIT_SPECS
 
