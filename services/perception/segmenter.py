@@ -751,6 +751,17 @@ def card_readme(card: dict) -> str:
         f"augmentation {t['augmentation']}; {t['threads']} thread on {t['machine']}: rendering "
         f"{t['render_s']:.0f} s, fitting {t['fit_s']:.0f} s, {t['wall_s'] / 60:.0f} minutes in all"
         + (f" ({t['render_note']})" if t.get("render_note") else "")
+        + (
+            f"; fitting went on from `{t['init']['weights']}`"
+            + (
+                f", made by `{t['init']['command']}` ({t['init']['epochs']} epochs, "
+                f"{t['init']['wall_s'] / 60:.0f} minutes)"
+                if t["init"].get("command") and t["init"].get("wall_s")
+                else ""
+            )
+            if t.get("init")
+            else ""
+        )
         + ".",
         f"- **Licence**: {card['licence']}.",
         "",
