@@ -60,13 +60,12 @@ from tsnav.services.planner.backends.rules_now import (
     described_names,
     destinations,
     direction_of,
-    goal_last,
     is_description,
     is_room,
-    is_structure,
     lexical_similarity,
     names_another,
     room_goals,
+    sort_marks,
     turns_at_landmark,
     walks_by,
     without_emphasis,
@@ -240,8 +239,7 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
     replay = request.replay
     in_order, followed, missed = _audit(request.finished, replay, similarity)
     marks = all_landmarks(request.current, request.current_landmarks)
-    enter, leave, _ = room_goals(request.current, marks)
-    objects = goal_last(request.current, [m for m in marks if not is_room(m) and not is_structure(m)])
+    enter, leave, _, objects = sort_marks(request.current, marks)
     targets = objects or [m for m in marks if m not in leave]
     direction = direction_of(request.current)
     recent = replay[-RECENT_STEPS:]

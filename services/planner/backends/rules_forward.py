@@ -335,14 +335,16 @@ def _unknown_verb(toks: list[_Tok], j: int, end: int) -> bool:
         return False
     word = toks[j].core
     return (
-        toks[k].core in VERB_PARTICLES
+        (toks[k].core in VERB_PARTICLES or toks[k].core == "yourself")  # "plant yourself by the desk"
         and word.isalpha()
         and len(word) > 2
         and not word.endswith(("ly", "ing", "ed"))  # "slowly", "going past": no imperative
         and word not in _NOT_VERBS
         and word not in ACTION_FORMS  # a verb the lists name already opens a clause only where it may
         and word not in MODIFIERS
-        and match_at([singular(word)], 0) is None  # "the sofa on your left": a thing
+        and (
+            toks[k].core == "yourself" or match_at([singular(word)], 0) is None
+        )  # "the sofa on your left": a thing
     )
 
 
@@ -358,6 +360,7 @@ def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
         and toks[j].core in ("left", "right")
         and (j == 0 or toks[j - 1].sent_end)
         and (j + 1 == end or toks[j].clause_punct or toks[j].sent_end or toks[j + 1].core in ADVERBS)
+        and not (j + 1 < len(toks) and toks[j + 1].core == "so")  # "Right, so head out …": a filler
     ):
         return True  # "Left, and off down the hall.", "Right first, then left by the table."
     if j + 1 >= end or toks[j].clause_punct:
@@ -365,6 +368,7 @@ def _opens_move(toks: list[_Tok], j: int, end: int) -> bool:
     head, then = toks[j].core, toks[j + 1].core
     moves = (head in MOVE_HEADS and then in MOVE_PARTICLES) or (head == "out" and then == "of")
     moves |= head in ("left", "right") and then == "again"  # "Right again, and left by the picture."
+    moves |= head in ("it's", "its") and then == "a" and j + 2 < end and toks[j + 2].core in ("left", "right")
     moves |= head == "on" and then in ON_WHERE  # "On into the kitchen, and wait by the sink."
     return moves or _unknown_verb(toks, j, end)
 
@@ -381,6 +385,12 @@ def _opens_subclause(toks: list[_Tok], j: int, end: int) -> bool:
 
 def _has_action(toks: list[_Tok], a: int, b: int) -> bool:
     return any(toks[k].core in ACTION_FORMS for k in range(a, b)) or _opens_move(toks, a, b)
+
+
+def _opens_turn(toks: list[_Tok], j: int, end: int) -> bool:
+    """Does a side word open the clause at ``j`` (after coordinators and adverbs): "then left into …"?"""
+    j = _skip_adverbs(toks, j, end)
+    return j < end and toks[j].core in ("left", "right")
 
 
 def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
@@ -401,8 +411,10 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
         if prev.clause_punct:
             # "…, then through the dining area to the lounge": a verbless move after a clause that acted
             split = _opens_action(toks, i, b) or (
-                seen_action and t.core == "then" and _opens_move(toks, i, b)
-            )
+                seen_action
+                and (t.core == "then" or (t.core == "and" and _opens_turn(toks, i, b)))
+                and _opens_move(toks, i, b)
+            )  # "walk down the hall, and left into the bedroom": a second move
         elif t.core in COORDINATORS and prev.core not in COORDINATORS:
             split = seen_action and _opens_action(toks, i, b)
         elif t.core in SUBORDINATORS:
@@ -617,6 +629,7 @@ def landmarks(clause: str) -> tuple[str, ...]:
             and not _determined(toks, i)
             and (toks[i].endswith("ing") or all(t in COORDINATORS or t in ADVERBS for t in toks[:i]))
         )
+        and not (n == 1 and toks[i + 1 : i + 2] == ["yourself"])  # "plant yourself by the desk": a verb
     ]
     held: tuple[int, int] | None = None  # the token span of the landmark just added
     for j, (i, n, canon) in enumerate(found):
@@ -654,8 +667,11 @@ def landmarks(clause: str) -> tuple[str, ...]:
 
 # "in front of it", "past them": the landmark is the one the clause before named
 _PRONOUN = re.compile(
-    r"\b(?:of|to|at|by|past|beyond|towards?|beside|near|behind|around|into|through|across|along|reach|enter)"
+    r"\b(?:of|to|at|by|past|beyond|after|towards?|beside|near|behind|around|into|through|across|along|reach|enter"
+    r"|follow)"
     r"\s+(?:it|them)\b"
+    r"|\b(?:get|are|arrive|you're)\s+there\b|\bonce there\b"  # "turn left when you get there"
+    r"|^(?:and |then )?(?:that's|that is|this is) where\b"  # "…the red sofa; that's where you go right"
 )
 # "And stop underneath.", "Wait there.": where the clause before led to
 _BARE_STOP = re.compile(
@@ -664,7 +680,7 @@ _BARE_STOP = re.compile(
 # "Go in.", "Step inside.": the room is the one the clause before led to
 _BARE_ENTRY = re.compile(
     r"^(?:and |then )?(?:go|step|head|walk|get|come|pop|hop|move)\s+(?:on\s+)?(?:in|inside)[.!]?$"
-    r"|^(?:and |then )?enter[.!]?$|^(?:and |then )?in you go[.!]?$"
+    r"|^(?:and |then )?enter[.!]?$|^(?:and |then )?in you (?:go|pop|hop|get)[.!]?$"
 )
 _START_STATE = re.compile(
     r"^(?:you start|you begin|you are|you're|you'll be|you will be)"

@@ -147,9 +147,14 @@ STOP_WORDS = frozenset(
         "chill",
         "settle",
         "freeze",
+        "done",  # "you're done by the bed", "that's you done at the bookcase"
     ]
 )
 REACH_WORDS = frozenset(["reach", "reaching", "approach", "approaching"])
+_STOP_PHRASE_RE = re.compile(
+    r"\bcome to a halt\b|\bpull(?:ing)? up\b|\bcall it a day\b"
+    r"|\b(?:plant|position|place|put|station|seat)\s+yourself\b"  # "plant yourself in front of the desk"
+)
 _ENTER_BEFORE = frozenset(
     {
         "enter",
@@ -185,6 +190,7 @@ _TURN_VERBS = frozenset(
         "veer",
         "bear",
         "hang",
+        "hook",
         "walk",
         "keep",
         "move",
@@ -382,6 +388,46 @@ def is_room(landmark: str) -> bool:
     return concepts(landmark).room
 
 
+_BESIDE = frozenset({"next", "beside", "by", "near", "front", "alongside"})
+
+
+@lru_cache(maxsize=256)
+def _names_a_fixture(room: str) -> bool:
+    """A room word that is also a thing's name ("the loo", "the john": the room and the toilet)."""
+    return any(not is_room(o) and lexical_similarity(room, o) >= 0.99 for o in OBJECTS)
+
+
+def fixtures_named_as_rooms(text: str, marks: Iterable[str]) -> list[str]:
+    """Room words used for the thing in them: "stop next to the loo" is the toilet, "go into the loo"
+    the room; "by the bathroom door" is the door."""
+    words = tokens(text)
+    out = []
+    for mark in marks:
+        head = tokens(mark)
+        if not head or not is_room(mark):
+            continue
+        pos = next((i for i, w in enumerate(words) if w == head[0]), None)
+        if pos is None:
+            continue
+        after = words[pos + len(head) : pos + len(head) + 1]
+        if (
+            set(words[max(0, pos - 3) : pos]) & _BESIDE
+            and not (after and singular(after[0]) in STRUCTURE)
+            and _names_a_fixture(mark)
+        ):
+            out.append(mark)
+    return out
+
+
+def sort_marks(text: str, marks: Sequence[str]) -> tuple[list[str], list[str], list[str], list[str]]:
+    """(rooms to enter, rooms to leave, rooms merely mentioned, things with the goal last) among the
+    landmarks; a room word used for the thing in it ("stop next to the loo") is a thing."""
+    fixtures = fixtures_named_as_rooms(text, marks)
+    enter, leave, mention = room_goals(text, [m for m in marks if m not in fixtures])
+    things = [m for m in marks if (not is_room(m) or m in fixtures) and not is_structure(m)]
+    return enter, leave, mention, goal_last(text, things)
+
+
 def is_structure(landmark: str) -> bool:
     """A doorway-like landmark: what a description shows as "a doorway into …", not as an object."""
     words = tokens(landmark)
@@ -430,6 +476,7 @@ _EMPHATIC_RIGHT_RE = re.compile(
     r"(?=\s+(?:in front|next to|beside|by|at|there|here|behind|near|under|underneath|opposite|outside"
     r"|inside|on top|against|up against|in the (?:middle|centre|center|corner))\b)"
     r"|\bright\s+(?:away|now)\b"
+    r"|^(?:right|okay|ok|alright|so),?\s+so\b"  # "Right, so head out …": a filler, no turn
 )
 
 
@@ -531,6 +578,27 @@ def direction_of(text: str) -> Direction | None:
     return None
 
 
+# a second turn chained to the first: "turn right, then left into the bathroom", "go left and left again"
+_LATER_TURN_RE = re.compile(
+    r"(?:,\s*|\b(?:then|and)\s+)(?:then\s+)?(?:(?:turn|go|take|make|hang|hook|swing|bear|veer)\s+)?"
+    r"(?:(?:a|an|immediately|sharp|hard|quick)\s+)*(left|right)\b(?!\s+(?:of|side|hand)\b)"
+)
+
+
+def later_turns(text: str, direction: Direction) -> list[float]:
+    """The turns chained after the first one (radians), in order, in the sub-instruction's way sentences."""
+    if direction.word not in ("left", "right"):
+        return []
+    low = _way_sentences(text).replace("go ahead and ", "")
+    first = re.search(rf"\b{direction.word}\b", low)
+    if first is None:
+        return []
+    return [
+        (-1.0 if m.group(1) == "left" else 1.0) * math.pi / 2
+        for m in _LATER_TURN_RE.finditer(low, first.end())
+    ]
+
+
 def _still_to_turn(direction: Direction | None, turns: list[float] | None) -> Direction | None:
     """The asked turn, or walking on once a step since the sub-instruction began has made it: a turn
     made is not made again ("turn right and stop at the sink" is one right turn, not a circle)."""
@@ -539,6 +607,27 @@ def _still_to_turn(direction: Direction | None, turns: list[float] | None) -> Di
     if any(angle_diff(t, direction.target) <= TURN_MADE for t in turns):
         return Direction(0.0, 0.6, "straight", False)
     return direction
+
+
+def turn_chain(
+    direction: Direction | None, turns: list[float] | None, text: str
+) -> tuple[Direction, bool, bool] | None:
+    """For turns chained in one sub-instruction ("turn right, then left into the bathroom", "turn left,
+    turn right at the picture"): (the first asked turn no step has made yet, in order, or the last one
+    when all are made; whether it is the last; whether all are made), None for a single turn. Only the
+    last waits for a landmark."""
+    if direction is None:
+        return None
+    asked = [direction.target, *later_turns(text, direction)]
+    if len(asked) == 1:
+        return None
+    made = 0
+    for t in turns or ():
+        if made < len(asked) and angle_diff(t, asked[made]) <= TURN_MADE:
+            made += 1
+    target = asked[min(made, len(asked) - 1)]
+    turn = Direction(target, 1.0, "left" if target < 0 else "right", direction.bare)
+    return turn, made >= len(asked) - 1, made == len(asked)
 
 
 def _is_bare(low: str) -> bool:
@@ -565,6 +654,8 @@ def _is_bare(low: str) -> bool:
         "u-turn",
         "quick",
         "full",
+        "it",  # "then it's a left"
+        "is",
     }
     words = tokens(low)
     return bool(words) and all(w in filler for w in words)
@@ -732,7 +823,8 @@ def room_goals(text: str, marks: Iterable[str]) -> tuple[list[str], list[str], l
 
 _PASSING = frozenset({"past", "passing", "pass", "beyond"})
 _GO_IN_RE = re.compile(
-    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:in|inside)\b(?!\s+(?:the|a|an)\b)"
+    r"\b(?:go|head|step|walk|come|get|pop|hop|duck|move)\s+(?:on\s+)?(?:in|inside)\b(?!\s+(?:the|a|an)\b)"
+    r"|\bin you (?:go|pop|hop|get)\b"  # "through the doorway is the lounge; in you go"
     r"|\b(?:enter|into|down|along|through|across|follow)\s+it\b"  # "the hallway's ahead, so go down it"
     r"|\b(?:go|head|walk|get)\s+(?:over\s+)?there\b"  # "the bathroom is down the hall; head there"
 )
@@ -871,10 +963,11 @@ _DEFERRED_RE = re.compile(
     r"\b(?:left|right|around)\s+(?:(?!and\b|then\b)[a-z]+\s+)?(?:at|by|after|past|once|when|near)\b"
 )
 # the landmark first, then the turn: "when you reach the sofa, turn left", "at the lamp, hang a right"
-_TURN_VERB = r"(?:turn|take|make|go|hang|hook|veer|bear|swing)\b"
+_TURN_VERB = r"(?:turn|take|make|go|hang|hook|veer|bear|swing|it's a|it is a)\b"  # "…, it's a right"
 _LEAD_TURN_RE = re.compile(
-    r"^(?:and,? |then,? )?(?:just |right )?(?:when|once|as soon as|as|after|upon|at|by|on|past|beyond)\b[^,;]*,"
-    r"\s*(?:then\s+|just\s+)?" + _TURN_VERB
+    r"^(?:and,? |then,? )?(?:just |right )?(?:when|once|as soon as|as|after|upon|at|by|on|past|beyond|beside"
+    r"|near|next to)\b[^,;]*,"
+    r"\s*(?:then\s+|just\s+)?(?:" + _TURN_VERB + r"|(?:left|right)\b)"  # "at the fridge, right, and …"
 )
 
 # the landmark named as the place of the turn: "the mirror is where you go left", "the painting is your
@@ -1286,14 +1379,13 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             complete=True,
         )
     marks = all_landmarks(text, request.landmarks)
-    enter, leave, mention = room_goals(text, marks)
-    object_marks = goal_last(text, [m for m in marks if not is_room(m) and not is_structure(m)])
+    enter, leave, mention, object_marks = sort_marks(text, marks)
     doorway = any(is_structure(m) for m in marks)
     direction = direction_of(text)
     went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
     words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
-    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or "come to a halt" in text.lower()
+    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or bool(_STOP_PHRASE_RE.search(text.lower()))
     if stop_like and enter and object_marks and room_after(text, enter[-1], object_marks[-1]):
         stop_like = False  # "past the fridge until you reach the dining area": the room ends it
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
@@ -1357,11 +1449,16 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             choice=HERE,
             complete=True,
         )
+    chain = turn_chain(direction, turns_since_began(request.history), text)
+    last_turn = chain is None or chain[1]
+    if chain is not None:
+        direction = chain[0]
     turn_at = (
         direction is not None
         and direction.word != "straight"
         and not direction.side
         and bool(object_marks)
+        and last_turn
         and turns_at_landmark(text)
     )
     if stop_like and at is not None and not turn_at:
@@ -1418,8 +1515,11 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
                 choice=HERE,
                 complete=True,
             )
-    direction = _still_to_turn(direction, turns_since_began(request.history))
-    if direction is not None and object_marks and turns_at_landmark(text):
+    if chain is None:
+        direction = _still_to_turn(direction, turns_since_began(request.history))
+    elif chain[2]:
+        direction = Direction(0.0, 0.6, "straight", False)  # every chained turn made: walk on
+    if direction is not None and object_marks and last_turn and turns_at_landmark(text):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
     # "once through the door, turn left": the turn comes after a doorway, which the way leads through first

@@ -351,6 +351,23 @@ def test_then_and_a_verbless_move_after_a_clause_that_acted_is_a_new_sub_instruc
     assert len(split_instruction("Kitchen behind you, then straight on into the living room.")) == 1
 
 
+def test_a_side_after_a_comma_and_a_filler_right() -> None:
+    text = "Walk down the hall, and left into the bedroom."
+    assert texts(split_instruction(text)) == ["Walk down the hall.", "And left into the bedroom."]
+    text = "Straight on through the lounge until the dining table, then it's a left."
+    assert texts(split_instruction(text))[-1] == "Then it's a left."
+    text = "Right, so head out of the bedroom and turn left."
+    assert texts(split_instruction(text))[0].startswith("Right, so head out")  # no turn of its own
+    subs = split_instruction("Head on out of the bedroom. You'll see a hallway; follow it to the end.")
+    assert subs[-1].landmarks == ("hallway",)  # "follow it": the hallway just named
+    subs = split_instruction("Look for the piano and turn left when you get there.")
+    assert subs[-1].landmarks == ("piano",)  # "there": where the clause before led
+    subs = split_instruction("Keep an eye out for the red sofa; that's where you go right.")
+    assert subs[-1].landmarks == ("red sofa",)
+    subs = split_instruction("Take yourself into the study and plant yourself in front of the desk.")
+    assert [s.landmarks for s in subs] == [("study",), ("desk",)]  # "plant yourself": a verb, no plant
+
+
 def test_where_you_will_be_starting_is_no_step() -> None:
     subs = split_instruction("You'll be starting in the kitchen. Head out the door on your left.")
     assert texts(subs) == ["Head out the door on your left."]

@@ -339,6 +339,45 @@ def test_a_turn_made_since_the_sub_goal_began_is_not_made_again() -> None:
     assert ask(text, cands, history=wrong).choice == 0  # the turn is still to make
 
 
+def test_chained_turns_are_made_one_after_the_other() -> None:
+    text = "Turn right, then left into the bathroom."
+    cands = [cand(0, 90, 2.0), cand(1, 0, 2.0), cand(2, -90, 2.0)]
+    began = "began sub-instruction 2: 'Turn right, then left into the bathroom.'"
+    assert ask(text, cands, history=[began]).choice == 0  # the first turn first
+    right = [began, "step 5: turned 90° right and went 1.5 m towards 1.5 m right in the hallway"]
+    assert ask(text, cands, history=right).choice == 2  # then the second, not on straight
+    both = [*right, "step 6: turned 90° left and went 1.5 m towards 1.5 m left in the hallway"]
+    assert ask(text, cands, history=both).choice == 1  # both made: walk on
+    again = "Go right, and right again into the kitchen."
+    assert ask(again, cands, history=[began, right[1]]).choice == 0  # the same side twice
+    # "turn left, turn right at the lamp": the first at once, only the last waits for the lamp
+    at_lamp = "Turn left, turn right at the lamp."
+    assert ask(at_lamp, cands, ["lamp"], history=[began]).choice == 2
+    lamp = [cand(0, 90, 2.0), cand(1, 0, 2.0, objects=[("white table lamp", 0, 1.0)]), cand(2, -90, 2.0)]
+    left = [began, "step 5: turned 90° left and went 1.5 m towards 1.5 m left in the hallway"]
+    ans = ask(at_lamp, lamp, ["lamp"], history=left)
+    assert ans.choice == 0 and ans.complete and "'right' turn is due" in ans.thought
+
+
+def test_casual_leads_and_fillers_around_turns() -> None:
+    for text in (
+        "Once you're through the door, it's a right.",
+        "At the fridge, right, and through to the dining room.",
+        "Beside the lamp, take a left.",
+    ):
+        assert turns_at_landmark(text), text
+    assert direction_of("Then it's a left.").bare  # a turn to make at once
+    assert direction_of("Right, so head out of the bedroom.") is None  # "right, so": a filler
+    assert room_goals("In you pop.", ["bathroom"])[0] == ["bathroom"]
+    assert room_goals("Bedroom's on the right; go on in.", ["bedroom"])[0] == ["bedroom"]
+    loo = [cand(0, 0, 2.0, objects=[("white toilet", 0, 1.0)], room="bathroom"), cand(1, 90, 2.0)]
+    assert "the loo is within" in ask("Stop next to the loo.", loo).thought  # the thing, not the room
+    assert room_goals("Nip into the loo.", ["loo"])[0] == ["loo"]  # ... and here the room
+    table = [cand(0, 0, 2.0, objects=[("brown dining table", 0, 1.0)]), cand(1, 90, 2.0)]
+    for text in ("Pull up at the dining table.", "That's you done at the dining table."):
+        assert ask(text, table).choice == HERE, text  # a stop, said as people say it
+
+
 def test_a_turn_then_a_stop_is_not_a_turn_at_a_landmark() -> None:
     assert _DEFERRED_RE.search("take a right at the brown closet")
     assert _DEFERRED_RE.search("turn left just after the sofa")
