@@ -401,22 +401,26 @@ def fixtures_named_as_rooms(text: str, marks: Iterable[str]) -> list[str]:
     """Room words used for the thing in them: "stop next to the loo" is the toilet, "go into the loo"
     the room; "by the bathroom door" is the door."""
     words = tokens(text)
+    longer = [tokens(m) for m in text_landmarks(text)]
     out = []
     for mark in marks:
         head = tokens(mark)
-        if not head or not is_room(mark):
+        if not head or not is_room(mark) or not _names_a_fixture(mark):
             continue
-        pos = next((i for i, w in enumerate(words) if w == head[0]), None)
-        if pos is None:
-            continue
-        after = words[pos + len(head) : pos + len(head) + 1]
-        if (
-            set(words[max(0, pos - 3) : pos]) & _BESIDE
-            and not (after and singular(after[0]) in STRUCTURE)
-            and _names_a_fixture(mark)
-        ):
-            out.append(mark)
+        for pos in (i for i in range(len(words)) if words[i : i + len(head)] == head):
+            after = words[pos + len(head) : pos + len(head) + 1]
+            if after and any(_contains(m, [*head, after[0]]) for m in longer):
+                continue  # "the bathroom sink": the room names which sink
+            if set(words[max(0, pos - 3) : pos]) & _BESIDE and not (
+                after and singular(after[0]) in STRUCTURE
+            ):
+                out.append(mark)
+                break
     return out
+
+
+def _contains(words: list[str], part: list[str]) -> bool:
+    return any(words[i : i + len(part)] == part for i in range(len(words) - len(part) + 1))
 
 
 def sort_marks(text: str, marks: Sequence[str]) -> tuple[list[str], list[str], list[str], list[str]]:

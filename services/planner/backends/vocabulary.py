@@ -207,6 +207,9 @@ OBJECTS: tuple[str, ...] = (
     "tub",
     "bath",
     "shower",
+    "shower stall",  # WordNet's shower stall is a booth, a kind of room: here the fixture stood by
+    "shower cubicle",
+    "shower enclosure",
     "towel",
     "fridge",
     "refrigerator",

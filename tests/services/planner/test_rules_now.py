@@ -18,6 +18,7 @@ from tsnav.services.planner.backends.rules_now import (
     described_bearings,
     destinations,
     direction_of,
+    is_room,
     lexical_similarity,
     named_after,
     room_after,
@@ -66,6 +67,8 @@ def test_lexicon_kinds_parts_and_modifiers() -> None:
     assert lexical_similarity("sofa", "chair") == 0.0  # siblings are not the same thing
     assert lexical_similarity("bed", "dresser") == 0.0
     assert 0.0 < lexical_similarity("mattress", "bed") < 1.0  # a part of the bed
+    # WordNet's shower stall is a booth, a kind of room; in a house it is the fixture one stops by
+    assert not is_room("grey shower cubicle") and lexical_similarity("shower cubicle", "white shower") == 1.0
 
 
 def test_typical_rooms_from_wordnet() -> None:
