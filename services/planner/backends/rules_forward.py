@@ -400,9 +400,11 @@ def _clause_starts(toks: list[_Tok], a: int, b: int) -> list[int]:
     for i in range(a + 1, b):
         t, prev = toks[i], toks[i - 1]
         split = False
-        if prev.clause_punct and t.core in LEAD_SUBORDINATORS and prev.core in COORDINATORS:
-            # "walk down the hall and, once you spot the mirror, carry on past it": the lead goes with
-            # the clause after it (the split is at the coordinator, so no clause ends in "and")
+        after_comma = prev.clause_punct or (i >= 2 and toks[i - 2].clause_punct)
+        if after_comma and t.core in LEAD_SUBORDINATORS and prev.core in COORDINATORS:
+            # "walk down the hall and, once you spot the mirror, carry on past it", "…the sofa, and once
+            # you spot the TV, stop": the lead goes with the clause after it (the split is at the
+            # coordinator, so no clause ends in "and")
             split = seen_action and _opens_subclause(toks, i, b)
             if split:
                 starts.append(i - 1)

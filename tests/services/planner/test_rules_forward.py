@@ -305,6 +305,8 @@ def test_a_lead_clause_goes_with_the_clause_it_conditions() -> None:
         "Pull up by the bed.",
     ]
     assert subs[1].landmarks == ("mirror",)
+    text = "Carry on beyond the sofa, and once you spot the TV, stop."  # the comma before "and"
+    assert texts(split_instruction(text)) == ["Carry on beyond the sofa.", "And once you spot the TV, stop."]
     text = "Just past the fridge, turn right and walk into the dining room. Wait beside the chairs."
     assert texts(split_instruction(text))[0] == "Just past the fridge, turn right."
     # a clause that says what not to do conditions the next one; one that says what to do instead acts
