@@ -84,10 +84,10 @@ def segmenter(
     """Render RGB-D panoramas with their segmentation in the train houses and train the segmenter
     describer's per-pixel model (classes, room type, same room, colour).
 
-    With --init the fit goes on from earlier weights, on the same data (card.json records both steps).
-
-    With the defaults this reproduces services/perception/segmenter_weights/ (card.json records the
-    recipe, the data, the time it took and per-class IoU on held-out train houses and val_seen houses).
+    With --init the fit goes on from earlier weights, on the same data. The shipped weights in
+    services/perception/segmenter_weights/ were made in two steps: the defaults with --threads 2, then
+    --init those weights --epochs 3 --lr 1e-3 (card.json records both, the data, the time each took and
+    per-class IoU on held-out train houses and val_seen houses).
 
     Example: [bold]tsnav train segmenter --out-dir runs/segmenter[/]
     """

@@ -334,17 +334,16 @@ def _unknown_verb(toks: list[_Tok], j: int, end: int) -> bool:
     if k >= end or toks[j].clause_punct:
         return False
     word = toks[j].core
+    reflexive = toks[k].core == "yourself"  # "plant yourself by the desk": a verb, though "plant" is a thing
     return (
-        (toks[k].core in VERB_PARTICLES or toks[k].core == "yourself")  # "plant yourself by the desk"
+        (toks[k].core in VERB_PARTICLES or reflexive)
         and word.isalpha()
         and len(word) > 2
         and not word.endswith(("ly", "ing", "ed"))  # "slowly", "going past": no imperative
         and word not in _NOT_VERBS
         and word not in ACTION_FORMS  # a verb the lists name already opens a clause only where it may
         and word not in MODIFIERS
-        and (
-            toks[k].core == "yourself" or match_at([singular(word)], 0) is None
-        )  # "the sofa on your left": a thing
+        and (reflexive or match_at([singular(word)], 0) is None)  # "the sofa on your left": a thing
     )
 
 

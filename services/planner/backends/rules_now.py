@@ -401,12 +401,13 @@ def fixtures_named_as_rooms(text: str, marks: Iterable[str]) -> list[str]:
     """Room words used for the thing in them: "stop next to the loo" is the toilet, "go into the loo"
     the room; "by the bathroom door" is the door."""
     words = tokens(text)
-    longer = [tokens(m) for m in text_landmarks(text)]
+    longer: list[list[str]] | None = None  # the text's landmarks, read only when a mark may be a fixture
     out = []
     for mark in marks:
         head = tokens(mark)
         if not head or not is_room(mark) or not _names_a_fixture(mark):
             continue
+        longer = longer if longer is not None else [tokens(m) for m in text_landmarks(text)]
         for pos in (i for i in range(len(words)) if words[i : i + len(head)] == head):
             after = words[pos + len(head) : pos + len(head) + 1]
             if after and any(_contains(m, [*head, after[0]]) for m in longer):
