@@ -110,6 +110,7 @@ Similarity = Callable[[str, str], float]
 DEFAULT_DISTANCE = 5.0
 REACH_RADIUS = 1.5
 LANDMARK_WEIGHT = 3.0
+LOOKAHEAD_FACTOR = 0.5  # what the next sub-instruction names, when nothing in view answers this one
 ROOM_TRANSITION_WEIGHT = 3.0
 ROOM_MENTION_WEIGHT = 1.5
 DIRECTION_WEIGHT = 2.5
@@ -994,6 +995,21 @@ _PLACE_TURN_RE = re.compile(
 )
 
 
+# "turn right, then go through the door": the turn is made at once and the rest follows it
+_TURN_FIRST_RE = re.compile(
+    r"^(?:and,? |then,? |first,? |next,? |now,? )?(?:"
+    + _TURN_VERB
+    + r")[^,;.]*?\b(?:left|right|around)\b[^,;.]*?,"
+    r"\s*(?:and\s+)?(?:then\s+)?(?!(?:turn|take|make|go|veer|bear)\b[^,;.]*\b(?:left|right)\b)[a-z]"
+)
+
+
+def turns_first(text: str) -> bool:
+    """The sub-instruction opens with a turn and goes on to something else ("turn left, pass the hall
+    table"): being at that landmark is where it ends, not where the turn is due."""
+    return bool(_TURN_FIRST_RE.search(without_emphasis(text))) and not turns_at_landmark(text)
+
+
 def turns_at_landmark(text: str) -> bool:
     """The turn is to be made at a landmark, not at once: "turn right at the lamp", "at the lamp, turn
     right", "when you reach the sofa, turn left"."""
@@ -1131,11 +1147,16 @@ class _Score:
     is_goal: bool = False  # the matched landmark is the sub-instruction's last (its goal)
     room_reached: bool = False
     room_distance: float | None = None
+    evidence: float = 0.0  # the part of the total that something in the text or the views earned
+    because: str | None = None  # the first reason that earned some
 
     def add(self, value: float, reason: str | None = None) -> None:
         self.total += value
         if reason and value:
             (self.reasons if self.reasons is not None else []).append(reason)
+        if reason and value > 0:
+            self.evidence += value
+            self.because = self.because or reason
 
 
 def _score(
@@ -1255,6 +1276,32 @@ def _score(
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
     s.add(AHEAD_WEIGHT * math.cos(c.heading))  # keep going the way the agent faces when all else is equal
     return s
+
+
+def _stop_ahead(request: NowRequest, similarity: Similarity) -> str | None:
+    """The thing the next sub-instruction stops at, when it is within AT_RADIUS of the agent already."""
+    text = request.next_sub_instruction
+    if not text:
+        return None
+    marks = all_landmarks(text, ())
+    enter, _, _, things = sort_marks(text, marks)
+    words = set(tokens(text)) - {w for m in marks for w in tokens(m)}
+    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or bool(_STOP_PHRASE_RE.search(text.lower()))
+    if (
+        not stop_like
+        or not things
+        or any(not same_room(m, request.candidates[0].room, similarity) for m in enter)
+    ):
+        return None
+    return _standing_at(request.candidates, things, similarity, last_step(request.history))
+
+
+def _next_evidence(cands: Sequence[Candidate], text: str, similarity: Similarity) -> list[_Score]:
+    """How well each candidate shows what ``text`` (the next sub-instruction) names: its things and rooms,
+    no direction (a turn is made where that sub-instruction begins, not before)."""
+    enter, leave, mention, things = sort_marks(text, all_landmarks(text, ()))
+    arrive = destinations(text, enter)
+    return [_score(c, things, enter, leave, mention, None, 0.0, similarity, False, (), arrive) for c in cands]
 
 
 def _room_kinds(phrase: str) -> frozenset[str]:
@@ -1395,6 +1442,17 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         stop_like = False  # "past the fridge until you reach the dining area": the room ends it
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room
+    ahead = _stop_ahead(request, similarity)
+    if ahead is not None and not stop_like and all(same_room(m, here, similarity) for m in enter):
+        # "veer left. Stop in front of the bed.", the bed within reach already: a step for the veer would
+        # only walk away from where the route ends
+        return NowAnswer(
+            thought=f"For '{text}' the next sub-instruction stops at the {ahead}, within {AT_RADIUS:.0f} m "
+            "already, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     # the doorways walked through on this sub-goal, and by the step that ended the one before ("turn
     # left" through the bedroom door, then "go into the other bedroom": that bedroom is the other one)
     walks = steps_since_began(request.history) or [s for s in [last_step(request.history)] if s]
@@ -1489,7 +1547,13 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             )
         where = "was reached" if at is None else where
         at = at or object_marks[-1]  # reached, turn still to make: not deferred any longer
-    if at is not None and direction is not None and not direction.side:
+    if (
+        at is not None
+        and direction is not None
+        and not direction.side
+        and direction.word != "straight"
+        and not (chain is None and turns_first(text))
+    ):
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         # (not "pass the lamp on your left": that names a side, and walking on past it does it);
         # a way straight back is no turn unless the text asks for one, and a way found blocked none at all
@@ -1561,6 +1625,17 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         )
         for c in cands
     ]
+    if request.next_sub_instruction and not any(sc.evidence for sc in scores):
+        # nothing in view answers this sub-instruction: what the next one names is the likelier way on
+        # than the longest free one ("go through the door into the bedroom. Stop at the orange bed.")
+        for sc, ahead in zip(
+            scores, _next_evidence(cands, request.next_sub_instruction, similarity), strict=True
+        ):
+            if ahead.evidence:
+                sc.add(
+                    LOOKAHEAD_FACTOR * ahead.evidence,
+                    f"{ahead.because}, which the next sub-instruction names",
+                )
     if (
         stop_like
         and object_marks

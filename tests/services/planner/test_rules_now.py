@@ -25,6 +25,7 @@ from tsnav.services.planner.backends.rules_now import (
     room_goals,
     rooms_walked,
     turns_at_landmark,
+    turns_first,
     without_emphasis,
 )
 
@@ -36,8 +37,8 @@ def cand(i, deg, dist=2.0, objects=(), room="hallway", leads_to=None, desc=""):
     return Candidate(i, R(deg), "", dist, desc or f"{dist} m", objs, room, leads_to)
 
 
-def ask(text, cands, landmarks=(), history=()):
-    ans = decide_now(NowRequest(text, tuple(landmarks), tuple(cands), tuple(history)))
+def ask(text, cands, landmarks=(), history=(), then=None):
+    ans = decide_now(NowRequest(text, tuple(landmarks), tuple(cands), tuple(history), then))
     # schema-valid as a parsed answer
     parse_now(
         {
@@ -945,3 +946,53 @@ def test_around_a_thing_is_a_way_round_it_and_head_there_enters_the_room_named()
 
 def test_a_lead_after_and_with_a_comma_defers_the_turn() -> None:
     assert turns_at_landmark("And, when you're basically at it, swing left into the kitchen.")
+
+
+def test_a_way_past_a_landmark_within_reach_is_no_turn_to_make() -> None:
+    # "keeping it on your left", the couch beside the agent and no way straight on: the pass is done,
+    # not a "straight" turn due at the couch that walks off to the side
+    text = "Continue past the couch, keeping it on your left."
+    cands = [cand(0, 80, 2.2, objects=[("couch", -60, 1.0)]), cand(1, -100, 2.0)]
+    ans = ask(text, cands)
+    assert ans.complete and "turn is due" not in ans.thought
+
+
+def test_a_turn_that_opens_a_sub_instruction_is_made_before_its_landmark() -> None:
+    assert turns_first("Turn left, then walk past the grey hall table.")
+    assert turns_first("Make a right turn, pass the lamp on your left.")
+    assert not turns_first("Turn right at the lamp, then stop.")  # the turn is at the lamp
+    assert not turns_first("Turn left, turn right at the picture.")  # a chain of turns
+    assert not turns_first("Walk past the lamp, then turn left.")
+    # the hall table beside the agent ends the sub-instruction; it is not where the left turn is due
+    at_table = [cand(0, 0, 2.0, objects=[("hall table", 20, 1.0)]), cand(1, -90, 2.0)]
+    ans = ask("Turn left, then walk past the hall table.", at_table)
+    assert "turn is due" not in ans.thought
+    assert "turn is due" in ask("Turn left at the hall table.", at_table).thought
+
+
+def test_a_stop_the_next_sub_instruction_asks_within_reach_ends_this_one_where_it_stands() -> None:
+    bed = [
+        cand(0, 30, 2.0, objects=[("navy bed", 10, 1.2)], room="bedroom"),
+        cand(1, -60, 1.5, room="bedroom"),
+    ]
+    ans = ask("Veer left.", bed, then="Stop in front of the navy bed.")
+    assert ans.choice == HERE and ans.complete and "navy bed" in ans.thought
+    assert ask("Veer left.", bed).choice == 1  # nothing said of a stop: the veer is made
+    far = [
+        cand(0, 30, 2.0, objects=[("navy bed", 10, 4.0)], room="bedroom"),
+        cand(1, -60, 1.5, room="bedroom"),
+    ]
+    assert ask("Veer left.", far, then="Stop in front of the navy bed.").choice == 1
+    # a stop in another room is not where the agent stands, whatever looks alike
+    assert ask("Veer left.", bed, then="Go into the bathroom and stop at the navy bed.").choice != HERE
+
+
+def test_what_the_next_sub_instruction_names_leads_when_nothing_answers_this_one() -> None:
+    cands = [
+        cand(0, 0, 3.0, room="living room"),
+        cand(1, 70, 1.5, objects=[("green painting", 70, 4.0)], room="living room"),
+    ]
+    text = "Go through the door into the bathroom."
+    assert ask(text, cands).choice == 0  # the longest free way
+    ans = ask(text, cands, then="Stop at the green painting.")
+    assert ans.choice == 1 and "next sub-instruction" in ans.thought
