@@ -17,7 +17,7 @@ from typing import Any
 from tsnav.llm import wire
 from tsnav.llm.calls import call_stage
 from tsnav.llm.config import LLMConfig
-from tsnav.llm.schemas import HERE, ForwardAnswer, NowAnswer
+from tsnav.llm.schemas import HERE, ForwardAnswer, NowAnswer, SubGoal
 from tsnav.llm.stages import Backend, make_backend, model_backed, stages_info
 from tsnav.services.planner.config import PlannerConfig
 
@@ -48,9 +48,11 @@ class Planner:
         req = wire.forward_request(msg, self.cfg.max_instruction_words)
 
         def fallback(_error: str) -> ForwardAnswer:
-            from tsnav.services.planner.backends.rules import plan
+            from tsnav.services.planner.backends.rules_forward import split_instruction
 
-            return plan(req.instruction)
+            return ForwardAnswer(
+                tuple(SubGoal(s.text, s.landmarks) for s in split_instruction(req.instruction))
+            )
 
         backend = self.forward_backend
         answer, record = call_stage(

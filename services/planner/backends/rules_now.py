@@ -78,7 +78,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 from tsnav.history import (
+    BEGAN,
     REMEMBERED_RE,
+    STAYED,
     Step,
     doorways_passed,
     last_step,
@@ -1010,6 +1012,38 @@ def turns_first(text: str) -> bool:
     return bool(_TURN_FIRST_RE.search(without_emphasis(text))) and not turns_at_landmark(text)
 
 
+CARRIED = "the turn goes with the next sub-instruction"
+
+
+def hands_on_turn(text: str, marks: Sequence[str], next_text: str | None) -> bool:
+    """A sub-instruction that is only a turn ("Turn right.") before one that names something ("Go
+    through the doorway into the bedroom."): one step can make the turn and head for it, where a step
+    for each walks twice the way."""
+    direction = direction_of(text)
+    return (
+        not marks
+        and direction is not None
+        and direction.bare
+        and direction.word != "straight"
+        and bool(next_text)
+        and bool(all_landmarks(next_text or "", ()))
+        and not is_description(next_text or "")
+    )
+
+
+def with_carried_turn(text: str, history: Sequence[str]) -> str:
+    """``text`` with the turn the sub-instruction before handed on to it ("Turn right, then go through
+    the doorway into the bedroom."), read from the stayed line just before this one began."""
+    opened = next((i for i in range(len(history) - 1, -1, -1) if history[i].startswith(BEGAN)), None)
+    if not opened or not history[opened - 1].startswith(STAYED):
+        return text
+    found = re.search(r"For '(.*)' " + re.escape(CARRIED), history[opened - 1])
+    if found is None:
+        return text
+    rest = re.sub(r"^(?:and then|and|then)\b,?\s*", "", text.strip(), flags=re.IGNORECASE)
+    return f"{found.group(1).rstrip(' .,;')}, then {rest[:1].lower()}{rest[1:]}"
+
+
 def turns_at_landmark(text: str) -> bool:
     """The turn is to be made at a landmark, not at once: "turn right at the lamp", "at the lamp, turn
     right", "when you reach the sofa, turn left"."""
@@ -1297,11 +1331,21 @@ def _stop_ahead(request: NowRequest, similarity: Similarity) -> str | None:
 
 
 def _next_evidence(cands: Sequence[Candidate], text: str, similarity: Similarity) -> list[_Score]:
-    """How well each candidate shows what ``text`` (the next sub-instruction) names: its things and rooms,
-    no direction (a turn is made where that sub-instruction begins, not before)."""
-    enter, leave, mention, things = sort_marks(text, all_landmarks(text, ()))
-    arrive = destinations(text, enter)
-    return [_score(c, things, enter, leave, mention, None, 0.0, similarity, False, (), arrive) for c in cands]
+    """How well each candidate shows what ``text`` (the next sub-instruction) names: a thing in view or
+    a doorway into a room it names. No direction (a turn is made where that sub-instruction begins), no
+    "other" room (the one in sight is not it), and nothing for a way back to where the agent has been."""
+    enter, _, mention, things = sort_marks(text, all_landmarks(text, ()))
+    rooms = [m for m in (*enter, *mention) if not names_another(m)]
+    out = []
+    for c in cands:
+        s = _Score(reasons=[])
+        if not visits(c.description.lower()):
+            seen = _score(c, things, [], [], [], None, 0.0, similarity, False, (), ())
+            s.add(seen.evidence, seen.because)
+            if any(same_room(m, c.leads_to, similarity) for m in rooms):
+                s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
+        out.append(s)
+    return out
 
 
 def _room_kinds(phrase: str) -> frozenset[str]:
@@ -1410,6 +1454,17 @@ def _goes_on(c: Candidate, came: Step | None) -> bool:
     )
 
 
+def _ways_keeping_line(direction: Direction, cands: Sequence[Candidate]) -> list[int]:
+    """The ways that keep the line while a turn waits for its way; not one a backtrack abandoned, nor one
+    found blocked."""
+    return [
+        i
+        for i, c in enumerate(cands)
+        if _keeps_line(direction, c)
+        and not (tries(c.description.lower()) or BLOCKED in c.description.lower())
+    ]
+
+
 def _keeps_line(direction: Direction, c: Candidate) -> bool:
     """A way that goes on while a lone turn waits for its way: near straight on or to the turn's side."""
     return abs(c.heading) <= BARE_TURN_AHEAD or (
@@ -1422,7 +1477,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     cands = request.candidates
     if not cands:
         raise SchemaError("there are no candidates to choose from")
-    text = request.sub_instruction
+    text = with_carried_turn(request.sub_instruction, request.history)
     if is_description(text):
         return NowAnswer(
             thought=f"'{text}' says what the agent should see and asks no move, so it stays.",
@@ -1431,6 +1486,14 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             complete=True,
         )
     marks = all_landmarks(text, request.landmarks)
+    if hands_on_turn(text, marks, request.next_sub_instruction):
+        return NowAnswer(
+            thought=f"For '{text}' {CARRIED} ('{request.next_sub_instruction}'): one step makes the turn "
+            "on the way there, so it stays.",
+            distance_m=0.0,
+            choice=HERE,
+            complete=True,
+        )
     enter, leave, mention, object_marks = sort_marks(text, marks)
     doorway = any(is_structure(m) for m in marks)
     direction = direction_of(text)
@@ -1687,6 +1750,31 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
                         scores[i].add(-ORDINAL_WEIGHT, f"is not on the {ordinal.side}")
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
     lone_turn = direction is not None and direction.bare and direction.word != "straight" and not marks
+    opening = (  # "turn left, then walk past the hall table", the turn not made yet
+        chain is None
+        and direction is not None
+        and direction.word not in ("straight", "around")
+        and turns_first(text)
+    )
+    if (
+        opening
+        and direction is not None
+        and not _bare_turn_made(direction, cands[k])
+        and not scores[k].evidence
+        and len(steps_since_began(request.history)) < BARE_TURN_STEPS
+        and (onward := _ways_keeping_line(direction, cands))
+    ):
+        # no way leads that way and nothing the rest names is in view: the turn is further on, as for a
+        # lone turn, so the agent keeps its line a step before the rest of the sub-instruction leads
+        k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
+        chosen = cands[k]
+        return NowAnswer(
+            thought=f"For '{text}' no way leads {direction.word} from here, so candidate {chosen.index} "
+            f"({chosen.heading_word}, {chosen.distance:.1f} m) keeps the line until one does.",
+            distance_m=DEFAULT_DISTANCE,
+            choice=k,
+            complete=False,
+        )
     if lone_turn and not _bare_turn_made(direction, cands[k]):
         # "turn left" and no way leads left: the turn is further on ("down the hall. Turn left."), so the
         # agent keeps its line for BARE_TURN_STEPS steps, then lets the turn go and the next
@@ -1703,12 +1791,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
                 choice=HERE,
                 complete=True,
             )
-        onward = [  # a way a backtrack abandoned, or found blocked, does not keep the line
-            i
-            for i, c in enumerate(cands)
-            if _keeps_line(direction, c)
-            and not (tries(c.description.lower()) or BLOCKED in c.description.lower())
-        ]
+        onward = _ways_keeping_line(direction, cands)
         if onward:
             k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
             chosen = cands[k]

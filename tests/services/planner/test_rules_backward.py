@@ -384,3 +384,14 @@ def test_a_turn_at_a_landmark_look_now_let_go_is_not_searched_again() -> None:
     ans = judge([], "Turn left at the piano.", ["piano"], walks)
     assert ans.decision == "continue" and "never seen" in ans.reasoning
     assert judge([], "Turn left at the piano.", ["piano"], walks[:-1]).decision == "look_around"
+
+
+def test_a_lone_turn_handed_on_without_a_step_of_its_own_continues() -> None:
+    earlier = [
+        ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 0.0, (), sub_goal=0),
+        ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 0.0, (), sub_goal=0),
+    ]
+    ans = judge(["Go down the hall."], "Turn left.", [], earlier)
+    assert ans.decision == "continue"  # look now handed the turn on: the next sub-goal's step makes it
+    wrong = [*earlier, ReplayStep("2.0 m right in the hallway", "hallway", 2.0, 90.0, (), sub_goal=1)]
+    assert judge(["Go down the hall."], "Turn left.", [], wrong).decision != "continue"  # turned right

@@ -381,18 +381,3 @@ def test_every_name_the_describer_gives_a_thing_is_a_landmark() -> None:
     for category in CATEGORIES:
         name = category.replace("_", " ")
         assert landmarks(f"Walk past the {name}."), name
-
-
-def test_the_plan_joins_a_bare_turn_to_what_follows_it() -> None:
-    from tsnav.services.planner.backends.rules import plan
-
-    subs = plan(
-        "Turn right. And then walk past the sofa. Walk down the hall. Turn left. Turn right. Enter the kitchen."
-    )
-    assert [(s.text, s.landmarks) for s in subs.sub_instructions] == [
-        ("Turn right, then walk past the sofa.", ("sofa",)),
-        ("Walk down the hall.", ("hall",)),
-        ("Turn left.", ()),  # the next is a turn too, which names nothing
-        ("Turn right, then enter the kitchen.", ("kitchen",)),
-    ]
-    assert [s.text for s in plan("Walk to the sofa. Turn left.").sub_instructions][-1] == "Turn left."

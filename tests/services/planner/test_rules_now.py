@@ -975,16 +975,29 @@ def test_a_stop_the_next_sub_instruction_asks_within_reach_ends_this_one_where_i
         cand(0, 30, 2.0, objects=[("navy bed", 10, 1.2)], room="bedroom"),
         cand(1, -60, 1.5, room="bedroom"),
     ]
-    ans = ask("Veer left.", bed, then="Stop in front of the navy bed.")
+    ans = ask("Walk forward.", bed, then="Stop in front of the navy bed.")
     assert ans.choice == HERE and ans.complete and "navy bed" in ans.thought
-    assert ask("Veer left.", bed).choice == 1  # nothing said of a stop: the veer is made
+    assert ask("Walk forward.", bed).choice == 0  # nothing said of a stop: the walk is made
     far = [
         cand(0, 30, 2.0, objects=[("navy bed", 10, 4.0)], room="bedroom"),
         cand(1, -60, 1.5, room="bedroom"),
     ]
-    assert ask("Veer left.", far, then="Stop in front of the navy bed.").choice == 1
+    assert ask("Walk forward.", far, then="Stop in front of the navy bed.").choice == 0
     # a stop in another room is not where the agent stands, whatever looks alike
-    assert ask("Veer left.", bed, then="Go into the bathroom and stop at the navy bed.").choice != HERE
+    assert ask("Walk forward.", bed, then="Go into the bathroom and stop at the navy bed.").choice != HERE
+
+
+def test_a_bare_turn_goes_with_the_next_sub_instruction_that_names_something() -> None:
+    cands = [cand(0, 0, 2.0), cand(1, 90, 2.0)]
+    into = "Go through the doorway into the bedroom."
+    handed = ask("Turn right.", cands, then=into)
+    assert handed.choice == HERE and handed.complete  # no step of its own
+    assert ask("Turn right.", cands, then="Turn left.").choice == 1  # the next names nothing: turn now
+    assert ask("Turn right.", cands).choice == 1
+    history = [f"{BEGAN} 1: 'Turn right.'", f"stayed at step 1: {handed.thought}", f"{BEGAN} 2: '{into}'"]
+    carried = ask(into, cands, history=history)
+    assert carried.choice == 1 and "Turn right, then go through" in carried.thought
+    assert ask(into, cands).choice == 0  # no turn handed on: straight on
 
 
 def test_what_the_next_sub_instruction_names_leads_when_nothing_answers_this_one() -> None:
@@ -996,3 +1009,19 @@ def test_what_the_next_sub_instruction_names_leads_when_nothing_answers_this_one
     assert ask(text, cands).choice == 0  # the longest free way
     ans = ask(text, cands, then="Stop at the green painting.")
     assert ans.choice == 1 and "next sub-instruction" in ans.thought
+
+
+def test_an_opening_turn_with_no_way_that_way_keeps_the_line_a_step_as_a_lone_turn_does() -> None:
+    text = "Make a left turn, then enter the bedroom through the doorway."
+    cands = [cand(0, 10, 2.0), cand(1, 120, 2.5), cand(2, 170, 3.0)]
+    began = f"{BEGAN} 2: '{text}'"
+    first = ask(text, cands, history=[began])
+    assert first.choice == 0 and not first.complete and "keeps the line" in first.thought
+    walked = [began, "step 4: turned 10° right and went 2.0 m towards 2.0 m ahead in the hallway"]
+    assert "keeps the line" not in ask(text, cands, history=walked).thought  # then the rest leads
+    # the bedroom's doorway in view leads at once, whichever way it is
+    door = [
+        cand(0, 10, 2.0),
+        cand(1, 120, 2.5, leads_to="bedroom", desc="a doorway into a bedroom 2.0 m right"),
+    ]
+    assert ask(text, door, history=[began]).choice == 1
