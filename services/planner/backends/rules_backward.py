@@ -401,11 +401,11 @@ def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_s
         near = 2 if d is not None and d <= 1.5 else 1
         return answer("continue", 6 + near + bonus, f"The {targets[-1]} shows in the last steps (step {i}).")
     if not targets and direction is not None:
-        if not mine and direction.bare and direction.word != "straight":
-            # look now took no step for a lone turn: it handed the turn on to the next sub-goal, whose
+        if not mine and (direction.bare or direction.word == "straight"):
+            # look now took no step for a lone turn or way on: it handed it on to the next sub-goal, whose
             # first step makes it on the way (`rules_now.hands_on_turn`)
             return answer(
-                "continue", 6 + bonus, f"No step of its own: the {direction.word} turn goes with the next."
+                "continue", 6 + bonus, "No step of its own: it goes with the next sub-goal's first step."
             )
         made = _turns(recent)
         if direction.target == math.pi and any(abs(t) >= 135 for t in made):

@@ -1012,19 +1012,19 @@ def turns_first(text: str) -> bool:
     return bool(_TURN_FIRST_RE.search(without_emphasis(text))) and not turns_at_landmark(text)
 
 
-CARRIED = "the turn goes with the next sub-instruction"
+CARRIED = "goes with the next sub-instruction"
 
 
 def hands_on_turn(text: str, marks: Sequence[str], next_text: str | None) -> bool:
-    """A sub-instruction that is only a turn ("Turn right.") before one that names something ("Go
-    through the doorway into the bedroom."): one step can make the turn and head for it, where a step
-    for each walks twice the way."""
+    """A sub-instruction that is only a turn or a way on ("Turn right.", "Head straight ahead.") before one
+    that names something ("Go through the doorway into the bedroom."): one step can make the turn and
+    head for it, where a step for each walks twice the way."""
     direction = direction_of(text)
     return (
         not marks
         and direction is not None
-        and direction.bare
-        and direction.word != "straight"
+        and (direction.bare or direction.word == "straight")
+        and distance_asked(text) is None  # "walk ahead about three metres" is a walk of its own
         and bool(next_text)
         and bool(all_landmarks(next_text or "", ()))
         and not is_description(next_text or "")
@@ -1037,7 +1037,7 @@ def with_carried_turn(text: str, history: Sequence[str]) -> str:
     opened = next((i for i in range(len(history) - 1, -1, -1) if history[i].startswith(BEGAN)), None)
     if not opened or not history[opened - 1].startswith(STAYED):
         return text
-    found = re.search(r"For '(.*)' " + re.escape(CARRIED), history[opened - 1])
+    found = re.search(r"For '(.*)' this " + re.escape(CARRIED), history[opened - 1])
     if found is None:
         return text
     rest = re.sub(r"^(?:and then|and|then)\b,?\s*", "", text.strip(), flags=re.IGNORECASE)
@@ -1488,8 +1488,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     marks = all_landmarks(text, request.landmarks)
     if hands_on_turn(text, marks, request.next_sub_instruction):
         return NowAnswer(
-            thought=f"For '{text}' {CARRIED} ('{request.next_sub_instruction}'): one step makes the turn "
-            "on the way there, so it stays.",
+            thought=f"For '{text}' this {CARRIED} ('{request.next_sub_instruction}'): one step makes it on "
+            "the way there, so it stays.",
             distance_m=0.0,
             choice=HERE,
             complete=True,

@@ -971,20 +971,21 @@ def test_a_turn_that_opens_a_sub_instruction_is_made_before_its_landmark() -> No
 
 
 def test_a_stop_the_next_sub_instruction_asks_within_reach_ends_this_one_where_it_stands() -> None:
+    passing = "Go past the TV cabinet, keeping it on your right."
     bed = [
         cand(0, 30, 2.0, objects=[("navy bed", 10, 1.2)], room="bedroom"),
         cand(1, -60, 1.5, room="bedroom"),
     ]
-    ans = ask("Walk forward.", bed, then="Stop in front of the navy bed.")
+    ans = ask(passing, bed, then="Stop in front of the navy bed.")
     assert ans.choice == HERE and ans.complete and "navy bed" in ans.thought
-    assert ask("Walk forward.", bed).choice == 0  # nothing said of a stop: the walk is made
+    assert ask(passing, bed).choice == 0  # nothing said of a stop: the walk is made
     far = [
         cand(0, 30, 2.0, objects=[("navy bed", 10, 4.0)], room="bedroom"),
         cand(1, -60, 1.5, room="bedroom"),
     ]
-    assert ask("Walk forward.", far, then="Stop in front of the navy bed.").choice == 0
+    assert ask(passing, far, then="Stop in front of the navy bed.").choice == 0
     # a stop in another room is not where the agent stands, whatever looks alike
-    assert ask("Walk forward.", bed, then="Go into the bathroom and stop at the navy bed.").choice != HERE
+    assert ask(passing, bed, then="Go into the bathroom and stop at the navy bed.").choice != HERE
 
 
 def test_a_bare_turn_goes_with_the_next_sub_instruction_that_names_something() -> None:
@@ -994,6 +995,8 @@ def test_a_bare_turn_goes_with_the_next_sub_instruction_that_names_something() -
     assert handed.choice == HERE and handed.complete  # no step of its own
     assert ask("Turn right.", cands, then="Turn left.").choice == 1  # the next names nothing: turn now
     assert ask("Turn right.", cands).choice == 1
+    assert ask("Head straight ahead.", cands, then=into).choice == HERE  # a way on goes with it too
+    assert ask("Walk ahead about three metres.", cands, then=into).choice == 0  # a walk of its own
     history = [f"{BEGAN} 1: 'Turn right.'", f"stayed at step 1: {handed.thought}", f"{BEGAN} 2: '{into}'"]
     carried = ask(into, cands, history=history)
     assert carried.choice == 1 and "Turn right, then go through" in carried.thought
