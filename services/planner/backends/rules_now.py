@@ -50,6 +50,13 @@ room the route last named (or it named none): a doorway out loses ``STAY_IN_ROOM
 blocked is never the turn that is due, and a stop landmark along one within ``BLOCKED_AT_RADIUS`` is as
 near as the agent can get: it stands there.
 
+The next sub-instruction (``NowRequest.next_sub_instruction``, which the MLLM's prompt shows too) lets
+one step serve two sub-goals, as long instructions need (about a metre of path per sub-instruction
+against a 1.5–3 m step): a bare turn or way on before one that names something is handed on to it
+(``hands_on_turn``, ``with_carried_turn``); a stop it asks at a thing already within ``AT_RADIUS`` ends
+this sub-goal where the agent stands (``_stop_ahead``); and when nothing in view answers this one, what
+the next names counts at ``LOOKAHEAD_FACTOR`` (``_next_evidence``).
+
 A description ("the TV stand will be in front of you", ``is_description``) asks no move: ``HERE``. A
 thing to walk by that is nowhere in view ("pass the bookshelf", ``walks_by``) is walked on by: the step
 completes the sub-goal.
@@ -1507,8 +1514,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     here = cands[0].room
     ahead = _stop_ahead(request, similarity)
     if ahead is not None and not stop_like and all(same_room(m, here, similarity) for m in enter):
-        # "veer left. Stop in front of the bed.", the bed within reach already: a step for the veer would
-        # only walk away from where the route ends
+        # "pass the TV cabinet. Stop in front of the bed.", the bed within reach already: a step for the
+        # pass would only walk away from where the route ends
         return NowAnswer(
             thought=f"For '{text}' the next sub-instruction stops at the {ahead}, within {AT_RADIUS:.0f} m "
             "already, so it stays.",
@@ -1691,13 +1698,13 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     if request.next_sub_instruction and not any(sc.evidence for sc in scores):
         # nothing in view answers this sub-instruction: what the next one names is the likelier way on
         # than the longest free one ("go through the door into the bedroom. Stop at the orange bed.")
-        for sc, ahead in zip(
+        for sc, then in zip(
             scores, _next_evidence(cands, request.next_sub_instruction, similarity), strict=True
         ):
-            if ahead.evidence:
+            if then.evidence:
                 sc.add(
-                    LOOKAHEAD_FACTOR * ahead.evidence,
-                    f"{ahead.because}, which the next sub-instruction names",
+                    LOOKAHEAD_FACTOR * then.evidence,
+                    f"{then.because}, which the next sub-instruction names",
                 )
     if (
         stop_like
