@@ -1472,6 +1472,21 @@ def _ways_keeping_line(direction: Direction, cands: Sequence[Candidate]) -> list
     ]
 
 
+def _keep_line(
+    text: str, direction: Direction, cands: Sequence[Candidate], scores: Sequence[_Score], onward: list[int]
+) -> NowAnswer:
+    """The best of the ways that keep the line, while the asked turn waits for a way that makes it."""
+    k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
+    chosen = cands[k]
+    return NowAnswer(
+        thought=f"For '{text}' no way leads {direction.word} from here, so candidate {chosen.index} "
+        f"({chosen.heading_word}, {chosen.distance:.1f} m) keeps the line until one does.",
+        distance_m=DEFAULT_DISTANCE,
+        choice=k,
+        complete=False,
+    )
+
+
 def _keeps_line(direction: Direction, c: Candidate) -> bool:
     """A way that goes on while a lone turn waits for its way: near straight on or to the turn's side."""
     return abs(c.heading) <= BARE_TURN_AHEAD or (
@@ -1773,15 +1788,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     ):
         # no way leads that way and nothing the rest names is in view: the turn is further on, as for a
         # lone turn, so the agent keeps its line a step before the rest of the sub-instruction leads
-        k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
-        chosen = cands[k]
-        return NowAnswer(
-            thought=f"For '{text}' no way leads {direction.word} from here, so candidate {chosen.index} "
-            f"({chosen.heading_word}, {chosen.distance:.1f} m) keeps the line until one does.",
-            distance_m=DEFAULT_DISTANCE,
-            choice=k,
-            complete=False,
-        )
+        return _keep_line(text, direction, cands, scores, onward)
     if lone_turn and not _bare_turn_made(direction, cands[k]):
         # "turn left" and no way leads left: the turn is further on ("down the hall. Turn left."), so the
         # agent keeps its line for BARE_TURN_STEPS steps, then lets the turn go and the next
@@ -1800,15 +1807,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             )
         onward = _ways_keeping_line(direction, cands)
         if onward:
-            k = max(onward, key=lambda i: (round(scores[i].total, 9), -i))
-            chosen = cands[k]
-            return NowAnswer(
-                thought=f"For '{text}' no way leads {direction.word} from here, so candidate {chosen.index} "
-                f"({chosen.heading_word}, {chosen.distance:.1f} m) keeps the line until one does.",
-                distance_m=DEFAULT_DISTANCE,
-                choice=k,
-                complete=False,
-            )
+            return _keep_line(text, direction, cands, scores, onward)
     chosen, s = cands[k], scores[k]
 
     if s.landmark is not None and s.landmark_distance is not None and s.is_goal:
