@@ -1022,19 +1022,20 @@ def turns_first(text: str) -> bool:
 CARRIED = "goes with the next sub-instruction"
 
 
-def hands_on_turn(text: str, marks: Sequence[str], next_text: str | None) -> bool:
+def hands_on_turn(
+    text: str, marks: Sequence[str], direction: Direction | None, next_text: str | None
+) -> bool:
     """A sub-instruction that is only a turn or a way on ("Turn right.", "Head straight ahead.") before one
     that names something ("Go through the doorway into the bedroom."): one step can make the turn and
     head for it, where a step for each walks twice the way."""
-    direction = direction_of(text)
     return (
         not marks
         and direction is not None
         and (direction.bare or direction.word == "straight")
         and distance_asked(text) is None  # "walk ahead about three metres" is a walk of its own
-        and bool(next_text)
-        and bool(all_landmarks(next_text or "", ()))
-        and not is_description(next_text or "")
+        and next_text is not None
+        and bool(read_sub_instruction(next_text).marks)
+        and not is_description(next_text)
     )
 
 
@@ -1319,30 +1320,54 @@ def _score(
     return s
 
 
+def asks_stop(text: str, marks: Iterable[str]) -> bool:
+    """Whether the text asks to stop or reach something; a word of a landmark's name is no stop
+    ("standing lamp")."""
+    words = set(tokens(text)) - {w for m in marks for w in tokens(m)}
+    return bool(words & (STOP_WORDS | REACH_WORDS)) or bool(_STOP_PHRASE_RE.search(text.lower()))
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What a sub-instruction names, as ``sort_marks`` sorts it, and whether it asks a stop."""
+
+    marks: tuple[str, ...]
+    enter: tuple[str, ...]
+    leave: tuple[str, ...]
+    mention: tuple[str, ...]
+    things: tuple[str, ...]
+    stop: bool
+
+
+@lru_cache(maxsize=1024)
+def read_sub_instruction(text: str) -> Reading:
+    """The reading of a sub-instruction from its text alone; the next one is read at every step of the
+    current one, so it is read once."""
+    marks = all_landmarks(text, ())
+    enter, leave, mention, things = sort_marks(text, marks)
+    return Reading(
+        tuple(marks), tuple(enter), tuple(leave), tuple(mention), tuple(things), asks_stop(text, marks)
+    )
+
+
 def _stop_ahead(request: NowRequest, similarity: Similarity) -> str | None:
     """The thing the next sub-instruction stops at, when it is within AT_RADIUS of the agent already."""
-    text = request.next_sub_instruction
-    if not text:
+    if not request.next_sub_instruction:
         return None
-    marks = all_landmarks(text, ())
-    enter, _, _, things = sort_marks(text, marks)
-    words = set(tokens(text)) - {w for m in marks for w in tokens(m)}
-    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or bool(_STOP_PHRASE_RE.search(text.lower()))
-    if (
-        not stop_like
-        or not things
-        or any(not same_room(m, request.candidates[0].room, similarity) for m in enter)
-    ):
+    nxt = read_sub_instruction(request.next_sub_instruction)
+    here = request.candidates[0].room
+    if not nxt.stop or not nxt.things or any(not same_room(m, here, similarity) for m in nxt.enter):
         return None
-    return _standing_at(request.candidates, things, similarity, last_step(request.history))
+    return _standing_at(request.candidates, list(nxt.things), similarity, last_step(request.history))
 
 
 def _next_evidence(cands: Sequence[Candidate], text: str, similarity: Similarity) -> list[_Score]:
     """How well each candidate shows what ``text`` (the next sub-instruction) names: a thing in view or
     a doorway into a room it names. No direction (a turn is made where that sub-instruction begins), no
     "other" room (the one in sight is not it), and nothing for a way back to where the agent has been."""
-    enter, _, mention, things = sort_marks(text, all_landmarks(text, ()))
-    rooms = [m for m in (*enter, *mention) if not names_another(m)]
+    nxt = read_sub_instruction(text)
+    things = list(nxt.things)
+    rooms = [m for m in (*nxt.enter, *nxt.mention) if not names_another(m)]
     out = []
     for c in cands:
         s = _Score(reasons=[])
@@ -1508,7 +1533,8 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             complete=True,
         )
     marks = all_landmarks(text, request.landmarks)
-    if hands_on_turn(text, marks, request.next_sub_instruction):
+    direction = direction_of(text)
+    if hands_on_turn(text, marks, direction, request.next_sub_instruction):
         return NowAnswer(
             thought=f"For '{text}' this {CARRIED} ('{request.next_sub_instruction}'): one step makes it on "
             "the way there, so it stays.",
@@ -1518,11 +1544,9 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         )
     enter, leave, mention, object_marks = sort_marks(text, marks)
     doorway = any(is_structure(m) for m in marks)
-    direction = direction_of(text)
     went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
     back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
-    words = set(tokens(text)) - {w for m in marks for w in tokens(m)}  # "standing lamp" is no stop
-    stop_like = bool(words & (STOP_WORDS | REACH_WORDS)) or bool(_STOP_PHRASE_RE.search(text.lower()))
+    stop_like = asks_stop(text, marks)
     if stop_like and enter and object_marks and room_after(text, enter[-1], object_marks[-1]):
         stop_like = False  # "past the fridge until you reach the dining area": the room ends it
     at = _standing_at(cands, object_marks, similarity, last_step(request.history))
@@ -1598,6 +1622,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
             complete=True,
         )
     chain = turn_chain(direction, turns_since_began(request.history), text)
+    opens_with_turn = chain is None and turns_first(text)  # "turn left, then walk past the hall table"
     last_turn = chain is None or chain[1]
     if chain is not None:
         direction = chain[0]
@@ -1637,7 +1662,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         and direction is not None
         and not direction.side
         and direction.word != "straight"
-        and not (chain is None and turns_first(text))
+        and not opens_with_turn
     ):
         # "turn left at the painting", the painting within reach: the turn is what is left to do
         # (not "pass the lamp on your left": that names a side, and walking on past it does it);
@@ -1772,15 +1797,10 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
                         scores[i].add(-ORDINAL_WEIGHT, f"is not on the {ordinal.side}")
     k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
     lone_turn = direction is not None and direction.bare and direction.word != "straight" and not marks
-    opening = (  # "turn left, then walk past the hall table", the turn not made yet
-        chain is None
-        and direction is not None
-        and direction.word not in ("straight", "around")
-        and turns_first(text)
-    )
     if (
-        opening
+        opens_with_turn
         and direction is not None
+        and direction.word not in ("straight", "around")  # the turn not made yet
         and not _bare_turn_made(direction, cands[k])
         and not scores[k].evidence
         and len(steps_since_began(request.history)) < BARE_TURN_STEPS
