@@ -75,6 +75,7 @@ FIT_HOUSES = tuple(range(1000, 1036))
 # train split's 36 houses alone the room-type head learnt the houses (0.98 of their panoramas' rooms
 # right, 0.92 on held-out train houses), so it is fitted on these too; no evaluation house is among them
 EXTRA_HOUSES = tuple(range(5000, 5120))
+EXTRA_CHUNK = 120  # extra houses are rendered (and cached) this many at a time, so more add to the cache
 HELDOUT_HOUSES = tuple(range(1036, 1040))
 VAL_SEEN_HOUSES = tuple(range(1000, 1020))  # val_seen reuses train houses (docs/DATASET.md)
 # the two deepest stages and the first decoder were 64, 96 and 64 wide: widening them (417,885 ->
@@ -592,6 +593,29 @@ def describe_pixels(
 # ------------------------------------------------------------------------------------ train, evaluate
 
 
+def check_extra_houses(houses: Sequence[int]) -> None:
+    """Refuse extra fitting houses that a split uses: the train houses are fitted anyway, and the
+    evaluation splits' houses must stay unseen (val_seen and rxr_val_seen reuse train houses)."""
+    from tsnav.dataset.build import SPLIT_SPECS
+
+    for name, spec in SPLIT_SPECS.items():
+        clash = sorted(set(houses) & set(spec.houses))
+        if clash:
+            raise ValueError(f"extra houses {clash[:5]} belong to the {name} split; pick seeds no split uses")
+
+
+def parse_houses(text: str) -> tuple[int, ...]:
+    """'5000-5239' or '5000' -> the house seeds."""
+    first, dash, last = text.partition("-")
+    try:
+        lo, hi = int(first), int(last if dash else first)
+    except ValueError:
+        raise ValueError(f"houses must be a seed or a range like 5000-5239, got {text!r}") from None
+    if hi < lo:
+        raise ValueError(f"empty house range {text!r}")
+    return tuple(range(lo, hi + 1))
+
+
 def train_segmenter(
     out_dir: str | Path | None = None,
     epochs: int | None = None,
@@ -610,6 +634,7 @@ def train_segmenter(
     """Render (or load cached) views of the train houses and the extra generated houses, fit (from the
     weights at `init` when given: the same data, more epochs), measure on held-out train houses, save the
     weights and card.json in out_dir."""
+    check_extra_houses(extra_houses)  # before any rendering
     torch.set_num_threads(max(int(threads), 1))
     cfg = {**DEFAULT_CONFIG, **(config or {})}
     lr = DEFAULT_LR if lr is None else float(lr)
@@ -630,8 +655,9 @@ def train_segmenter(
 
     size = int(cfg["input_size"])
     parts = [render_dataset(fit_houses, per_house, size, progress=rendered, cache=cache)]
-    if extra_houses:
-        parts.append(render_dataset(extra_houses, per_house, size, progress=rendered, cache=cache))
+    for k in range(0, len(extra_houses), EXTRA_CHUNK):
+        chunk = extra_houses[k : k + EXTRA_CHUNK]
+        parts.append(render_dataset(chunk, per_house, size, progress=rendered, cache=cache))
     tr = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     ho = render_dataset(heldout_houses, per_house, size, progress=rendered, cache=cache)
     t_data = time.time() - t0
@@ -649,6 +675,11 @@ def train_segmenter(
         + (f" --epochs {epochs}" if epochs != DEFAULT_EPOCHS else "")
         + (f" --per-house {per_house}" if per_house != DEFAULT_PER_HOUSE else "")
         + (f" --threads {threads}" if threads != 1 else "")
+        + (
+            f" --extra-houses {min(extra_houses)}-{max(extra_houses)}"
+            if tuple(extra_houses) != EXTRA_HOUSES
+            else ""
+        )
         + (
             f" --init {init} --lr {lr:g}"
             if init is not None
@@ -834,6 +865,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--init", default=None, help="go on fitting these weights (same data, more epochs)")
     ap.add_argument("--lr", type=float, default=None, help=f"peak learning rate (default {DEFAULT_LR:g})")
     ap.add_argument("--out", default=None, help="output folder (default: the package's segmenter_weights/)")
+    ap.add_argument(
+        "--extra-houses",
+        default=None,
+        help="generated houses to fit on too, e.g. 5000-5239 (default 5000-5119)",
+    )
     ap.add_argument("--record", action="store_true", help="store the val_seen metrics in card.json")
     args = ap.parse_args(argv)
     if not (args.train or args.evaluate_val_seen):
@@ -849,6 +885,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=lambda m: print(m, flush=True),
             init=args.init,
             lr=args.lr,
+            extra_houses=parse_houses(args.extra_houses) if args.extra_houses else EXTRA_HOUSES,
         )
     if args.evaluate_val_seen:
         res = evaluate_segmenter(VAL_SEEN_HOUSES, 5, out / WEIGHTS_FILE, progress=print)

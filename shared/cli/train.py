@@ -80,6 +80,12 @@ def segmenter(
         None, "--init", help="Go on fitting these weights (segmenter.pt) instead of starting afresh."
     ),
     lr: float | None = typer.Option(None, "--lr", help="Peak learning rate (default: the recipe's, 3e-3)."),
+    extra_houses: str | None = typer.Option(
+        None,
+        "--extra-houses",
+        help="Generated houses fitted on besides the train houses, a seed range (default 5000-5119); "
+        "none may be an evaluation house.",
+    ),
 ) -> None:
     """Render RGB-D panoramas with their segmentation in the train houses and train the segmenter
     describer's per-pixel model (classes, room type, same room, colour).
@@ -91,8 +97,18 @@ def segmenter(
 
     Example: [bold]tsnav train segmenter --out-dir runs/segmenter[/]
     """
-    from tsnav.services.perception.segmenter import train_segmenter
+    from tsnav.services.perception.segmenter import (
+        EXTRA_HOUSES,
+        check_extra_houses,
+        parse_houses,
+        train_segmenter,
+    )
 
+    try:
+        extra = parse_houses(extra_houses) if extra_houses else EXTRA_HOUSES
+        check_extra_houses(extra)
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--extra-houses") from None
     with console.status("training") as status:
         card = train_segmenter(
             out_dir,
@@ -102,5 +118,6 @@ def segmenter(
             progress=lambda msg: status.update(str(msg)),
             init=init,
             lr=lr,
+            extra_houses=extra,
         )
     console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})

@@ -111,6 +111,20 @@ def test_no_house_the_segmenter_is_fitted_on_is_an_evaluation_house():
         assert not set(S.EXTRA_HOUSES) & set(spec.houses), split
 
 
+def test_extra_houses_are_a_seed_range_and_never_an_evaluation_house():
+    assert S.parse_houses("5000-5239") == tuple(range(5000, 5240)) and S.parse_houses("5001") == (5001,)
+    for bad in ("5239-5000", "five", "5000-"):
+        with pytest.raises(ValueError, match="range"):
+            S.parse_houses(bad)
+    S.check_extra_houses(range(5000, 5240))
+    with pytest.raises(ValueError, match="train"):
+        S.check_extra_houses([1036])  # a held-out train house stays held out
+    with pytest.raises(ValueError, match="val_unseen"):
+        S.check_extra_houses([5000, 2003])
+    with pytest.raises(ValueError, match="test"):
+        S.train_segmenter(extra_houses=(3001,), cache=False)  # refused before anything renders
+
+
 def test_iou_table_on_a_hand_worked_case():
     truth = np.array([0, 0, 1, 1, 2])
     pred = np.array([0, 1, 1, 1, 0])

@@ -125,3 +125,11 @@ def test_bench_fabric_reports_its_three_figures(tmp_path):
         result["panorama"]["ms_through_sim_service"] > 0 and result["protocol"]["payload_bytes"] > 1_000_000
     )
     assert result["tap"]["ms_step_alone"] > 0
+
+
+def test_train_segmenter_refuses_evaluation_houses_before_rendering(tmp_path):
+    out = tsnav("train", "segmenter", "--extra-houses", "2000-2001", "--out-dir", str(tmp_path))
+    assert out.returncode != 0 and "val_unseen" in out.stdout + out.stderr
+    bad = tsnav("train", "segmenter", "--extra-houses", "many", "--out-dir", str(tmp_path))
+    assert bad.returncode == 2 and "--extra-houses" in bad.stdout + bad.stderr
+    assert not any(tmp_path.iterdir())
