@@ -4,7 +4,8 @@ Renders panoramas at nav-graph nodes of the given houses (by default the train h
 model is fitted on, 1036-1039), describes the 12 view-centre directions of each with both describers,
 and scores the segmenter against `semantic` (the reference, since it reads the simulator's labels):
 the agent's room, the room a direction leads into (accuracy, recall and precision of named doorways),
-and the object categories named (recall, precision, F1; colour words ignored).
+and the object categories named (recall, precision, F1; colour words ignored), and the same for objects
+within 2 m alone, the ones a stop rests on (a counterpart may lie up to 1 m further off).
 
     MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 15
     MUJOCO_GL=egl python scripts/describer_agreement.py --weights runs/seg2/segmenter.pt
@@ -32,10 +33,27 @@ def category(name: str) -> str:
     return rest if rest and first in S.COLOUR_WORDS else name
 
 
+NEAR = 2.0  # metres: objects this close decide a stop ("the bed is within 2 m")
+SLACK = 1.0  # metres a near object's counterpart may lie further off and still count
+
+
+def _near_hits(objects: list[SeenObject], others: list[SeenObject]) -> tuple[int, int]:
+    """(objects within NEAR, those with a same-category counterpart within NEAR + SLACK)."""
+    near = [o for o in objects if o.distance <= NEAR]
+    kinds = {category(o.name) for o in others if o.distance <= NEAR + SLACK}
+    return len(near), sum(category(o.name) in kinds for o in near)
+
+
 def agreement(pairs: Iterable[tuple[Described, Described]]) -> dict[str, float]:
     """Scores of (reference, candidate) descriptions of the same directions."""
     n = Counter()
     for (_, ref_seen, ref_here, ref_leads), (_, seen, here, leads) in pairs:
+        for key, (count, hit) in (
+            ("near", _near_hits(seen, ref_seen)),
+            ("near_ref", _near_hits(ref_seen, seen)),
+        ):
+            n[key] += count
+            n[key + "_hit"] += hit
         n["directions"] += 1
         n["here"] += ref_here == here
         n["leads"] += ref_leads == leads
@@ -57,6 +75,8 @@ def agreement(pairs: Iterable[tuple[Described, Described]]) -> dict[str, float]:
         "object_recall": recall,
         "object_precision": precision,
         "object_f1": 2 * recall * precision / max(recall + precision, 1e-9),
+        "near_object_recall": n["near_ref_hit"] / max(n["near_ref"], 1),
+        "near_object_precision": n["near_hit"] / max(n["near"], 1),
     }
 
 

@@ -42,6 +42,12 @@ def test_scores_on_hand_made_descriptions(script):
     assert s["doorway_recall"] == 0.0 and s["doorway_precision"] == 0.0
     assert s["object_recall"] == pytest.approx(2 / 3) and s["object_precision"] == pytest.approx(2 / 3)
     assert s["object_f1"] == pytest.approx(2 / 3)
+    assert s["near_object_recall"] == pytest.approx(2 / 3) and s["near_object_precision"] == pytest.approx(
+        2 / 3
+    )
+    far = [(("", [SeenObject(0, "bed", 0.0, 5.0)], None, None), ("", _seen("bed", "sofa"), None, None))]
+    s = script.agreement(far)  # a bed 5 m off is no counterpart of one named 2 m off; a far one is not near
+    assert s["near_object_precision"] == 0.0 and s["near_object_recall"] == 0.0 and s["object_recall"] == 1.0
     assert script.category("navy bath mat") == "bath mat" and script.category("bed") == "bed"
 
 
@@ -54,4 +60,4 @@ def test_view_centres_are_evenly_spaced_from_ahead(script):
 def test_one_house_end_to_end(script, capsys):
     assert script.main(["--houses", "1036", "--per-house", "1"]) == 0
     out = capsys.readouterr().out
-    assert "directions         12" in out and "object_f1" in out
+    assert "directions         12" in out and "object_f1" in out and "near_object_precision" in out
