@@ -144,7 +144,12 @@ def _join_components(grid: NavGrid, roomy: NavGrid, nodes, doorway, edges, max_e
         try:
             route = roomy.shortest_path(nodes[a], nodes[b])
         except ValueError:  # the stray node is in a tight spot: route it on the full floor
-            route = grid.shortest_path(nodes[a], nodes[b])
+            try:
+                route = grid.shortest_path(nodes[a], nodes[b])
+            except ValueError:  # floor walled off from the rest (no door reaches it): no place to be
+                keep = labels != labels[a]
+                nodes, doorway, edges, forced = _keep_nodes(keep, nodes, doorway, edges, forced)
+                continue
         path = _sparse_chain(grid, route, 0.9 * max_edge)
         chain = [a]
         for k in range(1, len(path) - 1):
@@ -171,6 +176,15 @@ def _join_components(grid: NavGrid, roomy: NavGrid, nodes, doorway, edges, max_e
         forced += [(min(p, q), max(p, q)) for p, q in itertools.pairwise(chain) if p != q]
         edges = np.unique(np.vstack([_link(grid, nodes, max_edge), np.array(forced)]), axis=0)
     return nodes, doorway, edges
+
+
+def _keep_nodes(keep: np.ndarray, nodes, doorway, edges, forced: list[tuple[int, int]]):
+    """The graph without the nodes `keep` leaves out, its edges renumbered."""
+    index = np.cumsum(keep) - 1
+    kept = [e for e in edges.tolist() if keep[e[0]] and keep[e[1]]]
+    edges = index[np.array(kept, dtype=np.int64).reshape(-1, 2)]
+    forced = [(int(index[p]), int(index[q])) for p, q in forced if keep[p] and keep[q]]
+    return nodes[keep], doorway[keep], edges, forced
 
 
 def _sparse_chain(grid: NavGrid, path: np.ndarray, longest: float) -> np.ndarray:

@@ -102,3 +102,22 @@ def test_navgraph_covers_the_floor_and_every_doorway(world, graph):
     assert set(graph.rooms.tolist()) >= {r.id for r in house.rooms}
     # typical neighbours are 1-3 m apart, as R2R's viewpoints are
     assert 1.0 <= np.median(graph.lengths) <= 3.0
+
+
+def test_navgraph_leaves_out_floor_walled_off_from_the_rest():
+    """Generated house 5153 has a pocket of floor no door reaches; a node put there can join nothing,
+    so the graph leaves it out instead of failing (its building raised before)."""
+    from tsnav.services.sim.generator import generate_house
+    from tsnav.services.sim.world import World
+
+    world = World(generate_house(5153))
+    try:
+        graph = build_navgraph(world.house, world.grid, np.random.default_rng([5153, 17]))
+        assert np.isfinite(graph.distances_from(0)).all(), "the graph is not connected"
+        main = world.grid.largest_component()
+        cells = world.grid.spec.cell_of(graph.nodes)
+        assert main[cells[:, 0], cells[:, 1]].all(), "a node stands off the house's main floor"
+        for i, j in graph.edges:
+            assert world.grid.line_of_sight(graph.nodes[i], graph.nodes[j])
+    finally:
+        world.close()
