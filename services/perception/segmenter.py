@@ -209,7 +209,7 @@ def render_dataset(
             return {k: z[k] for k in z.files}
     from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.navgraph import build_navgraph
-    from tsnav.services.sim.world import World
+    from tsnav.services.sim.world import PoseError, World
 
     xs, ys, house_of = [], [], []
     for k, h in enumerate(houses):
@@ -220,9 +220,16 @@ def render_dataset(
         cats = [o.category for o in house.objects]
         cols = [o.colour for o in house.objects]
         types = [r.type for r in house.rooms]
-        for n in rng.permutation(len(graph.nodes))[:per_house]:
+        made = 0
+        for n in rng.permutation(len(graph.nodes)):
+            if made == per_house:
+                break
             xy = graph.nodes[n]
-            world.reset(float(xy[0]), float(xy[1]), float(rng.uniform(0, 2 * math.pi)))
+            try:
+                world.reset(float(xy[0]), float(xy[1]), float(rng.uniform(0, 2 * math.pi)))
+            except PoseError:  # a node the agent's body does not fit at: the next one instead
+                continue
+            made += 1
             pano = world.panorama(segmentation=True)
             views = pano.rgb.shape[0]
             seg = pano.objects.shape[1]

@@ -125,6 +125,23 @@ def test_extra_houses_are_a_seed_range_and_never_an_evaluation_house():
         S.train_segmenter(extra_houses=(3001,), cache=False)  # refused before anything renders
 
 
+def test_rendering_skips_a_node_the_agent_does_not_fit_at(monkeypatch):
+    from tsnav.services.sim.world import PoseError, World
+
+    real, calls = World.reset, []
+
+    def reset(self, x, y, heading):
+        calls.append((x, y))
+        if len(calls) == 1:
+            raise PoseError(f"pose ({x:.2f}, {y:.2f}) collides with the brown console table")
+        return real(self, x, y, heading)
+
+    monkeypatch.setattr(World, "reset", reset)
+    data = S.render_dataset([4], 2, 16, cache=False)
+    assert len(calls) == 3 and len(set(calls)) == 3  # the refused node, then two others
+    assert len(data["x"]) == 2 * S.VIEWS_KEPT and (data["house"] == 4).all()
+
+
 def test_iou_table_on_a_hand_worked_case():
     truth = np.array([0, 0, 1, 1, 2])
     pred = np.array([0, 1, 1, 1, 0])
