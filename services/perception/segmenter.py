@@ -684,7 +684,7 @@ def train_segmenter(
         + (f" --threads {threads}" if threads != 1 else "")
         + (
             f" --extra-houses {min(extra_houses)}-{max(extra_houses)}"
-            if tuple(extra_houses) != EXTRA_HOUSES
+            if extra_houses and tuple(extra_houses) != EXTRA_HOUSES
             else ""
         )
         + (
@@ -881,6 +881,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not (args.train or args.evaluate_val_seen):
         ap.error("nothing to do: give --train and/or --evaluate-val-seen")
+    try:
+        extra = parse_houses(args.extra_houses) if args.extra_houses else EXTRA_HOUSES
+        check_extra_houses(extra)
+    except ValueError as e:
+        ap.error(f"--extra-houses: {e}")
     torch.set_num_threads(max(args.threads, 1))
     out = Path(args.out) if args.out else default_weights_path().parent
     if args.train:
@@ -892,7 +897,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=lambda m: print(m, flush=True),
             init=args.init,
             lr=args.lr,
-            extra_houses=parse_houses(args.extra_houses) if args.extra_houses else EXTRA_HOUSES,
+            extra_houses=extra,
         )
     if args.evaluate_val_seen:
         res = evaluate_segmenter(VAL_SEEN_HOUSES, 5, out / WEIGHTS_FILE, progress=print)
