@@ -115,18 +115,15 @@ def described_pairs(
     return pairs
 
 
-def _houses(text: str) -> list[int]:
-    first, _, last = text.partition("-")
-    return list(range(int(first), int(last or first) + 1))
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--houses", default="1036-1039", help="a house seed or a range, e.g. 1036-1039")
+    ap.add_argument(
+        "--houses", default="1036-1039", type=S.parse_houses, help="a house seed or a range, e.g. 1036-1039"
+    )
     ap.add_argument("--per-house", type=int, default=15, help="panoramas per house")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
     args = ap.parse_args(argv)
-    scores = agreement(described_pairs(_houses(args.houses), args.per_house, args.weights))
+    scores = agreement(described_pairs(args.houses, args.per_house, args.weights))
     for key, value in scores.items():
         print(f"{key:18s} {value:.3f}" if isinstance(value, float) else f"{key:18s} {value}")
     return 0
