@@ -40,3 +40,6 @@ class SimConfig:
     jpeg: bool = _help("send RGB as JPEG per view (for thin links) instead of raw", False)
     jpeg_quality: int = _help("JPEG quality 1-100 when jpeg is on", 90)
     publish_panorama: bool = _help("publish every observed panorama on sim/<worker>/panorama for taps", True)
+    scenes_dir: str = _help(
+        "folder of house files (NAME.json) a reset may name by NAME; empty: seeds and inline houses only", ""
+    )

@@ -21,7 +21,8 @@ from tsnav import protocol
 from tsnav.bus import Service, handle_query
 from tsnav.errors import UserError
 from tsnav.services.sim.config import SimConfig
-from tsnav.services.sim.scenes import default_pose, load_scene
+from tsnav.services.sim.house import House
+from tsnav.services.sim.scenes import default_pose, reset_key, scene_for_reset
 from tsnav.services.sim.world import Action, Pose, World
 
 log = logging.getLogger("tsnav.sim")
@@ -39,6 +40,7 @@ class SimWorker:
         self.index = index
         self.cfg = cfg
         self.world: World | None = None
+        self.scene_key: str | None = None  # what the world was built from: a seed, a name, a house digest
         self.episode_id: str | None = None
         self.on_step = None  # forwarded to each world: publishes poses
         self.last_panorama: dict[str, Any] | None = None
@@ -47,6 +49,7 @@ class SimWorker:
         if self.world is not None:
             self.world.close()
             self.world = None
+            self.scene_key = None
 
     def handle(self, op: str, msg: dict[str, Any]) -> dict[str, Any]:
         if op == "reset":
@@ -71,17 +74,22 @@ class SimWorker:
     def reset(self, msg: dict[str, Any]) -> dict[str, Any]:
         ep = protocol.field(msg, "episode", dict)
         scene = protocol.field(ep, "scene", (int, str))
+        house = protocol.field(ep, "house", dict, None)
         start = protocol.field(ep, "start_position", list, None)
         heading = protocol.field(ep, "start_heading", float, 0.0)
+        if not math.isfinite(heading):
+            raise protocol.ProtocolError(protocol.MALFORMED, "start_heading must be finite radians")
         if start is not None and (
             len(start) != 2 or not all(isinstance(v, int | float) and math.isfinite(v) for v in start)
         ):
             raise protocol.ProtocolError(protocol.MALFORMED, "start_position must be [x, y] in metres")
         try:
-            if self.world is None or str(self.world.house.seed) != str(scene):
-                house = load_scene(scene)
+            key = reset_key(scene, house)
+            if self.world is None or self.scene_key != key:
+                built = scene_for_reset(scene, house, self.cfg.scenes_dir)
                 self.close()
-                self.world = World(house, self.cfg)
+                self.world = self._build(built, key)
+                self.scene_key = key
             self.world.on_step = self.on_step
             if start is None:  # the house's default spot (near the living room's centre), facing +x
                 x, y, _ = default_pose(self.world)
@@ -91,6 +99,16 @@ class SimWorker:
             raise protocol.ProtocolError(protocol.BAD_REQUEST, str(exc)) from exc
         self.episode_id = str(ep.get("episode_id", ""))
         return self.observation(msg)
+
+    def _build(self, house: House, key: str) -> World:
+        """The world for a house; a house sent by a client that MuJoCo cannot compile is the client's
+        error (a seed's house failing is a bug, and stays one)."""
+        try:
+            return World(house, self.cfg)
+        except ValueError as exc:
+            if key.startswith("seed:"):
+                raise
+            raise UserError(f"the house cannot be built: {exc}") from exc
 
     def act(self, msg: dict[str, Any]) -> dict[str, Any]:
         world = self.world

@@ -146,7 +146,11 @@ def _narrate(event: dict[str, Any]) -> None:
 
 def nav(
     instruction: str | None = typer.Argument(None, help="The instruction (omit with --episode)."),
-    scene: str | None = typer.Option(None, "--scene", help="House seed (or house file) for an instruction."),
+    scene: str | None = typer.Option(
+        None,
+        "--scene",
+        help="House seed, or a house file (as `tsnav scene show` writes it) read here and sent to the sim.",
+    ),
     start: str | None = typer.Option(
         None, "--start", help="X,Y,HEADING (m, m, degrees anticlockwise from +x); default: the living room."
     ),
@@ -171,7 +175,7 @@ def nav(
     from tsnav.navigator.episode import FAULTS, score, spec_of
     from tsnav.navigator.loop import EpisodeSpec, Navigator
     from tsnav.navigator.system import system_for_run
-    from tsnav.services.sim.scenes import parse_pose
+    from tsnav.services.sim.scenes import is_seed, load_scene, parse_pose
 
     if (instruction is None) == (episode is None):
         raise UserError("give an instruction with --scene, or --episode SPLIT:ID (not both)")
@@ -184,6 +188,8 @@ def nav(
         if scene is None:
             raise UserError("an instruction needs --scene SEED (a house seed, e.g. 2003)")
         spec = EpisodeSpec(f"nav-{int(time.time())}", scene, None, 0.0, instruction)
+        if not is_seed(scene):  # a house file here: checked here, and sent to the sim as its contents
+            spec = replace(spec, house=load_scene(scene).to_dict())
         if start is not None:
             x, y, h = parse_pose(start)
             spec = replace(spec, start_position=(x, y), start_heading=h)

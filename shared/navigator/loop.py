@@ -107,6 +107,7 @@ class EpisodeSpec:
     start_position: tuple[float, float] | None  # None: the house's default spot
     start_heading: float
     instruction: str
+    house: dict[str, Any] | None = None  # a house file's contents, sent inline (the sim opens no paths)
 
     def reset_map(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -114,6 +115,8 @@ class EpisodeSpec:
             "start_heading": float(self.start_heading),
             "episode_id": self.episode_id,
         }
+        if self.house is not None:
+            out["house"] = self.house
         if self.start_position is not None:
             out["start_position"] = [float(v) for v in self.start_position]
         return out

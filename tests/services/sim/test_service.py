@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -115,6 +116,72 @@ def test_core_reset_without_a_start_uses_the_house_default(worker):
     assert (out["pose"]["x"], out["pose"]["y"]) == pytest.approx((x, y))
 
 
+@pytest.mark.parametrize(
+    "scene",
+    ["/dev/zero", "/proc/self/fd/1", "../../etc/passwd", "house.json", "x" * 5000, "9" * 5000, "no such"],
+)
+def test_core_never_opens_a_path_named_by_a_request(worker, scene, monkeypatch):
+    opened: list[str] = []
+    real_open = open
+    monkeypatch.setattr("builtins.open", lambda f, *a, **k: opened.append(str(f)) or real_open(f, *a, **k))
+    with pytest.raises(protocol.ProtocolError) as err:
+        worker.handle("reset", {"episode": {"scene": scene}, "panorama": False})
+    assert err.value.code == protocol.BAD_REQUEST and "not a seed or a scene name" in err.value.message
+    assert len(err.value.message) < 300 and not opened
+
+
+def test_core_builds_a_house_sent_inline_and_keeps_it_between_resets(worker):
+    house = generate_house(2003).to_dict()
+    house["seed"] = 424242  # not the seed's own house any more: the map is what counts
+    first = worker.handle("reset", {"episode": {"scene": "mine", "house": house}, "panorama": False})
+    world = worker.world
+    again = worker.handle("reset", {"episode": {"scene": "mine", "house": house}, "panorama": False})
+    assert worker.world is world and first["pose"] == again["pose"]
+    assert len(worker.world.house.rooms) == len(house["rooms"])
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda h: h.update(outline={"x0": 0, "y0": 0, "x1": 1e7, "y1": 10}), "not a finite number"),
+        (lambda h: h.update(outline={"x0": 0, "y0": 0, "x1": 500, "y1": 10}), "outline"),
+        (lambda h: h["rooms"][0].update(type="ballroom"), "unknown type"),
+        (lambda h: h["objects"][0].update(category="spaceship"), "unknown category"),
+        (lambda h: h["objects"][0].update(x=float("nan")), "not a finite number"),
+        (lambda h: h.update(objects=h["objects"] * 100), "at most"),
+        (lambda h: h.pop("walls"), "'walls' must be a list"),
+        (lambda h: h["rooms"][0].pop("rect"), "bad or missing field"),
+    ],
+)
+def test_core_refuses_a_bad_inline_house_with_what_is_wrong(worker, change, message):
+    house = generate_house(2003).to_dict()
+    change(house)
+    with pytest.raises(protocol.ProtocolError) as err:
+        worker.handle("reset", {"episode": {"scene": "x", "house": house}, "panorama": False})
+    assert err.value.code == protocol.BAD_REQUEST and message in err.value.message
+
+
+def test_core_finds_a_named_scene_only_in_its_scenes_folder(tmp_path):
+    (tmp_path / "flat.json").write_text(json.dumps(generate_house(2003).to_dict()))
+    w = SimWorker(0, SimConfig(scenes_dir=str(tmp_path)))
+    try:
+        out = w.handle("reset", {"episode": {"scene": "flat"}, "panorama": False})
+        assert out["step"] == 0 and len(w.world.house.rooms) == len(generate_house(2003).rooms)
+        with pytest.raises(protocol.ProtocolError, match="no scene named"):
+            w.handle("reset", {"episode": {"scene": "other"}, "panorama": False})
+    finally:
+        w.close()
+    with pytest.raises(protocol.ProtocolError, match="no scenes folder"):
+        SimWorker(1, SimConfig()).handle("reset", {"episode": {"scene": "flat"}})
+
+
+@pytest.mark.parametrize("heading", [math.inf, -math.inf, math.nan])
+def test_core_refuses_a_start_heading_that_is_not_finite(worker, heading):
+    with pytest.raises(protocol.ProtocolError) as err:
+        worker.handle("reset", {"episode": {"scene": 2003, "start_heading": heading}})
+    assert err.value.code == protocol.MALFORMED
+
+
 def test_core_needs_a_reset_first():
     w = SimWorker(3, SimConfig())
     with pytest.raises(protocol.ProtocolError) as err:
@@ -199,6 +266,9 @@ def test_bad_messages_get_errors_and_the_service_keeps_serving(system):
         request(s, protocol.sim_key(ns, 0, "act"), 10, action="JUMP")
     with pytest.raises(NoReply):
         request(s, protocol.sim_key(ns, 9, "act"), 1.0, action="STOP")  # no such worker: silence, not a hang
+    for path in ("/proc/self/fd/1", "/dev/zero"):  # once these blocked the worker or ate the host's memory
+        with pytest.raises(RemoteError, match="not a seed or a scene name"):
+            request(s, protocol.sim_key(ns, 1, "reset"), 10, episode={"scene": path}, panorama=False)
     assert request(s, protocol.sim_key(ns, 1, "observe"), 30, panorama=False)["worker"] == 1
 
 

@@ -149,12 +149,16 @@ def test_nav_narrates_an_episode_and_writes_its_files(tmp_path):
 
 
 @pytest.mark.slow
-def test_nav_follows_a_free_instruction_in_a_house_from_its_default_spot(tmp_path):
+def test_nav_follows_a_free_instruction_in_a_house_file_from_its_default_spot(tmp_path):
+    from tsnav.services.sim.generator import generate_house
+
+    house = tmp_path / "my-house.json"  # read by the client and sent inline: the sim opens no paths
+    house.write_text(json.dumps(generate_house(2003).to_dict()))
     out = tsnav(
         "nav",
         "Walk into the kitchen and stop at the fridge.",
         "--scene",
-        "2003",
+        str(house),
         "--out",
         str(tmp_path),
         "--set",
