@@ -157,7 +157,13 @@ def _split(payload: bytes | bytearray | memoryview) -> tuple[dict, memoryview]:
     return msg, view[HEADER + n :]
 
 
-def _arrays(value: Any, tail: memoryview) -> Any:
+MAX_NESTING = 32  # no tsnav message nests deeper than a few levels; a deeper one is hostile
+
+
+def _arrays(value: Any, tail: memoryview, depth: int = 0) -> Any:
+    """The map with its array references replaced by arrays (views on the frame's tail)."""
+    if depth > MAX_NESTING and isinstance(value, dict | list):
+        raise ProtocolError(MALFORMED, f"payload nests deeper than {MAX_NESTING} levels")
     if isinstance(value, dict):
         if value.get("__nd__") == 1:
             try:
@@ -168,9 +174,9 @@ def _arrays(value: Any, tail: memoryview) -> Any:
                 return np.frombuffer(tail[at : at + n], dtype=dtype).reshape([int(s) for s in value["shape"]])
             except (KeyError, TypeError, ValueError) as exc:
                 raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
-        return {k: _arrays(v, tail) for k, v in value.items()}
+        return {k: _arrays(v, tail, depth + 1) for k, v in value.items()}
     if isinstance(value, list):
-        return [_arrays(v, tail) for v in value]
+        return [_arrays(v, tail, depth + 1) for v in value]
     return value
 
 
@@ -180,7 +186,7 @@ def decode(payload: bytes | bytearray | memoryview) -> dict[str, Any]:
     if not isinstance(msg, dict):
         raise ProtocolError(MALFORMED, f"payload is a {type(msg).__name__}, not a map")
     v = msg.get("v")
-    if v != SCHEMA_VERSION:
+    if type(v) is not int or v != SCHEMA_VERSION:  # True and 1.0 equal 1, and are not a version
         raise ProtocolError(VERSION, f"schema version {v!r}; this side speaks {SCHEMA_VERSION}")
     return _arrays(msg, tail)
 

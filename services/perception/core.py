@@ -18,6 +18,7 @@ empty one, and says why in `caption_error`.
 from __future__ import annotations
 
 import logging
+import math
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -71,6 +72,43 @@ def _array(pano: dict, name: str, dtype, ndim: int) -> np.ndarray:
     return arr
 
 
+MIN_HFOV, MAX_HFOV = 10.0, 170.0  # a pinhole view outside these is no camera the describers can read
+MIN_SIDE, MAX_SIDE = 8, 2048
+
+
+def _square_views(name: str, shape: tuple[int, ...]) -> None:
+    """Views are square pinhole images (the crops and the back-projection assume it), of a sane size."""
+    h, w = shape
+    if h != w or not MIN_SIDE <= h <= MAX_SIDE:
+        raise ProtocolError(
+            MALFORMED,
+            f"panorama {name!r} views are {h}x{w}: they must be square, {MIN_SIDE}-{MAX_SIDE} pixels",
+        )
+
+
+def _labels(labels: dict) -> dict[str, dict[int, Any]]:
+    """The semantic labels with integer ids and string names: {"objects": {id: [colour, category] or
+    name}, "rooms": {id: type}}, checked here so the describer never meets another shape."""
+    out: dict[str, dict[int, Any]] = {}
+    for part in ("objects", "rooms"):
+        table = labels.get(part, {})
+        if not isinstance(table, dict):
+            raise ProtocolError(MALFORMED, f"panorama labels.{part} must be a map of id to name")
+        checked: dict[int, Any] = {}
+        for key, name in table.items():
+            words = name if isinstance(name, list) and part == "objects" else [name]
+            ok_key = isinstance(key, int) or (
+                isinstance(key, str) and key.lstrip("-").isdigit() and len(key) < 8
+            )
+            if not ok_key or not words or not all(isinstance(w, str) and len(w) <= 64 for w in words):
+                raise ProtocolError(
+                    MALFORMED, f"panorama labels.{part}[{str(key)[:20]!r}] must map an integer id to names"
+                )
+            checked[int(key)] = name
+        out[part] = checked
+    return out
+
+
 def read_panorama(msg: dict[str, Any]) -> dict[str, Any]:
     """The checked panorama of a request: rgb (uint8), depth (float32 m), objects/rooms/labels or None."""
     pano = protocol.field(msg, "panorama", dict)
@@ -93,14 +131,25 @@ def read_panorama(msg: dict[str, Any]) -> dict[str, Any]:
             raise ProtocolError(MALFORMED, "panorama depth contains NaN or infinite values")
     if rgb.shape[3] != 3:
         raise ProtocolError(MALFORMED, f"panorama rgb must have 3 channels, got {rgb.shape[3]}")
+    _square_views("rgb", rgb.shape[1:3])
+    _square_views("depth", depth.shape[1:3])
     hfov = protocol.field(pano, "hfov", float, 90.0)
+    if not MIN_HFOV <= hfov <= MAX_HFOV:  # NaN fails both
+        raise ProtocolError(MALFORMED, f"panorama hfov {hfov!r} is not {MIN_HFOV:.0f}-{MAX_HFOV:.0f} degrees")
+    headings = protocol.field(pano, "headings", list, None)
+    if headings is not None and not (
+        len(headings) == VIEWS
+        and all(isinstance(h, int | float) and not isinstance(h, bool) and math.isfinite(h) for h in headings)
+    ):
+        raise ProtocolError(MALFORMED, f"panorama headings must be {VIEWS} finite numbers (radians)")
     out = {"rgb": rgb, "depth": depth, "hfov": hfov, "objects": None, "rooms": None, "labels": {}}
     if "objects" in pano or "rooms" in pano:
         out["objects"] = _array(pano, "objects", np.int16, 3)
         out["rooms"] = _array(pano, "rooms", np.int16, 3)
         if out["objects"].shape != out["rooms"].shape:
             raise ProtocolError(MALFORMED, "panorama objects and rooms differ in shape")
-        out["labels"] = protocol.field(pano, "labels", dict, {})
+        _square_views("objects", out["objects"].shape[1:3])
+        out["labels"] = _labels(protocol.field(pano, "labels", dict, {}))
     return out
 
 

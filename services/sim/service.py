@@ -27,6 +27,7 @@ from tsnav.services.sim.world import Action, Pose, World
 
 log = logging.getLogger("tsnav.sim")
 ACTIONS = {a.name: a for a in Action}
+MAX_POSITIONS = 100_000  # geodesic queries: far more than any episode's trajectory
 
 
 def pose_dict(pose: Pose) -> dict[str, float]:
@@ -154,8 +155,18 @@ class SimWorker:
         positions = msg.get("positions")
         if positions is None:
             positions = np.asarray(self.world.trajectory, dtype=np.float64)
-        elif not (isinstance(positions, np.ndarray) and positions.ndim == 2 and positions.shape[1] == 2):
-            raise protocol.ProtocolError(protocol.MALFORMED, "positions must be a float (N, 2) array")
+        elif not (
+            isinstance(positions, np.ndarray)
+            and positions.ndim == 2
+            and positions.shape[1] == 2
+            and 0 < len(positions) <= MAX_POSITIONS
+            and positions.dtype.kind in "fiu"
+            and np.isfinite(positions).all()
+        ):
+            raise protocol.ProtocolError(
+                protocol.MALFORMED,
+                f"positions must be a finite float (N, 2) array, 1 <= N <= {MAX_POSITIONS}",
+            )
         try:
             field = self.world.grid.field(np.asarray(goal, dtype=np.float64))
         except ValueError as exc:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict
 from typing import Any
 
@@ -26,6 +27,38 @@ def _strings(msg: dict, name: str, default=...) -> tuple[str, ...]:
     return tuple(value)
 
 
+MAX_HEADING = 4 * math.pi  # radians; perception sends them wrapped to ±pi
+MAX_DISTANCE_M = 100.0  # farther than any house
+MAX_TURN_DEG = 720.0
+MAX_INDEX = 10_000
+
+
+def _number(msg: dict, name: str, bound: float, low: float | None = None, default: Any = ...) -> float:
+    """A float field that is finite and within [low, bound] (low defaults to -bound): NaN, inf and
+    1e308 would otherwise travel into the reasoner's arithmetic and out into the episode's record."""
+    value = protocol.field(msg, name, float, default)
+    low = -bound if low is None else low
+    if value is not None and not (math.isfinite(value) and low <= value <= bound):
+        raise ProtocolError(
+            MALFORMED, f"field {name!r} is {value!r}: it must be finite, {low:g} to {bound:g}"
+        )
+    return value
+
+
+def _index(msg: dict, name: str, default: Any = ...) -> int | None:
+    value = protocol.field(msg, name, int, default)
+    if value is not None and not 0 <= value <= MAX_INDEX:
+        raise ProtocolError(MALFORMED, f"field {name!r} is {value}: it must be 0 to {MAX_INDEX}")
+    return value
+
+
+def _candidates(cands: list) -> tuple[Candidate, ...]:
+    out = tuple(candidate_from(c, k) for k, c in enumerate(cands))
+    if len({c.index for c in out}) != len(out):
+        raise ProtocolError(MALFORMED, "candidate indices repeat: each candidate needs its own")
+    return out
+
+
 def candidate_from(msg: Any, k: int) -> Candidate:
     if not isinstance(msg, dict):
         raise ProtocolError(MALFORMED, f"candidates[{k}] must be a map")
@@ -36,8 +69,8 @@ def candidate_from(msg: Any, k: int) -> Candidate:
         objects.append(
             SeenObject(
                 protocol.field(o, "name", str),
-                protocol.field(o, "heading", float),
-                protocol.field(o, "distance", float),
+                _number(o, "heading", MAX_HEADING),
+                _number(o, "distance", MAX_DISTANCE_M, 0.0),
             )
         )
     image = msg.get("view")
@@ -46,10 +79,10 @@ def candidate_from(msg: Any, k: int) -> Candidate:
     ):
         raise ProtocolError(MALFORMED, f"candidates[{k}].view must be a uint8 (H, W, 3) array")
     return Candidate(
-        index=protocol.field(msg, "index", int, k),
-        heading=protocol.field(msg, "heading", float),
+        index=_index(msg, "index", k),
+        heading=_number(msg, "heading", MAX_HEADING),
         heading_word=protocol.field(msg, "heading_word", str, ""),
-        distance=protocol.field(msg, "distance", float),
+        distance=_number(msg, "distance", MAX_DISTANCE_M, 0.0),
         description=protocol.field(msg, "description", str, ""),
         objects=tuple(objects),
         room=protocol.field(msg, "room", str, None),
@@ -68,7 +101,7 @@ def forward_request(msg: dict, max_words: int) -> ForwardRequest:
             protocol.BAD_REQUEST, f"the instruction has {words} words; at most {max_words} are served"
         )
     cands = protocol.field(msg, "candidates", list, [])
-    return ForwardRequest(text, tuple(candidate_from(c, k) for k, c in enumerate(cands)))
+    return ForwardRequest(text, _candidates(cands))
 
 
 def now_request(msg: dict, max_candidates: int) -> NowRequest:
@@ -82,7 +115,7 @@ def now_request(msg: dict, max_candidates: int) -> NowRequest:
     return NowRequest(
         sub_instruction=protocol.field(msg, "sub_instruction", str),
         landmarks=_strings(msg, "landmarks", []),
-        candidates=tuple(candidate_from(c, k) for k, c in enumerate(cands)),
+        candidates=_candidates(cands),
         history=_strings(msg, "history", []),
         next_sub_instruction=protocol.field(msg, "next_sub_instruction", str, None),
     )
@@ -98,10 +131,10 @@ def backward_request(msg: dict, max_replay: int) -> tuple[BackwardRequest, int]:
             ReplayStep(
                 seen=protocol.field(s, "seen", str, ""),
                 room=protocol.field(s, "room", str, None),
-                distance_m=protocol.field(s, "distance_m", float, 0.0),
-                turn_deg=protocol.field(s, "turn_deg", float, 0.0),
+                distance_m=_number(s, "distance_m", MAX_DISTANCE_M, 0.0, 0.0),
+                turn_deg=_number(s, "turn_deg", MAX_TURN_DEG, None, 0.0),
                 objects=_strings(s, "objects", []),
-                sub_goal=protocol.field(s, "sub_goal", int, None),
+                sub_goal=_index(s, "sub_goal", None),
             )
         )
     dropped = max(0, len(steps) - max_replay)

@@ -37,6 +37,33 @@ def test_garbage_is_a_protocol_error(payload, code):
     assert err.value.code == code
 
 
+def _frame(head: object) -> bytes:
+    packed = msgpack.packb(head)
+    return len(packed).to_bytes(4, "little") + packed
+
+
+@pytest.mark.parametrize("version", [True, 1.0, "1", [1]])
+def test_a_version_that_only_equals_one_is_refused(version):
+    with pytest.raises(ProtocolError) as err:
+        protocol.decode(_frame({"v": version}))
+    assert err.value.code == protocol.VERSION
+
+
+@pytest.mark.parametrize("depth", [40, 600, 5000])
+def test_deep_nesting_is_malformed_not_a_crash(depth):
+    inner: object = 1
+    for _ in range(depth):
+        inner = [inner]
+    try:
+        payload = _frame({"v": 1, "x": inner})
+    except ValueError:  # msgpack's own limit on what it writes: build the frame by hand
+        payload = _frame({"v": 1, "x": 0}).replace(b"\xa1x\x00", b"\xa1x" + b"\x91" * depth + b"\x01")
+        payload = (len(payload) - 4).to_bytes(4, "little") + payload[4:]
+    with pytest.raises(ProtocolError) as err:
+        protocol.decode(payload)
+    assert err.value.code == protocol.MALFORMED
+
+
 def test_an_array_pointing_outside_the_frame_is_refused():
     head = msgpack.packb({"v": 1, "a": {"__nd__": 1, "dtype": "|u1", "shape": [10], "at": 0, "n": 10}})
     with pytest.raises(ProtocolError, match="bad array"):

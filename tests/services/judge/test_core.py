@@ -55,3 +55,19 @@ def test_long_replays_keep_the_recent_steps(undecided):
 def test_the_rules_judge_serves_one_audit_at_a_time_and_says_so():
     info = core.Judge().info({})
     assert info["concurrency"] == 1 and info["stages"]["backward"]["backend"] == "rules"
+
+
+@pytest.mark.parametrize(
+    "step",
+    [
+        {"distance_m": float("nan")},
+        {"distance_m": float("inf")},
+        {"turn_deg": float("-inf")},
+        {"distance_m": -1.0},
+        {"sub_goal": -3},
+    ],
+)
+def test_replay_numbers_that_cannot_be_a_step_are_malformed(undecided, step):
+    with pytest.raises(protocol.ProtocolError) as err:
+        core.Judge().backward({"current": "Stop.", "replay": [{"seen": "a hall", **step}]})
+    assert err.value.code == protocol.MALFORMED and next(iter(step)) in err.value.message

@@ -162,6 +162,17 @@ def _broken(observation, **changes):
         (lambda p: {"depth_mm": None, "depth": np.full((12, 8, 8), np.nan, np.float32)}, "NaN"),
         (lambda p: {"rgb": None}, "neither 'rgb' nor 'rgb_jpeg'"),
         (lambda p: {"objects": None}, "objects"),
+        (lambda p: {"rgb": p["rgb"][:, :100]}, "must be square"),
+        (lambda p: {"hfov": float("nan")}, "hfov"),
+        (lambda p: {"hfov": 0.0}, "hfov"),
+        (lambda p: {"hfov": -1.0}, "hfov"),
+        (lambda p: {"hfov": 1e308}, "hfov"),
+        (lambda p: {"hfov": float("inf")}, "hfov"),
+        (lambda p: {"headings": [0.0] * 11}, "headings"),
+        (lambda p: {"headings": [float("inf")] * 12}, "headings"),
+        (lambda p: {"labels": {"objects": {"3": [7, None]}}}, "labels.objects"),
+        (lambda p: {"labels": {"rooms": {"x": "kitchen"}}}, "labels.rooms"),
+        (lambda p: {"labels": {"rooms": ["kitchen"]}}, "labels.rooms"),
     ],
 )
 def test_bad_panoramas_are_refused_by_name(observation, change, message):

@@ -94,6 +94,32 @@ def test_bad_requests_are_named(broken, stage, msg, code, message):
     assert err.value.code == code
 
 
+def _with(k: int, **change):
+    cands = candidates()
+    cands[k] = {**cands[k], **change}
+    return cands
+
+
+@pytest.mark.parametrize(
+    ("cands", "message"),
+    [
+        (_with(0, heading=float("nan")), "'heading' is nan"),
+        (_with(1, heading=float("inf")), "'heading' is inf"),
+        (_with(1, distance=float("inf")), "'distance' is inf"),
+        (_with(1, distance=-2.0), "'distance' is -2"),
+        (_with(2, distance=1e308), "'distance'"),
+        (_with(2, index=-1), "'index' is -1"),
+        (_with(2, index=2**63), "'index'"),
+        (_with(2, index=0), "indices repeat"),
+        (_with(0, objects=[{"name": "sofa", "heading": 0.0, "distance": float("nan")}]), "'distance' is nan"),
+    ],
+)
+def test_numbers_that_cannot_be_a_candidate_are_malformed(broken, cands, message):
+    with pytest.raises(protocol.ProtocolError, match=message) as err:
+        core.Planner().now({"sub_instruction": "go", "candidates": cands})
+    assert err.value.code == protocol.MALFORMED
+
+
 def test_the_openai_backend_is_built_from_the_llm_section(tmp_path):
     llm = LLMConfig(
         model="gemma-3-270m", base_url="http://127.0.0.1:9/v1", cache="record", cache_dir=str(tmp_path)

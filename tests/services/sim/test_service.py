@@ -103,6 +103,10 @@ def test_core_trajectory_and_geodesics_score_the_executed_path(worker):
     assert given["distances"][0] == pytest.approx(ep.geodesic_distance, abs=0.15)
     with pytest.raises(protocol.ProtocolError, match="goal must be"):
         worker.handle("geodesic", {"goal": [1.0]})
+    for positions in (np.zeros((0, 2)), np.full((1, 2), np.nan), np.zeros((2, 2), dtype=np.complex64)):
+        with pytest.raises(protocol.ProtocolError, match="positions must be") as err:
+            worker.handle("geodesic", {"goal": list(ep.goal_position), "positions": positions})
+        assert err.value.code == protocol.MALFORMED
     with pytest.raises(protocol.ProtocolError) as err:
         worker.handle("geodesic", {"goal": [-50.0, -50.0]})
     assert err.value.code == protocol.BAD_REQUEST
