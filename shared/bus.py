@@ -16,6 +16,7 @@ import signal
 import socket
 import threading
 import time
+import traceback
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
@@ -64,6 +65,22 @@ def open_session(bus: BusConfig, **kw: Any) -> zenoh.Session:
     return zenoh.open(zenoh_config(bus, **kw))
 
 
+_logged_internal: set[tuple[str, str]] = set()
+TRACEBACK_FRAMES = 6
+
+
+def _log_internal(key: str, exc: BaseException) -> None:
+    """A handler's bug, logged with the last few frames of its traceback the first time it happens at a
+    key, and as one line after that: a client repeating a bad request cannot flood the log."""
+    where = (key, type(exc).__name__)
+    if where in _logged_internal:
+        log.error("handler for %s failed again: %s: %s", key, type(exc).__name__, str(exc)[:200])
+        return
+    _logged_internal.add(where)
+    tb = "".join(traceback.format_exception(exc, limit=-TRACEBACK_FRAMES))
+    log.error("handler for %s failed (a bug; later ones are logged in one line):\n%s", key, tb.rstrip())
+
+
 def handle_query(query: zenoh.Query, handler: Handler) -> None:
     """Decodes a request, runs the handler, replies; any failure becomes a structured error reply.
 
@@ -83,8 +100,8 @@ def handle_query(query: zenoh.Query, handler: Handler) -> None:
     except protocol.ProtocolError as exc:
         out = protocol.error_reply(rid, exc.code, exc.message)
     except Exception as exc:  # the service stays up and says what went wrong
-        log.exception("handler for %s failed", query.key_expr)
-        out = protocol.error_reply(rid, protocol.INTERNAL, f"{type(exc).__name__}: {exc}")
+        _log_internal(str(query.key_expr), exc)
+        out = protocol.error_reply(rid, protocol.INTERNAL, f"{type(exc).__name__}: {exc}"[:500])
     query.reply(query.key_expr, out)
 
 

@@ -141,11 +141,19 @@ def encode(message: Mapping[str, Any]) -> bytes:
     return b"".join([len(head).to_bytes(HEADER, "little"), head, *blobs])
 
 
+MAX_FRAME_BYTES = 256 << 20  # a raw panorama is about 4 MB; nothing tsnav sends comes near this
+MAX_HEAD_BYTES = 16 << 20  # the msgpack map without its arrays: a house is about 20 kB
+
+
 def _split(payload: bytes | bytearray | memoryview) -> tuple[dict, memoryview]:
     view = memoryview(payload).cast("B")
     if len(view) < HEADER:
         raise ProtocolError(MALFORMED, f"payload of {len(view)} bytes is too short to be a tsnav frame")
+    if len(view) > MAX_FRAME_BYTES:
+        raise ProtocolError(MALFORMED, f"payload of {len(view)} bytes; at most {MAX_FRAME_BYTES >> 20} MiB")
     n = int.from_bytes(view[:HEADER], "little")
+    if n > MAX_HEAD_BYTES:
+        raise ProtocolError(MALFORMED, f"frame map of {n} bytes; at most {MAX_HEAD_BYTES >> 20} MiB")
     if n > len(view) - HEADER:
         raise ProtocolError(
             MALFORMED, f"frame says its map has {n} bytes but the payload has {len(view) - HEADER}"

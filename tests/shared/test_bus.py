@@ -127,3 +127,23 @@ def test_deadlines_leave_a_margin_to_reply_and_expire():
     assert deadline_of({"deadline_s": 1.0}, now) == pytest.approx(now + 0.5)
     with pytest.raises(Expired, match="stopped waiting"):
         deadline_of({"deadline_s": 1.0}, now - 2.0)
+
+
+def test_a_handler_bug_is_logged_once_with_a_short_traceback(caplog):
+    from tsnav import bus
+
+    def deep(n: int) -> None:
+        if n == 0:
+            raise RecursionError("maximum recursion depth exceeded")
+        deep(n - 1)
+
+    key = f"tsnav/t{time.time_ns()}/planner/now"
+    with caplog.at_level("ERROR", logger="tsnav.bus"):
+        for _ in range(3):
+            try:
+                deep(300)
+            except RecursionError as exc:
+                bus._log_internal(key, exc)
+    first, *later = [r.getMessage() for r in caplog.records]
+    assert "RecursionError" in first and first.count("\n") < 30  # not 300 frames
+    assert len(later) == 2 and all("\n" not in m and "failed again" in m for m in later)

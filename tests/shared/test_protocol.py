@@ -123,3 +123,10 @@ def test_depth_millimetres_and_jpeg_views():
 def test_summaries_hide_bytes():
     s = protocol.summarise({"rgb": np.zeros((12, 4, 4, 3), np.uint8), "jpeg": [b"x" * 100], "n": 3})
     assert s == {"rgb": "<uint8 12x4x4x3>", "jpeg": ["<100 bytes>"], "n": 3}
+
+
+def test_oversized_frames_are_refused_before_decoding():
+    with pytest.raises(ProtocolError, match="frame map of"):
+        protocol.decode((protocol.MAX_HEAD_BYTES + 1).to_bytes(4, "little") + b"\x80")
+    with pytest.raises(ProtocolError, match="at most 256 MiB"):
+        protocol.decode(bytes(protocol.MAX_FRAME_BYTES + 1))
