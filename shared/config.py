@@ -64,6 +64,11 @@ class UpConfig:
     )
     restart_limit: int = _help("restarts of a service that keeps dying before `up` gives it up", default=3)
     ready_timeout_s: float = _help("how long `up` waits for a service's liveliness token", default=60.0)
+    watchdog_s: float = _help(
+        "a service whose process lives but whose liveliness token has been gone this long (frozen, or cut "
+        "off from the router) is killed and restarted; 0: never",
+        default=15.0,
+    )
 
 
 @dataclass(frozen=True)

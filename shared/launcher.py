@@ -550,6 +550,7 @@ class Up:
         self.session = self.sub = None
         self.events: queue.Queue = queue.Queue()  # (deleted, key) from the liveliness subscriber
         self.live: dict[str, protocol.LiveInfo] = {}
+        self.silent_until: dict[str, float] = {}  # child -> when its missing token makes it frozen
         self.state: dict[str, Any] = {
             "format": STATE_FORMAT,
             "namespace": self.ns,
@@ -691,6 +692,7 @@ class Up:
         while not self.stop.is_set():
             self.launcher.poll()
             self.drain(announce=True)
+            self._watchdog()
             if self._pids() != pids:
                 pids = self._pids()
                 self.save()
@@ -700,6 +702,30 @@ class Up:
             self.stop.wait(0.1)
         self.out.say("stopping", "bold")
         return 0
+
+    def _watchdog(self) -> None:
+        """Kills a service whose process lives but whose token has been gone for up.watchdog_s: SIGSTOPped,
+        wedged, or cut off from the router; the launcher then restarts it as if it had died. A process
+        that exits is the launcher's; the router has no token and is not watched."""
+        limit = self.cfg.up.watchdog_s
+        if limit <= 0:
+            return
+        now = time.monotonic()
+        for name, due in list(self.silent_until.items()):
+            child = self.launcher.children.get(name)
+            if child is None or not child.running or child.ready.is_set():
+                del self.silent_until[name]
+                continue
+            router = self.launcher.children.get(ROUTER)
+            if now < due or (router is not None and not router.running):
+                continue  # with the router down every token is gone: wait for it
+            del self.silent_until[name]
+            self.out.say(
+                f"{name} (pid {child.pid}) has had no liveliness token for {limit:g} s while its process "
+                "lives (frozen, or cut off from the router): killing it so it restarts",
+                "bold red",
+            )
+            signal_group(child.pid, signal.SIGKILL)
 
     def _shutdown(self) -> None:
         if self.sub is not None:
@@ -742,6 +768,7 @@ class Up:
                 self.live.pop(key, None)
                 if child is not None:
                     child.ready.clear()  # until its token is back (a restart, or a reconnect to the router)
+                    self.silent_until[child.name] = time.monotonic() + self.cfg.up.watchdog_s
                     say(f"{info.service} (pid {info.pid}) left the bus", "bold yellow")
                 else:
                     say(f"{info.service} {info.instance} on {info.host} left the bus", "yellow")
@@ -786,6 +813,11 @@ class Up:
             )
         elif event.kind == "restarted":
             say(f"{c.name} restarted as pid {c.pid}", "bold yellow")
+            now = time.monotonic()
+            if c.name == ROUTER:  # every service reconnects now: count their silence from here
+                self.silent_until = {n: now + self.cfg.up.watchdog_s for n in self.silent_until}
+            else:  # a new process has its start-up time to show its token
+                self.silent_until[c.name] = now + self._ready_timeout(c.name)
         elif event.kind == "stopped":
             say(f"stopped {c.name} (exit {describe_exit(event.returncode)})", "dim")
         # "exited" without a restart happens only during start-up, where fail() reports it

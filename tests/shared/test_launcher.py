@@ -7,6 +7,7 @@ free port, a namespace of their own and a private state folder (XDG_RUNTIME_DIR)
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -105,7 +106,7 @@ class UpSystem:
         self.state_file = tmp / "tsnav" / "run" / f"{self.ns}.json"
         self.seen_pids: set[int] = set()
         self.config = tmp / "lab.toml"
-        self.config.write_text("[up]\nrestart_limit = 2\n")
+        self.config.write_text("[up]\nrestart_limit = 2\nwatchdog_s = 3\n")
         self.proc = subprocess.Popen(
             [
                 PY,
@@ -447,6 +448,27 @@ def test_a_killed_sim_is_noticed_reported_and_restarted(system):
         time.sleep(0.1)
     assert system.sim_pid() == new
     assert [r["pid"] for r in system.status_json()] == [new]
+
+
+@pytest.mark.slow
+def test_a_frozen_sim_is_killed_by_the_watchdog_and_restarted(system):
+    old = system.sim_pid()
+    mark = len(system.out.lines)
+    os.kill(old, signal.SIGSTOP)  # alive, but silent: its Zenoh lease lapses and its token goes
+    try:
+        system.out.wait_for(f"sim (pid {old}) left the bus", timeout=40, start=mark)
+        system.out.wait_for(f"sim (pid {old}) has had no liveliness token for 3 s", timeout=20, start=mark)
+        system.out.wait_for(f"sim (pid {old}) exited with code -9 (SIGKILL)", timeout=20, start=mark)
+        system.out.wait_for("is on the bus again", timeout=60, start=mark)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(old, signal.SIGCONT)
+    deadline = time.monotonic() + 10
+    while system.sim_pid() == old and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert system.sim_pid() != old and not L.pid_alive(old)
+    got = run_client(system.ns, system.endpoint, system.env)  # and it serves again
+    assert got["reset_episode"] == got["episode"]
 
 
 @pytest.mark.slow
