@@ -21,7 +21,7 @@ from typing import Any
 
 from tsnav.errors import UserError
 from tsnav.llm.config import LLMConfig
-from tsnav.navigator.config import NavConfig
+from tsnav.navigator.config import EvalConfig, NavConfig
 from tsnav.services.judge.config import JudgeConfig
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.planner.config import PlannerConfig
@@ -80,6 +80,7 @@ class TsnavConfig:
     judge: JudgeConfig = field(default_factory=JudgeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
     nav: NavConfig = field(default_factory=NavConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
     up: UpConfig = field(default_factory=UpConfig)
 
 

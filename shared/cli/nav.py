@@ -379,6 +379,8 @@ def evaluate(
                 on_record=on_record,
                 runner=runner,
                 budget=budget,
+                retries=cfg.eval.retries,
+                wait_back_s=cfg.eval.wait_back_s,
             )
         except BudgetSpent as exc:
             stopped, stats = str(exc), folder.write_stats(run["episodes"])

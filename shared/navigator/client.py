@@ -42,6 +42,18 @@ class ServiceGone(RuntimeError):
         self.service = service
 
 
+class RouterLost(ServiceGone):
+    """The navigator's session lost its router: every service looks gone, though none may have died."""
+
+    def __init__(self, service: str):
+        RuntimeError.__init__(
+            self,
+            f"the connection to the router was lost during a request to the {service} service: "
+            "is the router (`tsnav up`) still running?",
+        )
+        self.service = service
+
+
 class SystemClient:
     """Requests to sim workers, perception, planner and judge, and event publication."""
 
@@ -53,6 +65,7 @@ class SystemClient:
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self.budgets: dict[str, float] = {}  # key expression -> seconds its requests may take
+        self._had_router = bool(session.info.routers_zid())  # a peer system may run without one
         self._sub = session.liveliness().declare_subscriber(
             protocol.live_selector(namespace), self._on_token, history=True
         )
@@ -87,15 +100,28 @@ class SystemClient:
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
             raise ServiceGone(service)
         wait = timeout or self.budgets.get(key, self.timeout)
-        due = time.monotonic() + wait
+        start = time.monotonic()
+        due = start + wait
         pause = BUSY_WAIT_S[0]
         while True:
             try:
                 return request(self.session, key, max(0.1, due - time.monotonic()), **fields)
             except NoReply as exc:
+                waited = time.monotonic() - start
+                if self._had_router and not self.session.info.routers_zid():
+                    raise RouterLost(service) from exc
                 if not self.alive(service):
-                    raise ServiceGone(service, "it vanished during the request") from exc
-                raise NoReply(f"{key}: no answer within {wait:.1f} s, the time this stage may take") from exc
+                    raise ServiceGone(
+                        service, f"it vanished during the request, after {waited:.1f} s"
+                    ) from exc
+                if waited < wait - 0.5:  # Zenoh ended the query early: the route to the service went
+                    raise NoReply(
+                        f"{key}: the request ended without an answer after {waited:.1f} s "
+                        f"(of the {wait:.1f} s this stage may take)"
+                    ) from exc
+                raise NoReply(
+                    f"{key}: no answer within {waited:.1f} s, the time this stage may take"
+                ) from exc
             except RemoteError as exc:
                 if exc.code != protocol.BUSY or time.monotonic() + pause >= due:
                     raise

@@ -70,3 +70,18 @@ class NavConfig:
         if "backward" in parts and "forward" not in parts:
             raise ValueError("backward audits sub-goals, so it needs forward: use forward,now,backward")
         return parts
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """The `[eval]` section: how an evaluation rides out faults of the system it runs on."""
+
+    retries: int = _help(
+        "runs of an episode again after a fault (a service or the router lost), once every service is back,"
+        " before it is recorded as an error",
+        2,
+    )
+    wait_back_s: float = _help(
+        "how long an evaluation waits for a lost service to come back before it stops (--resume goes on)",
+        120.0,
+    )

@@ -57,7 +57,7 @@ def run_episode(
         result = nav.run(spec_of(ep))
         scored, path = score(services, worker, ep, result.stopped)
     except FAULTS as exc:
-        record.update(status="error", error=f"{type(exc).__name__}: {exc}")
+        record.update(status="error", error=f"{type(exc).__name__}: {exc}", fault=type(exc).__name__)
         if sink is not None:  # the episode's log says what failed: which service, stage and wait
             sink({"type": "error", "episode_id": ep.episode_id, "error": record["error"]})
         record["wall_s"] = round(time.perf_counter() - t0, 2)

@@ -194,6 +194,9 @@ class BudgetSpent(Exception):
     """The run stopped because its budget was spent (not a failure: --resume continues it)."""
 
 
+RETRIED_FAULTS = ("ServiceGone", "RouterLost")  # the system broke, not the episode: run it again
+
+
 def evaluate(
     services,
     episodes: list[Episode],
@@ -205,12 +208,15 @@ def evaluate(
     wait_back_s: float = 120.0,
     runner: Callable[..., tuple[dict, Any]] = run_episode,
     budget: Budget | None = None,
+    retries: int = 2,
 ) -> dict[str, Any]:
     """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1; returns stats.
 
-    An episode whose service vanishes ends as `error`; its worker then waits up to `wait_back_s` for
-    every service to be back before taking the next episode, and stops if they do not come back (the
-    rest can be run later with --resume). Once `budget` is spent no episode starts: BudgetSpent.
+    No episode starts while a service is missing: its worker waits up to `wait_back_s` for every
+    service first. An episode ended by a lost service or router is run again once they are back, up
+    to `retries` times, and only then recorded as `error`; if they do not come back the run stops (the
+    rest can be run later with --resume). An episode cut short by Ctrl-C is abandoned, not recorded:
+    --resume runs it. Once `budget` is spent no episode starts: BudgetSpent.
     """
     ids = [e.episode_id for e in episodes]
     todo: queue.Queue[Episode] = queue.Queue()
@@ -221,6 +227,40 @@ def evaluate(
     failures: list[BaseException] = []
     budget = budget or Budget()
     lock = threading.Lock()
+    stopping = threading.Event()  # Ctrl-C: faults from now on are the shutdown's, not the system's
+    tries: dict[str, int] = {}
+    watched = hasattr(services, "wait_for")
+
+    def services_back() -> bool:
+        """Every service is live (waiting up to wait_back_s); else the run stops with ServiceGone."""
+        if not watched or not services.wait_for(list(REQUIRED), 0.0):
+            return True
+        missing = services.wait_for(list(REQUIRED), wait_back_s)
+        if missing and not stopping.is_set():
+            failures.append(ServiceGone(missing[0], f"not back after {wait_back_s:.0f} s"))
+        return not missing
+
+    def run_one(ep: Episode, worker: int) -> dict[str, Any]:
+        with folder.event_log(ep.episode_id) as log:
+
+            def sink(event: dict[str, Any]) -> None:
+                log.write(_json(event) + "\n")
+                if publish is not None:
+                    publish(ep.episode_id, event)
+
+            if tries.get(ep.episode_id):
+                sink({"type": "retry", "episode_id": ep.episode_id, "attempt": tries[ep.episode_id] + 1})
+            try:
+                return runner(services, cfg, ep, worker=worker, sink=sink)[0]
+            except Exception as exc:  # a bug in this episode: say so in its record and go on
+                log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
+                return {
+                    "episode_id": ep.episode_id,
+                    "scene": ep.scene,
+                    "worker": worker,
+                    "status": "error",
+                    "error": f"internal {type(exc).__name__}: {exc} (traceback in logs/{ep.episode_id}.jsonl)",
+                }
 
     def work(worker: int) -> None:
         while not failures:  # after a failure, each worker stops once its episode is written
@@ -234,38 +274,30 @@ def evaluate(
                 ep = todo.get_nowait()
             except queue.Empty:
                 return
-            with folder.event_log(ep.episode_id) as log:
-
-                def sink(event: dict[str, Any], log=log, ep=ep) -> None:
-                    log.write(_json(event) + "\n")
-                    if publish is not None:
-                        publish(ep.episode_id, event)
-
-                try:
-                    record, _ = runner(services, cfg, ep, worker=worker, sink=sink)
-                except BaseException as exc:
-                    if not isinstance(exc, Exception):  # interrupted or killed: stop, keep what is written
-                        failures.append(exc)
-                        return
-                    # a bug in this episode: say so in its record and go on
-                    log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
-                    record = {
-                        "episode_id": ep.episode_id,
-                        "scene": ep.scene,
-                        "worker": worker,
-                        "status": "error",
-                        "error": f"internal {type(exc).__name__}: {exc} (traceback in logs/{ep.episode_id}.jsonl)",
-                    }
+            if not services_back():
+                return  # not started: --resume runs it
+            try:
+                record = run_one(ep, worker)
+            except BaseException as exc:  # interrupted or killed: stop, keep what is written
+                failures.append(exc)
+                return
+            fault = record.get("fault")
+            if fault is not None and stopping.is_set():
+                return  # the shutdown broke it: abandoned, not a false error; --resume runs it
+            back = record["status"] == "ok" or services_back()
+            if back and fault in RETRIED_FAULTS and tries.get(ep.episode_id, 0) < retries:
+                tries[ep.episode_id] = tries.get(ep.episode_id, 0) + 1
+                todo.put(ep)  # the system is whole again: the episode runs again later in this run
+                continue
+            if tries.get(ep.episode_id):
+                record["attempts"] = tries[ep.episode_id] + 1
             folder.append(record)
             with lock:
                 budget.add(record)
             if on_record is not None:
                 on_record(record)
-            if record["status"] != "ok" and hasattr(services, "wait_for"):
-                missing = services.wait_for(list(REQUIRED), wait_back_s)
-                if missing:
-                    failures.append(ServiceGone(missing[0], f"not back after {wait_back_s:.0f} s"))
-                    return
+            if not back:
+                return  # the services stay down: the run stops, --resume goes on
 
     threads = [
         threading.Thread(target=work, args=(w,), name=f"eval-{w}", daemon=True) for w in range(parallel)
@@ -277,6 +309,7 @@ def evaluate(
             while t.is_alive():
                 t.join(0.2)
     except KeyboardInterrupt as exc:  # Ctrl-C: the episodes running now finish, then the run stops
+        stopping.set()
         failures.append(exc)
         for t in threads:
             t.join()

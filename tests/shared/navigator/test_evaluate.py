@@ -167,3 +167,70 @@ def test_a_spent_budget_stops_the_run_cleanly_and_resume_goes_on(tmp_path, servi
     with pytest.raises(BudgetSpent, match=r"spent \$0.0300 of --max-cost-usd 0.02"):
         evaluate(services, episodes, again, CFG, runner=paid, budget=Budget(max_cost_usd=0.02))
     assert again.done() == {e.episode_id for e in episodes}  # the third ran, then the budget held
+
+
+def _fault(ep, worker=0):
+    gone = "ServiceGone: the perception service is not running (it vanished during the request)"
+    return {
+        "episode_id": ep.episode_id,
+        "scene": ep.scene,
+        "worker": worker,
+        "status": "error",
+        "error": gone,
+        "fault": "ServiceGone",
+    }, None
+
+
+def test_a_fault_ended_episode_is_run_again_and_recorded_once(tmp_path, services, episodes):
+    run = {**RUN, "episodes": [e.episode_id for e in episodes]}
+    whole = evaluate(services, episodes, RunFolder(tmp_path / "whole", run, False), CFG)
+    attempts: dict[str, int] = {}
+
+    def faulty(services_, cfg, ep, **kw):
+        attempts[ep.episode_id] = attempts.get(ep.episode_id, 0) + 1
+        if ep.episode_id == episodes[1].episode_id and attempts[ep.episode_id] <= 2:
+            return _fault(ep, kw.get("worker", 0))
+        return run_episode(services_, cfg, ep, **kw)
+
+    folder = RunFolder(tmp_path / "hit", run, False)
+    stats = evaluate(services, episodes, folder, CFG, runner=faulty, retries=2)
+    assert attempts[episodes[1].episode_id] == 3
+    assert len(folder.episodes_file.read_text().splitlines()) == 3  # once each
+    assert folder.records[episodes[1].episode_id]["attempts"] == 3
+    assert stats["errors"] == 0 and stats["SR"] == whole["SR"] and stats["SPL"] == whole["SPL"]
+
+
+def test_a_fault_that_persists_is_recorded_as_error_after_its_retries(tmp_path, services, episodes):
+    run = {**RUN, "episodes": [episodes[0].episode_id]}
+    tries = []
+
+    def broken(services_, cfg, ep, **kw):
+        tries.append(ep.episode_id)
+        return _fault(ep)
+
+    folder = RunFolder(tmp_path, run, False)
+    stats = evaluate(services, episodes[:1], folder, CFG, runner=broken, retries=1)
+    assert len(tries) == 2 and stats["errors"] == 1
+    assert folder.records[episodes[0].episode_id]["attempts"] == 2
+
+
+def test_ctrl_c_abandons_the_episode_it_broke_instead_of_recording_a_false_error(
+    tmp_path, services, episodes
+):
+    import os
+    import signal
+    import time
+
+    run = {**RUN, "episodes": [e.episode_id for e in episodes[:2]]}
+
+    def interrupted(services_, cfg, ep, **kw):
+        if ep.episode_id == episodes[1].episode_id:
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: the services it started die with it
+            time.sleep(1.0)
+            return _fault(ep)
+        return run_episode(services_, cfg, ep, **kw)
+
+    folder = RunFolder(tmp_path, run, False)
+    with pytest.raises(KeyboardInterrupt):
+        evaluate(services, episodes[:2], folder, CFG, runner=interrupted)
+    assert set(RunFolder(tmp_path, run, resume=True).records) == {episodes[0].episode_id}

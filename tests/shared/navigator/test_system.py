@@ -14,6 +14,7 @@ import time
 import pytest
 
 from tsnav import protocol
+from tsnav.bus import open_session
 from tsnav.config import load
 from tsnav.dataset.episodes import load_split
 from tsnav.errors import UserError
@@ -68,38 +69,64 @@ def test_parallel_episodes_over_zenoh_publish_their_events(system, client, tmp_p
         assert len(logged) == len(kinds)
 
 
-def test_a_service_vanishing_mid_episode_ends_it_as_error_and_the_run_goes_on(system, client, tmp_path):
+def kill_perception_once(system, client, episode_id: str):
+    """An event hook that kill -9s perception at the episode's first move, then starts a new one 1 s
+    later (as `tsnav up` would)."""
+    done: list[bool] = []
+
+    def hook(eid: str, event: dict) -> None:
+        if event["type"] != "move" or done or eid != episode_id:
+            return
+        done.append(True)
+        victim = system.procs["perception1"]
+        victim.kill()
+        victim.wait()
+        while client.alive("perception"):
+            time.sleep(0.01)
+
+        def restart():
+            time.sleep(1.0)
+            system.procs["perception1"] = subprocess.Popen(  # stopped with the system
+                [sys.executable, "-m", "tsnav.services.perception", "--connect", system.endpoint],
+                env=system.env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+
+        threading.Thread(target=restart, daemon=True).start()
+
+    return hook
+
+
+def test_without_retries_a_service_vanishing_mid_episode_ends_it_as_error_and_the_run_goes_on(
+    system, client, tmp_path
+):
     episodes = load_split("val_unseen")[2:4]
-    victim = system.procs["perception1"]
-    restarted: list[subprocess.Popen] = []
-
-    def kill_then_restart(episode_id: str, event: dict) -> None:
-        if event["type"] == "move" and not restarted and episode_id == episodes[0].episode_id:
-            victim.kill()
-            victim.wait()
-            while client.alive("perception"):
-                time.sleep(0.01)
-
-            def restart():
-                time.sleep(1.0)
-                restarted.append(
-                    subprocess.Popen(
-                        [sys.executable, "-m", "tsnav.services.perception", "--connect", system.endpoint],
-                        env=system.env,
-                        stdout=subprocess.DEVNULL,
-                        stderr=subprocess.DEVNULL,
-                    )
-                )
-                system.procs["perception1"] = restarted[-1]  # stopped with the system
-
-            threading.Thread(target=restart, daemon=True).start()
-
+    hook = kill_perception_once(system, client, episodes[0].episode_id)
     folder = RunFolder(tmp_path, run_of(episodes), False)
-    stats = evaluate(client, episodes, folder, CFG, publish=kill_then_restart, wait_back_s=60)
+    stats = evaluate(client, episodes, folder, CFG, publish=hook, wait_back_s=60, retries=0)
     first, second = (folder.records[e.episode_id] for e in episodes)
     assert first["status"] == "error" and "perception" in first["error"] and "metrics" not in first
-    assert second["status"] == "ok"
+    assert first["fault"] == "ServiceGone" and second["status"] == "ok"
     assert stats["episodes"] == 1 and stats["errors"] == 1
+
+
+def test_an_episode_a_killed_service_cut_short_is_run_again_and_the_stats_are_undisturbed(
+    system, client, tmp_path
+):
+    episodes = load_split("val_unseen")[2:4]
+    calm = evaluate(client, episodes, RunFolder(tmp_path / "calm", run_of(episodes), False), CFG)
+    hook = kill_perception_once(system, client, episodes[0].episode_id)
+    folder = RunFolder(tmp_path / "hit", run_of(episodes), False)
+    stats = evaluate(client, episodes, folder, CFG, publish=hook, wait_back_s=60)
+    lines = folder.episodes_file.read_text().splitlines()
+    assert len(lines) == 2  # each episode exactly once: the cut attempt left no record
+    assert folder.records[episodes[0].episode_id]["attempts"] == 2
+    assert stats["errors"] == 0
+    same = ("episodes", "SR", "SPL", "nDTW", "TL", "NE", "decisions_per_episode")
+    assert {k: stats[k] for k in same} == {k: calm[k] for k in same}
+    log = (tmp_path / "hit" / "logs" / f"{episodes[0].episode_id}.jsonl").read_text()
+    assert '"type": "retry"' in log
 
 
 def test_a_request_to_a_service_with_no_live_instance_fails_at_once(system):
@@ -136,3 +163,51 @@ def test_a_running_system_lacking_a_service_names_it(system):
         system_for_run(cfg, 1, lambda _: None),
     ):
         pass
+
+
+@pytest.mark.parametrize("mode", ["peer", "client"])
+def test_a_router_killed_mid_evaluation_costs_no_result(system, client, tmp_path, mode):
+    """A peer keeps its direct links to the services and does not notice; a client's every request
+    goes through the router, so its episode ends with RouterLost and is run again once all are back."""
+    episodes = load_split("val_unseen")[4:6]
+    calm = evaluate(client, episodes, RunFolder(tmp_path / "calm", run_of(episodes), False), CFG)
+    cfg = load(flags={"bus.connect": (system.endpoint,), "bus.namespace": system.namespace}, env={})
+    session = open_session(cfg.bus, mode=mode, listen=[] if mode == "client" else None)
+    through = SystemClient(session, system.namespace, 30.0)
+    assert not through.wait_for(["sim", "perception", "planner", "judge"], 10)
+    done: list[bool] = []
+
+    def kill_router(eid: str, event: dict) -> None:
+        if event["type"] != "move" or done or eid != episodes[0].episode_id:
+            return
+        done.append(True)
+        router = system.procs["router"]
+        router.kill()
+        router.wait()
+
+        def restart():
+            time.sleep(1.0)
+            system.procs["router"] = subprocess.Popen(  # the same endpoint: everyone reconnects
+                [sys.executable, "-m", "tsnav.router", "--listen", system.endpoint],
+                env=system.env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+
+        threading.Thread(target=restart, daemon=True).start()
+
+    try:
+        folder = RunFolder(tmp_path / "hit", run_of(episodes), False)
+        stats = evaluate(through, episodes, folder, CFG, publish=kill_router, wait_back_s=60)
+        assert not through.wait_for(["sim", "perception", "planner", "judge"], 30)  # all back on the bus
+    finally:
+        through.close()
+        session.close()
+    assert done and len(folder.episodes_file.read_text().splitlines()) == 2
+    assert stats["errors"] == 0
+    same = ("episodes", "SR", "SPL", "nDTW", "TL", "NE", "decisions_per_episode")
+    assert {k: stats[k] for k in same} == {k: calm[k] for k in same}
+    if mode == "client":
+        assert folder.records[episodes[0].episode_id]["attempts"] == 2
+        log = (tmp_path / "hit" / "logs" / f"{episodes[0].episode_id}.jsonl").read_text()
+        assert '"type": "retry"' in log
