@@ -89,6 +89,8 @@ def system_for_run(
                 timeout=cfg.up.ready_timeout_s,
                 env={"TSNAV_CONFIG": str(conf), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")},
                 log_dir=log_dir,
+                restart_limit=cfg.up.restart_limit,  # a crashed sim comes back, as under `tsnav up`
+                on_restart=say,
             )
         except RuntimeError as exc:
             logs = f"; the services' output is in {log_dir}" if log_dir else ""

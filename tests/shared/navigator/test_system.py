@@ -211,3 +211,32 @@ def test_a_router_killed_mid_evaluation_costs_no_result(system, client, tmp_path
         assert folder.records[episodes[0].episode_id]["attempts"] == 2
         log = (tmp_path / "hit" / "logs" / f"{episodes[0].episode_id}.jsonl").read_text()
         assert '"type": "retry"' in log
+
+
+def test_a_system_started_for_the_run_restarts_a_service_that_dies(tmp_path):
+    import os
+    import signal
+
+    from tsnav.local import free_port
+
+    cfg = load(flags={"bus.connect": (f"tcp/127.0.0.1:{free_port()}",)}, env={})  # nobody there
+    said: list[str] = []
+    with system_for_run(cfg, 1, said.append, log_dir=tmp_path) as c:
+        assert said[0].startswith("no tsnav system answers")
+        pid = _sim_pid(c)
+        os.kill(pid, signal.SIGKILL)  # as a Mesa crash would end it
+        deadline = time.monotonic() + 20
+        while c.alive("sim") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not c.wait_for(["sim"], 60), "the sim did not come back"
+        assert _sim_pid(c) != pid
+        assert c.reset(0, {"scene": 2003}, panorama=False)["step"] == 0
+    assert any("sim0 exited with code -9: restarted it (restart 1 of 3)" in m for m in said), said
+    assert (tmp_path / "sim0.log").exists()
+
+
+def _sim_pid(client: SystemClient) -> int:
+    """The pid in the sim's liveliness token."""
+    replies = client.session.liveliness().get(protocol.live_selector(client.ns), timeout=2.0)
+    infos = [protocol.LiveInfo.parse(str(r.ok.key_expr)) for r in replies if r.ok is not None]
+    return next(i.pid for i in infos if i.service == "sim")
