@@ -118,13 +118,17 @@ class NoReply(Exception):
 
 
 def request(session: zenoh.Session, key: str, timeout: float, **fields: Any) -> dict[str, Any]:
-    """One request/reply round trip; raises RemoteError for an error reply, NoReply for silence.
+    """One request/reply round trip (the first answer wins); raises RemoteError for an error reply,
+    NoReply for silence.
 
     The request carries `deadline_s` (the client's wait), so a service drops it unserved once the
     client has given up instead of doing the work for nobody."""
     rid = protocol.new_request_id()
     payload = protocol.encode({"id": rid, "deadline_s": round(float(timeout), 3), **fields})
-    for rep in session.get(key, payload=payload, timeout=timeout):
+    # no consolidation: the first answer is delivered as it comes, so a second instance of a service
+    # that hangs (it holds the query) cannot stall the reply of one that answers
+    replies = session.get(key, payload=payload, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE)
+    for rep in replies:
         if rep.ok is None:
             raise NoReply(f"{key}: transport error {rep.err.payload.to_bytes()!r}")
         msg = protocol.decode(rep.ok.payload.to_bytes())

@@ -147,3 +147,35 @@ def test_a_handler_bug_is_logged_once_with_a_short_traceback(caplog):
     first, *later = [r.getMessage() for r in caplog.records]
     assert "RecursionError" in first and first.count("\n") < 30  # not 300 frames
     assert len(later) == 2 and all("\n" not in m and "failed again" in m for m in later)
+
+
+def test_a_hung_second_instance_does_not_stall_the_answer_of_the_first(tmp_path):
+    with local.running([], "hung") as system:
+        cfg = load(flags={"bus.connect": (system.endpoint,)}, env={})
+        key = f"tsnav/{system.namespace}/planner/now"
+        answered, released = threading.Event(), threading.Event()
+        held = []
+
+        def fast(query):
+            query.reply(query.key_expr, protocol.reply(None, choice=1))
+
+        def hung(query):  # holds the query (a wedged handler) until the client has its answer, or 60 s
+            held.append(query)
+
+            def later():
+                answered.wait(60)
+                released.set()
+                held.clear()
+
+            threading.Thread(target=later, daemon=True).start()
+
+        with open_session(cfg.bus) as a, open_session(cfg.bus) as b, open_session(cfg.bus) as c:
+            qa = a.declare_queryable(key, fast)
+            qb = b.declare_queryable(key, hung)
+            time.sleep(0.5)  # the declarations reach the client's session
+            reply = request(c, key, 120.0)
+            returned_first = not released.is_set()
+            answered.set()
+            qa.undeclare()
+            qb.undeclare()
+    assert reply["choice"] == 1 and returned_first, "the answer waited for the hung instance"
