@@ -130,7 +130,7 @@ def encode(message: Mapping[str, Any]) -> bytes:
                 "at": offset,
                 "n": arr.nbytes,
             }
-            blobs.append(memoryview(arr).cast("B"))
+            blobs.append(memoryview(arr).cast("B") if arr.size else memoryview(b""))  # cast refuses 0-size
             offset += arr.nbytes
             return ref
         if isinstance(obj, np.generic):

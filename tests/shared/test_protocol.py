@@ -130,3 +130,8 @@ def test_oversized_frames_are_refused_before_decoding():
         protocol.decode((protocol.MAX_HEAD_BYTES + 1).to_bytes(4, "little") + b"\x80")
     with pytest.raises(ProtocolError, match="at most 256 MiB"):
         protocol.decode(bytes(protocol.MAX_FRAME_BYTES + 1))
+
+
+def test_an_empty_array_round_trips():
+    msg = protocol.decode(protocol.encode({"positions": np.zeros((0, 2))}))
+    assert msg["positions"].shape == (0, 2)
