@@ -31,7 +31,13 @@ from tsnav.protocol import MALFORMED, ProtocolError
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
-from tsnav.services.perception.waypoints.base import MAX_WAYPOINTS, Waypoint, WaypointPredictor, wrap
+from tsnav.services.perception.waypoints.base import (
+    MAX_WAYPOINTS,
+    PanoramaMismatch,
+    Waypoint,
+    WaypointPredictor,
+    wrap,
+)
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
 
 if TYPE_CHECKING:
@@ -241,7 +247,13 @@ class Perception:
         bedroom corner); the agent then walks to and fro between two points. The depth still shows where
         the floor is free, so the weight-free predictor answers, or adds the ways it finds that are not
         already there and lead at least OTHER_WAY_MIN_M on."""
-        waypoints = self.predictor.predict(depth, rgb)
+        try:
+            waypoints = self.predictor.predict(depth, rgb)
+        except PanoramaMismatch as exc:  # a panorama of another size than the weights': the sender's setup
+            raise ProtocolError(
+                protocol.BAD_REQUEST,
+                f"{exc}: set sim.sensors.depth_size to match, or perception.waypoints = geometric",
+            ) from exc
         if len(waypoints) >= MIN_WAYS or self.predictor is self.geometric:
             return waypoints, self.predictor.name
         found = self.geometric.predict(depth, rgb)

@@ -140,7 +140,7 @@ def test_frame_decoding_refuses_garbage_with_a_protocol_error(payload):
 @given(HOSTILE, st.integers(0, 2**32 - 1))
 def test_frame_decoding_of_hostile_maps_and_lengths(value, length):
     head = msgpack.packb(
-        {"v": 1, "x": value}, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)
+        {"v": 1, "x": value}, default=lambda o: f"{type(o).__name__}{getattr(o, 'shape', '')}"
     )
     for payload in (len(head).to_bytes(4, "little") + head, struct.pack("<I", length) + head):
         try:
@@ -150,10 +150,19 @@ def test_frame_decoding_of_hostile_maps_and_lengths(value, length):
 
 
 # ------------------------------------------------------------------------------------------ services
+SMALL_VIEWS = {  # 32-pixel views: a fuzzed observe renders in milliseconds, not half a second
+    **{f"TSNAV__SIM__SENSORS__{k}": "32" for k in ("RGB_SIZE", "DEPTH_SIZE", "SEGMENTATION_SIZE")},
+    "TSNAV__PERCEPTION__PREDICTOR": "geometric",  # the learned weights read 256-pixel depth only
+}
+
+
 @pytest.fixture(scope="module")
 def system():
-    with local.running([("sim", []), ("perception", []), ("planner", []), ("judge", [])], "fuzz") as s:
-        yield s
+    s = local.start(
+        [("sim", []), ("perception", []), ("planner", []), ("judge", [])], "fuzz", env=SMALL_VIEWS
+    )
+    yield s
+    local.stop(s)
 
 
 def _episode() -> dict:

@@ -21,6 +21,10 @@ MAX_WAYPOINTS = 5
 MIN_DISTANCE, MAX_DISTANCE = 0.25, 3.0
 
 
+class PanoramaMismatch(ValueError):
+    """A panorama this predictor cannot read: another size than its weights were trained on."""
+
+
 @dataclass(frozen=True)
 class Waypoint:
     heading: float  # radians, clockwise-positive, relative to the agent's heading, in [-pi, pi)

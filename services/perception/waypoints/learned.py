@@ -33,6 +33,7 @@ from tsnav.services.perception.waypoints.base import (
     DISTANCE_BINS,
     DISTANCE_STEP,
     MAX_WAYPOINTS,
+    PanoramaMismatch,
     Waypoint,
     WaypointPredictor,
     bin_heading,
@@ -281,7 +282,7 @@ class LearnedPredictor(WaypointPredictor):
     def _check(self, depth: np.ndarray) -> None:
         size = self.config["render_size"]
         if depth.ndim != 3 or depth.shape[0] != VIEWS or depth.shape[1:] != (size, size):
-            raise WeightsError(
+            raise PanoramaMismatch(
                 f"the learned waypoint weights were trained for ({VIEWS}, {size}, {size}) depth panoramas, "
                 f"got {tuple(depth.shape)}"
             )

@@ -16,6 +16,7 @@ from tsnav.services.perception.waypoints.base import (
     MAX_DISTANCE,
     MAX_WAYPOINTS,
     MIN_DISTANCE,
+    PanoramaMismatch,
     angle_bin,
     wrap,
 )
@@ -226,7 +227,7 @@ def test_weights_for_another_input_size_give_a_clear_error(tmp_path):
     with pytest.raises(WeightsError, match="64px"):
         LearnedPredictor(path, input_size=96)
     p = LearnedPredictor(path)
-    with pytest.raises(WeightsError, match="256"):
+    with pytest.raises(PanoramaMismatch, match="256"):  # the sender's panorama, not the weights
         p.predict(np.zeros((12, 128, 128), np.float32))
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(WeightsError):

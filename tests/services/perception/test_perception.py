@@ -249,3 +249,10 @@ def test_the_tagger_describer_uses_only_the_view(observation):
         assert c["description"].startswith(f"{c['distance']:.1f} m")
         assert "_" not in c["description"]
         assert all(0.0 <= t["p"] <= 1.0 for t in c["tags"])
+
+
+def test_a_panorama_of_another_size_than_the_learned_weights_is_a_bad_request(observation):
+    small = observation["panorama"]["depth_mm"][:, ::8, ::8]  # 32 x 32: the weights want 256 x 256
+    with pytest.raises(protocol.ProtocolError, match="depth_size") as err:
+        Perception().candidates(_broken(observation, depth_mm=np.ascontiguousarray(small)))
+    assert err.value.code == protocol.BAD_REQUEST
