@@ -170,6 +170,10 @@ def load(
             tree = tomllib.loads(p.read_text())
         except OSError as exc:
             raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from exc
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"config file {p} is not text (not UTF-8 at byte {exc.start}): not a TOML file"
+            ) from exc
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config file {p} is not valid TOML: {exc}") from exc
         source = str(p)

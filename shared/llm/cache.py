@@ -17,12 +17,15 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import re
 import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+log = logging.getLogger("tsnav.llm.cache")
 
 MODES = ("off", "record", "replay")
 
@@ -85,15 +88,23 @@ class ResponseCache:
         table = self._tables.get(path)
         if table is None:
             table = {}
+            bad = 0
             if path.exists():
-                with path.open(encoding="utf-8") as f:
+                with path.open(encoding="utf-8", errors="replace") as f:  # a corrupt byte spoils one line
                     for line in f:
                         try:
                             rec = json.loads(line)
-                        except json.JSONDecodeError:  # a torn last line from a crashed run
+                        except json.JSONDecodeError:  # a torn last line from a crashed run, or garbage
+                            bad += bool(line.strip())
                             continue
                         if isinstance(rec, dict) and isinstance(rec.get("key"), str):
                             table[rec["key"]] = rec.get("response")
+                        else:
+                            bad += 1
+            if bad:
+                log.warning(
+                    "response cache %s: skipped %d unreadable line(s); they are asked again", path, bad
+                )
             self._tables[path] = table
         return table
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gzip
 import json
+import os
 import subprocess
 import sys
 
@@ -11,9 +13,14 @@ import mujoco
 import pytest
 
 
-def tsnav(*args: str, cwd=None) -> subprocess.CompletedProcess:
+def tsnav(*args: str, cwd=None, env=None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "tsnav", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+        [sys.executable, "-m", "tsnav", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+        env=None if env is None else {**os.environ, **env},
     )
 
 
@@ -133,3 +140,46 @@ def test_train_segmenter_refuses_evaluation_houses_before_rendering(tmp_path):
     bad = tsnav("train", "segmenter", "--extra-houses", "many", "--out-dir", str(tmp_path))
     assert bad.returncode == 2 and "--extra-houses" in bad.stdout + bad.stderr
     assert not any(tmp_path.iterdir())
+
+
+JUNK = b"\x89\xff\x00\x13garbage\x00" * 40
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "args", "env", "message"),
+    [
+        ("house.json", JUNK, ("scene", "show", "{f}", "--out", "{d}/o"), {}, "cannot read scene file"),
+        (
+            "house.json",
+            b'{"seed": 1, "rooms": [], "walls": [], "doors": [], "objects": [], "outline": {"x0": 0,'
+            b' "y0": 0, "x1": NaN, "y1": 3}, "wall_height": 2.7, "generator_version": "x"}',
+            ("scene", "show", "{f}", "--out", "{d}/o"),
+            {},
+            "not a finite number",
+        ),
+        (
+            "val_unseen.json.gz",
+            JUNK,
+            ("dataset", "show", "val_unseen"),
+            {"TSNAV_DATA": "{d}"},
+            "unreadable or malformed",
+        ),
+        (
+            "val_unseen.json.gz",
+            gzip.compress(b'{"episodes": [{"episode_id": 7}]}'),
+            ("dataset", "show", "val_unseen"),
+            {"TSNAV_DATA": "{d}"},
+            "unreadable or malformed",
+        ),
+        ("lab.toml", JUNK, ("config", "show", "--config", "{f}"), {}, "lab.toml"),
+        ("run.mcap", JUNK, ("replay", "{f}"), {}, "is not an MCAP file"),
+    ],
+)
+def test_corrupt_and_hostile_files_get_one_clear_line(tmp_path, name, content, args, env, message):
+    f = tmp_path / name
+    f.write_bytes(content)
+    fill = lambda v: v.format(f=f, d=tmp_path)  # noqa: E731
+    out = tsnav(*map(fill, args), env={k: fill(v) for k, v in env.items()}, cwd=tmp_path)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert message in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) <= 3, out.stderr

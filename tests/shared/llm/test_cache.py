@@ -95,3 +95,19 @@ def test_off_calls_through_and_stores_nothing(tmp_path):
     assert model.calls == 2 and not (tmp_path / "store").exists()
     with pytest.raises(ValueError, match="unknown cache mode"):
         ResponseCache(tmp_path, "sometimes")
+
+
+def test_a_corrupt_cache_file_keeps_its_good_records_and_says_what_it_skipped(tmp_path, caplog):
+    model = Model()
+    recorded = ResponseCache(tmp_path, "record").fetch("openai", "gemma", "now@1:abcd1234", MESSAGES, model)
+    (path,) = tmp_path.iterdir()
+    good = path.read_bytes()
+    path.write_bytes(b"\xff\xfe\x00garbage\n" + good + b"[1, 2]\n")  # binary junk, a record, a non-record
+    with caplog.at_level("WARNING", logger="tsnav.llm.cache"):
+        replay = ResponseCache(tmp_path, "replay")
+        assert replay.fetch("openai", "gemma", "now@1:abcd1234", MESSAGES, model) == recorded
+    assert model.calls == 1
+    assert any(
+        "skipped 2 unreadable line(s)" in r.getMessage() and str(path) in r.getMessage()
+        for r in caplog.records
+    )
