@@ -6,6 +6,7 @@ running system gets before a run."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import threading
@@ -240,3 +241,47 @@ def _sim_pid(client: SystemClient) -> int:
     replies = client.session.liveliness().get(protocol.live_selector(client.ns), timeout=2.0)
     infos = [protocol.LiveInfo.parse(str(r.ok.key_expr)) for r in replies if r.ok is not None]
     return next(i.pid for i in infos if i.service == "sim")
+
+
+def test_an_evaluation_killed_at_five_random_points_resumes_to_the_same_stats(system, tmp_path):
+    import random
+
+    args = [
+        sys.executable, "-m", "tsnav", "eval", "--split", "val_unseen", "--episodes", "6",
+        "--set", "nav.max_steps=3",
+        "--set", f'bus.connect=["{system.endpoint}"]',
+        "--set", f"bus.namespace={system.namespace}",
+    ]  # fmt: skip
+
+    def run(out, resume=False, kill_after=None):
+        proc = subprocess.Popen(
+            [*args, "--out", str(out), *(["--resume"] if resume else [])],
+            env=system.env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        )  # fmt: skip
+        if kill_after is None:
+            _, err = proc.communicate(timeout=600)
+            assert proc.returncode == 0, err.decode()[-2000:]
+            return
+        try:
+            proc.wait(kill_after)  # it may finish first
+        except subprocess.TimeoutExpired:
+            proc.kill()  # kill -9, wherever it is: mid-episode, mid-write
+            kills.append(kill_after)
+        proc.communicate(timeout=60)
+
+    kills: list[float] = []
+    run(tmp_path / "whole")
+    rng = random.Random(19)
+    cut = tmp_path / "cut"
+    run(cut, kill_after=rng.uniform(3.0, 9.0))
+    for _ in range(4):
+        run(cut, resume=True, kill_after=rng.uniform(3.0, 9.0))
+    run(cut, resume=True)
+    assert len(kills) >= 3, kills  # most kills landed while it ran
+    whole, resumed = (json.loads((d / "stats.json").read_text()) for d in (tmp_path / "whole", cut))
+    timing = ("wall_s_per_episode", "wall_s_per_step", "latency_ms_per_episode")
+    assert {k: v for k, v in resumed.items() if k not in timing} == {
+        k: v for k, v in whole.items() if k not in timing
+    }
+    ids = [json.loads(line)["episode_id"] for line in (cut / "episodes.jsonl").read_text().splitlines()]
+    assert sorted(set(ids)) == sorted(json.loads((tmp_path / "whole" / "run.json").read_text())["episodes"])
