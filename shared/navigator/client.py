@@ -28,6 +28,7 @@ TOKEN_GRACE_S = 1.0  # a fresh client learns the live tokens asynchronously: giv
 HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another host)"
 INFO_TIMEOUT_S = 150.0  # an info request may probe a model endpoint (a cold local model loads first)
 BUSY_WAIT_S = (0.05, 2.0)  # first and longest wait before asking a busy service again
+FROZEN_WAIT_S = 15.0  # after a silent timeout: Zenoh's lease (10 s) ends a frozen process's token
 MODEL_SERVICES = ("planner", "judge", "perception")
 # the operation each stage's budget applies to
 STAGE_OPS = {"forward": ("planner", "forward"), "now": ("planner", "now"), "backward": ("judge", "backward")}
@@ -96,6 +97,12 @@ class SystemClient:
             self._changed.wait_for(lambda: all(self._live[s] for s in services), timeout)
             return [s for s in services if not self._live[s]]
 
+    def _lapses(self, service: str) -> bool:
+        """Whether the service's every token goes within FROZEN_WAIT_S: after a silent timeout, this tells
+        a frozen process (SIGSTOP, a wedged host: its lease runs out) from a merely slow answer."""
+        with self._lock:
+            return self._changed.wait_for(lambda: not self._live[service], FROZEN_WAIT_S)
+
     def _call(self, service: str, key: str, timeout: float | None = None, **fields: Any) -> dict[str, Any]:
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
             raise ServiceGone(service)
@@ -113,6 +120,11 @@ class SystemClient:
                 if not self.alive(service):
                     raise ServiceGone(
                         service, f"it vanished during the request, after {waited:.1f} s"
+                    ) from exc
+                if waited >= wait - 0.5 and self._lapses(service):
+                    raise ServiceGone(
+                        service,
+                        f"it stopped answering ({waited:.1f} s) and its token lapsed: frozen or cut off",
                     ) from exc
                 if waited < wait - 0.5:  # Zenoh ended the query early: the route to the service went
                     raise NoReply(
