@@ -74,7 +74,7 @@ FIT_HOUSES = tuple(range(1000, 1036))
 # more houses from the same generator, with seeds no split uses (tsnav.dataset.build.SPLIT_SPECS): on the
 # train split's 36 houses alone the room-type head learnt the houses (0.98 of their panoramas' rooms
 # right, 0.92 on held-out train houses), so it is fitted on these too; no evaluation house is among them
-EXTRA_HOUSES = tuple(range(5000, 5120))
+EXTRA_HOUSES = tuple(range(5000, 5240))
 EXTRA_CHUNK = 120  # extra houses are rendered (and cached) this many at a time, so more add to the cache
 HELDOUT_HOUSES = tuple(range(1036, 1040))
 VAL_SEEN_HOUSES = tuple(range(1000, 1020))  # val_seen reuses train houses (docs/DATASET.md)
