@@ -730,14 +730,7 @@ def train_segmenter(
         "training": {
             "epochs": epochs,
             "optimiser": f"AdamW lr {lr:g} one-cycle, weight decay 1e-4, batch 32",
-            "init": None
-            if init is None
-            else {
-                "weights": init.name,
-                "command": before.get("command") if before else None,
-                "epochs": before.get("training", {}).get("epochs") if before else None,
-                "wall_s": before.get("training", {}).get("wall_s") if before else None,
-            },
+            "init": None if init is None else init_record(init.name, before),
             "loss": "CE class (inverse-sqrt-frequency weights capped at 10) + CE room type + BCE same room "
             "+ 0.5 CE colour",
             "augmentation": "horizontal flip, brightness x0.8-1.2",
@@ -753,6 +746,37 @@ def train_segmenter(
     (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
     (out / "README.md").write_text(card_readme(card))
     return card
+
+
+def init_record(weights: str, before: dict | None) -> dict:
+    """What a fit went on from: the earlier card's command, epochs, time and extra houses, and what that
+    one went on from in turn, so the card holds every step that made the weights."""
+    if before is None:
+        return {"weights": weights, "command": None}
+    t = before.get("training", {})
+    return {
+        "weights": weights,
+        "command": before.get("command"),
+        "extra_houses": before.get("data", {}).get("extra_houses"),
+        "epochs": t.get("epochs"),
+        "wall_s": t.get("wall_s"),
+        "init": t.get("init"),
+    }
+
+
+def _chain(step: dict | None) -> str:
+    """', made by `CMD` (N epochs, M minutes; extra houses A-B), itself from …' for the README."""
+    if not step or not step.get("command"):
+        return ""
+    houses = step.get("extra_houses")
+    about = [f"{step['epochs']} epochs"] if step.get("epochs") else []
+    if step.get("wall_s"):
+        about.append(f"{step['wall_s'] / 60:.0f} minutes")
+    if houses:
+        about.append(f"extra houses {houses[0]}-{houses[1]}")
+    text = f", made by `{step['command']}` ({'; '.join(about)})"
+    inner = _chain(step.get("init"))
+    return text + (f"; that went on from `{step['init']['weights']}`{inner}" if inner else "")
 
 
 def card_readme(card: dict) -> str:
@@ -789,17 +813,7 @@ def card_readme(card: dict) -> str:
         f"augmentation {t['augmentation']}; {t['threads']} thread on {t['machine']}: rendering "
         f"{t['render_s']:.0f} s, fitting {t['fit_s']:.0f} s, {t['wall_s'] / 60:.0f} minutes in all"
         + (f" ({t['render_note']})" if t.get("render_note") else "")
-        + (
-            f"; fitting went on from `{t['init']['weights']}`"
-            + (
-                f", made by `{t['init']['command']}` ({t['init']['epochs']} epochs, "
-                f"{t['init']['wall_s'] / 60:.0f} minutes)"
-                if t["init"].get("command") and t["init"].get("wall_s")
-                else ""
-            )
-            if t.get("init")
-            else ""
-        )
+        + (f"; fitting went on from `{t['init']['weights']}`{_chain(t['init'])}" if t.get("init") else "")
         + ".",
         f"- **Licence**: {card['licence']}.",
         "",

@@ -209,6 +209,34 @@ def test_shipped_weights_are_small_and_documented(shipped):
         assert 0 < card[key]["mean_iou"] <= 1 and card[key]["per_class_iou"]["structure"]["iou"] > 0.5
     assert (path.parent / "README.md").read_text() == S.card_readme(card)  # the card, as markdown
     assert card["data"]["extra_houses"] == [min(S.EXTRA_HOUSES), max(S.EXTRA_HOUSES)]
+    step, steps = card["training"]["init"], 0  # every fit that made the weights, with its command
+    while step:
+        assert step["command"].startswith("tsnav train segmenter") and step["epochs"] and step["extra_houses"]
+        assert step["command"] in card_text(path)
+        step, steps = step.get("init"), steps + 1
+    assert steps >= 1
+
+
+def card_text(path):
+    return (path.parent / "README.md").read_text()
+
+
+def test_a_card_records_each_earlier_fit_it_went_on_from():
+    first = {"command": "tsnav train segmenter", "data": {"extra_houses": [5000, 5119]},
+             "training": {"epochs": 5, "wall_s": 600.0, "init": None}}  # fmt: skip
+    second = {"command": "tsnav train segmenter --init a.pt", "data": {"extra_houses": [5000, 5239]},
+              "training": {"epochs": 3, "wall_s": 1200.0, "init": S.init_record("a.pt", first)}}  # fmt: skip
+    chain = S.init_record("b.pt", second)
+    assert chain["init"]["command"] == "tsnav train segmenter" and chain["init"]["extra_houses"] == [
+        5000,
+        5119,
+    ]
+    text = S._chain(chain)
+    assert text.index("--init a.pt") < text.index("`tsnav train segmenter` (5 epochs; 10 minutes")
+    assert "extra houses 5000-5239" in text and S.init_record("c.pt", None) == {
+        "weights": "c.pt",
+        "command": None,
+    }
 
 
 def _strip_segmentation(pano: dict) -> dict:
