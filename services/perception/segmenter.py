@@ -23,7 +23,7 @@ with a random heading, as the tagger's; every other view of each (6 of 12, at a 
 train houses and in EXTRA_HOUSES, more houses from the same generator with seeds no split uses. Labels come
 free from the 128x128 segmentation render (object and room ids, each object's category and colour,
 each room's type; the agent's room is the one whose floor lies around it). Houses 1000-1035 are
-fitted with houses 5000-5119, 1036-1039 held out (checkpoint and threshold choices); val_unseen and
+fitted with houses 5000-5239, 1036-1039 held out (checkpoint and threshold choices); val_unseen and
 test houses are never used. Rendered data is cached under ~/.cache/tsnav/segmenter.
 """
 
@@ -889,7 +889,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--extra-houses",
         default=None,
-        help="generated houses to fit on too, e.g. 5000-5239 (default 5000-5119)",
+        help="generated houses to fit on too, e.g. 5000-5359 (default 5000-5239)",
     )
     ap.add_argument("--record", action="store_true", help="store the val_seen metrics in card.json")
     args = ap.parse_args(argv)

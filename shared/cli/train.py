@@ -83,7 +83,7 @@ def segmenter(
     extra_houses: str | None = typer.Option(
         None,
         "--extra-houses",
-        help="Generated houses fitted on besides the train houses, a seed range (default 5000-5119); "
+        help="Generated houses fitted on besides the train houses, a seed range (default 5000-5239); "
         "none may be an evaluation house.",
     ),
 ) -> None:
