@@ -217,7 +217,7 @@ def test_a_fault_that_persists_is_recorded_as_error_after_its_retries(tmp_path, 
 def test_ctrl_c_abandons_the_episode_it_broke_instead_of_recording_a_false_error(
     tmp_path, services, episodes
 ):
-    import os
+    import _thread
     import signal
     import time
 
@@ -225,12 +225,16 @@ def test_ctrl_c_abandons_the_episode_it_broke_instead_of_recording_a_false_error
 
     def interrupted(services_, cfg, ep, **kw):
         if ep.episode_id == episodes[1].episode_id:
-            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C: the services it started die with it
+            _thread.interrupt_main()  # Ctrl-C reaches the main thread; the services it started die with it
             time.sleep(1.0)
             return _fault(ep)
         return run_episode(services_, cfg, ep, **kw)
 
     folder = RunFolder(tmp_path, run, False)
-    with pytest.raises(KeyboardInterrupt):
-        evaluate(services, episodes[:2], folder, CFG, runner=interrupted)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # what `tsnav eval` runs with
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            evaluate(services, episodes[:2], folder, CFG, runner=interrupted)
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert set(RunFolder(tmp_path, run, resume=True).records) == {episodes[0].episode_id}
