@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from tsnav import local, protocol
 from tsnav.bus import NoReply, RemoteError, request
 from tsnav.dataset.episodes import find_episode
+from tsnav.navigator.episode import spec_of
 from tsnav.services.sim.scenes import is_seed
 
 pytestmark = pytest.mark.slow
@@ -166,13 +167,7 @@ def system():
 
 
 def _episode() -> dict:
-    e = find_episode("val_unseen:0")
-    return {
-        "episode_id": e.episode_id,
-        "scene": e.scene,
-        "start_position": list(e.start_position),
-        "start_heading": e.start_heading,
-    }
+    return spec_of(find_episode("val_unseen:0")).reset_map()  # what the navigator sends
 
 
 @pytest.fixture(scope="module")
