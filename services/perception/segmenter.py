@@ -371,22 +371,42 @@ def fit(
     return model
 
 
+READING = "each view and its mirror image, their probabilities averaged (predict_maps flip)"
+
+
 @torch.no_grad()
-def predict_maps(model: SegmenterNet, x: np.ndarray, batch: int = 64) -> dict[str, np.ndarray]:
+def predict_maps(
+    model: SegmenterNet, x: np.ndarray, batch: int = 64, flip: bool = True
+) -> dict[str, np.ndarray]:
     """(N, 7, S, S) -> class (N, S, S) int16 and its probability, room-type probabilities (N, R, S, S),
-    same-room probability (N, S, S), colour probabilities (N, K, S, S); float16 maps."""
+    same-room probability (N, S, S), colour probabilities (N, K, S, S); float16 maps.
+
+    With `flip`, each view is also read mirrored left to right and the two readings' probabilities are
+    averaged: every input channel is symmetric about the view's vertical axis, so the mirrored view is
+    as valid an input, and the average is steadier on look-alike furniture (held-out mean IoU
+    0.580 -> 0.591 with the round-16 weights) for twice the model's time."""
     model.eval()
     out: dict[str, list[np.ndarray]] = {"cls": [], "cls_p": [], "room": [], "same": [], "colour": []}
     for s in range(0, len(x), batch):
-        cls, room, same, colour = model(torch.from_numpy(np.asarray(x[s : s + batch], np.float32)))
-        p = torch.softmax(cls, 1)
+        t = torch.from_numpy(np.asarray(x[s : s + batch], np.float32))
+        p, room, same, colour = _probabilities(model, t)
+        if flip:
+            mirrored = _probabilities(model, torch.flip(t, [3]))
+            p, room, same, colour = (
+                (a + torch.flip(b, [-1])) / 2 for a, b in zip((p, room, same, colour), mirrored, strict=True)
+            )
         conf, arg = p.max(1)
         out["cls"].append(arg.to(torch.int16).numpy())
         out["cls_p"].append(conf.half().numpy())
-        out["room"].append(torch.softmax(room, 1).half().numpy())
-        out["same"].append(torch.sigmoid(same).half().numpy())
-        out["colour"].append(torch.softmax(colour, 1).half().numpy())
+        out["room"].append(room.half().numpy())
+        out["same"].append(same.half().numpy())
+        out["colour"].append(colour.half().numpy())
     return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def _probabilities(model: SegmenterNet, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    cls, room, same, colour = model(x)
+    return torch.softmax(cls, 1), torch.softmax(room, 1), torch.sigmoid(same), torch.softmax(colour, 1)
 
 
 # --------------------------------------------------------------------------------------------- metrics
@@ -678,6 +698,7 @@ def train_segmenter(
     card = {
         "describer": "segmenter",
         "format": FORMAT_VERSION,
+        "reading": READING,
         "command": command
         + (f" --epochs {epochs}" if epochs != DEFAULT_EPOCHS else "")
         + (f" --per-house {per_house}" if per_house != DEFAULT_PER_HOUSE else "")
@@ -794,6 +815,7 @@ def card_readme(card: dict) -> str:
         f"{card['parameters']:,} parameters), `card.json` (everything below, machine-readable).",
         f"- **Architecture**: {card['architecture']}.",
         f"- **Input**: {card['input']}.",
+        f"- **Reading**: {card.get('reading', 'each view once')}; the metrics below are of this reading.",
         f"- **Classes** ({len(card['classes'])}): `nothing` (door frames, no geometry), `structure` (floor, "
         "walls, ceiling), and the 51 catalogue categories; plus per pixel the room type "
         f"({', '.join(card['rooms'])}), whether that room is the agent's, and an object's colour word "
@@ -891,7 +913,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=None,
         help="generated houses to fit on too, e.g. 5000-5359 (default 5000-5239)",
     )
-    ap.add_argument("--record", action="store_true", help="store the val_seen metrics in card.json")
+    ap.add_argument(
+        "--record",
+        action="store_true",
+        help="store the val_seen metrics, and the held-out ones measured again, in card.json",
+    )
     args = ap.parse_args(argv)
     if not (args.train or args.evaluate_val_seen):
         ap.error("nothing to do: give --train and/or --evaluate-val-seen")
@@ -923,6 +949,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             card["val_seen_command"] = (
                 "python -m tsnav.services.perception.segmenter --evaluate-val-seen --record"
             )
+            # the held-out metrics again too, so both are of the reading the service uses now
+            d = card["data"]
+            held = range(d["heldout_houses"][0], d["heldout_houses"][1] + 1)
+            again = evaluate_segmenter(
+                held, d["panoramas_per_house"], out / WEIGHTS_FILE, seed=SEED, progress=print
+            )
+            card["heldout_train_houses"] = {
+                k: v for k, v in again.items() if k not in ("houses", "pose_seed")
+            }
+            card["reading"] = READING
             card_path.write_text(json.dumps(card, indent=2) + "\n")
             (out / "README.md").write_text(card_readme(card))
     return 0

@@ -348,3 +348,18 @@ def test_a_train_house_object_in_front_is_named(shipped):
     assert found, f"no {name} in {text!r}"
     assert abs(found[0].heading) < math.radians(20)
     assert abs(found[0].distance - 2.0) < 1.0
+
+
+def test_the_mirrored_reading_is_the_average_of_a_view_and_its_mirror_image():
+    seg = S.Segmenter()  # the shipped weights: an untrained net reads nearly the same everywhere
+    model, size = seg.model, seg.input_size
+    x = np.random.default_rng(2).random((2, S.INPUT_CHANNELS, size, size)).astype(np.float32) - 0.5
+    both = S.predict_maps(model, x, flip=True)
+    plain = S.predict_maps(model, x, flip=False)
+    mirrored = S.predict_maps(model, x[..., ::-1].copy(), flip=False)
+    # a mirror-symmetric reading: the mirrored input gives the mirrored maps
+    again = S.predict_maps(model, x[..., ::-1].copy(), flip=True)
+    np.testing.assert_allclose(again["same"][..., ::-1], both["same"], atol=2e-3)
+    expected = (plain["same"].astype(np.float32) + mirrored["same"][..., ::-1].astype(np.float32)) / 2
+    np.testing.assert_allclose(both["same"].astype(np.float32), expected, atol=2e-3)
+    assert np.abs(plain["same"].astype(np.float32) - both["same"]).max() > 0.05  # the mirror reading changed something
