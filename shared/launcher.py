@@ -20,6 +20,7 @@ import contextlib
 import json
 import os
 import queue
+import shutil
 import signal
 import socket
 import subprocess
@@ -470,6 +471,7 @@ class UpOptions:
     start_router: bool = True
     grace_s: float = 5.0
     llm: str | None = None  # "local": start the model server on this host too (--llm)
+    secure: bool = False  # mutual TLS, user/password and access control by role (tsnav.secure)
 
 
 def with_model_server(cfg, opts: UpOptions) -> UpOptions:
@@ -542,11 +544,29 @@ class Up:
         )
         self.stop = stop or threading.Event()
         self.force = threading.Event()
+        self.router_listen = list(cfg.bus.router_listen)
+        self.secure_dir: Path | None = None
+        if opts.secure:
+            if not opts.start_router:
+                raise UserError(
+                    "--secure makes and runs the router it locks down: it cannot go with --no-router"
+                )
+            from tsnav.secure import ROLES, tls_endpoints
+
+            no_role = [s for s in opts.services if s not in ROLES]
+            if no_role:
+                raise UserError(f"--secure: service {no_role[0]!r} has no role in tsnav.secure.ROLES")
+            try:
+                self.router_listen = tls_endpoints(self.router_listen)
+            except ValueError as exc:
+                raise UserError(f"--secure: bus.router_listen: {exc}") from exc
+            self.secure_dir = state_dir() / f"{self.ns}.secure"
         # services on this host reach the router we start through its listen endpoints
         if opts.start_router:
-            self.connect = local_endpoints(cfg.bus.router_listen)
+            self.connect = local_endpoints(self.router_listen)
         else:
             self.connect = list(cfg.bus.connect)
+        self.bus = cfg.bus  # this process's own session (with --secure: the monitor's credentials)
         self.session = self.sub = None
         self.events: queue.Queue = queue.Queue()  # (deleted, key) from the liveliness subscriber
         self.live: dict[str, protocol.LiveInfo] = {}
@@ -559,11 +579,13 @@ class Up:
             "started": round(time.time(), 3),
             "started_iso": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "config": str(Path(opts.config).absolute()) if opts.config else None,
-            "router": {"listen": list(cfg.bus.router_listen)} if opts.start_router else None,
+            "router": {"listen": self.router_listen} if opts.start_router else None,
             "connect": self.connect,
             "services": list(opts.services),
             "children": {},
         }
+        if self.secure_dir is not None:
+            self.state["secure"] = str(self.secure_dir)  # where clients here find their role's files
 
     # -- the whole run
     def run(self) -> int:
@@ -586,13 +608,14 @@ class Up:
         handlers = self._install_signals()
         t0 = time.monotonic()
         try:
+            self._make_secure()
             deadline = t0 + self.cfg.up.ready_timeout_s
             if self.opts.start_router and not self._start_router(deadline):
                 return 0 if self.stop.is_set() else 1
             # the services, as new processes, before this process opens any Zenoh session
             for name in self.opts.services:
                 argv = service_argv(
-                    name, self.opts.config, self.opts.overrides, self.connect, self.opts.workers
+                    name, self.opts.config, self._overrides(name), self.connect, self.opts.workers
                 )
                 self.launcher.start(ChildSpec(name, argv))
             self.save()
@@ -624,8 +647,35 @@ class Up:
                 handlers[sig] = signal.signal(sig, on_signal)
         return handlers
 
+    def _make_secure(self) -> None:
+        """A fresh CA, certificates and passwords for this run, in a folder only this user reads."""
+        if self.secure_dir is None:
+            return
+        from tsnav.secure import make_secure
+
+        shutil.rmtree(self.secure_dir, ignore_errors=True)
+        folder = make_secure(self.secure_dir, self.router_listen, self.connect)
+        self.bus = replace(self.cfg.bus, zenoh_config=str(folder.config("monitor")), mode="client")
+        self.save()
+        self.out.say(
+            f"secure: mutual TLS, user/password and access control by role; each role's Zenoh file is in "
+            f"{self.secure_dir} (mode 0600). tsnav status, tap, nav and eval on this host use them by themselves",
+            "bold",
+        )
+
+    def _overrides(self, who: str) -> list[str]:
+        """The --set overrides of one child: the run's, then (with --secure) its role's Zenoh file."""
+        if self.secure_dir is None:
+            return list(self.opts.overrides)
+        own = [f"bus.zenoh_config={self.secure_dir / f'{who}.json5'}"]
+        if who == ROUTER:
+            own.append(f"bus.router_listen={json.dumps(self.router_listen)}")
+        else:
+            own.append("bus.mode=client")  # peers would link up directly, past the router's access control
+        return [*self.opts.overrides, *own]
+
     def _start_router(self, deadline: float) -> bool:
-        argv = router_argv(self.opts.config, self.opts.overrides)
+        argv = router_argv(self.opts.config, self._overrides(ROUTER))
         router = self.launcher.start(ChildSpec(ROUTER, argv, ready_line=ROUTER_READY, stop_last=True))
         self.save()
         while not router.ready.is_set():
@@ -645,7 +695,7 @@ class Up:
         from tsnav.bus import open_session
 
         try:
-            self.session = open_session(self.cfg.bus, mode="client", connect=self.connect, listen=[])
+            self.session = open_session(self.bus, mode="client", connect=self.connect, listen=[])
         except Exception as exc:  # zenoh.ZError: nothing answers there
             self.out.say(
                 f"cannot reach the router at {', '.join(self.connect)}: {_zenoh_message(exc)}", "bold red"
@@ -736,6 +786,8 @@ class Up:
                 self.session.close()
         self.launcher.stop(force=self.force.is_set())
         self.path.unlink(missing_ok=True)
+        if self.secure_dir is not None:  # this run's secrets go with it
+            shutil.rmtree(self.secure_dir, ignore_errors=True)
 
     # -- pieces
     def _pids(self) -> dict[str, int | None]:
@@ -830,7 +882,7 @@ class Up:
             table.add_column(col, justify="right" if col == "pid" else "left")
         if self.opts.start_router:
             router = self.launcher.children[ROUTER]
-            listen = "listen " + ", ".join(self.cfg.bus.router_listen)
+            listen = "listen " + ", ".join(self.router_listen)
             table.add_row(ROUTER, "-", local_host(), str(router.pid), __version__, listen)
         for info in sorted(self.live.values(), key=lambda i: (i.service, i.instance)):
             where = ", ".join(self.connect) if self.ours(info) else "(not started by this up)"

@@ -34,6 +34,7 @@ def _config(
     describer: str | None = None,
 ):
     from tsnav.config import load
+    from tsnav.secure import as_role
 
     flags: dict[str, Any] = {}
     if stages is not None:
@@ -50,7 +51,7 @@ def _config(
         flags["llm.cache"] = cache
     if describer is not None:
         flags["nav.describer"] = describer
-    cfg = load(config, overrides, flags=flags)
+    cfg = as_role(load(config, overrides, flags=flags), "evaluator")  # it scores: ground truth
     try:
         cfg.nav.stage_set()
     except ValueError as exc:

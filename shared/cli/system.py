@@ -45,6 +45,13 @@ def up(
     no_router: bool = typer.Option(
         False, "--no-router", help="Start no router; the services connect to bus.connect."
     ),
+    secure: bool = typer.Option(
+        False,
+        "--secure",
+        help="Lock the system down: a fresh CA, certificates and passwords (mode 0600, in the state "
+        "folder), the router on tls/ with mutual TLS, user/password and access control by role; every "
+        "service a client. status, tap, nav and eval on this host then log in by themselves.",
+    ),
     llm: str | None = typer.Option(
         None,
         "--llm",
@@ -64,6 +71,7 @@ def up(
 
     Example: [bold]tsnav up --only sim --workers 2 --set bus.namespace=lab[/]
     or [bold]tsnav up --llm local[/] (then [bold]tsnav eval --split val_unseen --backend openai[/])
+    or [bold]tsnav up --secure[/]
     """
     from tsnav.config import load
     from tsnav.errors import UserError
@@ -84,6 +92,7 @@ def up(
         workers=workers,
         start_router=not no_router,
         llm=llm,
+        secure=secure,
     )
     raise typer.Exit(run_up(cfg, opts, console=console))
 
@@ -155,8 +164,9 @@ def status(
     """
     from tsnav.config import load
     from tsnav.launcher import RouterUnreachable, format_age, live_services
+    from tsnav.secure import as_role
 
-    cfg = load(_config_path(config), set_)
+    cfg = as_role(load(_config_path(config), set_), "monitor")
     ns = namespace or cfg.bus.namespace
     try:
         found = live_services(cfg.bus, ns, connect or None, timeout)

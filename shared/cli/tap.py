@@ -22,8 +22,11 @@ class Format(StrEnum):
 
 def _config(config: Path | None, overrides: list[str], connect: list[str]):
     from tsnav.config import load
+    from tsnav.secure import as_role
 
-    return load(config, overrides, flags={"bus.connect": tuple(connect) if connect else None})
+    return as_role(
+        load(config, overrides, flags={"bus.connect": tuple(connect) if connect else None}), "monitor"
+    )
 
 
 def _stop_on_signals() -> threading.Event:

@@ -337,6 +337,7 @@ def test_the_deploy_folder_has_the_documented_files():
         "auth/client-usrpwd.json5",
         "auth/credentials.txt",
         "acl/router-acl.json5",
+        "secure/router-secure.json5",
     } <= names
 
 
@@ -358,13 +359,48 @@ def test_the_acl_denies_by_default_and_names_every_role():
         "planner",
         "judge",
         "navigator",
+        "evaluator",
         "operator",
     }
-    rules = {r["id"] for r in acl["rules"]}
-    assert all(set(p["rules"]) <= rules for p in acl["policies"])
-    assert all(k.startswith("tsnav/") for r in acl["rules"] for k in r["key_exprs"])
+    rules = {r["id"]: r for r in acl["rules"]}
+    assert all(set(p["rules"]) <= set(rules) for p in acl["policies"])
+    # only subscriptions may be as wide as `**` (a tap's `**` must reach the sim); the rest is tsnav's
+    assert all(
+        k.startswith("tsnav/") or r["messages"] == ["declare_subscriber"]
+        for r in acl["rules"]
+        for k in r["key_exprs"]
+    )
+    navigator = next(p for p in acl["policies"] if p["id"] == "navigator")
+    reads = [k for name in navigator["rules"] for k in rules[name]["key_exprs"]]
+    assert not any(k.endswith(("trajectory", "geodesic")) or k == "tsnav/*/sim/**" for k in reads)
     users = {line.split(":")[0] for line in (DEPLOY / "auth" / "credentials.txt").read_text().split()}
     assert {u for s in acl["subjects"] for u in s["usernames"]} <= users
+
+
+def test_the_secure_router_in_deploy_is_the_one_tsnav_writes():
+    from tsnav.secure import router_config
+
+    conf = zenoh.Config.from_file(str(DEPLOY / "secure" / "router-secure.json5"))
+    ours = router_config(
+        Path("/etc/tsnav/secure"), ["tls/192.0.2.10:7447"], "written-by-python-m-tsnav-secure"
+    )
+    shipped = {
+        k: json.loads(conf.get_json(k))
+        for k in ("listen/endpoints", "transport/link", "transport/auth/usrpwd")
+    }
+    assert shipped["listen/endpoints"] == ours["listen"]["endpoints"]
+    assert shipped["transport/link"]["protocols"] == ["tls"]
+    assert {k: shipped["transport/link"]["tls"][k] for k in ours["transport"]["link"]["tls"]} == ours[
+        "transport"
+    ]["link"]["tls"]
+    acl = json.loads(conf.get_json("access_control"))
+    mine = ours["access_control"]
+    assert {k: acl[k] for k in ("enabled", "default_permission", "rules", "policies")} == {
+        k: mine[k] for k in ("enabled", "default_permission", "rules", "policies")
+    }
+    assert [{k: s[k] for k in ("id", "cert_common_names", "usernames")} for s in acl["subjects"]] == mine[
+        "subjects"
+    ]
 
 
 @pytest.mark.parametrize("host", ["a", "b", "c"])

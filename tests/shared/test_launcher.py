@@ -330,6 +330,8 @@ def test_config_show_prints_the_effective_toml(tmp_path):
         (("up", "--config", "UNKNOWN"), "unknown key 'colour'"),
         (("status", "--config", "missing.toml"), "cannot read config file"),
         (("serve", "nosuch"), "unknown service 'nosuch'"),
+        (("up", "--secure", "--no-router"), "cannot go with --no-router"),
+        (("up", "--secure", "--set", 'bus.router_listen=["udp/127.0.0.1:7447"]'), "not 'udp/127.0.0.1:7447'"),
     ],
 )
 def test_user_mistakes_are_one_line_errors(args, message, tmp_path):
