@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import stat
 import subprocess
 import sys
@@ -335,6 +336,28 @@ def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_t
         status = _tsnav(["status", "--format", "json", "--set", f"bus.namespace={ns}"], env)
         assert status.returncode == 0, status.stderr
         assert {s["service"] for s in json.loads(status.stdout)} == {"sim", "perception", "planner", "judge"}
+        # a tap on `**` records what the episode publishes, as the monitor
+        mcap = tmp_path / "all.mcap"
+        tap = subprocess.Popen(
+            [
+                PY,
+                "-m",
+                "tsnav",
+                "tap",
+                "**",
+                "--record",
+                str(mcap),
+                "--duration",
+                "120",
+                "--set",
+                f"bus.namespace={ns}",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+        )
+        time.sleep(2.0)
         nav = _tsnav(
             [
                 "nav",
@@ -351,6 +374,14 @@ def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_t
         )
         assert nav.returncode == 0, nav.stdout + nav.stderr
         assert "using the running tsnav system" in nav.stdout
+        tap.send_signal(signal.SIGINT)
+        tap_err = tap.communicate(timeout=30)[1]
+        assert tap.returncode == 0, tap_err
+        from mcap.reader import make_reader
+
+        with mcap.open("rb") as f:
+            topics = {channel.topic for _, channel, _ in make_reader(f).iter_messages()}
+        assert any(t.endswith("/pose") for t in topics) and any("/episode/" in t for t in topics), topics
         record = json.loads((tmp_path / "nav" / "record.json").read_text())
         assert "metrics" in record  # scored: the evaluator read the trajectory and the geodesics
         # the same status without the role's files is turned away at the door
@@ -370,7 +401,8 @@ def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_t
         assert "no router answers" in plain.stdout + plain.stderr
         assert plain.returncode != 0
         passwords = [line.split(":", 1)[1] for line in (folder / "credentials.txt").read_text().splitlines()]
-        seen = status.stdout + status.stderr + nav.stdout + nav.stderr + log.read_text()
+        seen = status.stdout + status.stderr + nav.stdout + nav.stderr + log.read_text() + tap_err
+        seen += mcap.read_bytes().decode("latin-1")
         seen += "".join(
             p.read_text(errors="replace")
             for p in (tmp_path / "nav").rglob("*")
