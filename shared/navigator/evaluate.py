@@ -122,7 +122,8 @@ class RunFolder:
             self.records[record["episode_id"]] = record
 
     def event_log(self, episode_id: str):
-        return (self.logs / f"{episode_id}.jsonl").open("w")
+        """Line-buffered: `tail -f` (or a watcher) sees each event as it happens."""
+        return (self.logs / f"{episode_id}.jsonl").open("w", buffering=1)
 
     def stats(self, episode_ids: list[str]) -> dict[str, Any]:
         return summarise([self.records[i] for i in sorted(episode_ids) if i in self.records])
