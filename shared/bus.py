@@ -214,7 +214,12 @@ class QueuedService(Service):
     def start(self, session: zenoh.Session) -> None:
         self._handlers = self.routes(session)
         self._workers_n = max(1, self.concurrency())
-        self._inbox: queue.Queue = queue.Queue(maxsize=max(1, self.inbox_size()))
+        self._inbox_n = max(1, self.inbox_size())
+        self._inbox: queue.Queue = queue.Queue()
+        # requests admitted and not yet answered (in service or waiting): counted on admission, so a
+        # burst is admitted up to workers + inbox however fast the workers wake to take them
+        self._load = 0
+        self._load_lock = threading.Lock()
         self._queryables = [
             session.declare_queryable(key, lambda q, k=key: self._admit(k, q)) for key in self._handlers
         ]
@@ -228,13 +233,16 @@ class QueuedService(Service):
             "%s serves %d request(s) at once, %d waiting at most",
             self.name,
             self._workers_n,
-            self._inbox.maxsize,
+            self._inbox_n,
         )
 
     def _admit(self, key: str, query: zenoh.Query) -> None:
-        try:
-            self._inbox.put_nowait((key, query, time.monotonic()))
-        except queue.Full:
+        with self._load_lock:
+            admitted = self._load < self._workers_n + self._inbox_n
+            self._load += admitted
+        if admitted:
+            self._inbox.put((key, query, time.monotonic()))
+        else:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             query.reply(
                 query.key_expr,
@@ -242,7 +250,7 @@ class QueuedService(Service):
                     protocol.request_id_of(payload),
                     protocol.BUSY,
                     f"{self.name} {self.instance} is serving {self._workers_n} request(s) with "
-                    f"{self._inbox.maxsize} waiting; ask again shortly",
+                    f"{self._inbox_n} waiting; ask again shortly",
                 ),
             )
 
@@ -253,11 +261,18 @@ class QueuedService(Service):
             except queue.Empty:
                 continue
             handler = self._handlers[key]
-            handle_query(
-                query,
-                lambda msg, h=handler, t=arrived: {**h(msg, deadline_of(msg, t)), "served_by": self.instance},
-            )
-            del query  # finishes the request: see handle_query
+            try:
+                handle_query(
+                    query,
+                    lambda msg, h=handler, t=arrived: {
+                        **h(msg, deadline_of(msg, t)),
+                        "served_by": self.instance,
+                    },
+                )
+            finally:
+                del query  # finishes the request: see handle_query
+                with self._load_lock:
+                    self._load -= 1
 
     def stop(self) -> None:
         for q in self._queryables:

@@ -31,6 +31,7 @@ class SlowService(QueuedService):
         self.active = self.peak = 0
         self.lock = threading.Lock()
         self.together = threading.Event()
+        self.release: threading.Event | None = None  # when set by a test: hold each request until it fires
 
     def concurrency(self) -> int:
         return self.workers
@@ -45,9 +46,12 @@ class SlowService(QueuedService):
                 self.peak = max(self.peak, self.active)
                 if self.active >= 2:
                     self.together.set()
-            if self.workers > 1:
-                self.together.wait(5.0)
-            time.sleep(self.hold)
+            if self.release is not None:
+                self.release.wait(30.0)
+            else:
+                if self.workers > 1:
+                    self.together.wait(5.0)
+                time.sleep(self.hold)
             with self.lock:
                 self.active -= 1
                 self.served.append(msg["tag"])
@@ -86,20 +90,27 @@ def stop(service: SlowService) -> None:
 def test_two_workers_serve_two_at_once_and_a_full_inbox_is_busy(bus):
     cfg, session, key = bus
     service = serve(cfg, workers=2, inbox=1)
+    service.release = threading.Event()  # the workers hold their requests until the rest are answered
     try:
 
         def ask(tag: str):
             try:
-                return request(session, key, 10, tag=tag)["tag"]
+                return request(session, key, 40, tag=tag)["tag"]
             except RemoteError as exc:
                 return exc.code
 
         with ThreadPoolExecutor(5) as pool:
-            answers = list(pool.map(ask, [f"r{k}" for k in range(5)]))
-        # two served at once, one waited in the inbox, the rest answered busy without waiting
-        assert service.peak == 2 and answers.count("busy") >= 2
+            futures = [pool.submit(ask, f"r{k}") for k in range(5)]
+            # however slowly the five arrive, two are in service and one in the inbox until released:
+            # the other two are answered busy without waiting
+            deadline = time.monotonic() + 30
+            while sum(f.done() for f in futures) < 2 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            service.release.set()
+            answers = [f.result() for f in futures]
+        assert service.peak == 2 and answers.count("busy") == 2
         assert sorted(a for a in answers if a != "busy") == sorted(service.served)
-        assert 2 <= len(service.served) <= 3
+        assert len(service.served) == 3
     finally:
         stop(service)
 
