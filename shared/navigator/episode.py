@@ -17,7 +17,7 @@ from tsnav.dataset.episodes import Episode
 from tsnav.navigator.baselines import make_agent
 from tsnav.navigator.client import NoReply, RemoteError, ServiceGone
 from tsnav.navigator.config import NavConfig
-from tsnav.navigator.loop import EpisodeSpec, EventSink
+from tsnav.navigator.loop import EpisodeSpec, EventSink, usage_of
 
 # what ends an episode as `error` (a fault of the system, not a failure of the method)
 FAULTS = (ServiceGone, NoReply, RemoteError)
@@ -58,6 +58,7 @@ def run_episode(
         scored, path = score(services, worker, ep, result.stopped)
     except FAULTS as exc:
         record.update(status="error", error=f"{type(exc).__name__}: {exc}", fault=type(exc).__name__)
+        record.update(usage_of(getattr(nav, "calls", [])))  # what it spent before the fault is spent
         if sink is not None:  # the episode's log says what failed: which service, stage and wait
             sink({"type": "error", "episode_id": ep.episode_id, "error": record["error"]})
         record["wall_s"] = round(time.perf_counter() - t0, 2)

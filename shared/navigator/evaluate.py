@@ -137,6 +137,15 @@ class RunFolder:
 
 
 USAGE = ("calls", "model_calls", "cache_hits", "input_tokens", "output_tokens", "fallbacks", "timeouts")
+PAID = ("model_calls", "input_tokens", "output_tokens")  # what a model provider bills
+
+
+def _add_usage(into: dict[str, Any], record: dict[str, Any]) -> None:
+    """Adds a record's usage (the calls of an attempt a fault cut short) into `into`."""
+    for key in USAGE:
+        into[key] = into.get(key, 0) + record.get(key, 0)
+    cost, more = into.get("cost_usd", 0.0), record.get("cost_usd", 0.0)
+    into["cost_usd"] = None if cost is None or more is None else round(cost + more, 8)
 
 
 def _cost(records: list[dict[str, Any]]) -> float | None:
@@ -166,6 +175,12 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
         out["latency_ms_per_episode"] = sum(r.get("latency_ms", 0.0) for r in ok) / n
         out["wall_s_per_episode"] = sum(r.get("wall_s", 0.0) for r in ok) / n
         out["wall_s_per_step"] = sum(r.get("wall_s", 0.0) for r in ok) / steps if steps else 0.0
+    # what the run paid: every record, errors too, and the attempts faults cut short (retried_usage);
+    # the figures above are the method's, from the attempts that count
+    paid = [r for rec in records for r in (rec, rec.get("retried_usage") or {})]
+    for key in PAID:
+        out[f"{key}_spent"] = sum(r.get(key, 0) for r in paid)
+    out["cost_usd_spent"] = _cost(paid)
     return out
 
 
@@ -230,6 +245,7 @@ def evaluate(
     lock = threading.Lock()
     stopping = threading.Event()  # Ctrl-C: faults from now on are the shutdown's, not the system's
     tries: dict[str, int] = {}
+    retried: dict[str, dict[str, Any]] = {}  # episode -> the usage of its attempts a fault cut short
     watched = hasattr(services, "wait_for")
 
     def services_back() -> bool:
@@ -288,10 +304,14 @@ def evaluate(
             back = record["status"] == "ok" or services_back()
             if back and fault in RETRIED_FAULTS and tries.get(ep.episode_id, 0) < retries:
                 tries[ep.episode_id] = tries.get(ep.episode_id, 0) + 1
+                _add_usage(retried.setdefault(ep.episode_id, {}), record)
+                with lock:
+                    budget.add(record)  # a discarded attempt's calls were made and paid all the same
                 todo.put(ep)  # the system is whole again: the episode runs again later in this run
                 continue
             if tries.get(ep.episode_id):
                 record["attempts"] = tries[ep.episode_id] + 1
+                record["retried_usage"] = retried[ep.episode_id]
             folder.append(record)
             with lock:
                 budget.add(record)

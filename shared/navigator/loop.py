@@ -162,20 +162,24 @@ class NavResult:
     plan: list[dict[str, Any]] = field(default_factory=list)
 
     def usage(self) -> dict[str, Any]:
-        """What the episode's reasoner calls cost: stage answers, model requests answered and replayed,
-        tokens, dollars (None when a model had no price), latency, fallbacks and timeouts."""
-        costs = [c.get("cost_usd", 0.0) for c in self.calls]
-        return {
-            "calls": len(self.calls),
-            "model_calls": sum(c.get("model_calls", 0) for c in self.calls),
-            "cache_hits": sum(c.get("cache_hits", 0) for c in self.calls),
-            "input_tokens": sum(c.get("input_tokens", 0) for c in self.calls),
-            "output_tokens": sum(c.get("output_tokens", 0) for c in self.calls),
-            "cost_usd": None if None in costs else round(sum(costs), 8),
-            "latency_ms": round(sum(c.get("latency_ms", 0.0) for c in self.calls), 1),
-            "fallbacks": sum(bool(c.get("fallback")) for c in self.calls),
-            "timeouts": sum(bool(c.get("timed_out")) for c in self.calls),
-        }
+        return usage_of(self.calls)
+
+
+def usage_of(calls: list[dict[str, Any]]) -> dict[str, Any]:
+    """What reasoner calls cost: stage answers, model requests answered and replayed, tokens, dollars
+    (None when a model had no price), latency, fallbacks and timeouts."""
+    costs = [c.get("cost_usd", 0.0) for c in calls]
+    return {
+        "calls": len(calls),
+        "model_calls": sum(c.get("model_calls", 0) for c in calls),
+        "cache_hits": sum(c.get("cache_hits", 0) for c in calls),
+        "input_tokens": sum(c.get("input_tokens", 0) for c in calls),
+        "output_tokens": sum(c.get("output_tokens", 0) for c in calls),
+        "cost_usd": None if None in costs else round(sum(costs), 8),
+        "latency_ms": round(sum(c.get("latency_ms", 0.0) for c in calls), 1),
+        "fallbacks": sum(bool(c.get("fallback")) for c in calls),
+        "timeouts": sum(bool(c.get("timed_out")) for c in calls),
+    }
 
 
 def wrap(angle: float) -> float:
@@ -250,6 +254,7 @@ class Navigator:
         self.stages = cfg.stage_set()
         self.worker = worker
         self.sink = sink
+        self.calls: list[dict[str, Any]] = []  # the running episode's reasoner calls so far
 
     # ------------------------------------------------------------------ plumbing
     def _emit(self, kind: str, **fields: Any) -> None:
@@ -265,7 +270,7 @@ class Navigator:
         self._looked_from: list[tuple[float, float]] = []  # every spot a look-around started from
 
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
-        cands = self.s.candidates(obs["panorama"], self.cfg.describer, self._calls)
+        cands = self.s.candidates(obs["panorama"], self.cfg.describer, self.calls)
         self._remember_doors(cands)
         return cands
 
@@ -404,7 +409,7 @@ class Navigator:
         self._start_map()
         cfg = self.cfg
         result = NavResult(spec.episode_id, stopped=False, end="step budget")
-        self._calls = result.calls  # the describer's calls go in with the stages'
+        self.calls = result.calls  # the describer's calls go in with the stages'; read on a fault
         obs = self._moved(self.s.reset(self.worker, spec.reset_map()))
         cands = self._perceive(obs)
 

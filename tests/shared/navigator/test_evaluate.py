@@ -238,3 +238,29 @@ def test_ctrl_c_abandons_the_episode_it_broke_instead_of_recording_a_false_error
     finally:
         signal.signal(signal.SIGINT, before)
     assert set(RunFolder(tmp_path, run, resume=True).records) == {episodes[0].episode_id}
+
+
+def test_the_calls_of_an_attempt_a_fault_cut_short_are_paid_for_and_counted(tmp_path, services, episodes):
+    """The retried attempt's calls count in the budget and in the run's `_spent` figures; the method's
+    own figures (`_total`, `_per_episode`) stay those of the attempts that count."""
+    run = {**RUN, "episodes": [e.episode_id for e in episodes[:2]]}
+    attempts: dict[str, int] = {}
+    m = {k: 0.0 for k in ("TL", "NE", "nDTW", "OSR", "SR", "SPL", "SDTW")}
+
+    def paid(_services, _cfg, ep, worker=0, sink=None):
+        attempts[ep.episode_id] = attempts.get(ep.episode_id, 0) + 1
+        if ep.episode_id == episodes[0].episode_id and attempts[ep.episode_id] == 1:
+            cut, _ = _fault(ep, worker)
+            return {**cut, "calls": 2, "model_calls": 2, "input_tokens": 100, "cost_usd": 0.02}, None
+        record = {"episode_id": ep.episode_id, "status": "ok", "metrics": m, "decisions": 3}
+        return {**record, "calls": 3, "model_calls": 3, "input_tokens": 150, "cost_usd": 0.03}, None
+
+    budget = Budget(max_cost_usd=1.0)
+    folder = RunFolder(tmp_path, run, False)
+    stats = evaluate(services, episodes[:2], folder, CFG, runner=paid, budget=budget)
+    hit = folder.records[episodes[0].episode_id]
+    assert hit["attempts"] == 2 and hit["retried_usage"]["model_calls"] == 2
+    assert hit["retried_usage"]["cost_usd"] == pytest.approx(0.02)
+    assert stats["model_calls_total"] == 6 and stats["model_calls_spent"] == 8
+    assert stats["input_tokens_spent"] == 400 and stats["cost_usd_spent"] == pytest.approx(0.08)
+    assert budget.calls == 8 and budget.cost_usd == pytest.approx(0.08)

@@ -119,7 +119,9 @@ def test_kills_and_a_frozen_planner_under_tsnav_up_cost_no_result(tmp_path):
         k: v for k, v in whole.items() if k not in TIMING
     }
     records = [json.loads(line) for line in (hit_dir / "episodes.jsonl").read_text().splitlines()]
-    assert sum(r.get("attempts", 1) > 1 for r in records) >= 2  # the sim's and a planner's victims ran again
+    again = [r for r in records if r.get("attempts", 1) > 1]
+    assert len(again) >= 2  # the sim's and a planner's victims ran again
+    assert all(r["retried_usage"]["calls"] >= 1 for r in again)  # the cut attempts' calls are counted
     said = up_log.read_text()
     for service in ("sim", "planner", "judge"):
         assert re.search(rf"{service} \(pid \d+\) exited with code -9", said), said[-3000:]
