@@ -33,6 +33,9 @@ Handler = Callable[[dict[str, Any]], dict[str, Any]]
 DeadlineHandler = Callable[[dict[str, Any], float | None], dict[str, Any]]
 
 
+WEDGED_EXIT = 70  # a service's exit code when a handler is stuck (EX_SOFTWARE)
+
+
 class Expired(Exception):
     """The request's client has given up already: serving it would be wasted (or paid) work."""
 
@@ -148,6 +151,32 @@ class Service(ABC):
         self.cfg = cfg
         self.instance = instance or f"{socket.gethostname()}-{os.getpid()}"
         self.stopping = threading.Event()
+        self._in_hand: dict[int, tuple[str, float]] = {}  # serving thread -> (key, when its client gave up)
+
+    def track(self, key: str, msg: dict[str, Any], arrived: float) -> None:
+        """Notes that this thread serves a request to `key` now (call untrack() when it is answered)."""
+        wait = msg.get("deadline_s")
+        if (
+            isinstance(wait, bool)
+            or not isinstance(wait, int | float)
+            or not math.isfinite(wait)
+            or wait <= 0
+        ):
+            wait = self.cfg.bus.timeout_s  # an older client: the default wait
+        self._in_hand[threading.get_ident()] = (key, arrived + float(wait))
+
+    def untrack(self) -> None:
+        self._in_hand.pop(threading.get_ident(), None)
+
+    def wedged(self) -> str | None:
+        """Why the service is wedged (a handler still running bus.wedged_after_s past its client's
+        deadline: stuck, not slow), or None. Its liveliness token cannot tell: the session still runs."""
+        limit = self.cfg.bus.wedged_after_s
+        now = time.monotonic()
+        for key, due in list(self._in_hand.values()):
+            if limit > 0 and now > due + limit:
+                return f"a handler of {key} is still running {now - due:.0f} s after its client gave up"
+        return None
 
     @abstractmethod
     def start(self, session: zenoh.Session) -> None: ...
@@ -170,7 +199,13 @@ class Service(ABC):
             self.start(session)
             token = session.liveliness().declare_token(self.live_info().key)
             log.info("%s %s serving in namespace %s", self.name, self.instance, self.cfg.bus.namespace)
-            self.stopping.wait()
+            while not self.stopping.wait(1.0):
+                why = self.wedged()
+                if why is not None:  # a thread cannot be unstuck: leave, so a supervisor starts a new one
+                    log.error("%s %s is wedged: %s; exiting (code %d) to be restarted", self.name,
+                              self.instance, why, WEDGED_EXIT)  # fmt: skip
+                    token.undeclare()
+                    return WEDGED_EXIT
             token.undeclare()
             self.stop()
         finally:
@@ -261,16 +296,16 @@ class QueuedService(Service):
             except queue.Empty:
                 continue
             handler = self._handlers[key]
+
+            def serve(msg: dict[str, Any], h=handler, k=key, t=arrived) -> dict[str, Any]:
+                self.track(k, msg, t)
+                return {**h(msg, deadline_of(msg, t)), "served_by": self.instance}
+
             try:
-                handle_query(
-                    query,
-                    lambda msg, h=handler, t=arrived: {
-                        **h(msg, deadline_of(msg, t)),
-                        "served_by": self.instance,
-                    },
-                )
+                handle_query(query, serve)
             finally:
                 del query  # finishes the request: see handle_query
+                self.untrack()
                 with self._load_lock:
                     self._load -= 1
 

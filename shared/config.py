@@ -54,6 +54,11 @@ class BusConfig:
         "a Zenoh JSON5 file applied first (TLS, user/password); empty for none", default=""
     )
     timeout_s: float = _help("how long a request waits for its reply", default=10.0)
+    wedged_after_s: float = _help(
+        "a service whose handler is still running this long after its client gave up is stuck, not slow: "
+        "it exits (code 70) so that `tsnav up` restarts it; 0: never",
+        default=120.0,
+    )
     shared_memory: bool = _help("let Zenoh use shared memory between processes on one host", default=True)
 
 

@@ -12,6 +12,7 @@ import logging
 import math
 import queue
 import threading
+import time
 from typing import Any
 
 import numpy as np
@@ -249,9 +250,18 @@ class SimService(Service):
                     query = inbox.get(timeout=0.2)
                 except queue.Empty:
                     continue
-                op = str(query.key_expr).rsplit("/", 1)[-1]
-                handle_query(query, lambda msg, op=op: worker.handle(op, msg))
-                del query  # finishes the request: see handle_query
+                key = str(query.key_expr)
+                op, arrived = key.rsplit("/", 1)[-1], time.monotonic()
+
+                def serve(msg: dict, op=op, key=key, t=arrived) -> dict:
+                    self.track(key, msg, t)
+                    return worker.handle(op, msg)
+
+                try:
+                    handle_query(query, serve)
+                finally:
+                    del query  # finishes the request: see handle_query
+                    self.untrack()
                 if worker.last_panorama is not None and self.cfg.sim.publish_panorama:
                     pano_pub.put(protocol.encode(worker.last_panorama))
                     worker.last_panorama = None

@@ -190,3 +190,47 @@ def test_a_hung_second_instance_does_not_stall_the_answer_of_the_first(tmp_path)
             qa.undeclare()
             qb.undeclare()
     assert reply["choice"] == 1 and returned_first, "the answer waited for the hung instance"
+
+
+WEDGED = r"""
+import sys, threading
+from tsnav import protocol
+from tsnav.bus import QueuedService
+from tsnav.config import load
+
+class Stuck(QueuedService):
+    name = "stuck"
+
+    def routes(self, session):
+        key = protocol.service_key(self.cfg.bus.namespace, "stuck", "work")
+        return {key: lambda msg, deadline: threading.Event().wait()}  # never answers
+
+endpoint, ns = sys.argv[1], sys.argv[2]
+cfg = load(None, [f'bus.connect=["{endpoint}"]', f"bus.namespace={ns}", "bus.wedged_after_s=1"], env={})
+sys.exit(Stuck(cfg, "stuck-1").run())
+"""
+
+
+def test_a_service_whose_handler_is_stuck_past_its_deadline_exits_to_be_restarted(bus):
+    import subprocess
+    import sys
+
+    from tsnav.bus import WEDGED_EXIT
+    from tsnav.navigator.client import SystemClient
+
+    cfg, session, _ = bus
+    ns = cfg.bus.namespace
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WEDGED, cfg.bus.connect[0], ns], stderr=subprocess.PIPE, text=True
+    )
+    try:
+        client = SystemClient(session, ns, 5.0)
+        assert not client.wait_for(["stuck"], 30)  # its token is up: alive as far as liveliness knows
+        with pytest.raises(NoReply):
+            request(session, protocol.service_key(ns, "stuck", "work"), 1.0)
+        _, err = proc.communicate(timeout=30)
+        client.close()
+    finally:
+        proc.kill()
+    assert proc.returncode == WEDGED_EXIT
+    assert "stuck stuck-1 is wedged: a handler of" in err and "after its client gave up" in err
