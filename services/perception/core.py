@@ -193,7 +193,7 @@ class Perception:
         if self._segmenter is None:
             from tsnav.services.perception.segmenter import Segmenter
 
-            self._segmenter = Segmenter(threads=self.cfg.threads)
+            self._segmenter = Segmenter(threads=self.cfg.threads, mirror=self.cfg.segmenter_mirror)
         return self._segmenter
 
     @property

@@ -506,7 +506,8 @@ class PanoramaMaps:
 class Segmenter:
     """Segments a panorama (RGB + depth only) and describes candidates from the result."""
 
-    def __init__(self, weights: str | Path | None = None, threads: int | None = None):
+    def __init__(self, weights: str | Path | None = None, threads: int | None = None, mirror: bool = True):
+        self.mirror = mirror  # read each view mirrored too (predict_maps flip)
         if threads is not None:
             torch.set_num_threads(max(int(threads), 1))
         self.weights = Path(weights) if weights is not None else default_weights_path()
@@ -520,7 +521,7 @@ class Segmenter:
             raise ValueError(f"rgb must be uint8 (V, H, W, 3), got {rgb.dtype} {rgb.shape}")
         size = self.input_size
         x = model_input(rgb, depth, size, hfov)
-        maps = predict_maps(self.model, x, batch=len(x))
+        maps = predict_maps(self.model, x, batch=len(x), flip=self.mirror)
         z = sample_depth(depth, size)
         azimuth, horiz, up = pixel_geometry(size, rgb.shape[0], hfov)
         dist = z * horiz
