@@ -362,4 +362,6 @@ def test_the_mirrored_reading_is_the_average_of_a_view_and_its_mirror_image():
     np.testing.assert_allclose(again["same"][..., ::-1], both["same"], atol=2e-3)
     expected = (plain["same"].astype(np.float32) + mirrored["same"][..., ::-1].astype(np.float32)) / 2
     np.testing.assert_allclose(both["same"].astype(np.float32), expected, atol=2e-3)
-    assert np.abs(plain["same"].astype(np.float32) - both["same"]).max() > 0.05  # the mirror reading changed something
+    assert (
+        np.abs(plain["same"].astype(np.float32) - both["same"]).max() > 0.05
+    )  # the mirror reading changed something
