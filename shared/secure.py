@@ -1,8 +1,8 @@
 """A locked-down tsnav deployment: mutual TLS, user/password and access control together, by role.
 
-`make_secure(folder, hosts)` writes everything one needs into a folder only its owner can read: a private
-CA, the router's certificate (naming `hosts`), a key and certificate per role whose common name is the
-role, a random password per role, and one Zenoh JSON5 file per role that uses them (`router.json5` for
+`make_secure(folder, listen, connect)` writes everything one needs into a folder only its owner can
+read: a private CA, the router's certificate (naming the hosts clients connect to), a key and
+certificate per role whose common name is the role, a random password per role, and one Zenoh JSON5 file per role that uses them (`router.json5` for
 the router, `<role>.json5` for everything else). The router admits a process only when it presents a
 certificate signed by the CA (mTLS) and the user and password of the same role; its access control then
 lets each role do its own part only (ROLES). `tsnav up --secure` makes such a folder in its state
