@@ -208,6 +208,28 @@ def test_the_monitor_sees_every_publication_under_any_wildcard_and_can_neither_q
             s.undeclare()
 
 
+def test_a_service_is_confined_to_its_own_keys(deployment):
+    """A compromised perception cannot pose as the sim: its queryable, token and poses on the sim's
+    keys reach nobody."""
+    d = deployment
+    with d.session("perception") as rogue, d.session("evaluator") as ev:
+        fake = rogue.declare_queryable(
+            protocol.sim_key(d.ns, 7, "reset"), lambda q: q.reply(q.key_expr, protocol.encode({"ok": True}))
+        )
+        token = rogue.liveliness().declare_token(f"tsnav/@live/{d.ns}/sim/rogue/h/1/v/0")
+        heard: list[str] = []
+        sub = ev.declare_subscriber(f"tsnav/{d.ns}/sim/**", lambda s: heard.append(str(s.key_expr)))
+        time.sleep(1.0)
+        rogue.put(protocol.sim_key(d.ns, 0, "pose"), b"forged")
+        with pytest.raises(NoReply):
+            request(ev, protocol.sim_key(d.ns, 7, "reset"), 3, episode=_episode())
+        live = [str(r.ok.key_expr) for r in ev.liveliness().get(f"tsnav/@live/{d.ns}/**", timeout=2) if r.ok]
+        assert not any("rogue" in k for k in live) and any("/sim/" in k for k in live)
+        assert heard == []
+        for x in (fake, token, sub):
+            x.undeclare()
+
+
 def _refused(d: Deployment, role: str, edit) -> bool:
     try:
         s = d.session(role, edit)
