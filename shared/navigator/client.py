@@ -29,6 +29,7 @@ HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another 
 INFO_TIMEOUT_S = 150.0  # an info request may probe a model endpoint (a cold local model loads first)
 BUSY_WAIT_S = (0.05, 2.0)  # first and longest wait before asking a busy service again
 FROZEN_WAIT_S = 15.0  # after a silent timeout: Zenoh's lease (10 s) ends a frozen process's token
+ROUTE_GONE_WAIT_S = 3.0  # after a request Zenoh ended early: the dead service's token deletion on its way
 MODEL_SERVICES = ("planner", "judge", "perception")
 # the operation each stage's budget applies to
 STAGE_OPS = {"forward": ("planner", "forward"), "now": ("planner", "now"), "backward": ("judge", "backward")}
@@ -97,11 +98,11 @@ class SystemClient:
             self._changed.wait_for(lambda: all(self._live[s] for s in services), timeout)
             return [s for s in services if not self._live[s]]
 
-    def _lapses(self, service: str) -> bool:
-        """Whether the service's every token goes within FROZEN_WAIT_S: after a silent timeout, this tells
-        a frozen process (SIGSTOP, a wedged host: its lease runs out) from a merely slow answer."""
+    def _lapses(self, service: str, within: float = FROZEN_WAIT_S) -> bool:
+        """Whether the service's every token goes within `within` seconds: after a silent timeout, this
+        tells a frozen process (SIGSTOP, a wedged host: its lease runs out) from a merely slow answer."""
         with self._lock:
-            return self._changed.wait_for(lambda: not self._live[service], FROZEN_WAIT_S)
+            return self._changed.wait_for(lambda: not self._live[service], within)
 
     def _call(self, service: str, key: str, timeout: float | None = None, **fields: Any) -> dict[str, Any]:
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
@@ -127,6 +128,12 @@ class SystemClient:
                         f"it stopped answering ({waited:.1f} s) and its token lapsed: frozen or cut off",
                     ) from exc
                 if waited < wait - 0.5:  # Zenoh ended the query early: the route to the service went
+                    # a killed process's link closes at once, and the query ends a moment before its
+                    # token's deletion arrives: give that moment before calling it anything else
+                    if self._lapses(service, ROUTE_GONE_WAIT_S):
+                        raise ServiceGone(
+                            service, f"its link closed during the request, after {waited:.1f} s"
+                        ) from exc
                     raise NoReply(
                         f"{key}: the request ended without an answer after {waited:.1f} s "
                         f"(of the {wait:.1f} s this stage may take)"

@@ -20,7 +20,7 @@ from tsnav.llm_bench import BUDGETS  # two audited decisions an episode: every s
 from tsnav.local import free_port
 
 pytestmark = pytest.mark.slow
-EPISODES = 2  # each plans, decides and is audited (BUDGETS); more only adds model time
+EPISODES = 1  # it plans, decides and is audited (BUDGETS): every stage; more only adds model time
 # what differs between a run and its replay by definition: time, calls answered vs replayed, and what
 # they cost (a replay spends nothing; the recording's price is unknown for a model without one)
 BOOKKEEPING = ("wall_s", "latency_ms", "model_calls", "cache_hits", "cost_usd")

@@ -23,7 +23,7 @@ from tsnav.local import free_port
 
 pytestmark = pytest.mark.slow
 PY = sys.executable
-EPISODES = 8
+EPISODES = 6  # 4 faults, each on an episode of its own
 FAULTS = [
     ("sim", signal.SIGKILL),
     ("planner", signal.SIGKILL),

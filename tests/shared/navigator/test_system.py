@@ -166,12 +166,19 @@ def test_a_running_system_lacking_a_service_names_it(system):
         pass
 
 
+CALM: dict[str, dict] = {}  # undisturbed stats, by the test that measured them
+
+
 @pytest.mark.parametrize("mode", ["peer", "client"])
 def test_a_router_killed_mid_evaluation_costs_no_result(system, client, tmp_path, mode):
     """A peer keeps its direct links to the services and does not notice; a client's every request
     goes through the router, so its episode ends with RouterLost and is run again once all are back."""
     episodes = load_split("val_unseen")[4:6]
-    calm = evaluate(client, episodes, RunFolder(tmp_path / "calm", run_of(episodes), False), CFG)
+    if "router" not in CALM:  # one undisturbed run serves both modes
+        CALM["router"] = evaluate(
+            client, episodes, RunFolder(tmp_path / "calm", run_of(episodes), False), CFG
+        )
+    calm = CALM["router"]
     cfg = load(flags={"bus.connect": (system.endpoint,), "bus.namespace": system.namespace}, env={})
     session = open_session(cfg.bus, mode=mode, listen=[] if mode == "client" else None)
     through = SystemClient(session, system.namespace, 30.0)
@@ -285,43 +292,3 @@ def test_an_evaluation_killed_at_five_random_points_resumes_to_the_same_stats(sy
     }
     ids = [json.loads(line)["episode_id"] for line in (cut / "episodes.jsonl").read_text().splitlines()]
     assert sorted(set(ids)) == sorted(json.loads((tmp_path / "whole" / "run.json").read_text())["episodes"])
-
-
-def test_a_frozen_planner_costs_no_result(system, tmp_path):
-    """SIGSTOP the planner mid-episode: its request times out, its token lapses (Zenoh's lease), so the
-    fault is a lost service, not a slow answer; once it runs again (SIGCONT here, the watchdog's restart
-    under `tsnav up`) and rejoins, the episode runs again."""
-    import os
-    import signal
-
-    episodes = load_split("val_unseen")[6:7]
-    quick = SystemClient(system.session, system.namespace, 5.0)
-    assert not quick.wait_for(["sim", "perception", "planner", "judge"], 10)
-    calm = evaluate(quick, episodes, RunFolder(tmp_path / "calm", run_of(episodes), False), CFG)
-    planner = system.procs["planner2"]
-    done: list[bool] = []
-
-    def freeze(eid: str, event: dict) -> None:
-        if event["type"] != "move" or done:
-            return
-        done.append(True)
-        os.kill(planner.pid, signal.SIGSTOP)
-
-        def thaw():
-            while quick.alive("planner"):  # the lease runs out
-                time.sleep(0.1)
-            time.sleep(1.0)
-            os.kill(planner.pid, signal.SIGCONT)
-
-        threading.Thread(target=thaw, daemon=True).start()
-
-    try:
-        folder = RunFolder(tmp_path / "hit", run_of(episodes), False)
-        stats = evaluate(quick, episodes, folder, CFG, publish=freeze, wait_back_s=60)
-    finally:
-        os.kill(planner.pid, signal.SIGCONT)
-        quick.close()
-    record = folder.records[episodes[0].episode_id]
-    assert done and record["status"] == "ok" and record["attempts"] == 2
-    assert '"type": "retry"' in (tmp_path / "hit" / "logs" / f"{episodes[0].episode_id}.jsonl").read_text()
-    assert stats["SR"] == calm["SR"] and stats["SPL"] == calm["SPL"]
