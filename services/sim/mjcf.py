@@ -189,12 +189,13 @@ def object_parts(house: House, obj: PlacedObject) -> list[Part]:
     return build_parts(CATALOGUE[obj.category], obj.width, obj.depth, obj.height, obj.colour, rng)
 
 
-def _body(house: House, merge: bool = True) -> tuple[list[str], list[str]]:
-    """Assets and worldbody geoms of the static house: drawn meshes plus invisible collision boxes."""
+def _body(house: House, merge: bool = True, drawn: bool = True) -> tuple[list[str], list[str]]:
+    """Assets and worldbody geoms of the static house: drawn meshes plus invisible collision boxes
+    (drawn=False: the collision boxes alone, all that the navigable grid reads)."""
     rooms = {r.id: r for r in house.rooms}
     geoms: list[str] = []
     assets: list[str] = []
-    for room in house.rooms:
+    for room in house.rooms if drawn else ():
         r = room.rect
         geoms.append(
             _box(
@@ -221,24 +222,26 @@ def _body(house: House, merge: bool = True) -> tuple[list[str], list[str]]:
     # one wall mesh per room, so a segmentation pixel on a wall names its room
     walls = {r.id: _Batches(f"walls_room_{r.id}", merge) for r in house.rooms}
     for k, (rid, centre, half) in enumerate(_wall_boxes(house)):
-        walls[rid].add_box((*rooms[rid].wall_rgb, 1.0), centre, half)
+        if drawn:
+            walls[rid].add_box((*rooms[rid].wall_rgb, 1.0), centre, half)
         geoms.append(_box(f"wall_{k}", centre, half, group=str(GROUP_COLLISION), rgba="0.5 0.5 0.5 1"))
     frames = _Batches("doorframes", merge)
-    for centre, half in _door_frames(house):
+    for centre, half in _door_frames(house) if drawn else ():
         frames.add_box((*FRAME_RGB, 1.0), centre, half)
     furniture = _Batches("furniture", merge)
     for obj in house.objects:
-        per_object = Mesh()
-        for part in object_parts(house, obj):
-            furniture.add_part(part, obj.x, obj.y, obj.z, obj.yaw)
-            v, n, f = part_triangles(part)
-            per_object.add(*placed(v, n, obj.x, obj.y, obj.z, obj.yaw), f)
-        name = f"obj_{obj.id}_{obj.category}"
-        assets.append(mesh_asset(name, per_object))
-        geoms.append(
-            f'<geom name="{name}" type="mesh" mesh="{name}" rgba="1 1 1 1" group="{GROUP_SEGMENTATION}" '
-            f'contype="0" conaffinity="0"/>'
-        )
+        if drawn:
+            per_object = Mesh()
+            for part in object_parts(house, obj):
+                furniture.add_part(part, obj.x, obj.y, obj.z, obj.yaw)
+                v, n, f = part_triangles(part)
+                per_object.add(*placed(v, n, obj.x, obj.y, obj.z, obj.yaw), f)
+            name = f"obj_{obj.id}_{obj.category}"
+            assets.append(mesh_asset(name, per_object))
+            geoms.append(
+                f'<geom name="{name}" type="mesh" mesh="{name}" rgba="1 1 1 1" group="{GROUP_SEGMENTATION}" '
+                f'contype="0" conaffinity="0"/>'
+            )
         if obj.blocks:
             c, s = math.cos(obj.yaw), math.sin(obj.yaw)
             quarter = round(obj.yaw / (math.pi / 2)) % 2
@@ -258,7 +261,7 @@ def _body(house: House, merge: bool = True) -> tuple[list[str], list[str]]:
         (frames, GROUP_STRUCTURE),
         (furniture, GROUP_FURNITURE),
     ]
-    for batches, group in batched:
+    for batches, group in batched if drawn else ():
         a, g = batches.emit(group)
         assets += a
         geoms += g
@@ -300,12 +303,13 @@ def _agent(cfg: SimConfig) -> list[str]:
     return lines
 
 
-def house_to_mjcf(house: House, cfg: SimConfig | None = None, merge: bool = True) -> str:
-    """The whole house and agent as an MJCF document (merge=False: one geom per drawn part)."""
+def house_to_mjcf(house: House, cfg: SimConfig | None = None, merge: bool = True, drawn: bool = True) -> str:
+    """The whole house and agent as an MJCF document (merge=False: one geom per drawn part; drawn=False:
+    nothing drawn, only what collides, for a navigable grid in a fraction of the time)."""
     cfg = cfg or SimConfig()
     s = cfg.sensors
     size = max(s.rgb_size, s.depth_size, s.segmentation_size)
-    assets, geoms = _body(house, merge)
+    assets, geoms = _body(house, merge, drawn)
     lines = [
         f'<mujoco model="tsnav_house_{house.seed}">',
         '<compiler angle="radian"/>',

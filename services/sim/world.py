@@ -83,10 +83,13 @@ def room_raster(house: House, spec: GridSpec) -> np.ndarray:
 class World:
     """A house, its MuJoCo model and the agent in it. Not thread-safe; one episode at a time."""
 
-    def __init__(self, house: House, cfg: SimConfig | None = None, merge_meshes: bool = True):
+    def __init__(
+        self, house: House, cfg: SimConfig | None = None, merge_meshes: bool = True, drawn: bool = True
+    ):
+        """drawn=False: a world that collides and has a navigable grid but renders nothing (datasets)."""
         self.house = house
         self.cfg = cfg or SimConfig()
-        self.model = mujoco.MjModel.from_xml_string(house_to_mjcf(house, self.cfg, merge_meshes))
+        self.model = mujoco.MjModel.from_xml_string(house_to_mjcf(house, self.cfg, merge_meshes, drawn))
         self.data = mujoco.MjData(self.model)
         self._agent_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "agent")
         self._qx = self.model.jnt_qposadr[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, "agent_x")]

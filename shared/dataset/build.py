@@ -81,7 +81,7 @@ def house_episodes(seed: int, split: str, spec: SplitSpec, count: int) -> list[E
     """Up to `count` episodes in one house (ids are given by build_split); the first k of a larger
     count are the same k episodes, so topping a split up never changes what is already there."""
     house = generate_house(seed)
-    world = World(house)
+    world = World(house, drawn=False)  # the grid is all it reads: its collision boxes, nothing drawn
     graph = build_navgraph(house, world.grid, np.random.default_rng([seed, 17]))
     rng = np.random.default_rng([spec.code, seed])
     episodes: list[Episode] = []

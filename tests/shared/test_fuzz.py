@@ -151,8 +151,8 @@ def test_frame_decoding_of_hostile_maps_and_lengths(value, length):
 
 
 # ------------------------------------------------------------------------------------------ services
-SMALL_VIEWS = {  # 32-pixel views: a fuzzed observe renders in milliseconds, not half a second
-    **{f"TSNAV__SIM__SENSORS__{k}": "32" for k in ("RGB_SIZE", "DEPTH_SIZE", "SEGMENTATION_SIZE")},
+SMALL_VIEWS = {  # 16-pixel views: a fuzzed observe renders in milliseconds, not half a second
+    **{f"TSNAV__SIM__SENSORS__{k}": "16" for k in ("RGB_SIZE", "DEPTH_SIZE", "SEGMENTATION_SIZE")},
     "TSNAV__PERCEPTION__PREDICTOR": "geometric",  # the learned weights read 256-pixel depth only
 }
 
