@@ -120,12 +120,13 @@ class NoReply(Exception):
     """Nobody answered: no service serves the key, or it did not reply in time."""
 
 
-def request(session: zenoh.Session, key: str, timeout: float, **fields: Any) -> dict[str, Any]:
+def request(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) -> dict[str, Any]:
     """One request/reply round trip (the first answer wins); raises RemoteError for an error reply,
     NoReply for silence.
 
     The request carries `deadline_s` (the client's wait), so a service drops it unserved once the
-    client has given up instead of doing the work for nobody."""
+    client has given up instead of doing the work for nobody. The first three are positional, so a
+    request may carry a field named `key`, `timeout` or `session` (the fuzzer found `key`)."""
     rid = protocol.new_request_id()
     payload = protocol.encode({"id": rid, "deadline_s": round(float(timeout), 3), **fields})
     # no consolidation: the first answer is delivered as it comes, so a second instance of a service

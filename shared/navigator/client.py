@@ -104,7 +104,7 @@ class SystemClient:
         with self._lock:
             return self._changed.wait_for(lambda: not self._live[service], within)
 
-    def _call(self, service: str, key: str, timeout: float | None = None, **fields: Any) -> dict[str, Any]:
+    def _call(self, service: str, key: str, timeout: float | None = None, /, **fields: Any) -> dict[str, Any]:
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
             raise ServiceGone(service)
         wait = timeout or self.budgets.get(key, self.timeout)

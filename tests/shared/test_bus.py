@@ -234,3 +234,12 @@ def test_a_service_whose_handler_is_stuck_past_its_deadline_exits_to_be_restarte
         proc.kill()
     assert proc.returncode == WEDGED_EXIT
     assert "stuck stuck-1 is wedged: a handler of" in err and "after its client gave up" in err
+
+
+def test_a_request_may_carry_fields_named_like_the_call_s_own_arguments(bus):
+    cfg, session, key = bus
+    service = serve(cfg, workers=1, inbox=4)
+    try:  # the fuzzer sent {"key": None}: the call's own arguments are positional only
+        assert request(session, key, 10, tag="t", key="k", timeout=1, session="s")["tag"] == "t"
+    finally:
+        stop(service)
