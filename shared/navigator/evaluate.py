@@ -73,7 +73,9 @@ class RunFolder:
         self.records = self._read()
 
     def _write_run(self) -> None:
-        self._run_file.write_text(json.dumps(self.run, indent=2, sort_keys=True) + "\n")
+        tmp = self._run_file.with_name("run.json.tmp")  # atomic: a run stopped mid-write leaves no torn file
+        tmp.write_text(json.dumps(self.run, indent=2, sort_keys=True) + "\n")
+        tmp.replace(self._run_file)
 
     def note(self, key: str, value: Any) -> None:
         """Adds what is learnt once the system is up (the models and structured-output modes that will

@@ -244,10 +244,14 @@ def test_a_system_started_for_the_run_restarts_a_service_that_dies(tmp_path):
 
 
 def _sim_pid(client: SystemClient) -> int:
-    """The pid in the sim's liveliness token."""
-    replies = client.session.liveliness().get(protocol.live_selector(client.ns), timeout=2.0)
-    infos = [protocol.LiveInfo.parse(str(r.ok.key_expr)) for r in replies if r.ok is not None]
-    return next(i.pid for i in infos if i.service == "sim")
+    """The pid in the sim's liveliness token (asked again while a loaded machine is slow to answer)."""
+    for _ in range(10):
+        replies = client.session.liveliness().get(protocol.live_selector(client.ns), timeout=2.0)
+        infos = [protocol.LiveInfo.parse(str(r.ok.key_expr)) for r in replies if r.ok is not None]
+        pids = [i.pid for i in infos if i.service == "sim"]
+        if pids:
+            return pids[0]
+    raise AssertionError("no sim token found in 10 tries")
 
 
 def test_an_evaluation_killed_at_five_random_points_resumes_to_the_same_stats(system, tmp_path):
