@@ -156,15 +156,8 @@ class Service(ABC):
 
     def track(self, key: str, msg: dict[str, Any], arrived: float) -> None:
         """Notes that this thread serves a request to `key` now (call untrack() when it is answered)."""
-        wait = msg.get("deadline_s")
-        if (
-            isinstance(wait, bool)
-            or not isinstance(wait, int | float)
-            or not math.isfinite(wait)
-            or wait <= 0
-        ):
-            wait = self.cfg.bus.timeout_s  # an older client: the default wait
-        self._in_hand[threading.get_ident()] = (key, arrived + float(wait))
+        wait = requested_wait(msg) or self.cfg.bus.timeout_s  # an older client: the default wait
+        self._in_hand[threading.get_ident()] = (key, arrived + wait)
 
     def untrack(self) -> None:
         self._in_hand.pop(threading.get_ident(), None)
@@ -215,11 +208,19 @@ class Service(ABC):
         return 0
 
 
+def requested_wait(msg: dict[str, Any]) -> float | None:
+    """The request's `deadline_s` (how long its client waits), None when absent or not a positive number."""
+    wait = msg.get("deadline_s")
+    if isinstance(wait, bool) or not isinstance(wait, int | float) or not math.isfinite(wait) or wait <= 0:
+        return None
+    return float(wait)
+
+
 def deadline_of(msg: dict[str, Any], arrived: float) -> float | None:
     """When a request's answer is due (monotonic), from its `deadline_s` and when it arrived; Expired when
     that has passed. A request without one (an older client) has no deadline."""
-    wait = msg.get("deadline_s")
-    if isinstance(wait, bool) or not isinstance(wait, int | float) or not math.isfinite(wait) or wait <= 0:
+    wait = requested_wait(msg)
+    if wait is None:
         return None
     late = time.monotonic() - (arrived + wait)
     if late > 0:

@@ -343,15 +343,15 @@ def make_secure(folder: str | Path, listen: list[str], connect: list[str] | None
     return SecureFolder(path)
 
 
-def secure_folder_of(namespace: str) -> SecureFolder | None:
-    """The folder of the `tsnav up --secure` running on this host for `namespace`, if one runs."""
+def _running_secure(namespace: str) -> tuple[SecureFolder, dict] | None:
+    """The folder and state of the `tsnav up --secure` running on this host for `namespace`, if one runs."""
     from tsnav.launcher import is_tsnav_process, read_state, state_path
 
     state = read_state(state_path(namespace)) or {}
     folder = state.get("secure")
     if not isinstance(folder, str) or not is_tsnav_process(state.get("pid")):
         return None
-    return SecureFolder(Path(folder))
+    return SecureFolder(Path(folder)), state
 
 
 def as_role(cfg, role: str):
@@ -360,16 +360,13 @@ def as_role(cfg, role: str):
     Zenoh file of its own; else `cfg` unchanged."""
     from dataclasses import replace
 
-    if cfg.bus.zenoh_config:
+    running = None if cfg.bus.zenoh_config else _running_secure(cfg.bus.namespace)
+    if running is None:
         return cfg
-    folder = secure_folder_of(cfg.bus.namespace)
-    if folder is None:
-        return cfg
-    from tsnav.launcher import read_state, state_path
-
+    folder, state = running
     connect = list(cfg.bus.connect)
     if not all(e.startswith("tls/") for e in connect):
-        connect = list((read_state(state_path(cfg.bus.namespace)) or {}).get("connect") or connect)
+        connect = list(state.get("connect") or connect)
     bus = replace(cfg.bus, zenoh_config=str(folder.config(role)), mode="client", connect=tuple(connect))
     return replace(cfg, bus=bus)
 
