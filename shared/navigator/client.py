@@ -29,6 +29,7 @@ HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another 
 INFO_TIMEOUT_S = 150.0  # an info request may probe a model endpoint (a cold local model loads first)
 BUSY_WAIT_S = (0.05, 2.0)  # first and longest wait before asking a busy service again
 FROZEN_WAIT_S = 15.0  # after a silent timeout: Zenoh's lease (10 s) ends a frozen process's token
+ROUTER_POLL_S = 0.2  # how often a wait for services looks whether a lost router is back
 ROUTE_GONE_WAIT_S = 3.0  # after a request Zenoh ended early: the dead service's token deletion on its way
 MODEL_SERVICES = ("planner", "judge", "perception")
 # the operation each stage's budget applies to
@@ -92,11 +93,27 @@ class SystemClient:
         with self._lock:
             return bool(self._live[service])
 
+    def router_lost(self) -> bool:
+        """Whether this session came through a router and is now linked to nothing: no router (it
+        reconnects by itself) and no peer (a peer's direct links to the services outlive the router)."""
+        info = self.session.info
+        return self._had_router and not info.routers_zid() and not info.peers_zid()
+
     def wait_for(self, services: list[str], timeout: float) -> list[str]:
-        """Waits until each service has a live instance; returns those still missing after `timeout`."""
-        with self._lock:
-            self._changed.wait_for(lambda: all(self._live[s] for s in services), timeout)
-            return [s for s in services if not self._live[s]]
+        """Waits until each service has a live instance; returns those still missing after `timeout`.
+
+        Without its router a client reaches nothing, and the tokens it still holds may be on their way
+        out: then every service counts as missing until the router is back.
+        """
+        due = time.monotonic() + timeout
+        while True:
+            lost = self.router_lost()  # asked of Zenoh outside the lock its token callbacks take
+            with self._lock:
+                missing = list(services) if lost else [s for s in services if not self._live[s]]
+                left = due - time.monotonic()
+                if not missing or left <= 0:
+                    return missing
+                self._changed.wait(min(left, ROUTER_POLL_S))  # a router's return sends no token
 
     def _lapses(self, service: str, within: float = FROZEN_WAIT_S) -> bool:
         """Whether the service's every token goes within `within` seconds: after a silent timeout, this
@@ -106,7 +123,7 @@ class SystemClient:
 
     def _call(self, service: str, key: str, timeout: float | None = None, /, **fields: Any) -> dict[str, Any]:
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
-            raise ServiceGone(service)
+            raise RouterLost(service) if self.router_lost() else ServiceGone(service)
         wait = timeout or self.budgets.get(key, self.timeout)
         start = time.monotonic()
         due = start + wait
@@ -116,7 +133,7 @@ class SystemClient:
                 return request(self.session, key, max(0.1, due - time.monotonic()), **fields)
             except NoReply as exc:
                 waited = time.monotonic() - start
-                if self._had_router and not self.session.info.routers_zid():
+                if self.router_lost():
                     raise RouterLost(service) from exc
                 if not self.alive(service):
                     raise ServiceGone(
