@@ -208,7 +208,7 @@ def test_the_monitor_sees_every_publication_under_any_wildcard_and_can_neither_q
             s.undeclare()
 
 
-def test_a_service_is_confined_to_its_own_keys(deployment):
+def test_a_service_is_confined_to_its_own_keys(deployment, live_tokens):
     """A compromised perception cannot pose as the sim: its queryable, token and poses on the sim's
     keys reach nobody."""
     d = deployment
@@ -223,7 +223,7 @@ def test_a_service_is_confined_to_its_own_keys(deployment):
         rogue.put(protocol.sim_key(d.ns, 0, "pose"), b"forged")
         with pytest.raises(NoReply):
             request(ev, protocol.sim_key(d.ns, 7, "reset"), 3, episode=_episode())
-        live = [str(r.ok.key_expr) for r in ev.liveliness().get(f"tsnav/@live/{d.ns}/**", timeout=2) if r.ok]
+        live = live_tokens(ev, f"tsnav/@live/{d.ns}/**", lambda k: any("/sim/" in x for x in k))
         assert not any("rogue" in k for k in live) and any("/sim/" in k for k in live)
         assert heard == []
         for x in (fake, token, sub):

@@ -206,11 +206,9 @@ def system(bus_system):
     }
 
 
-def test_status_sees_the_service(system):
-    tokens = [
-        protocol.LiveInfo.parse(str(r.ok.key_expr))
-        for r in system["session"].liveliness().get(protocol.live_selector(system["ns"]), timeout=2.0)
-    ]
+def test_status_sees_the_service(system, live_tokens):
+    keys = live_tokens(system["session"], protocol.live_selector(system["ns"]))
+    tokens = [protocol.LiveInfo.parse(k) for k in keys]
     assert [t.service for t in tokens] == ["sim"]
     assert tokens[0].pid == system["sim"].pid and tokens[0].version
 

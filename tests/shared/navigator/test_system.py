@@ -221,7 +221,7 @@ def test_a_router_killed_mid_evaluation_costs_no_result(system, client, tmp_path
         assert '"type": "retry"' in log
 
 
-def test_a_system_started_for_the_run_restarts_a_service_that_dies(tmp_path):
+def test_a_system_started_for_the_run_restarts_a_service_that_dies(tmp_path, live_tokens):
     import os
     import signal
 
@@ -231,27 +231,26 @@ def test_a_system_started_for_the_run_restarts_a_service_that_dies(tmp_path):
     said: list[str] = []
     with system_for_run(cfg, 1, said.append, log_dir=tmp_path) as c:
         assert said[0].startswith("no tsnav system answers")
-        pid = _sim_pid(c)
+        pid = _sim_pid(c, live_tokens)
         os.kill(pid, signal.SIGKILL)  # as a Mesa crash would end it
         deadline = time.monotonic() + 20
         while c.alive("sim") and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not c.wait_for(["sim"], 60), "the sim did not come back"
-        assert _sim_pid(c) != pid
+        assert _sim_pid(c, live_tokens) != pid
         assert c.reset(0, {"scene": 2003}, panorama=False)["step"] == 0
     assert any("sim0 exited with code -9: restarted it (restart 1 of 3)" in m for m in said), said
     assert (tmp_path / "sim0.log").exists()
 
 
-def _sim_pid(client: SystemClient) -> int:
-    """The pid in the sim's liveliness token (asked again while a loaded machine is slow to answer)."""
-    for _ in range(10):
-        replies = client.session.liveliness().get(protocol.live_selector(client.ns), timeout=2.0)
-        infos = [protocol.LiveInfo.parse(str(r.ok.key_expr)) for r in replies if r.ok is not None]
-        pids = [i.pid for i in infos if i.service == "sim"]
-        if pids:
-            return pids[0]
-    raise AssertionError("no sim token found in 10 tries")
+def _sim_pid(client: SystemClient, live_tokens) -> int:
+    """The pid in the sim's liveliness token."""
+    keys = live_tokens(
+        client.session, protocol.live_selector(client.ns), lambda k: any("/sim/" in x for x in k)
+    )
+    pids = [i.pid for i in map(protocol.LiveInfo.parse, keys) if i.service == "sim"]
+    assert pids, f"no sim token among {keys}"
+    return pids[0]
 
 
 def test_an_evaluation_killed_at_five_random_points_resumes_to_the_same_stats(system, tmp_path):
