@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from tsnav import __version__, protocol
-from tsnav.errors import UserError
+from tsnav.errors import UserError, zenoh_message
 
 SERVICE_GROUP = "tsnav.services"
 STATE_FORMAT = 1
@@ -433,10 +433,6 @@ class RouterUnreachable(Exception):
     pass
 
 
-def _zenoh_message(exc: Exception) -> str:
-    return str(exc).split("  at ")[0].strip()
-
-
 def live_services(bus_cfg, namespace: str, connect: list[str] | None = None, timeout: float = 3.0):
     """Every liveliness token in a namespace (`*` for all), as LiveInfo, from a client session."""
     from tsnav.bus import open_session
@@ -446,7 +442,7 @@ def live_services(bus_cfg, namespace: str, connect: list[str] | None = None, tim
         session = open_session(bus_cfg, mode="client", connect=endpoints, listen=[])
     except Exception as exc:  # zenoh.ZError: nothing listens there
         raise RouterUnreachable(
-            f"no router answers at {', '.join(endpoints)} ({_zenoh_message(exc)})"
+            f"no router answers at {', '.join(endpoints)} ({zenoh_message(exc)})"
         ) from exc
     found: dict[str, protocol.LiveInfo] = {}
     try:
@@ -698,7 +694,7 @@ class Up:
             self.session = open_session(self.bus, mode="client", connect=self.connect, listen=[])
         except Exception as exc:  # zenoh.ZError: nothing answers there
             self.out.say(
-                f"cannot reach the router at {', '.join(self.connect)}: {_zenoh_message(exc)}", "bold red"
+                f"cannot reach the router at {', '.join(self.connect)}: {zenoh_message(exc)}", "bold red"
             )
             return False
 

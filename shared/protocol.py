@@ -10,6 +10,7 @@ per view for thin links; depth travels as uint16 millimetres.
 
 from __future__ import annotations
 
+import math
 import re
 import uuid
 from collections.abc import Mapping
@@ -236,6 +237,12 @@ def request_id_of(payload: bytes | None) -> str | None:
         return None
     rid = msg.get("id") if isinstance(msg, dict) else None
     return rid if isinstance(rid, str) else None
+
+
+# ------------------------------------------------------------------------------------------ headings
+def wrap(angle: float) -> float:
+    """An angle in radians brought into [-pi, pi): the form every relative heading on the wire takes."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 # ------------------------------------------------------------------------------------------ images

@@ -36,7 +36,6 @@ import itertools
 import json
 import math
 import queue
-import re
 import threading
 import time
 from collections import deque
@@ -48,7 +47,7 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from tsnav import __version__, protocol
-from tsnav.errors import UserError
+from tsnav.errors import UserError, zenoh_message
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RAW_SUFFIX = "/@raw"
@@ -56,11 +55,6 @@ INLINE_LIMIT = 64 * 1024
 
 
 # ------------------------------------------------------------------------------------------ keys
-def _zenoh_message(exc: Exception) -> str:
-    """Zenoh's error text without the Rust source location it appends."""
-    return re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(exc)).strip()
-
-
 def check_keyexpr(text: str, what: str = "key expression", wildcards: bool = True) -> str:
     """`text` if it is a canonical Zenoh key expression, else a UserError that says why."""
     import zenoh
@@ -68,7 +62,7 @@ def check_keyexpr(text: str, what: str = "key expression", wildcards: bool = Tru
     try:
         zenoh.KeyExpr(text)
     except Exception as exc:  # zenoh raises ZError for every malformed expression
-        raise UserError(f"{text!r} is not a valid Zenoh {what}: {_zenoh_message(exc)}") from exc
+        raise UserError(f"{text!r} is not a valid Zenoh {what}: {zenoh_message(exc)}") from exc
     if not wildcards and ("*" in text or "$" in text):
         raise UserError(f"{what} {text!r} must be a plain key, without * or $* wildcards")
     return text
@@ -89,8 +83,8 @@ def open_bus(bus: Any) -> tuple[Any, str | None]:
         raise
     except Exception as exc:
         if bus.mode == "client":
-            raise UserError(f"no Zenoh router reachable at {where}: {_zenoh_message(exc)}") from exc
-        raise UserError(f"cannot open a Zenoh session ({bus.mode} mode): {_zenoh_message(exc)}") from exc
+            raise UserError(f"no Zenoh router reachable at {where}: {zenoh_message(exc)}") from exc
+        raise UserError(f"cannot open a Zenoh session ({bus.mode} mode): {zenoh_message(exc)}") from exc
     warning = None
     if not list(session.info.routers_zid()) and not list(session.info.peers_zid()):
         warning = (

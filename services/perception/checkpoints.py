@@ -1,5 +1,5 @@
-"""What the pixels-only describers (tagger, segmenter) share: their render cache, and float16 weights
-files with a format number, read back with one clear error for a missing, unreadable or stale file."""
+"""What perception's trained models (tagger, segmenter, waypoint predictor) share: their render cache,
+and float16 weights files with a format number, read back with one clear error for a missing, unreadable or stale file."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ from torch import nn
 
 
 def cache_dir(name: str) -> Path:
-    """Where a describer keeps its rendered training data (``TSNAV_CACHE``, else ~/.cache/tsnav)."""
-    return Path(os.environ.get("TSNAV_CACHE", Path.home() / ".cache" / "tsnav")) / name
+    """Where a model keeps its rendered training data: ``$TSNAV_CACHE_DIR/<name>`` (default ~/.cache/tsnav)."""
+    return Path(os.environ.get("TSNAV_CACHE_DIR", Path.home() / ".cache" / "tsnav")) / name
 
 
 def save_half(path: Path, model: nn.Module, fmt: int, **fields: Any) -> None:

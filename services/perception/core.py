@@ -27,7 +27,7 @@ from tsnav import protocol
 from tsnav.llm.calls import call_stage
 from tsnav.llm.config import LLMConfig
 from tsnav.llm.stages import make_backend, stages_info
-from tsnav.protocol import MALFORMED, ProtocolError
+from tsnav.protocol import MALFORMED, ProtocolError, wrap
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
@@ -36,7 +36,6 @@ from tsnav.services.perception.waypoints.base import (
     PanoramaMismatch,
     Waypoint,
     WaypointPredictor,
-    wrap,
 )
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
 

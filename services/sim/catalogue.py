@@ -27,20 +27,11 @@ from typing import Literal
 
 import numpy as np
 
+from tsnav.services.sim.house import ROOM_TYPES
+
 Shape = Literal["box", "cylinder", "sphere", "capsule", "ellipsoid"]
 Anchor = Literal["wall", "corner", "middle", "wall_mount", "on_counter"]
 RGBA = tuple[float, float, float, float]
-
-ROOM_TYPES: tuple[str, ...] = (
-    "living_room",
-    "kitchen",
-    "dining_room",
-    "bedroom",
-    "bathroom",
-    "office",
-    "hallway",
-    "laundry",
-)
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-from enum import StrEnum
 from pathlib import Path
 
 import typer
@@ -12,6 +11,7 @@ from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
 
+from tsnav.cli.formats import TableFormat
 from tsnav.dataset.episodes import (
     GENERATED_SPLITS,
     HUMAN_SPLITS,
@@ -25,11 +25,6 @@ from tsnav.dataset.episodes import (
 
 app = typer.Typer(help="Build and inspect the benchmark splits.", no_args_is_help=True)
 console = Console()
-
-
-class Format(StrEnum):
-    table = "table"
-    json = "json"
 
 
 @app.command("build")
@@ -104,7 +99,9 @@ def build(
 @app.command("show")
 def show(
     split: str = typer.Argument(..., help=f"One of: {', '.join(SPLITS)}."),
-    fmt: Format = typer.Option(Format.table, "--format", "-f", help="table for people, json for tools."),
+    fmt: TableFormat = typer.Option(
+        TableFormat.table, "--format", "-f", help="table for people, json for tools."
+    ),
     limit: int = typer.Option(0, help="Show at most this many episodes (0: all)."),
 ) -> None:
     """List a split's episodes.
@@ -113,7 +110,7 @@ def show(
     """
     episodes = load_split(split)
     shown = episodes[:limit] if limit else episodes
-    if fmt is Format.json:
+    if fmt is TableFormat.json:
         for e in shown:
             print(json.dumps(e.to_dict()))
         return

@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import json
 import time
-from enum import StrEnum
 from pathlib import Path
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
+from tsnav.cli.formats import TableFormat
 from tsnav.errors import UserError
 
 console = Console()
@@ -21,11 +21,6 @@ err = Console(stderr=True)
 
 CONFIG_HELP = "TOML configuration file (default: $TSNAV_CONFIG, else the built-in defaults)."
 SET_HELP = "Override one key, section.key=value (repeatable), e.g. --set bus.namespace=lab."
-
-
-class Format(StrEnum):
-    table = "table"
-    json = "json"
 
 
 def _config_path(config: Path | None) -> str | None:
@@ -151,7 +146,7 @@ def status(
     namespace: str | None = typer.Option(
         None, "--namespace", "-n", help="Namespace to list (default: bus.namespace; '*' for all)."
     ),
-    fmt: Format = typer.Option(Format.table, "--format", help="table, or json (one array)."),
+    fmt: TableFormat = typer.Option(TableFormat.table, "--format", help="table, or json (one array)."),
     timeout: float = typer.Option(3.0, "--timeout", min=0.1, help="Seconds to wait for the answers."),
     config: Path | None = typer.Option(None, "--config", "-c", help=CONFIG_HELP),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
@@ -171,14 +166,14 @@ def status(
     try:
         found = live_services(cfg.bus, ns, connect or None, timeout)
     except RouterUnreachable as exc:
-        if fmt is Format.json:
+        if fmt is TableFormat.json:
             print("[]")
-        (err if fmt is Format.json else console).print(
+        (err if fmt is TableFormat.json else console).print(
             f"no services are alive in namespace {ns}: {exc}", soft_wrap=True, highlight=False
         )
         raise typer.Exit(1) from None
     now = time.time()
-    if fmt is Format.json:
+    if fmt is TableFormat.json:
         rows = [
             {
                 "namespace": i.namespace,

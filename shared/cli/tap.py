@@ -6,18 +6,14 @@ import os
 import signal
 import sys
 import threading
-from enum import StrEnum
 from pathlib import Path
 
 import typer
 from rich.console import Console
 
+from tsnav.cli.formats import LineFormat
+
 err = Console(stderr=True, soft_wrap=True, highlight=False)
-
-
-class Format(StrEnum):
-    text = "text"
-    json = "json"
 
 
 def _config(config: Path | None, overrides: list[str], connect: list[str]):
@@ -65,7 +61,7 @@ def tap(
     duration: float | None = typer.Option(
         None, "--duration", "-d", min=0.0, help="Stop after this many seconds."
     ),
-    fmt: Format = typer.Option(Format.text, "--format", "-f", help="text lines, or JSON lines."),
+    fmt: LineFormat = typer.Option(LineFormat.text, "--format", "-f", help="text lines, or JSON lines."),
     hz: bool = typer.Option(False, "--hz", help="Print the message rate every second instead of messages."),
     bw: bool = typer.Option(False, "--bw", help="Print the bandwidth every second instead of messages."),
     window: int = typer.Option(100, "--window", min=2, help="Messages the --hz/--bw figures cover."),
@@ -90,8 +86,8 @@ def tap(
     taps.check_keyexpr(keyexpr)
     cfg = _config(config, overrides, connect)
     show = echo if echo is not None else not (hz or bw or record)
-    line = taps.format_json if fmt == Format.json else taps.format_text
-    fmt_report = taps.format_report_json if fmt == Format.json else taps.format_report_text
+    line = taps.format_json if fmt == LineFormat.json else taps.format_text
+    fmt_report = taps.format_report_json if fmt == LineFormat.json else taps.format_report_text
     stop = _stop_on_signals()
     recorder = taps.McapRecorder(record, keyexpr) if record else None
     try:

@@ -58,7 +58,7 @@ from tsnav.history import (
     visited,
 )
 from tsnav.navigator.config import NavConfig
-from tsnav.protocol import HERE, MAX_MOVE_M
+from tsnav.protocol import HERE, MAX_MOVE_M, wrap
 
 EventSink = Callable[[dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
@@ -180,10 +180,6 @@ def usage_of(calls: list[dict[str, Any]]) -> dict[str, Any]:
         "fallbacks": sum(bool(c.get("fallback")) for c in calls),
         "timeouts": sum(bool(c.get("timed_out")) for c in calls),
     }
-
-
-def wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def way_back(visits: list[Visit]) -> list[Visit]:

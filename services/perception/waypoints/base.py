@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tsnav.protocol import wrap
+
 ANGLE_BINS = 120
 DISTANCE_BINS = 12
 DISTANCE_STEP = 0.25
@@ -44,10 +46,6 @@ class WaypointPredictor(ABC):
     @abstractmethod
     def predict(self, depth: np.ndarray, rgb: np.ndarray | None = None) -> list[Waypoint]:
         """depth: (12, H, W) metres along each view's optical axis; rgb: (12, h, w, 3) uint8 or None."""
-
-
-def wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def angle_bin(heading: float) -> int:

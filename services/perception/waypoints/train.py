@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import platform
 import shlex
 import sys
@@ -42,6 +41,7 @@ import torch
 from scipy.ndimage import gaussian_filter
 
 from tsnav.dataset.build import SPLIT_SPECS
+from tsnav.services.perception.checkpoints import cache_dir
 from tsnav.services.perception.waypoints import data
 from tsnav.services.perception.waypoints.base import (
     ANGLE_BINS,
@@ -97,10 +97,6 @@ def _quiet(stage: str, done: int, total: int) -> None:
 
 def default_out_dir() -> Path:
     return Path(__file__).resolve().parent / "weights"
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("TSNAV_CACHE_DIR", Path.home() / ".cache" / "tsnav")) / "waypoints"
 
 
 # ----------------------------------------------------------------------------------------------- targets
@@ -224,7 +220,7 @@ def cached_dataset(
     progress: Progress = _quiet,
 ) -> tuple[dict[str, np.ndarray], Path, bool]:
     """build_dataset, cached as a compressed .npz; returns (arrays, path, whether it came from the cache)."""
-    directory = Path(directory) if directory is not None else cache_dir()
+    directory = Path(directory) if directory is not None else cache_dir("waypoints")
     path = directory / f"{dataset_key(houses, per_house, seed, input_size, use_rgb)}.npz"
     if path.is_file():
         with np.load(path) as z:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from tsnav.protocol import wrap
 from tsnav.services.perception.waypoints import data
 from tsnav.services.perception.waypoints import train as T
 from tsnav.services.perception.waypoints.base import (
@@ -18,7 +19,6 @@ from tsnav.services.perception.waypoints.base import (
     MIN_DISTANCE,
     PanoramaMismatch,
     angle_bin,
-    wrap,
 )
 from tsnav.services.perception.waypoints.learned import (
     CWPSmall,

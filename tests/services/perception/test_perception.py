@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tsnav import protocol
+from tsnav.protocol import wrap
 from tsnav.services.perception.core import OTHER_WAY, OTHER_WAY_MIN_M, Perception, read_panorama
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view, heading_word
@@ -18,7 +19,6 @@ from tsnav.services.perception.waypoints.base import (
     bin_heading,
     relative,
     to_world,
-    wrap,
 )
 from tsnav.services.perception.waypoints.data import free_steps, ground_truth, is_open
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
