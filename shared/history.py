@@ -27,6 +27,8 @@ import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from tsnav.descriptions import article
+
 BEGAN = "began sub-instruction"
 LOOKED_AROUND = "looked around from step"  # the agent came back to where it stood
 STAYED = "stayed at step"  # look now found the sub-goal done where the agent stands: no move
@@ -100,12 +102,8 @@ def visits(text: str) -> int:
 def remembered_doorway(room: str, distance: float | None = None, via: str | None = None) -> str:
     """The note on a candidate that sets off towards a doorway into `room` described earlier: `distance`
     m away by the way walked, or through `via`, the room this candidate leads into on the way there."""
-    note = f"towards the doorway into {_a(room)} {room} seen before"
+    note = f"towards the doorway into {article(room)} {room} seen before"
     return f"{note}, through the {via}" if via else f"{note}, {distance:.1f} m"
-
-
-def _a(word: str) -> str:
-    return "an" if word[:1] in "aeiou" else "a"
 
 
 def turn_phrase(heading: float) -> str:

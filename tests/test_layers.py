@@ -22,9 +22,11 @@ KERNEL = {
     "tsnav.router",
     "tsnav.config",
     "tsnav.errors",
+    "tsnav.descriptions",  # the grammars of the wire's two texts (docs/PROTOCOL.md): a candidate's
+    "tsnav.history",  # description and the history lines, written and read in different layers
 }
 OPS = {"tsnav.launcher", "tsnav.local", "tsnav.tap", "tsnav.secure", "tsnav.fabric_bench", "tsnav.llm_bench"}
-NAVIGATOR = {"tsnav.history", "tsnav.metrics"}  # the textual history and the VLN-CE metrics: the loop's
+NAVIGATOR = {"tsnav.metrics"}  # the VLN-CE metrics the evaluation reports
 
 # what each layer may import besides itself; the CLI may import everything
 ALLOWED = {
@@ -80,8 +82,6 @@ DEBT = {
     ("tsnav.services.perception.tagger", "tsnav.services.sim.catalogue"),
     ("tsnav.services.perception.tagger", "tsnav.services.sim.house"),
     ("tsnav.services.perception.views", "tsnav.services.sim.topdown"),
-    # the reasoner reads the textual history the navigator writes: its format belongs in the model path
-    ("tsnav.services.planner.backends.rules_now", "tsnav.history"),
 }
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tsnav.services.perception.views import heading_word
+from tsnav.descriptions import description
 
 WINDOW = math.radians(25)
 MIN_PIXELS = 12
@@ -40,10 +40,6 @@ def _pixel_geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.
     xx, yy = np.meshgrid(x, y)
     azimuth = (2 * math.pi * np.arange(views) / views)[:, None, None] + np.arctan(xx)[None]
     return (azimuth + math.pi) % (2 * math.pi) - math.pi, np.sqrt(1 + xx**2)[None], yy[None]
-
-
-def article(name: str) -> str:
-    return "an" if name[:1].lower() in "aeiou" else "a"
 
 
 def describe(
@@ -92,16 +88,7 @@ def describe(
         ]
         if other:
             _, leads = max(other)
-    parts = []
-    if leads is not None and leads in room_names:
-        d = float(np.min(dist[near & (rooms == leads)]))
-        room = room_names[leads]
-        parts.append(f"a doorway into {article(room)} {room} {d:.1f} m {heading_word(heading)}")
-    elif here is not None and here in room_names:
-        parts.append(f"{distance:.1f} m {heading_word(heading)} in the {room_names[here]}")
-    else:
-        parts.append(f"{distance:.1f} m {heading_word(heading)}")
-    parts += [f"{article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
     here_name = room_names.get(here) if here is not None else None
     leads_name = room_names.get(leads) if leads is not None else None
-    return "; ".join(parts), seen, here_name, leads_name
+    door = None if leads_name is None else (leads_name, float(np.min(dist[near & (rooms == leads)])))
+    return description(heading, distance, seen, here_name, door), seen, here_name, leads_name

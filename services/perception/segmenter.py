@@ -49,6 +49,7 @@ from scipy import ndimage
 from torch import nn
 from torch.nn import functional as F
 
+from tsnav.descriptions import description
 from tsnav.services.perception.checkpoints import cache_dir, read_checkpoint, restore, save_half
 from tsnav.services.perception.describe import (
     DOORWAY_SHARE,
@@ -56,10 +57,8 @@ from tsnav.services.perception.describe import (
     WINDOW,
     SeenObject,
     _pixel_geometry,
-    article,
 )
 from tsnav.services.perception.tagger import downsample, round_to_float16
-from tsnav.services.perception.views import heading_word
 from tsnav.services.sim.catalogue import CATALOGUE, COLOURS
 from tsnav.services.sim.house import ROOM_TYPES
 
@@ -605,17 +604,8 @@ def describe_pixels(
             leads = room_type(maps.room.transpose(0, 2, 3, 1)[other])
             d_leads = float(np.percentile(maps.dist[other], 2))
     here_name, leads_name = _room_name(maps, maps.here), _room_name(maps, leads)
-    parts = []
-    if leads_name is not None:
-        parts.append(
-            f"a doorway into {article(leads_name)} {leads_name} {d_leads:.1f} m {heading_word(heading)}"
-        )
-    elif here_name is not None:
-        parts.append(f"{distance:.1f} m {heading_word(heading)} in the {here_name}")
-    else:
-        parts.append(f"{distance:.1f} m {heading_word(heading)}")
-    parts += [f"{article(o.name)} {o.name} {o.distance:.1f} m {heading_word(o.heading)}" for o in seen]
-    return "; ".join(parts), seen, here_name, leads_name
+    door = None if leads_name is None else (leads_name, d_leads)
+    return description(heading, distance, seen, here_name, door), seen, here_name, leads_name
 
 
 # ------------------------------------------------------------------------------------ train, evaluate

@@ -36,9 +36,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from tsnav.descriptions import article, heading_word
 from tsnav.services.perception.checkpoints import cache_dir, read_checkpoint, restore, save_half
-from tsnav.services.perception.describe import article
-from tsnav.services.perception.views import heading_word
 from tsnav.services.sim.catalogue import CATALOGUE
 from tsnav.services.sim.house import ROOM_TYPES
 

@@ -15,22 +15,6 @@ import cv2
 import numpy as np
 
 
-def heading_word(heading: float) -> str:
-    """A clockwise-positive relative heading (radians) in words."""
-    deg = math.degrees((heading + math.pi) % (2 * math.pi) - math.pi)
-    a = abs(deg)
-    side = "right" if deg > 0 else "left"
-    if a < 15:
-        return "ahead"
-    if a < 45:
-        return f"slightly {side}"
-    if a < 135:
-        return side
-    if a < 165:
-        return f"behind {side}"
-    return "behind"
-
-
 def candidate_view(
     panorama: np.ndarray, heading: float, hfov: float = 90.0, size: int | None = None
 ) -> np.ndarray:

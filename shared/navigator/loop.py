@@ -35,7 +35,6 @@ may answer `protocol.HERE`: the sub-goal is done where the agent stands, and it 
 from __future__ import annotations
 
 import math
-import re
 import time
 from collections import deque
 from collections.abc import Callable
@@ -46,6 +45,7 @@ import numpy as np
 from scipy.sparse import coo_array
 from scipy.sparse.csgraph import dijkstra
 
+from tsnav.descriptions import doorway
 from tsnav.history import (
     LOOKED_AROUND,
     STAYED,
@@ -64,7 +64,6 @@ EventSink = Callable[[dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
-_DOOR_RE = re.compile(r"doorway into an? [a-z ]+? (\d+(?:\.\d+)?) m")
 # a doorway walked by: alongside the walk (to its end plus this), off to a side by more than the first
 # (not the one walked through) and at most the second (across a hall, not across a room)
 PASS_SLACK_M, PASS_MIN_OFFSET_M, PASS_MAX_OFFSET_M = 0.25, 0.5, 2.5
@@ -278,11 +277,11 @@ class Navigator:
             if here and c.get("leads_to") and c["leads_to"] != here:
                 self._links.setdefault(here, set()).add(c["leads_to"])
                 self._links.setdefault(c["leads_to"], set()).add(here)
-            found = _DOOR_RE.search(c.get("description", "").lower())
+            found = doorway(c.get("description", ""))
             if found is None or not c.get("leads_to"):
                 continue
             yaw = self._pose["heading"] - c["heading"]
-            d = float(found.group(1))
+            d = found[1]
             x, y = self._pose["x"] + d * math.cos(yaw), self._pose["y"] + d * math.sin(yaw)
             door = next(
                 (

@@ -43,11 +43,11 @@ import math
 import re
 from collections.abc import Sequence
 
+from tsnav.descriptions import DOORWAY_RE
 from tsnav.llm.schemas import BackwardAnswer
 from tsnav.llm.stages import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks
 from tsnav.services.planner.backends.rules_now import (
-    _DOOR_RE,
     BEYOND,
     HEAD_MATCH,
     TURN_MIN_DEG,
@@ -99,7 +99,7 @@ def _seen_names(step: ReplayStep) -> list[tuple[str, float | None]]:
     out = [(n, walked.get(n, d)) for n, d in described_names(seen)]
     # "a doorway into a kitchen 1.5 m right" shows a doorway as well as the kitchen
     out += [
-        (w, walked.get(m.group(1), float(m.group(2)))) for m in _DOOR_RE.finditer(seen) for w in DOOR_NAMES
+        (w, walked.get(m.group(1), float(m.group(2)))) for m in DOORWAY_RE.finditer(seen) for w in DOOR_NAMES
     ]
     # what was around where the agent stood ("a white sofa 1.2 m", or a bare name) was measured there: it
     # beats the estimate from a description seen before the walk
@@ -146,7 +146,7 @@ def _walked_through(mark: str, step: ReplayStep, similarity: Similarity) -> bool
     room was crossed (a waypoint past a narrow hall's doorway stands in the room across the hall)."""
     return any(
         similarity(mark, m.group(1)) >= 0.99 and step.distance_m >= float(m.group(2)) + DOOR_CROSSED_M
-        for m in _DOOR_RE.finditer(step.seen.lower())
+        for m in DOORWAY_RE.finditer(step.seen.lower())
     )
 
 

@@ -84,6 +84,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
+from tsnav.descriptions import DOORWAY_RE
 from tsnav.history import (
     BEGAN,
     REMEMBERED_RE,
@@ -970,7 +971,6 @@ def all_landmarks(sub_instruction: str, given: Iterable[str]) -> list[str]:
     return out
 
 
-_DOOR_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
 _PART_RE = re.compile(r"^(?:an?\s+)?(.+?)\s+(\d+(?:\.\d+)?)\s*m\b")
 BEYOND = "beyond it:"
 # "turn right at the lamp", "take a left just after the sofa" (not "turn right and stop at the sink")
@@ -1118,7 +1118,7 @@ def rooms_walked(history: Sequence[str]) -> list[str]:
     out: list[str] = []
     for step in recent_steps(history, RECENT_WALKS):
         first = step.towards.split(BEYOND, 1)[0].split(";")[0].strip().lower()
-        if (door := _DOOR_RE.search(first)) and step.metres >= float(door.group(2)):
+        if (door := DOORWAY_RE.search(first)) and step.metres >= float(door.group(2)):
             out.append(door.group(1))
         elif inside := _IN_ROOM_RE.match(first):
             out.append(inside.group(1))
@@ -1131,7 +1131,7 @@ def described_names(text: str) -> list[tuple[str, float | None]]:
     out: list[tuple[str, float | None]] = []
     for part in text.lower().split(";"):
         part = part.strip()
-        m = _DOOR_RE.search(part) or _PART_RE.match(part)
+        m = DOORWAY_RE.search(part) or _PART_RE.match(part)
         if m:
             out.append((m.group(1).strip(), float(m.group(2))))
     return out
@@ -1164,7 +1164,7 @@ def after_walking(distance: float, bearing: float, turn: float, walked: float) -
 
 
 def doorway_distance(candidate: Candidate) -> float | None:
-    m = _DOOR_RE.search(candidate.description.lower())
+    m = DOORWAY_RE.search(candidate.description.lower())
     return float(m.group(2)) if m else None
 
 
@@ -1565,7 +1565,7 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
     # the doorways walked through on this sub-goal, and by the step that ended the one before ("turn
     # left" through the bedroom door, then "go into the other bedroom": that bedroom is the other one)
     walks = steps_since_began(request.history) or [s for s in [last_step(request.history)] if s]
-    doorways = [found.group(1) for step in walks if (found := _DOOR_RE.search(step.towards))]
+    doorways = [found.group(1) for step in walks if (found := DOORWAY_RE.search(step.towards))]
     fresh = [m for m in enter if names_another(m) and not any(same_room(m, d, similarity) for d in doorways)]
     arrived = next(
         (

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from tsnav import protocol
+from tsnav.descriptions import heading_word
 from tsnav.protocol import wrap
 from tsnav.services.perception.core import OTHER_WAY, OTHER_WAY_MIN_M, Perception, read_panorama
 from tsnav.services.perception.describe import describe
-from tsnav.services.perception.views import candidate_view, heading_word
+from tsnav.services.perception.views import candidate_view
 from tsnav.services.perception.waypoints.base import (
     Waypoint,
     angle_bin,
