@@ -21,7 +21,7 @@ from tsnav import local
 from tsnav.config import load
 from tsnav.dataset.episodes import load_split
 from tsnav.navigator.evaluate import RunFolder, evaluate
-from tsnav.navigator.system import system_for_run
+from tsnav.run_system import system_for_run
 
 ALIAS = "gemma-3-270m"
 BUDGETS = (  # short episodes that still plan, decide and audit (as the CI test of this path)

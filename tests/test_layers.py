@@ -25,7 +25,8 @@ KERNEL = {
     "tsnav.descriptions",  # the grammars of the wire's two texts (docs/PROTOCOL.md): a candidate's
     "tsnav.history",  # description and the history lines, written and read in different layers
 }
-OPS = {"tsnav.launcher", "tsnav.local", "tsnav.tap", "tsnav.secure", "tsnav.fabric_bench", "tsnav.llm_bench"}
+OPS = {"tsnav.launcher", "tsnav.local", "tsnav.run_system", "tsnav.inprocess", "tsnav.tap", "tsnav.secure"}
+OPS |= {"tsnav.fabric_bench", "tsnav.llm_bench"}
 NAVIGATOR = {"tsnav.metrics"}  # the VLN-CE metrics the evaluation reports
 
 # what each layer may import besides itself; the CLI may import everything
@@ -35,7 +36,7 @@ ALLOWED = {
     "service": {"kernel", "llm"},  # and its own service's modules: never another service's
     "navigator": {"kernel", "dataset"},  # episodes come as the dataset's Episode
     "dataset": {"kernel", "service:sim"},  # episodes are drawn on the sim's houses, with its geodesics
-    "ops": {"kernel", "dataset", "navigator"},  # the operator's tools and benchmarks compose the rest
+    "ops": {"kernel", "llm", "service", "dataset", "navigator"},  # they start and compose the rest
 }
 
 DEBT = {
@@ -47,17 +48,6 @@ DEBT = {
     ("tsnav.config", "tsnav.services.perception.config"),
     ("tsnav.config", "tsnav.services.planner.config"),
     ("tsnav.config", "tsnav.services.sim.config"),
-    # the in-process system (tests, --in-process runs) composes the cores: it belongs with the ops tools
-    ("tsnav.navigator.inprocess", "tsnav.services.judge.core"),
-    ("tsnav.navigator.inprocess", "tsnav.services.perception.core"),
-    ("tsnav.navigator.inprocess", "tsnav.services.planner.core"),
-    ("tsnav.navigator.inprocess", "tsnav.services.sim.service"),
-    # bringing a system up for a run (tsnav eval without one running) is an ops tool's job
-    ("tsnav.navigator.system", "tsnav.local"),
-    # the launcher asks the llm service's core for the client settings; the fabric bench builds a world
-    ("tsnav.launcher", "tsnav.services.llm.core"),
-    ("tsnav.fabric_bench", "tsnav.services.sim.generator"),
-    ("tsnav.fabric_bench", "tsnav.services.sim.world"),
     # perception's training and evaluation code renders houses and reads the splits: it belongs in a
     # training package of its own, outside the service
     ("tsnav.services.perception.segmenter", "tsnav.dataset.build"),
@@ -118,7 +108,7 @@ def layer(module: str) -> str:
 def allowed(importer: str, imported: str) -> bool:
     a, b = layer(importer), layer(imported)
     rules = ALLOWED["service" if a.startswith("service:") else a] if a not in (b, "cli") else {b}
-    return b in rules
+    return b in rules or (b.startswith("service:") and "service" in rules)
 
 
 def imports(path: Path, module: str, known: dict[str, Path]) -> set[str]:

@@ -175,7 +175,7 @@ def nav(
     from tsnav.dataset.episodes import find_episode
     from tsnav.navigator.episode import FAULTS, score, spec_of
     from tsnav.navigator.loop import EpisodeSpec, Navigator
-    from tsnav.navigator.system import system_for_run
+    from tsnav.run_system import system_for_run
     from tsnav.services.sim.scenes import is_seed, load_scene, parse_pose
 
     if (instruction is None) == (episode is None):
@@ -290,7 +290,7 @@ def evaluate(
     from tsnav.navigator.episode import run_episode
     from tsnav.navigator.evaluate import Budget, BudgetSpent, RunFolder
     from tsnav.navigator.evaluate import evaluate as run_eval
-    from tsnav.navigator.system import system_for_run
+    from tsnav.run_system import system_for_run
 
     cfg = _config(config, overrides, stages, backend, cache)
     if agent not in baselines.AGENTS:

@@ -11,10 +11,10 @@ import pytest
 
 from tsnav.dataset.episodes import load_split
 from tsnav.errors import UserError
+from tsnav.inprocess import InProcessServices
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode
 from tsnav.navigator.evaluate import Budget, BudgetSpent, RunFolder, evaluate
-from tsnav.navigator.inprocess import InProcessServices
 
 CFG = NavConfig(max_steps=6)
 RUN = {"split": "val_unseen", "stages": CFG.stages, "episodes": ["a", "b"]}

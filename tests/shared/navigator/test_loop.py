@@ -10,9 +10,9 @@ import pytest
 
 from tsnav.dataset.episodes import find_episode
 from tsnav.history import STAYED, TRIED, VISITED, tried, tries, visited, visits
+from tsnav.inprocess import InProcessServices
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.episode import run_episode, spec_of
-from tsnav.navigator.inprocess import InProcessServices
 from tsnav.navigator.loop import SAME_SPOT_M, EpisodeSpec, Navigator, NavResult, Visit, way_back
 from tsnav.protocol import HERE, MAX_MOVE_M
 

@@ -22,7 +22,7 @@ from tsnav.errors import UserError
 from tsnav.navigator.client import ServiceGone, SystemClient
 from tsnav.navigator.config import NavConfig
 from tsnav.navigator.evaluate import RunFolder, evaluate
-from tsnav.navigator.system import system_for_run
+from tsnav.run_system import system_for_run
 
 pytestmark = pytest.mark.slow
 CFG = NavConfig(max_steps=5)
