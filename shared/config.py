@@ -16,18 +16,17 @@ import tomllib
 import typing
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
 from tsnav.errors import UserError
-from tsnav.llm.config import LLMConfig
-from tsnav.navigator.config import EvalConfig, NavConfig
-from tsnav.services.judge.config import JudgeConfig
-from tsnav.services.perception.config import PerceptionConfig
-from tsnav.services.planner.config import PlannerConfig
-from tsnav.services.sim.config import SimConfig
 
 ENV_PREFIX = "TSNAV__"
+SECTION_GROUP = "tsnav.config"  # entry points: section name -> its dataclass (pyproject.toml)
+# the order `tsnav config show` and docs/CONFIGURATION.md print the sections in (installed metadata keeps
+# none); a section not named here follows them, by name
+SECTION_ORDER = ("sim", "perception", "planner", "judge", "llm", "nav", "eval")
 
 
 class ConfigError(UserError):
@@ -76,17 +75,27 @@ class UpConfig:
     )
 
 
-@dataclass(frozen=True)
-class TsnavConfig:
-    bus: BusConfig = field(default_factory=BusConfig)
-    sim: SimConfig = field(default_factory=SimConfig)
-    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
-    judge: JudgeConfig = field(default_factory=JudgeConfig)
-    llm: LLMConfig = field(default_factory=LLMConfig)
-    nav: NavConfig = field(default_factory=NavConfig)
-    eval: EvalConfig = field(default_factory=EvalConfig)
-    up: UpConfig = field(default_factory=UpConfig)
+def _sections() -> list[tuple[str, type]]:
+    """The configuration's sections: [bus], those the installed services and stages declare (the
+    `tsnav.config` entry points), then [up]. The kernel imports no service."""
+    found = {ep.name: ep for ep in entry_points(group=SECTION_GROUP)}
+    order = [n for n in SECTION_ORDER if n in found] + sorted(set(found) - set(SECTION_ORDER))
+    declared = [(name, found[name].load()) for name in order]
+    if not declared:
+        raise ImportError(
+            f"no {SECTION_GROUP!r} entry points: tsnav is not installed (pip install -e .), so its "
+            "services' configuration sections cannot be found"
+        )
+    return [("bus", BusConfig), *declared, ("up", UpConfig)]
+
+
+# one frozen dataclass with a field per section: cfg.bus, cfg.sim, cfg.nav, ...
+TsnavConfig = dataclasses.make_dataclass(
+    "TsnavConfig",
+    [(name, cls, field(default_factory=cls)) for name, cls in _sections()],
+    frozen=True,
+)
+TsnavConfig.__module__ = __name__  # pickles and reprs as tsnav.config.TsnavConfig
 
 
 def _coerce(value: Any, kind: Any, where: str) -> Any:

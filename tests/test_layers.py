@@ -40,14 +40,6 @@ ALLOWED = {
 }
 
 DEBT = {
-    # the configuration is one dataclass with a section per service: it should be assembled from the
-    # services' entry points instead
-    ("tsnav.config", "tsnav.llm.config"),
-    ("tsnav.config", "tsnav.navigator.config"),
-    ("tsnav.config", "tsnav.services.judge.config"),
-    ("tsnav.config", "tsnav.services.perception.config"),
-    ("tsnav.config", "tsnav.services.planner.config"),
-    ("tsnav.config", "tsnav.services.sim.config"),
     # perception's training and evaluation code renders houses and reads the splits: it belongs in a
     # training package of its own, outside the service
     ("tsnav.services.perception.segmenter", "tsnav.dataset.build"),
@@ -147,11 +139,10 @@ def test_every_import_between_layers_follows_the_rules_or_is_listed_debt():
     )
 
 
-def test_the_kernel_imports_no_layer_above_it_but_the_listed_configuration():
+def test_the_kernel_imports_no_layer_above_it():
     known = modules()
     for module in KERNEL:
-        above = {t for t in imports(known[module], module, known) if layer(t) != "kernel"}
-        assert above == {t for m, t in DEBT if m == module}, module
+        assert {t for t in imports(known[module], module, known) if layer(t) != "kernel"} == set(), module
 
 
 def test_a_module_outside_every_layer_is_named():
