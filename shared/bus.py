@@ -65,6 +65,7 @@ def zenoh_config(bus: BusConfig, mode: str | None = None, listen=None, connect=N
 
 
 def open_session(bus: BusConfig, **kw: Any) -> zenoh.Session:
+    """A Zenoh session opened with zenoh_config(bus, **kw)."""
     return zenoh.open(zenoh_config(bus, **kw))
 
 
@@ -160,6 +161,7 @@ class Service(ABC):
         self._in_hand[threading.get_ident()] = (key, arrived + wait)
 
     def untrack(self) -> None:
+        """Forgets this thread's request once it is answered (the end of track())."""
         self._in_hand.pop(threading.get_ident(), None)
 
     def wedged(self) -> str | None:
@@ -173,12 +175,15 @@ class Service(ABC):
         return None
 
     @abstractmethod
-    def start(self, session: zenoh.Session) -> None: ...
+    def start(self, session: zenoh.Session) -> None:
+        """Declares the service's Zenoh entities (queryables, publishers) on `session`."""
+        ...
 
     def stop(self) -> None:  # noqa: B027 - optional hook
         """Releases what start() declared (called before the session closes)."""
 
     def live_info(self) -> protocol.LiveInfo:
+        """The liveliness token this instance announces itself with, started now."""
         host = socket.gethostname().replace(".", "-")
         return protocol.LiveInfo(
             self.cfg.bus.namespace, self.name, self.instance, host, os.getpid(), __version__, int(time.time())
@@ -238,7 +243,9 @@ class QueuedService(Service):
     """
 
     @abstractmethod
-    def routes(self, session: zenoh.Session) -> dict[str, DeadlineHandler]: ...
+    def routes(self, session: zenoh.Session) -> dict[str, DeadlineHandler]:
+        """The service's handlers by key expression, each called with the request and its deadline."""
+        ...
 
     def concurrency(self) -> int:
         """Requests served at once (worker threads)."""
@@ -249,6 +256,7 @@ class QueuedService(Service):
         return 64
 
     def start(self, session: zenoh.Session) -> None:
+        """Declares a queryable per route and starts the worker threads that serve the inbox."""
         self._handlers = self.routes(session)
         self._workers_n = max(1, self.concurrency())
         self._inbox_n = max(1, self.inbox_size())
@@ -312,6 +320,7 @@ class QueuedService(Service):
                     self._load -= 1
 
     def stop(self) -> None:
+        """Undeclares the queryables and waits up to 5 s for each worker thread."""
         for q in self._queryables:
             q.undeclare()
         for w in self._workers:

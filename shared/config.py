@@ -156,6 +156,7 @@ def _parse_value(text: str) -> Any:
 
 
 def as_dict(cfg: Any) -> dict:
+    """A configuration dataclass as nested plain dicts, one per section."""
     return {
         f.name: as_dict(getattr(cfg, f.name))
         if dataclasses.is_dataclass(getattr(cfg, f.name))

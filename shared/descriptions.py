@@ -28,6 +28,7 @@ class Seen(Protocol):
 
 
 def article(word: str) -> str:
+    """The indefinite article for `word`: `an` before a vowel, else `a`."""
     return "an" if word[:1].lower() in "aeiou" else "a"
 
 

@@ -59,6 +59,7 @@ def _median_ms(fn: Callable[[], object], rounds: int) -> float:
 
 
 def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=lambda _: None) -> dict:
+    """The three measurements of the module docstring on a local system with one sim worker, as a dict."""
     from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.world import World
 

@@ -60,6 +60,7 @@ def local_host() -> str:
 
 
 def describe_exit(rc: int | None) -> str:
+    """How a child's exit reads in a report: still running, `code N`, or `code -N (SIGNAME)` for a signal."""
     if rc is None:
         return "still running"
     if rc < 0:
@@ -102,6 +103,7 @@ def local_endpoints(listen: Iterable[str]) -> list[str]:
 
 
 def check_namespace(ns: str) -> str:
+    """`ns` unchanged if it can be a key chunk, else a UserError naming bus.namespace."""
     try:
         protocol.service_key(ns, "up", "check")
     except ValueError as exc:
@@ -146,6 +148,7 @@ def state_dir(env: Mapping[str, str] | None = None) -> Path:
 
 
 def state_path(namespace: str, env: Mapping[str, str] | None = None) -> Path:
+    """The state file of a namespace's `tsnav up` on this host."""
     return state_dir(env) / f"{check_namespace(namespace)}.json"
 
 
@@ -208,14 +211,17 @@ class Child:
 
     @property
     def name(self) -> str:
+        """The child's name, from its spec."""
         return self.spec.name
 
     @property
     def running(self) -> bool:
+        """True while the child's current process has not exited."""
         return self.proc is not None and self.proc.poll() is None
 
     @property
     def status(self) -> str:
+        """One of given up, restarting, running or exited, as the state file records it."""
         if self.given_up:
             return "given up"
         if self.restart_at is not None:
@@ -223,6 +229,7 @@ class Child:
         return "running" if self.proc is not None else "exited"
 
     def last_lines(self, n: int) -> list[str]:
+        """The child's last `n` lines of output (of the 200 kept)."""
         return list(self.lines)[-n:]
 
 
@@ -262,6 +269,7 @@ class Launcher:
 
     # -- starting
     def start(self, spec: ChildSpec) -> Child:
+        """Spawns a new child and manages it from then on; a name already managed is a ValueError."""
         if spec.name in self.children:
             raise ValueError(f"a child named {spec.name!r} is already managed")
         child = Child(spec, COLOURS[len(self.children) % len(COLOURS)])
@@ -498,6 +506,7 @@ class _Printer:
         self.width = width
 
     def line(self, child: Child, text: str) -> None:
+        """Prints one line of a child's output behind its coloured prefix."""
         prefix = f"[{child.name}]".ljust(self.width)
         with self.lock:
             self.console.print(
@@ -507,6 +516,7 @@ class _Printer:
             )
 
     def say(self, text: str, style: str = "bold", lines: Iterable[str] = ()) -> None:
+        """Prints one of `up`'s own reports, then `lines` (a child's last words) indented and dim."""
         with self.lock:
             self.console.print(
                 self.Text.assemble(("[up]".ljust(self.width), "bold white"), " ", (text, style)),
@@ -585,6 +595,8 @@ class Up:
 
     # -- the whole run
     def run(self) -> int:
+        """Refuses to start beside a live earlier run, starts the router and services, waits until all
+        are ready and watches them until asked to stop; the exit code."""
         prior = read_state(self.path)
         if prior is not None:
             if is_tsnav_process(prior.get("pid")):
@@ -790,10 +802,12 @@ class Up:
         return {n: (c.pid if c.proc is not None else None) for n, c in self.launcher.children.items()}
 
     def save(self) -> None:
+        """Writes the children's current pids and statuses to the state file."""
         self.state["children"] = self.launcher.snapshot()
         write_state(self.path, self.state)
 
     def ours(self, info: protocol.LiveInfo) -> Child | None:
+        """The child a token belongs to if this `up` started it (same name, pid and host), else None."""
         child = self.launcher.children.get(info.service)
         if child is not None and child.pid == info.pid and info.host == local_host():
             return child
@@ -830,6 +844,7 @@ class Up:
             child.ready.set()
 
     def fail(self, child: Child, why: str) -> bool:
+        """Reports a child that did not come up, with its last lines; always False, so start-up ends."""
         state = (
             "still running" if child.proc is not None else f"exited with {describe_exit(child.returncode)}"
         )
@@ -842,6 +857,7 @@ class Up:
         return False
 
     def report(self, event: Event) -> None:
+        """Reports a launcher event; after a restart it also resets the watchdog's wait for tokens."""
         c, say, limit = event.child, self.out.say, self.launcher.restart_limit
         last = event.last_lines or ("(no output)",)
         if event.kind == "exited" and event.restart_in is not None:
@@ -871,6 +887,7 @@ class Up:
         # "exited" without a restart happens only during start-up, where fail() reports it
 
     def table(self):
+        """A rich table of the router and every live service, marking those this `up` did not start."""
         from rich.table import Table
 
         table = Table(title=f"tsnav up: namespace {self.ns}")

@@ -79,6 +79,7 @@ def _keep_alive(system: LocalSystem, limit: int, on_restart: Callable[[str], Non
 
 
 def stop(system: LocalSystem) -> None:
+    """Closes the caller's session and terminates every process, the router last (killed after 10 s)."""
     with system.lock:
         system.stopping.set()
     if system.session is not None:
@@ -143,6 +144,7 @@ def start(
 
 @contextmanager
 def running(services: list[tuple[str, list[str]]], tag: str = "local") -> Iterator[LocalSystem]:
+    """`start` as a context manager: the system, stopped on the way out."""
     system = start(services, tag)
     try:
         yield system

@@ -72,6 +72,7 @@ def service_key(ns: str, service: str, op: str) -> str:
 
 
 def events_key(ns: str, episode_id: str) -> str:
+    """`tsnav/<ns>/episode/<episode_id>/events`: where an episode's events are published."""
     return f"{ROOT}/{_chunk(ns, 'namespace')}/episode/{_chunk(episode_id, 'episode id')}/events"
 
 
@@ -89,6 +90,7 @@ class LiveInfo:
 
     @property
     def key(self) -> str:
+        """The token's key: `tsnav/@live/<ns>/<service>/<instance>/<host>/<pid>/<version>/<since>`."""
         return (
             f"{LIVE_ROOT}/{_chunk(self.namespace, 'namespace')}/{_chunk(self.service, 'service')}/"
             f"{_chunk(self.instance, 'instance')}/{_chunk(self.host, 'host')}/{self.pid}/"
@@ -97,6 +99,7 @@ class LiveInfo:
 
     @classmethod
     def parse(cls, key: str) -> LiveInfo:
+        """The LiveInfo a liveliness key spells; ValueError for a key that is not one."""
         parts = str(key).split("/")
         if len(parts) != 9 or "/".join(parts[:2]) != LIVE_ROOT:
             raise ValueError(
@@ -216,14 +219,17 @@ def field(msg: Mapping[str, Any], name: str, kind: type | tuple[type, ...], defa
 
 
 def new_request_id() -> str:
+    """A fresh request id: 16 random hex digits."""
     return uuid.uuid4().hex[:16]
 
 
 def reply(request_id: str | None, **fields: Any) -> bytes:
+    """A success reply frame to request `request_id`, carrying `fields`."""
     return encode({"id": request_id, "ok": True, **fields})
 
 
 def error_reply(request_id: str | None, code: str, message: str) -> bytes:
+    """An error reply frame to request `request_id`, with its code and message."""
     return encode({"id": request_id, "ok": False, "error": {"code": code, "message": message}})
 
 
@@ -252,10 +258,12 @@ def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
 
 
 def mm_to_depth(depth_mm: np.ndarray) -> np.ndarray:
+    """uint16 millimetres back to float32 metres (depth_to_mm's inverse)."""
     return depth_mm.astype(np.float32) / 1000.0
 
 
 def jpeg_views(rgb: np.ndarray, quality: int) -> list[bytes]:
+    """Each RGB view of an (N, H, W, 3) stack as JPEG bytes at `quality`, for thin links."""
     import cv2
 
     out = []
@@ -270,6 +278,7 @@ def jpeg_views(rgb: np.ndarray, quality: int) -> list[bytes]:
 
 
 def unjpeg_views(views: list[bytes]) -> np.ndarray:
+    """JPEG views back to an (N, H, W, 3) RGB stack; MALFORMED for one that does not decode."""
     import cv2
 
     imgs = []

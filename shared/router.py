@@ -17,6 +17,7 @@ from tsnav.errors import UserError
 
 
 def main(argv: list[str] | None = None) -> int:
+    """`python -m tsnav.router`: a router on --listen (default bus.router_listen) until SIGINT/SIGTERM."""
     parser = argparse.ArgumentParser(
         prog="python -m tsnav.router", description="Run a Zenoh router for tsnav."
     )

@@ -109,6 +109,7 @@ SERVICE_ROLES = ("sim", "perception", "planner", "judge", "llm")
 
 
 def user_of(role: str) -> str:
+    """The user name a role logs in with: `tsnav-<role>`."""
     return f"tsnav-{role}"
 
 
@@ -148,17 +149,21 @@ class SecureFolder:
     path: Path
 
     def config(self, role: str) -> Path:
+        """A role's Zenoh JSON5 file."""
         return self.path / f"{role}.json5"
 
     @property
     def router(self) -> Path:
+        """The router's Zenoh JSON5 file."""
         return self.path / f"{ROUTER}.json5"
 
     @property
     def ca(self) -> Path:
+        """The CA certificate that the router and every role trust."""
         return self.path / "ca.pem"
 
     def exists(self) -> bool:
+        """True if the router's file and every role's file are there."""
         return self.router.is_file() and all(self.config(r).is_file() for r in ROLES)
 
 
@@ -242,6 +247,7 @@ def _pem_cert(cert) -> bytes:
 
 
 def router_config(folder: Path, listen: list[str], router_password: str) -> dict:
+    """The router's Zenoh configuration: TLS only with mTLS, the roles' passwords, access control."""
     return {
         "mode": "router",
         "listen": {"endpoints": listen},
@@ -269,6 +275,7 @@ def router_config(folder: Path, listen: list[str], router_password: str) -> dict
 
 
 def client_config(folder: Path, role: str, password: str, connect: list[str]) -> dict:
+    """A role's Zenoh configuration: a client over mTLS to `connect`, with the role's user and password."""
     return {
         "mode": "client",
         "connect": {"endpoints": connect},

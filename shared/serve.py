@@ -32,6 +32,7 @@ def run_service(
     instance: str | None = None,
     flags: dict | None = None,
 ) -> int:
+    """Runs the named service in this process with its configuration, until it is stopped; the exit code."""
     service = service_class(name)
     all_flags = dict(flags or {})
     if connect:

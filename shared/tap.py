@@ -191,10 +191,12 @@ class RateMeter:
         self.total = 0
 
     def add(self, t: float) -> None:
+        """Counts a message received at monotonic time `t` (seconds)."""
         self._t.append(t)
         self.total += 1
 
     def stats(self) -> HzStats | None:
+        """Rate and interval statistics over the window; None until it holds two messages."""
         if len(self._t) < 2:
             return None
         ts = list(self._t)
@@ -216,11 +218,13 @@ class BandwidthMeter:
         self.total_bytes = 0
 
     def add(self, t: float, nbytes: int) -> None:
+        """Counts a message of `nbytes` bytes received at monotonic time `t` (seconds)."""
         self._m.append((t, nbytes))
         self.total += 1
         self.total_bytes += nbytes
 
     def stats(self) -> BwStats | None:
+        """Bytes/s and size statistics over the window; None until it holds two messages."""
         if len(self._m) < 2:
             return None
         span = self._m[-1][0] - self._m[0][0]
@@ -231,6 +235,7 @@ class BandwidthMeter:
 
 
 def human_bytes(n: float) -> str:
+    """A byte count in B, KiB, MiB or GiB: `512 B`, `1.50 MiB`."""
     for unit in ("B", "KiB", "MiB", "GiB"):
         if abs(n) < 1024 or unit == "GiB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.2f} {unit}"
@@ -251,6 +256,7 @@ class Report:
 
 
 def format_report_text(r: Report, hz: bool, bw: bool) -> list[str]:
+    """A Report as readable --hz/--bw lines, or one line saying there is nothing to measure yet."""
     tail = f"  (final, {r.messages} messages)" if r.final else ""
     if r.messages < 2:
         return [f"waiting for messages ({r.messages} so far){tail}"]
@@ -273,6 +279,7 @@ def format_report_text(r: Report, hz: bool, bw: bool) -> list[str]:
 
 
 def format_report_json(r: Report, hz: bool, bw: bool) -> list[str]:
+    """A Report as one JSON line, with `hz` and `bw` only for the meters asked for."""
     out: dict[str, Any] = {"t": r.t, "messages": r.messages, "new": r.new, "final": r.final}
     if hz:
         out["hz"] = asdict(r.hz) if r.hz else None
@@ -304,6 +311,7 @@ class Tap:
 
     # Zenoh thread ----------------------------------------------------------------------------
     def on_sample(self, sample: Any) -> None:
+        """The Zenoh subscriber callback: unpacks the sample and hands it to on_payload."""
         import zenoh
 
         kind = "delete" if sample.kind == zenoh.SampleKind.DELETE else "put"
@@ -329,9 +337,11 @@ class Tap:
 
     # main thread -----------------------------------------------------------------------------
     def start(self, session: Any) -> None:
+        """Subscribes to the tap's key expression on `session`."""
         self._sub = session.declare_subscriber(self.keyexpr, self.on_sample)
 
     def stop(self) -> None:
+        """Undeclares the subscriber; safe to call twice."""
         if self._sub is not None:
             self._sub.undeclare()
             self._sub = None
@@ -351,9 +361,11 @@ class Tap:
         return out
 
     def pending(self) -> bool:
+        """True if messages are queued and not yet drained."""
         return self._inbox is not None and not self._inbox.empty()
 
     def report(self, final: bool = False) -> Report:
+        """The meters' Report now; `new` counts the messages since the previous report."""
         with self._lock:
             hz, bw, total = self.rate.stats(), self.bw.stats(), self.received
         new, self._reported = total - self._reported, total
@@ -539,6 +551,7 @@ class McapRecorder:
         self._writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
 
     def write(self, msg: TapMessage) -> None:
+        """Writes one message to its key's view and raw channels, registering them on its key's first."""
         decoded, why = describe(msg.payload)
         view_id, raw_id = self._channels_for(msg.key, decoded)
         if decoded is None:
@@ -552,9 +565,11 @@ class McapRecorder:
 
     @property
     def keys(self) -> int:
+        """How many keys the recording has channels for."""
         return len(self._channels)
 
     def close(self) -> None:
+        """Finishes the MCAP file (its summary and footer) and closes it; safe to call twice."""
         if not self.closed:
             self.closed = True
             try:

@@ -27,15 +27,19 @@ class Judge:
         self.backend = make_backend(self.cfg.backend, self.llm)
 
     def concurrency(self) -> int:
+        """Audits served at once: judge.concurrency when set, else llm.concurrency if model-backed, else 1."""
         if self.cfg.concurrency > 0:
             return self.cfg.concurrency
         return self.llm.concurrency if model_backed(self.backend) else 1
 
     def info(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
+        """The `judge/info` reply: what answers look backward, with its budget (the endpoint is checked)."""
         stages = stages_info({"backward": self.backend}, self.llm)
         return {"service": "judge", "stages": stages, "concurrency": self.concurrency()}
 
     def backward(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
+        """The audit's verdict map with its call record and how many old replay steps were dropped; a failed
+        backend gets the look_around fallback."""
         req, dropped = wire.backward_request(msg, self.cfg.max_replay)
         if dropped:
             log.info(

@@ -47,6 +47,7 @@ def check_installed() -> None:
 
 
 def check_settings(server: LLMServerConfig) -> None:
+    """UserError naming the first llm.server setting out of range (parallel, threads, n_ctx, port...)."""
     if server.parallel < 1:
         raise UserError(f"llm.server.parallel must be at least 1, not {server.parallel}")
     if server.threads < 0:
@@ -79,6 +80,7 @@ def find_model(server: LLMServerConfig) -> Path:
 
 
 def find_projector(server: LLMServerConfig) -> Path | None:
+    """llm.server.mmproj, the multimodal projector file, or None when unset; UserError if it is missing."""
     if not server.mmproj:
         return None
     path = Path(server.mmproj).expanduser()
@@ -121,6 +123,7 @@ class EngineSpec:
 
     @property
     def url(self) -> str:
+        """The engine's root URL (no /v1), for health checks and the proxy."""
         return client_url(self.host, self.port).removesuffix("/v1")
 
 
@@ -135,10 +138,12 @@ class ServerPlan:
 
     @property
     def proxied(self) -> bool:
+        """Whether several engines run, so a proxy fronts them on host:port."""
         return len(self.engines) > 1
 
     @property
     def base_url(self) -> str:
+        """The OpenAI base URL clients use: the proxy's, or the one engine's."""
         return client_url(self.host, self.port)
 
     @property
@@ -149,6 +154,7 @@ class ServerPlan:
 
 
 def free_loopback_port() -> int:
+    """A loopback port free now (the OS picks it), for an engine behind the proxy."""
     with socket.socket() as s:
         s.bind((ENGINE_HOST, 0))
         return s.getsockname()[1]
@@ -163,6 +169,7 @@ def engine_argv(
     port: int,
     threads: int,
 ) -> list[str]:
+    """The command line that runs one llama-cpp-python server engine on host:port with this model."""
     argv = [sys.executable, "-m", "llama_cpp.server", "--model", str(gguf), "--model_alias", alias]
     argv += ["--host", host, "--port", str(port), "--n_ctx", str(server.n_ctx)]
     argv += ["--n_threads", str(threads), "--n_threads_batch", str(threads)]

@@ -48,15 +48,18 @@ class Balancer:
         self.upstreams = [Upstream(u) for u in urls]
 
     def acquire(self) -> Upstream:
+        """The engine with the fewest requests in flight (the first among equals), now one busier."""
         upstream = min(self.upstreams, key=lambda u: u.in_flight)
         upstream.in_flight += 1
         return upstream
 
     def release(self, upstream: Upstream) -> None:
+        """Marks one request to this engine done (served)."""
         upstream.in_flight -= 1
         upstream.served += 1
 
     def snapshot(self) -> list[dict]:
+        """Each engine's URL and counts, for `GET /tsnav/engines`."""
         return [asdict(u) for u in self.upstreams]
 
 
@@ -98,6 +101,7 @@ class Forward:
 
 
 def proxy_app(balancer: Balancer) -> Starlette:
+    """The Starlette app: `/tsnav/engines` lists the counts, every other path is forwarded to an engine."""
     forward = Forward(balancer)
 
     @asynccontextmanager
@@ -132,5 +136,6 @@ class ProxyServer:
             raise EngineFailed(f"the proxy on {self.where} stopped (is the port taken? its log says why)")
 
     def stop(self) -> None:
+        """Asks uvicorn to exit and waits for its thread (5 s at most)."""
         self.server.should_exit = True
         self.thread.join(timeout=5.0)

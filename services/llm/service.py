@@ -71,6 +71,7 @@ class LLMServerService(Service):
             self.proxy.check()
 
     def start(self, session: zenoh.Session) -> None:
+        """Starts the watcher that stops the service (exit code 1) when an engine or the proxy dies."""
         self.watcher = threading.Thread(target=self._watch, name="llm-watcher", daemon=True)
         self.watcher.start()
 

@@ -53,6 +53,7 @@ OTHER_WAY_MIN_M = 1.0  # and at least this long: a shorter free way is a gap by 
 
 
 def make_predictor(name: str, threads: int = 2) -> WaypointPredictor:
+    """The named waypoint predictor (geometric or learned); ValueError for any other name."""
     if name == "geometric":
         return GeometricPredictor()
     if name == "learned":
@@ -207,6 +208,7 @@ class Perception:
         return self._captioner
 
     def concurrency(self) -> int:
+        """Requests served at once: as configured, else the LLM's concurrency with mllm, else one."""
         if self.cfg.concurrency > 0:
             return self.cfg.concurrency
         return self.llm.concurrency if self.cfg.describer == "mllm" else 1
@@ -270,6 +272,7 @@ class Perception:
         return [*waypoints, *others][:MAX_WAYPOINTS], f"{self.predictor.name}+{self.geometric.name}"
 
     def candidates(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
+        """The candidates reply: the checked panorama's waypoints, each with its view and description."""
         pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
         if describer not in DESCRIBERS:

@@ -107,6 +107,7 @@ class SegmenterWeightsError(RuntimeError):
 
 
 def default_weights_path() -> Path:
+    """The shipped weights file in the package's segmenter_weights/ folder."""
     return Path(str(resources.files("tsnav.services.perception") / "segmenter_weights" / WEIGHTS_FILE))
 
 
@@ -307,6 +308,7 @@ class SegmenterNet(nn.Module):
 
 
 def parameter_count(model: nn.Module) -> int:
+    """Number of parameters in the model."""
     return sum(p.numel() for p in model.parameters())
 
 
@@ -457,6 +459,7 @@ def evaluate_maps(maps: dict[str, np.ndarray], labels: np.ndarray) -> dict[str, 
 
 
 def save_weights(path: Path, model: SegmenterNet, config: dict) -> None:
+    """Writes the model in float16 with the class, room and colour lists and its architecture."""
     save_half(
         path,
         model,
@@ -473,6 +476,7 @@ def save_weights(path: Path, model: SegmenterNet, config: dict) -> None:
 
 
 def load_weights(path: Path) -> tuple[SegmenterNet, dict]:
+    """The model and checkpoint from `path`; SegmenterWeightsError if trained for another catalogue."""
     ckpt = read_checkpoint(
         path, FORMAT_VERSION, SegmenterWeightsError, "segmenter", "`tsnav train segmenter`"
     )
@@ -888,6 +892,7 @@ def evaluate_segmenter(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: trains the shipped weights and/or measures them on val_seen; returns the exit code."""
     ap = argparse.ArgumentParser(
         prog="python -m tsnav.services.perception.segmenter", description=__doc__.split("\n")[0]
     )

@@ -17,12 +17,15 @@ class PerceptionService(QueuedService):
     name = "perception"
 
     def concurrency(self) -> int:
+        """The core's concurrency: worker threads."""
         return self.core.concurrency()
 
     def inbox_size(self) -> int:
+        """Requests that may wait for a worker (perception.inbox)."""
         return self.cfg.perception.inbox
 
     def routes(self, session: zenoh.Session) -> dict[str, object]:
+        """The candidates and info keys, each with its core handler."""
         ns = self.cfg.bus.namespace
         return {
             protocol.service_key(ns, "perception", "candidates"): self.core.candidates,
@@ -30,5 +33,6 @@ class PerceptionService(QueuedService):
         }
 
     def start(self, session: zenoh.Session) -> None:
+        """Builds the perception core, then starts the queued service."""
         self.core = Perception(self.cfg.perception, self.cfg.llm)
         super().start(session)

@@ -61,6 +61,7 @@ class TaggerWeightsError(RuntimeError):
 
 
 def default_weights_path() -> Path:
+    """The shipped weights file in the package's tagger_weights/ folder."""
     return Path(str(resources.files("tsnav.services.perception") / "tagger_weights" / WEIGHTS_FILE))
 
 
@@ -89,6 +90,7 @@ def view_labels(
 
 
 def downsample(rgb: np.ndarray, size: int) -> np.ndarray:
+    """The view resized to size x size by area averaging (just made contiguous when already that size)."""
     if rgb.shape[0] == size and rgb.shape[1] == size:
         return np.ascontiguousarray(rgb)
     return cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
@@ -147,11 +149,13 @@ def render_views(
 
 
 def vocabulary_of(fractions: np.ndarray, min_views: int = MIN_VIEWS) -> list[str]:
+    """Categories present (OBJECT_MIN_FRACTION of a view) in at least `min_views` views, CATEGORIES order."""
     counts = (fractions >= OBJECT_MIN_FRACTION).sum(axis=0)
     return [c for c, n in zip(CATEGORIES, counts.tolist(), strict=True) if n >= min_views]
 
 
 def targets(fractions: np.ndarray, vocab: Sequence[str]) -> np.ndarray:
+    """(N, len(vocab)) float32 0/1: whether each vocabulary category is present in each view."""
     cols = [CATEGORIES.index(c) for c in vocab]
     return (fractions[:, cols] >= OBJECT_MIN_FRACTION).astype(np.float32)
 
@@ -209,6 +213,7 @@ def fit(
     lr: float = 3e-3,
     progress: Callable[[str], None] = lambda msg: None,
 ) -> TaggerNet:
+    """Trains a new tagger (tag BCE, rare tags weighted up, plus room-type CE); weights rounded to float16."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = TaggerNet(n_tags, len(ROOM_TYPES), channels)
@@ -264,6 +269,7 @@ def metrics(
     vocab: Sequence[str],
     top: int = 10,
 ) -> dict[str, Any]:
+    """Micro precision/recall/F1 at `threshold`, room accuracy, per-category scores of the `top` commonest."""
     pred = probs >= threshold
     t = truth > 0.5
     tp, fp, fn = (pred & t).sum(0), (pred & ~t).sum(0), (~pred & t).sum(0)
@@ -304,6 +310,7 @@ def tune_threshold(probs: np.ndarray, truth: np.ndarray) -> float:
 
 
 def save_weights(path: Path, model: TaggerNet, vocab: Sequence[str], threshold: float, config: dict) -> None:
+    """Writes the model in float16 with its vocabulary, room types, threshold and architecture."""
     save_half(
         path,
         model,
@@ -316,6 +323,7 @@ def save_weights(path: Path, model: TaggerNet, vocab: Sequence[str], threshold: 
 
 
 def load_weights(path: Path) -> tuple[TaggerNet, dict]:
+    """The model and checkpoint from `path`; TaggerWeightsError when missing, unreadable or stale."""
     ckpt = read_checkpoint(
         path,
         FORMAT_VERSION,
@@ -345,6 +353,7 @@ class Tagger:
 
     @torch.no_grad()
     def probabilities(self, view_rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(tag probabilities (T,), room-type probabilities (R,)) of one uint8 (H, W, 3) view."""
         if view_rgb.dtype != np.uint8 or view_rgb.ndim != 3 or view_rgb.shape[2] != 3:
             raise ValueError(f"a view must be uint8 (H, W, 3), got {view_rgb.dtype} {view_rgb.shape}")
         lt, lr_ = self.model(to_tensor(downsample(view_rgb, self.input_size)))
@@ -497,6 +506,7 @@ def evaluate_tagger(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: train the shipped weights and/or evaluate them on a split; returns the exit code."""
     ap = argparse.ArgumentParser(
         prog="python -m tsnav.services.perception.tagger", description=__doc__.split("\n")[0]
     )

@@ -34,6 +34,8 @@ class Planner:
         )
 
     def concurrency(self) -> int:
+        """Requests served at once: planner.concurrency when set, else llm.concurrency when either stage's
+        reasoner is model-backed, else 1."""
         if self.cfg.concurrency > 0:
             return self.cfg.concurrency
         backed = model_backed(self.forward_backend) or model_backed(self.now_backend)
@@ -45,6 +47,8 @@ class Planner:
         return {"service": "planner", "stages": stages, "concurrency": self.concurrency()}
 
     def forward(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
+        """The look-forward answer map (sub-instructions) with its call record; a failed backend gets the
+        `rules` decomposition."""
         req = wire.forward_request(msg, self.cfg.max_instruction_words)
 
         def fallback(_error: str) -> ForwardAnswer:
@@ -61,6 +65,8 @@ class Planner:
         return {**wire.answer_map(answer), "call": record}
 
     def now(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
+        """The look-now answer map with its call record; a failed backend or an invalid choice falls back to
+        the candidate most straight ahead."""
         req = wire.now_request(msg, self.cfg.max_candidates)
 
         def fallback(error: str) -> NowAnswer:

@@ -58,6 +58,7 @@ def _interleaved(variants: dict[str, Callable[[], None]], rounds: int) -> dict[s
 
 
 def bench_panorama(seed: int, rounds: int) -> dict:
+    """Median panorama times against bare MuJoCo rendering, and what mesh merging saves and shadows cost."""
     house = generate_house(seed)
     world = World(house)
     x, y, heading = default_pose(world)
@@ -101,6 +102,7 @@ def bench_panorama(seed: int, rounds: int) -> dict:
 
 
 def bench_actions(seed: int, steps: int) -> dict:
+    """Microseconds per random low-level action against one bare MuJoCo collision query."""
     house = generate_house(seed)
     world = World(house)
     x, y, heading = default_pose(world)
@@ -124,6 +126,7 @@ def bench_actions(seed: int, steps: int) -> dict:
 
 
 def bench_geodesic(seed: int, queries: int) -> dict:
+    """Geodesic field build and query times on one house, and how much longer geodesics are than lines."""
     house = generate_house(seed)
     world = World(house)
     grid = world.grid
@@ -155,6 +158,7 @@ def bench_geodesic(seed: int, queries: int) -> dict:
 
 
 def bench_generation(seeds: list[int]) -> dict:
+    """Median milliseconds to generate, compile and grid the houses of `seeds`."""
     gen, compile_, grid = [], [], []
     for s in seeds:
         t = time.perf_counter()

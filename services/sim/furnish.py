@@ -55,6 +55,7 @@ class _RoomCanvas:
     tall_on_side: dict[str, list[tuple[float, float]]]  # intervals along each wall with tall furniture
 
     def cells(self, r: Rect) -> tuple[slice, slice]:
+        """The canvas rows and columns a house-frame rectangle covers, clipped to the room."""
         i0 = max(math.floor((r.y0 - self.inner.y0) / CELL + 1e-6), 0)
         i1 = min(math.ceil((r.y1 - self.inner.y0) / CELL - 1e-6), self.occupied.shape[0])
         j0 = max(math.floor((r.x0 - self.inner.x0) / CELL + 1e-6), 0)
@@ -444,6 +445,7 @@ class Furnisher:
                 self._add(canvas, kind, x, y, 0.0, yaw, w, d, h, colour)
 
     def furnish(self, room: Room) -> None:
+        """Furnishes one room: its priority pieces first, then weighted picks until the room is full."""
         canvas = _new_canvas(room, self.outline, self.doors)
         kinds = kinds_for_room(room.type)
         limit = int(np.clip(room.rect.area / 2.6, 3, 9))

@@ -33,21 +33,26 @@ class Rect:
 
     @property
     def width(self) -> float:
+        """Extent along x in metres."""
         return self.x1 - self.x0
 
     @property
     def depth(self) -> float:
+        """Extent along y in metres."""
         return self.y1 - self.y0
 
     @property
     def area(self) -> float:
+        """Area in square metres."""
         return self.width * self.depth
 
     @property
     def centre(self) -> tuple[float, float]:
+        """The (x, y) centre point."""
         return ((self.x0 + self.x1) / 2, (self.y0 + self.y1) / 2)
 
     def contains(self, x: float, y: float) -> bool:
+        """Whether the point lies inside the rectangle or on its edge."""
         return self.x0 <= x <= self.x1 and self.y0 <= y <= self.y1
 
 
@@ -61,6 +66,7 @@ class Room:
 
     @property
     def name(self) -> str:
+        """The room type in words, e.g. 'living room'."""
         return self.type.replace("_", " ")
 
 
@@ -77,10 +83,12 @@ class Wall:
 
     @property
     def axis(self) -> Literal["x", "y"]:
+        """The axis the wall runs along ('x' when y0 == y1)."""
         return "x" if self.y0 == self.y1 else "y"
 
     @property
     def length(self) -> float:
+        """Length in metres along its axis."""
         return abs(self.x1 - self.x0) + abs(self.y1 - self.y0)
 
 
@@ -116,6 +124,7 @@ class PlacedObject:
 
     @property
     def name(self) -> str:
+        """Colour and category in words, e.g. 'white office chair'."""
         return f"{self.colour} {self.category.replace('_', ' ')}"
 
 
@@ -138,6 +147,7 @@ class House:
         return None
 
     def to_dict(self) -> dict:
+        """The house as plain nested dicts and lists, in the form from_dict reads."""
         return asdict(self)
 
     @classmethod

@@ -26,12 +26,14 @@ class Mesh:
     count: int = 0
 
     def add(self, v: np.ndarray, n: np.ndarray, f: np.ndarray) -> None:
+        """Appends one piece's vertices, normals and faces, its face indices shifted past those held."""
         self.vertices.append(v)
         self.normals.append(n)
         self.faces.append(f + self.count)
         self.count += len(v)
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All pieces stacked into one vertex, one normal and one face array."""
         return np.vstack(self.vertices), np.vstack(self.normals), np.vstack(self.faces)
 
 

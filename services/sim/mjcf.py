@@ -148,6 +148,7 @@ class _Batches:
         self.primitives: list[str] = []
 
     def add_part(self, part: Part, x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> None:
+        """Adds a part at (x, y, z) turned by yaw: to its colour's mesh, or as its own geom unmerged."""
         if self.merge:
             v, n, f = part_triangles(part)
             v, n = placed(v, n, x, y, z, yaw)
@@ -167,9 +168,11 @@ class _Batches:
         )
 
     def add_box(self, rgba, centre, half) -> None:
+        """Adds a box part from its RGBA, centre and half sizes."""
         self.add_part(Part("box", tuple(half), tuple(centre), tuple(rgba)))
 
     def emit(self, group: int) -> tuple[list[str], list[str]]:
+        """The mesh assets and the geoms that draw them in `group` (no assets when unmerged)."""
         if not self.merge:
             return [], [g.replace("{group}", str(group)) for g in self.primitives]
         assets, geoms = [], []

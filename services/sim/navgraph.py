@@ -28,9 +28,11 @@ class NavGraph:
 
     @property
     def lengths(self) -> np.ndarray:
+        """Length in metres of each edge."""
         return np.linalg.norm(self.nodes[self.edges[:, 0]] - self.nodes[self.edges[:, 1]], axis=1)
 
     def adjacency(self) -> csr_matrix:
+        """Symmetric sparse matrix of edge lengths, for scipy's graph routines."""
         n = len(self.nodes)
         w = self.lengths
         rows = np.concatenate([self.edges[:, 0], self.edges[:, 1]])
@@ -38,6 +40,7 @@ class NavGraph:
         return csr_matrix((np.concatenate([w, w]), (rows, cols)), shape=(n, n))
 
     def neighbours(self, i: int) -> np.ndarray:
+        """Indices of the nodes that share an edge with node i."""
         mask = (self.edges[:, 0] == i) | (self.edges[:, 1] == i)
         pairs = self.edges[mask]
         return np.where(pairs[:, 0] == i, pairs[:, 1], pairs[:, 0])
@@ -53,9 +56,11 @@ class NavGraph:
         return route[::-1]
 
     def distances_from(self, a: int) -> np.ndarray:
+        """Graph distance in metres from node a to every node (inf where unconnected)."""
         return dijkstra(self.adjacency(), indices=a)
 
     def to_dict(self) -> dict:
+        """The graph as plain lists, node positions rounded to millimetres."""
         return {
             "nodes": np.round(self.nodes, 3).tolist(),
             "rooms": self.rooms.tolist(),

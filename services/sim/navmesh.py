@@ -37,6 +37,7 @@ class GridSpec:
         return np.stack([row, col], axis=1)
 
     def centre_of(self, cells: np.ndarray) -> np.ndarray:
+        """(N, 2) integer (row, col) -> (N, 2) world xy of the cell centres."""
         cells = np.asarray(cells).reshape(-1, 2)
         return np.stack(
             [self.x0 + cells[:, 1] * self.resolution, self.y0 + cells[:, 0] * self.resolution], axis=1
@@ -248,9 +249,11 @@ class NavGrid:
         return f
 
     def geodesic_distance(self, a, b) -> float:
+        """Geodesic metres from a to b (inf if unreachable; ValueError if b is not navigable)."""
         return float(self.field(b).distance(np.asarray(a, dtype=np.float64)[None, :2])[0])
 
     def shortest_path(self, a, b) -> np.ndarray:
+        """The shortest path from a to b as a polyline of corners; ValueError when b cannot be reached."""
         return self.field(b).path(np.asarray(a, dtype=np.float64))
 
     def largest_component(self) -> np.ndarray:

@@ -93,6 +93,7 @@ class PanoramaRenderer:
         self._far = model.vis.map.zfar * extent
 
     def close(self) -> None:
+        """Frees the MuJoCo and GL contexts; calling it again does nothing."""
         if self._gl is not None:
             self._ctx.free()
             self._gl.free()

@@ -39,6 +39,7 @@ def is_seed(scene: str | int) -> bool:
 
 
 def house_from_seed(scene: str | int) -> House:
+    """The generated house of a seed; UserError when it is outside 0..MAX_SEED."""
     seed = int(str(scene).strip())
     if not 0 <= seed <= MAX_SEED:
         raise UserError(f"unknown scene seed {seed}: seeds run from 0 to {MAX_SEED}")

@@ -32,6 +32,7 @@ MAX_POSITIONS = 100_000  # geodesic queries: far more than any episode's traject
 
 
 def pose_dict(pose: Pose) -> dict[str, float]:
+    """A pose as the protocol's {x, y, heading} map."""
     return {"x": pose.x, "y": pose.y, "heading": pose.heading}
 
 
@@ -48,12 +49,14 @@ class SimWorker:
         self.last_panorama: dict[str, Any] | None = None
 
     def close(self) -> None:
+        """Closes the world, if any, so that the next reset builds a new one."""
         if self.world is not None:
             self.world.close()
             self.world = None
             self.scene_key = None
 
     def handle(self, op: str, msg: dict[str, Any]) -> dict[str, Any]:
+        """Serves one request by operation name; only reset is served before an episode has started."""
         if op == "reset":
             return self.reset(msg)
         if self.world is None:
@@ -74,6 +77,7 @@ class SimWorker:
         )
 
     def reset(self, msg: dict[str, Any]) -> dict[str, Any]:
+        """Starts an episode (rebuilding the world only for a new scene) and returns its first observation."""
         ep = protocol.field(msg, "episode", dict)
         scene = protocol.field(ep, "scene", (int, str))
         house = protocol.field(ep, "house", dict, None)
@@ -113,6 +117,7 @@ class SimWorker:
             raise UserError(f"the house cannot be built: {exc}") from exc
 
     def act(self, msg: dict[str, Any]) -> dict[str, Any]:
+        """Runs an action or a move_to (turns, then steps ahead); the observation with collided and steps."""
         world = self.world
         if "move_to" in msg:
             move = protocol.field(msg, "move_to", dict)
@@ -175,6 +180,7 @@ class SimWorker:
         return {"distances": field.distance(np.asarray(positions, dtype=np.float64))}
 
     def observation(self, msg: dict[str, Any]) -> dict[str, Any]:
+        """The pose and step, and unless `panorama` is false the panorama (kept in last_panorama too)."""
         world = self.world
         out: dict[str, Any] = {
             "episode_id": self.episode_id,
@@ -222,6 +228,7 @@ class SimService(Service):
     name = "sim"
 
     def start(self, session: zenoh.Session) -> None:
+        """Starts a thread per configured worker, each with a queryable and pose and panorama publishers."""
         ns = self.cfg.bus.namespace
         self._threads: list[threading.Thread] = []
         self._queryables = []
@@ -269,6 +276,7 @@ class SimService(Service):
             worker.close()
 
     def stop(self) -> None:
+        """Undeclares the queryables and waits a few seconds for the worker threads."""
         for q in self._queryables:
             q.undeclare()
         for t in self._threads:

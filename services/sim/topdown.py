@@ -32,6 +32,7 @@ class MapCanvas:
         self.image = np.full((self.height, self.width, 3), 255, np.uint8)
 
     def px(self, x: float, y: float) -> tuple[int, int]:
+        """The (column, row) pixel of a house-frame point."""
         o = self.house.outline
         return (
             round((x - o.x0 + self.margin) * self.ppm),
@@ -39,11 +40,13 @@ class MapCanvas:
         )
 
     def rect(self, x0, y0, x1, y1, colour, thickness=-1) -> None:
+        """Draws an axis-aligned rectangle given in metres; thickness -1 fills it."""
         cv2.rectangle(self.image, self.px(x0, y1), self.px(x1, y0), colour, thickness, cv2.LINE_AA)
 
     def text(
         self, x: float, y: float, label: str, scale: float = 0.4, colour=(20, 20, 20), bold: int = 1
     ) -> None:
+        """Writes a label centred on a house-frame point."""
         (tw, th), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, scale, bold)
         u, v = self.px(x, y)
         cv2.putText(
@@ -58,12 +61,14 @@ class MapCanvas:
         )
 
     def polyline(self, pts: np.ndarray, colour, thickness: int = 2) -> None:
+        """Draws a path through house-frame points; nothing for fewer than two."""
         if len(pts) < 2:
             return
         p = np.array([self.px(x, y) for x, y in pts[:, :2]], np.int32)
         cv2.polylines(self.image, [p], False, colour, thickness, cv2.LINE_AA)
 
     def agent(self, x: float, y: float, heading: float, colour=(30, 90, 220)) -> None:
+        """Draws the agent as a disc with an arrow along its heading."""
         u, v = self.px(x, y)
         r = max(int(0.18 * self.ppm), 4)
         cv2.circle(self.image, (u, v), r, colour, -1, cv2.LINE_AA)
@@ -71,6 +76,7 @@ class MapCanvas:
         cv2.arrowedLine(self.image, (u, v), tip, colour, 2, cv2.LINE_AA, tipLength=0.4)
 
     def bgr(self) -> np.ndarray:
+        """A copy of the RGB image in BGR order, for cv2.imwrite."""
         return self.image[..., ::-1].copy()
 
 

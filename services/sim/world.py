@@ -47,6 +47,7 @@ class Pose:
 
     @property
     def xy(self) -> np.ndarray:
+        """The position as an (x, y) array."""
         return np.array([self.x, self.y])
 
 
@@ -154,6 +155,7 @@ class World:
         return hit
 
     def describe_geom(self, g: int) -> str:
+        """A geom in words for messages: 'the <object name>', 'a wall', or its MJCF name."""
         obj = self._geom_object[g + 1]
         if obj >= 0:
             return f"the {self.house.objects[obj].name}"
@@ -266,6 +268,7 @@ class World:
 
     # ----------------------------------------------------------------- sensing
     def view_headings(self) -> np.ndarray:
+        """World yaw of each panorama view: view 0 along the agent's heading, the rest clockwise."""
         n = self.cfg.sensors.views
         return (self.pose.heading - 2 * math.pi * np.arange(n) / n) % (2 * math.pi)
 
@@ -285,6 +288,7 @@ class World:
         return Panorama(raw.rgb, raw.depth, objects, rooms, self.pose, self.view_headings())
 
     def close(self) -> None:
+        """Releases the renderer and its GL context; a later panorama opens a new one."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

@@ -53,6 +53,7 @@ class Episode:
     source_episode: str | None = None  # a human split's episode: the generated episode whose path it is
 
     def to_dict(self) -> dict:
+        """The episode as a split file record: coordinates rounded, `source_episode` only where set."""
         d = asdict(self)
         if self.source_episode is None:  # generated splits keep their exact bytes
             del d["source_episode"]
@@ -64,6 +65,7 @@ class Episode:
 
     @classmethod
     def from_dict(cls, d: dict) -> Episode:
+        """An episode from its split file record (to_dict's inverse)."""
         return cls(
             episode_id=str(d["episode_id"]),
             split=str(d["split"]),
@@ -90,6 +92,7 @@ def data_root() -> Path:
 
 
 def split_path(split: str, root: Path | None = None) -> Path:
+    """The split's file, `<split>.json.gz` under `root` (default: data_root())."""
     return (root or data_root()) / f"{split}.json.gz"
 
 

@@ -29,6 +29,7 @@ HUMAN_FAMILY = "human"
 
 
 def annotations_path(split: str) -> Path:
+    """The annotation file shipped for a human split: `annotations/<split>.jsonl` in the package."""
     return Path(str(resources.files("tsnav.dataset") / "annotations" / f"{split}.jsonl"))
 
 
@@ -94,6 +95,7 @@ def assemble(split: str, annotations: list[dict], root: Path | None = None) -> l
 
 
 def build_human_split(split: str, root: Path | None = None) -> list[Episode]:
+    """A human split's episodes, assembled from its shipped annotations and their source splits."""
     return assemble(split, read_annotations(split), root)
 
 

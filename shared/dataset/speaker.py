@@ -66,6 +66,7 @@ class Instruction:
 
     @property
     def words(self) -> int:
+        """The instruction's length in words."""
         return len(self.text.split())
 
 
@@ -1156,15 +1157,18 @@ class _Realiser:
         return str(options[i])
 
     def has(self, key: str) -> bool:
+        """Whether this family has templates for `key`."""
         return key in self.t
 
     def synonym(self, key: str, plain_weight: float = 0.5) -> str:
+        """A name for a category or room type: the plain one with chance `plain_weight`, else a synonym."""
         opts = SYNONYMS.get(key, (key.replace("_", " "),))
         if len(opts) == 1 or self.rng.random() < plain_weight:
             return opts[0]
         return opts[1 + int(self.rng.integers(len(opts) - 1))]
 
     def room_np(self, room_id: int) -> str:
+        """A room's noun phrase ("the other bedroom" once one of its type is named), noting the mention."""
         room = self.rooms[room_id]
         named = self.room_types_named.setdefault(room.type, set())
         other = bool(named - {room_id})
@@ -1175,6 +1179,8 @@ class _Realiser:
         return f"the other {name}" if other else f"the {name}"
 
     def obj_np(self, obj: PlacedObject, needs_colour: bool, allow_a: bool = False) -> str:
+        """An object's noun phrase ("the white sofa"), named apart from its room's other objects and kept
+        once given; the object becomes a landmark."""
         if obj.id in self.names:
             return "the " + self.names[obj.id]
         others = {o.category for o in self.room_objects.get(obj.room, []) if o.category != obj.category}
@@ -1202,10 +1208,12 @@ class _Realiser:
         return "the " + phrase
 
     def fill(self, key: str, **kw) -> str:
+        """A template for `key` (see pick) with `kw` filled in."""
         return self.pick(key).format(**kw)
 
     # -- steps --
     def clause(self, st: _Step, prev: _Clause | None, a: RouteAnalysis) -> _Clause | None:
+        """The clause for one route step; the clause before it decides whether it may join on."""
         k = st.kind
         p = st.params
         if k == "init":
@@ -1271,6 +1279,7 @@ class _Realiser:
         raise AssertionError(k)
 
     def stop(self, g: Goal, prev: _Clause | None) -> _Clause:
+        """The closing clause at the goal (an object, or a room's doorway); after an approach it joins on."""
         if g.kind == "object":
             assert g.obj is not None
             rel = self.pick(f"rel.{g.relation}") if g.relation != "on" else ""
@@ -1284,6 +1293,7 @@ class _Realiser:
         return _Clause(self.fill(f"stop.{g.kind}", room=self.room_np(g.room), portal=portal), "stop")
 
     def where(self, w: str, obj: str) -> str:
+        """A sentence saying where `obj` is in view (`w`: ahead, left or right), in the family's words."""
         if self.has("view.ahead"):  # the unseen families put the place first or use their own words
             if w == "ahead":
                 return self.fill("view.ahead", obj=obj)
@@ -1292,6 +1302,7 @@ class _Realiser:
 
     # -- sentences --
     def join(self, clauses: list[_Clause]) -> list[str]:
+        """The clauses grouped into sentences with the family's joining words and openers."""
         groups: list[list[tuple[str, str]]] = []  # per sentence: (glue, text)
         max_per = {"compact": 4}.get(self.family, 2 if self.style == "r2r" or self.unseen else 3)
         for c in clauses:

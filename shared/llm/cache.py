@@ -48,6 +48,7 @@ def cache_key(
     messages: list[dict[str, Any]],
     settings: dict[str, Any] | None = None,
 ) -> str:
+    """The SHA-256 hex digest of the call's canonical JSON: backend, model, prompt id, messages, settings."""
     request = {"backend": backend, "model": model, "prompt": prompt_id, "messages": messages}
     if settings:
         request["settings"] = settings
@@ -78,6 +79,7 @@ class ResponseCache:
         self._lock = threading.RLock()  # a service answers several requests at once
 
     def path(self, backend: str, model: str) -> Path:
+        """The JSON-lines file holding this backend's and model's records."""
         return self.directory / f"{_safe(backend)}__{_safe(model)}.jsonl"
 
     def _table(self, path: Path) -> dict[str, dict[str, Any]]:
@@ -129,6 +131,7 @@ class ResponseCache:
         response: Any,
         settings: dict[str, Any] | None = None,
     ) -> str:
+        """Appends the response to the store (flushed and synced to disk) and returns its key."""
         key = cache_key(backend, model, prompt_id, messages, settings)
         path = self.path(backend, model)
         line = json.dumps(

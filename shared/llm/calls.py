@@ -37,6 +37,7 @@ class Call:
     structured: str | None = None  # the structured-output mode the answer was asked in
 
     def remaining(self) -> float:
+        """Seconds left before the deadline (negative once it has passed; inf without one)."""
         return math.inf if self.deadline is None else self.deadline - time.monotonic()
 
     def bill(self, input_tokens: int, output_tokens: int, price: tuple[float, float] | None) -> None:

@@ -49,6 +49,7 @@ class EndpointError(RuntimeError):
 
 
 def response_format(mode: str, name: str, schema: Schema) -> dict[str, Any] | None:
+    """The `response_format` request field for a structured-output mode, or None (mode off)."""
     if mode == "json_schema":
         return {
             "type": "json_schema",
@@ -105,6 +106,7 @@ class Endpoint:
 
     @property
     def where(self) -> str:
+        """The model and endpoint, as error messages name them."""
         return f"model {self.model!r} at {self.base_url or 'OpenAI'}"
 
     # -- structured output --------------------------------------------------------------------------

@@ -97,6 +97,7 @@ class LLMConfig:
     server: LLMServerConfig = field(default_factory=LLMServerConfig)
 
     def stage_timeout(self, stage: str) -> float:
+        """Seconds one request of the stage may take (llm.timeout_s.<stage>)."""
         return float(getattr(self.timeout_s, stage))
 
     def waits(self) -> float:

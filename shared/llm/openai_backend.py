@@ -65,10 +65,12 @@ def format_candidate(k: int, c: Candidate) -> str:
 
 
 def format_candidates(cands: tuple[Candidate, ...]) -> str:
+    """The candidates, one `format_candidate` line each, or "none"."""
     return "\n".join(format_candidate(k, c) for k, c in enumerate(cands)) or "none"
 
 
 def format_lines(lines: tuple[str, ...]) -> str:
+    """The lines numbered from 1, starting on a new line, or "none"."""
     return "none" if not lines else "\n" + "\n".join(f"{k}. {s}" for k, s in enumerate(lines, 1))
 
 
@@ -100,18 +102,22 @@ class OpenAIBackend(Backend):
 
     @classmethod
     def from_config(cls, llm: LLMConfig) -> OpenAIBackend:
+        """The backend for the `[llm]` settings, with a response cache unless llm.cache is off."""
         cache = None if llm.cache == "off" else ResponseCache(Path(llm.cache_dir).expanduser(), llm.cache)
         return cls(llm, cache)
 
     def prompt_id(self, stage: str) -> str:
+        """The stage's prompt id (stage@version:digest)."""
         return self._prompts[stage].id
 
     def preflight(self) -> dict[str, Any]:
+        """What the endpoint serves (model, structured-output mode); EndpointError when it cannot."""
         return self.endpoint.preflight()
 
     # -- the stages --------------------------------------------------------------------------------
 
     def forward(self, request: ForwardRequest, call: Call) -> ForwardAnswer:
+        """The instruction's sub-instructions from the model, shown the initial views when there are any."""
         views = ""
         if request.initial_candidates:
             views = "Initial views around the agent:\n" + format_candidates(request.initial_candidates)
@@ -125,6 +131,7 @@ class OpenAIBackend(Backend):
         )
 
     def now(self, request: NowRequest, call: Call) -> NowAnswer:
+        """The model's look-now answer: a candidate (or HERE), the landmark's distance, whether it is done."""
         values = {
             "sub_instruction": request.sub_instruction,
             "landmarks": ", ".join(request.landmarks) or "none",
@@ -136,6 +143,7 @@ class OpenAIBackend(Backend):
         return self._ask("now", values, request.candidates, lambda d: parse_now(d, n), n, call)
 
     def backward(self, request: BackwardRequest, call: Call) -> BackwardAnswer:
+        """The model's audit of the replay against the finished and current sub-instructions."""
         current = request.current
         if request.current_landmarks:
             current += f" (its landmarks: {', '.join(request.current_landmarks)})"

@@ -28,6 +28,7 @@ class Prompt:
 
     @property
     def id(self) -> str:
+        """The prompt's identity for caches and results: `<stage>@<version>:<digest>`."""
         return f"{self.stage}@{self.version}:{self.digest}"
 
     def render(self, **values: str) -> tuple[str, str]:
@@ -40,6 +41,7 @@ class Prompt:
 
 
 def load_prompt(stage: str) -> Prompt:
+    """The stage's packaged template, parsed; ValueError for an unknown stage or a malformed file."""
     if stage not in PROMPTS:
         raise ValueError(f"unknown stage {stage!r} ({', '.join(PROMPTS)})")
     text = (resources.files("tsnav.llm") / "prompts" / f"{stage}.md").read_text()

@@ -77,6 +77,7 @@ def _str(d: dict, name: str, allow_empty: bool = False) -> str:
 
 
 def parse_forward(answer: dict[str, Any]) -> ForwardAnswer:
+    """The look-forward answer: one or more sub-instructions with their landmarks; else SchemaError."""
     subs = answer.get("sub_instructions")
     if not isinstance(subs, list) or not subs:
         raise SchemaError("field 'sub_instructions' must be a non-empty list of {text, landmarks}")
@@ -93,6 +94,8 @@ def parse_forward(answer: dict[str, Any]) -> ForwardAnswer:
 
 
 def parse_now(answer: dict[str, Any], candidates: int) -> NowAnswer:
+    """The look-now answer: a choice among the candidates (or HERE with complete), a distance in range; else
+    SchemaError."""
     if candidates < 1:
         raise SchemaError("there are no candidates to choose from")
     choice = answer.get("choice")
@@ -119,6 +122,7 @@ def parse_now(answer: dict[str, Any], candidates: int) -> NowAnswer:
 
 
 def parse_backward(answer: dict[str, Any]) -> BackwardAnswer:
+    """The look-backward answer: a decision in DECISIONS and a confidence 0..10; else SchemaError."""
     decision = answer.get("decision")
     if decision not in DECISIONS:
         raise SchemaError(f"field 'decision' must be one of {', '.join(DECISIONS)}, got {decision!r}")

@@ -88,6 +88,7 @@ class Backend(ABC):
 
     @classmethod
     def from_config(cls, llm: LLMConfig) -> Backend:
+        """The backend for the `[llm]` settings (ones that need none ignore them)."""
         return cls()
 
     def prompt_id(self, stage: str) -> str | None:
@@ -99,16 +100,23 @@ class Backend(ABC):
         return {}
 
     @abstractmethod
-    def forward(self, request: ForwardRequest, call: Call) -> ForwardAnswer: ...
+    def forward(self, request: ForwardRequest, call: Call) -> ForwardAnswer:
+        """The instruction split into sub-instructions with their landmarks (look forward)."""
+        ...
 
     @abstractmethod
-    def now(self, request: NowRequest, call: Call) -> NowAnswer: ...
+    def now(self, request: NowRequest, call: Call) -> NowAnswer:
+        """Which candidate to go to, and whether the sub-goal is complete (look now)."""
+        ...
 
     @abstractmethod
-    def backward(self, request: BackwardRequest, call: Call) -> BackwardAnswer: ...
+    def backward(self, request: BackwardRequest, call: Call) -> BackwardAnswer:
+        """The audit of the trajectory so far, and what to do next (look backward)."""
+        ...
 
 
 def reasoner_names() -> list[str]:
+    """The names backends are registered under, sorted."""
     return sorted(ep.name for ep in entry_points(group=REASONERS))
 
 

@@ -60,6 +60,7 @@ def _candidates(cands: list) -> tuple[Candidate, ...]:
 
 
 def candidate_from(msg: Any, k: int) -> Candidate:
+    """The candidate in a request's map (``k``: its position, its default index); ProtocolError if bad."""
     if not isinstance(msg, dict):
         raise ProtocolError(MALFORMED, f"candidates[{k}] must be a map")
     objects = []
@@ -92,6 +93,7 @@ def candidate_from(msg: Any, k: int) -> Candidate:
 
 
 def forward_request(msg: dict, max_words: int) -> ForwardRequest:
+    """The look-forward request; ProtocolError for an empty instruction or one over max_words words."""
     text = protocol.field(msg, "instruction", str)
     words = len(text.split())
     if words == 0:
@@ -105,6 +107,7 @@ def forward_request(msg: dict, max_words: int) -> ForwardRequest:
 
 
 def now_request(msg: dict, max_candidates: int) -> NowRequest:
+    """The look-now request; ProtocolError for no candidates or more than max_candidates."""
     cands = protocol.field(msg, "candidates", list)
     if not cands:
         raise ProtocolError(protocol.BAD_REQUEST, "there are no candidates to choose from")
@@ -147,6 +150,7 @@ def backward_request(msg: dict, max_replay: int) -> tuple[BackwardRequest, int]:
 
 
 def answer_map(answer: Any) -> dict[str, Any]:
+    """A stage answer as a protocol map (its tuples as lists)."""
     d = asdict(answer)
     if "sub_instructions" in d:
         d["sub_instructions"] = [

@@ -41,6 +41,7 @@ class _Baseline:
 
 class RandomAgent(_Baseline):
     def run(self, spec: EpisodeSpec) -> NavResult:
+        """One episode of 3 to 8 seeded random moves among the predicted candidates, then STOP."""
         self._ep = spec.episode_id
         rng = random.Random(spec.episode_id)
         result = NavResult(spec.episode_id, stopped=False, end="step budget")
@@ -62,6 +63,8 @@ class OracleAgent(_Baseline):
         self.goal = (float(goal[0]), float(goal[1]))
 
     def run(self, spec: EpisodeSpec) -> NavResult:
+        """One episode of moves to the candidate geodesically closest to the goal, until none gets
+        ORACLE_GAIN_M closer or the goal is within ORACLE_STOP_M."""
         self._ep = spec.episode_id
         result = NavResult(spec.episode_id, stopped=False, end="step budget")
         obs = self.s.reset(self.worker, spec.reset_map())
@@ -92,6 +95,7 @@ class OracleAgent(_Baseline):
 
 
 def make_agent(name: str, services, cfg: NavConfig, worker: int, sink: EventSink | None, goal=None):
+    """The agent called `name` (three-step, random or oracle) on one sim worker; the oracle needs `goal`."""
     if name == "three-step":
         return Navigator(services, cfg, worker, sink)
     if name == "random":

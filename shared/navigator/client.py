@@ -86,10 +86,12 @@ class SystemClient:
             self._changed.notify_all()
 
     def close(self) -> None:
+        """Undeclares the liveliness subscriber."""
         self._sub.undeclare()
 
     # ------------------------------------------------------------------ liveliness
     def alive(self, service: str) -> bool:
+        """Whether the service has a live instance, as the tokens seen so far tell."""
         with self._lock:
             return bool(self._live[service])
 
@@ -187,11 +189,14 @@ class SystemClient:
 
     # ------------------------------------------------------------------ sim
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
+        """Starts `episode` on a sim worker; its first observation (with the panorama unless told not to)."""
         return self._call(
             "sim", protocol.sim_key(self.ns, worker, "reset"), episode=episode, panorama=panorama
         )
 
     def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict[str, Any]:
+        """Turns a sim worker to `heading` and drives up to `distance` m; the observation after it,
+        with `collided` and `steps`."""
         return self._call(
             "sim",
             protocol.sim_key(self.ns, worker, "act"),
@@ -200,14 +205,17 @@ class SystemClient:
         )
 
     def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]:
+        """One low-level action (TURN_LEFT, STOP...) on a sim worker; the observation after it."""
         return self._call("sim", protocol.sim_key(self.ns, worker, "act"), action=name, panorama=panorama)
 
     def trajectory(self, worker: int) -> dict[str, Any]:
+        """Every position a sim worker's agent took since reset, and whether it stopped: what is scored."""
         return self._call("sim", protocol.sim_key(self.ns, worker, "trajectory"))
 
     def geodesic(
         self, worker: int, goal: tuple[float, float], positions: np.ndarray | None = None
     ) -> np.ndarray:
+        """Geodesic metres to `goal` from `positions` (default: the trajectory): ground truth, to score."""
         fields: dict[str, Any] = {"goal": [float(goal[0]), float(goal[1])]}
         if positions is not None:
             fields["positions"] = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 2)
@@ -229,6 +237,7 @@ class SystemClient:
         return list(reply["candidates"])
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+        """The planner's plan: the instruction split into sub-instructions with their landmarks."""
         return self._call(
             "planner",
             protocol.service_key(self.ns, "planner", "forward"),
@@ -237,13 +246,17 @@ class SystemClient:
         )
 
     def now(self, **request_fields: Any) -> dict[str, Any]:
+        """The planner's look-now decision: the candidate to go to (or protocol.HERE), why, and whether
+        the sub-goal is complete."""
         return self._call("planner", protocol.service_key(self.ns, "planner", "now"), **request_fields)
 
     def backward(self, **request_fields: Any) -> dict[str, Any]:
+        """The judge's verdict on the current sub-goal: continue, stay, backtrack or look_around."""
         return self._call("judge", protocol.service_key(self.ns, "judge", "backward"), **request_fields)
 
     # ------------------------------------------------------------------ events
     def publish(self, episode_id: str, event: dict[str, Any]) -> None:
+        """Publishes an event on the episode's events key, for taps and recordings."""
         self.session.put(protocol.events_key(self.ns, episode_id), protocol.encode(event))
 
 

@@ -112,9 +112,11 @@ class RunFolder:
         return records
 
     def done(self) -> set[str]:
+        """The ids of the episodes whose newest record is ok: what a resume skips."""
         return {i for i, r in self.records.items() if r.get("status") == "ok"}
 
     def append(self, record: dict[str, Any]) -> None:
+        """Appends a record to episodes.jsonl, flushed and fsynced, and keeps it as its episode's newest."""
         line = (_json(record) + "\n").encode()
         with self._lock:
             with self.episodes_file.open("ab") as f:
@@ -128,9 +130,11 @@ class RunFolder:
         return (self.logs / f"{episode_id}.jsonl").open("w", buffering=1)
 
     def stats(self, episode_ids: list[str]) -> dict[str, Any]:
+        """The summarised records of the given episodes, in id order."""
         return summarise([self.records[i] for i in sorted(episode_ids) if i in self.records])
 
     def write_stats(self, episode_ids: list[str]) -> dict[str, Any]:
+        """Writes the given episodes' stats to stats.json (aside, then renamed) and returns them."""
         stats = self.stats(episode_ids)
         tmp = self.out / "stats.json.tmp"
         tmp.write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
@@ -196,6 +200,7 @@ class Budget:
     calls: int = 0
 
     def add(self, record: dict[str, Any]) -> None:
+        """Counts a record's dollars and model calls against the budget."""
         self.cost_usd += record.get("cost_usd") or 0.0
         self.calls += record.get("model_calls", 0)
 

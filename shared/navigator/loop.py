@@ -109,6 +109,7 @@ class EpisodeSpec:
     house: dict[str, Any] | None = None  # a house file's contents, sent inline (the sim opens no paths)
 
     def reset_map(self) -> dict[str, Any]:
+        """The `episode` map of a sim reset: scene, heading and id, plus the house and start when given."""
         out: dict[str, Any] = {
             "scene": self.scene,
             "start_heading": float(self.start_heading),
@@ -136,6 +137,7 @@ class Visit:
     sub_goal: int = 0  # the sub-instruction being followed when the agent came here
 
     def replay(self) -> dict[str, Any]:
+        """This visit as one step of the replay the judge reads."""
         return {
             "sub_goal": self.sub_goal,
             "seen": self.seen,
@@ -161,6 +163,7 @@ class NavResult:
     plan: list[dict[str, Any]] = field(default_factory=list)
 
     def usage(self) -> dict[str, Any]:
+        """What the episode's reasoner calls cost (usage_of)."""
         return usage_of(self.calls)
 
 
@@ -400,6 +403,7 @@ class Navigator:
 
     # ------------------------------------------------------------------ the loop
     def run(self, spec: EpisodeSpec) -> NavResult:
+        """Navigates one episode by the three-step loop of the module docstring; its NavResult."""
         self._ep = spec.episode_id
         self._start_map()
         cfg = self.cfg

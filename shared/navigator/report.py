@@ -44,6 +44,7 @@ class Run:
 
     @property
     def label(self) -> str:
+        """The run's name in a table: the baseline, or its stages with their backends and what they saw."""
         r = self.run
         if r.get("agent", "three-step") != "three-step":
             return f"{r['agent']} baseline" + (" (oracle: reads ground truth)" if r.get("oracle") else "")
@@ -53,6 +54,7 @@ class Run:
 
 
 def read_run(folder: Path) -> Run:
+    """A finished `tsnav eval` folder's run and stats; UserError saying what is missing or unreadable."""
     folder = Path(folder)
     try:
         run = json.loads((folder / "run.json").read_text())

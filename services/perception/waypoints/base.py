@@ -54,6 +54,7 @@ def angle_bin(heading: float) -> int:
 
 
 def bin_heading(b: int) -> float:
+    """The clockwise-positive relative heading of an angle bin, in [-pi, pi)."""
     return wrap(b * 2 * math.pi / ANGLE_BINS)
 
 

@@ -39,6 +39,7 @@ class Sample:
 
 
 def ground_truth(graph: NavGraph, node: int, heading: float) -> np.ndarray:
+    """CWP's ground truth: (K, 2) relative heading and distance of each neighbour 0.25 ≤ d < 3.25 m away."""
     nbrs = graph.neighbours(node)
     rel, dist = relative(graph.nodes[node], heading, graph.nodes[nbrs])
     keep = (dist >= DISTANCE_STEP) & (dist < (DISTANCE_BINS + 1) * DISTANCE_STEP)

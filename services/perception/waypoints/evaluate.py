@@ -24,6 +24,7 @@ def evaluate(
     seed: int = 1,
     progress: Callable[[int, int], None] = lambda done, total: None,
 ) -> dict:
+    """CWP's mean metrics and median latency of each predictor, on the same panoramas of a split's houses."""
     if split not in SPLIT_SPECS:
         raise UserError(f"unknown split {split!r}; the splits are {', '.join(SPLIT_SPECS)}")
     houses = SPLIT_SPECS[split].houses

@@ -72,6 +72,7 @@ class GeometricPredictor(WaypointPredictor):
         return minimum_filter1d(free, size=2 * self.width_bins + 1, mode="wrap")
 
     def predict(self, depth: np.ndarray, rgb: np.ndarray | None = None) -> list[Waypoint]:
+        """Waypoints at the free-space profile's peaks, best first, at most MAX_WAYPOINTS; rgb is not used."""
         r = self.profile(np.asarray(depth, dtype=np.float32))
         peaks = np.flatnonzero(
             (r >= maximum_filter1d(r, size=2 * self.suppress_bins + 1, mode="wrap") - 1e-6)

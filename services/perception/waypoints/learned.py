@@ -67,6 +67,7 @@ class WeightsError(RuntimeError):
 
 
 def default_weights_path() -> Path:
+    """The shipped checkpoint in the package's weights/ folder."""
     return Path(str(resources.files("tsnav.services.perception.waypoints") / "weights" / WEIGHTS_FILE))
 
 
@@ -206,6 +207,7 @@ def nms(
 
 
 def decode(scores: np.ndarray, threshold: float, max_keep: int = MAX_WAYPOINTS) -> list[Waypoint]:
+    """Waypoints at the cells NMS keeps in a (120, 12) score map, best first."""
     return [
         Waypoint(bin_heading(a), (d + 1) * DISTANCE_STEP, score)
         for a, d, score in nms(scores, threshold, max_keep)
@@ -215,6 +217,7 @@ def decode(scores: np.ndarray, threshold: float, max_keep: int = MAX_WAYPOINTS) 
 def save_checkpoint(
     path: Path, model: CWPSmall, threshold: float, activation: str, extra: dict | None = None
 ) -> None:
+    """Writes the model in float16 with its config, tuned threshold, activation and `extra` (plain JSON)."""
     state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
     torch.save(
         {
@@ -230,6 +233,7 @@ def save_checkpoint(
 
 
 def load_checkpoint(path: Path | str) -> tuple[CWPSmall, dict]:
+    """The model (float32, eval mode) and checkpoint; WeightsError when missing, unreadable or stale."""
     path = Path(path)
     if not path.is_file():
         raise WeightsError(
@@ -302,10 +306,12 @@ class LearnedPredictor(WaypointPredictor):
         return activate(logits, self.activation)
 
     def predict(self, depth: np.ndarray, rgb: np.ndarray | None = None) -> list[Waypoint]:
+        """The waypoints NMS keeps from the score map at or above the threshold, best first."""
         return decode(self.scores(depth, rgb), self.threshold)
 
 
 def parameter_count(model: nn.Module) -> int:
+    """Number of parameters in the model."""
     return sum(p.numel() for p in model.parameters())
 
 

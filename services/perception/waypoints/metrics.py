@@ -23,6 +23,7 @@ def _points(heading_distance: np.ndarray) -> np.ndarray:
 def panorama_metrics(
     pred: Sequence[Waypoint], gt: np.ndarray, open_flags: Sequence[bool]
 ) -> dict[str, float]:
+    """Δ, |Δ|, %Open, d_C and d_H of one panorama's predictions against its (K, 2) ground truth."""
     p = _points(np.array([[w.heading, w.distance] for w in pred])) if pred else np.zeros((0, 2))
     g = _points(gt)
     delta = float(len(p) - len(g))
@@ -43,6 +44,7 @@ def panorama_metrics(
 
 
 def mean_metrics(rows: Sequence[dict[str, float]]) -> dict[str, float]:
+    """Each metric averaged over panoramas; ValueError when there are none."""
     if not rows:
         raise ValueError("no panoramas to average")
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}

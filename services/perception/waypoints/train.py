@@ -96,6 +96,7 @@ def _quiet(stage: str, done: int, total: int) -> None:
 
 
 def default_out_dir() -> Path:
+    """The package's weights/ folder, where training writes by default."""
     return Path(__file__).resolve().parent / "weights"
 
 
@@ -199,6 +200,7 @@ def build_dataset(
 
 
 def dataset_key(houses: Sequence[int], per_house: int, seed: int, input_size: int, use_rgb: bool) -> str:
+    """The cache file stem of a dataset: dataset and generator versions and every parameter that shapes it."""
     from tsnav.dataset.episodes import DATASET_NAME, DATASET_VERSION
     from tsnav.services.sim.generator import GENERATOR_VERSION
 
@@ -234,6 +236,7 @@ def cached_dataset(
 
 
 def concat(parts: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Datasets joined sample-wise, key by key."""
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
@@ -249,6 +252,7 @@ def select(ds: dict[str, np.ndarray], keep: np.ndarray) -> dict[str, np.ndarray]
 
 
 def gt_list(ds: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """The ragged ground truth split back into one (K, 2) array per sample."""
     return np.split(ds["gt"].astype(np.float64), np.cumsum(ds["gt_count"])[:-1])
 
 
@@ -287,6 +291,7 @@ def _rgb_tensor(x: np.ndarray) -> torch.Tensor:
 
 
 def predict_logits(model: CWPSmall, ds: dict[str, np.ndarray], batch: int = 64) -> np.ndarray:
+    """(N, 120, 12) logits of the model over a dataset, in batches."""
     model.eval()
     out = []
     with torch.inference_mode():
@@ -561,6 +566,7 @@ def evaluate(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: train the learned predictor, or report weights on val_unseen; returns the exit code."""
     p = argparse.ArgumentParser(prog="tsnav train waypoints", description=__doc__.split("\n")[0])
     p.add_argument("--out-dir", type=Path, default=None, help="default: the package's weights/ folder")
     p.add_argument("--epochs", type=int, default=None)

@@ -44,6 +44,7 @@ def is_heldout(entry: dict) -> bool:
 
 
 def select(entries: list[dict], part: str) -> list[dict]:
+    """The entries of one part: tune, heldout (by ``is_heldout``) or all."""
     if part == "all":
         return list(entries)
     want = part == "heldout"
@@ -51,6 +52,7 @@ def select(entries: list[dict], part: str) -> list[dict]:
 
 
 def run_scorer(scorer: Path, data: Path, cmd: str | None) -> dict:
+    """The official scorer's JSON result on ``data`` (with ``--cmd`` when given); RuntimeError if it fails."""
     args = [sys.executable, str(scorer), str(data)]
     if cmd:
         args += ["--cmd", cmd]
@@ -71,6 +73,7 @@ def score_part(entries: list[dict], scorer: Path, cmd: str | None = CMD) -> tupl
 
 
 def pairs_of(entries: list[dict]) -> list[tuple[str, list[list[str]]]]:
+    """(instruction, reference chunks) for every instruction of the entries."""
     out = []
     for e in entries:
         for ins, sub in zip(e["instructions"], ast.literal_eval(e["new_instructions"]), strict=False):
@@ -79,6 +82,7 @@ def pairs_of(entries: list[dict]) -> list[tuple[str, list[list[str]]]]:
 
 
 def landmark_recall(entries: list[dict]) -> dict:
+    """Micro and macro recall of the splitter's landmark nouns against the reference nouns, with counts."""
     found = total = 0
     per: list[float] = []
     for ins, sub in pairs_of(entries):
@@ -104,6 +108,7 @@ def landmark_recall(entries: list[dict]) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
+    """Scores one part with the naive baseline and the rules splitter and prints the JSON report."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
     ap.add_argument("--scorer", type=Path, default=DEFAULT_SCORER)

@@ -86,6 +86,7 @@ class Lexicon:
         return self._phrases.get(words, ())
 
     def concept(self, concept_id: str) -> Concept:
+        """The Concept for a WordNet sense id, built once and cached."""
         hit = self._cache.get(concept_id)
         if hit is None:
             entry = self._concepts[concept_id]
@@ -108,5 +109,6 @@ class Lexicon:
 
 @lru_cache(maxsize=1)
 def lexicon() -> Lexicon:
+    """The packaged WordNet lexicon (lexicon.json.gz), loaded once."""
     raw = resources.files("tsnav.services.planner.backends").joinpath(LEXICON_FILE).read_bytes()
     return Lexicon(json.loads(gzip.decompress(raw)))

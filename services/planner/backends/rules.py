@@ -28,6 +28,7 @@ class RulesBackend(Backend):
         self.similarity = similarity
 
     def forward(self, request: ForwardRequest, call: Call | None = None) -> ForwardAnswer:
+        """The instruction split into sub-instructions; SchemaError for an empty one."""
         try:
             subs = split_instruction(request.instruction)
         except ValueError as e:
@@ -35,7 +36,9 @@ class RulesBackend(Backend):
         return ForwardAnswer(tuple(SubGoal(s.text, s.landmarks) for s in subs))
 
     def now(self, request: NowRequest, call: Call | None = None) -> NowAnswer:
+        """The look-now answer of ``rules_now.decide_now``."""
         return decide_now(request, similarity=self.similarity)
 
     def backward(self, request: BackwardRequest, call: Call | None = None) -> BackwardAnswer:
+        """The look-backward audit of ``rules_backward.decide_backward``."""
         return decide_backward(request, similarity=self.similarity)

@@ -726,6 +726,7 @@ def _to_json(subs: list[SubInstruction]) -> str:
 
 
 def main() -> None:
+    """One JSON line of sub-instructions per instruction line on stdin: the scorer's ``--cmd`` protocol."""
     for line in sys.stdin:
         if not line.strip():
             sys.stdout.write('{"sub_instructions": []}\n')

@@ -384,6 +384,7 @@ def lexical_similarity(landmark: str, name: str) -> float:
 
 
 def colour_factor(landmark: str, name: str) -> float:
+    """1.0 unless both names carry colours: COLOUR_BONUS when they share one, COLOUR_CLASH when not."""
     a, b = concepts(landmark).colours, concepts(name).colours
     if not a or not b:
         return 1.0
@@ -396,6 +397,7 @@ def angle_diff(a: float, b: float) -> float:
 
 
 def is_room(landmark: str) -> bool:
+    """Whether the landmark names a room (or other place one walks into)."""
     return concepts(landmark).room
 
 
@@ -451,6 +453,7 @@ def is_structure(landmark: str) -> bool:
 
 
 def same_room(a: str | None, b: str | None, similarity: Similarity = lexical_similarity) -> bool:
+    """Whether both rooms are named and match fully (similarity 1)."""
     return bool(a) and bool(b) and similarity(a, b) >= 1.0  # type: ignore[arg-type]
 
 
@@ -1164,6 +1167,7 @@ def after_walking(distance: float, bearing: float, turn: float, walked: float) -
 
 
 def doorway_distance(candidate: Candidate) -> float | None:
+    """Metres to the doorway the candidate's description shows, or None when it shows none."""
     m = DOORWAY_RE.search(candidate.description.lower())
     return float(m.group(2)) if m else None
 
@@ -1193,6 +1197,8 @@ class _Score:
     because: str | None = None  # the first reason that earned some
 
     def add(self, value: float, reason: str | None = None) -> None:
+        """Adds to the total (and the reason to reasons, when kept); a positive value is also evidence, and
+        the first such reason is `because`."""
         self.total += value
         if reason and value:
             (self.reasons if self.reasons is not None else []).append(reason)

@@ -365,6 +365,7 @@ def phrases() -> dict[tuple[str, ...], str]:
 
 @lru_cache(maxsize=1)
 def max_len() -> int:
+    """The most words in any vocabulary phrase: the longest match worth trying."""
     return max(len(k) for k in phrases())
 
 
