@@ -1,7 +1,7 @@
 """VLN-CE episode metrics (TL, NE, nDTW, OSR, SR, SPL, SDTW), matching VLN-CE's definitions exactly.
 
-The definitions follow VLN-CE / habitat-lab (see shared/reference/metrics.md), and avoid the peer-code bugs
-listed there: the executed path keeps every low-level position up to and including the final one (so TL and
+The definitions follow VLN-CE / habitat-lab (docs/ARCHITECTURE.md, "Metrics"), and avoid the bugs of
+peer implementations: the executed path keeps every low-level position up to and including the final one (so TL and
 nDTW count the last segment, and backtracking is counted as driven), OSR looks at every executed position,
 not only waypoints, and `aggregate` refuses missing episodes instead of silently skewing the means.
 

@@ -1,8 +1,8 @@
 """Benchmark episodes in the spirit of R2R-CE, and the versioned split files that hold them.
 
 An episode is what the evaluator knows: start pose, goal, reference path, geodesic distance, and
-the instruction. The navigator sees only the instruction and its own observations (DESIGN.md's
-information boundary); goal and reference path never leave the episode spec and the scorer.
+the instruction. The navigator sees only the instruction and its own observations (the information
+boundary of docs/ARCHITECTURE.md); goal and reference path never leave the episode spec and the scorer.
 Positions are house-frame metres (x, y); headings radians anticlockwise from +x.
 """
 

@@ -1,4 +1,4 @@
-"""The three-step loop (paper section 3, DESIGN.md's navigator loop) over the services, one episode.
+"""The three-step loop (the paper's section 3, ARCHITECTURE.md "The navigator") over the services: one episode.
 
     obs <- sim.reset; plan <- planner.forward (or the whole instruction in `now` mode)
     for each sub-goal: look now until complete / closer than the threshold / its step budget,

@@ -15,7 +15,10 @@ nouns of the landmarks of all predicted sub-instructions (each landmark's vocabu
 dropped, canonicalised the same way). Recall = |ref ∩ pred| / |ref|, micro-averaged over all reference nouns
 (and macro over instructions with at least one reference noun).
 
-Usage: python -m tsnav.services.planner.backends.fgr2r_eval [--data FILE] [--scorer FILE] [--part tune|heldout|all]
+Usage: python -m tsnav.services.planner.backends.fgr2r_eval --data FILE --scorer FILE [--part tune|heldout|all]
+
+FG-R2R and its scorer are not shipped with tsnav: ``--data`` is FG-R2R's ``FGR2R_val_seen.json`` and
+``--scorer`` its ``fgr2r_score.py``, or set ``$TSNAV_FGR2R_DATA`` and ``$TSNAV_FGR2R_SCORER``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -32,9 +36,6 @@ from pathlib import Path
 from tsnav.services.planner.backends import rules_forward
 from tsnav.services.planner.backends.vocabulary import canonical_nouns_in_tokens
 
-SHARED = Path(__file__).resolve().parents[3].parent / "shared"
-DEFAULT_DATA = SHARED / "data" / "fgr2r" / "FGR2R_val_seen.json"
-DEFAULT_SCORER = SHARED / "tools" / "fgr2r_score.py"
 CMD = f"{sys.executable} -m tsnav.services.planner.backends.rules_forward"
 
 
@@ -110,10 +111,20 @@ def landmark_recall(entries: list[dict]) -> dict:
 def main(argv: list[str] | None = None) -> None:
     """Scores one part with the naive baseline and the rules splitter and prints the JSON report."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", type=Path, default=DEFAULT_DATA)
-    ap.add_argument("--scorer", type=Path, default=DEFAULT_SCORER)
+    ap.add_argument(
+        "--data", type=Path, default=os.environ.get("TSNAV_FGR2R_DATA"), help="FGR2R_val_seen.json"
+    )
+    ap.add_argument(
+        "--scorer", type=Path, default=os.environ.get("TSNAV_FGR2R_SCORER"), help="fgr2r_score.py"
+    )
     ap.add_argument("--part", choices=["tune", "heldout", "all"], default="tune")
     args = ap.parse_args(argv)
+    for name in ("data", "scorer"):
+        path = getattr(args, name)
+        if path is None:
+            ap.error(f"--{name} is needed (or $TSNAV_FGR2R_{name.upper()}): FG-R2R is not shipped with tsnav")
+        if not Path(path).is_file():
+            ap.error(f"--{name} {path}: no such file")
     entries = json.loads(args.data.read_text())
     sub = select(entries, args.part)
     t0 = time.perf_counter()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -20,9 +21,11 @@ from tsnav.services.planner.backends.rules_forward import (
     split_instruction,
 )
 
-SHARED = Path(__file__).resolve().parents[3].parent / "shared"
-DATA = SHARED / "data" / "fgr2r" / "FGR2R_val_seen.json"
-SCORER = SHARED / "tools" / "fgr2r_score.py"
+# FG-R2R is not shipped: its file and scorer come from the environment, else from the workplace's
+# folder beside the checkout (docs/BENCHMARKS.md)
+BESIDE = Path(__file__).resolve().parents[3].parent / "shared"
+DATA = Path(os.environ.get("TSNAV_FGR2R_DATA", BESIDE / "data" / "fgr2r" / "FGR2R_val_seen.json"))
+SCORER = Path(os.environ.get("TSNAV_FGR2R_SCORER", BESIDE / "tools" / "fgr2r_score.py"))
 WORD = re.compile(r"[a-z0-9']+")
 
 
@@ -173,7 +176,7 @@ def test_main_stdin_stdout() -> None:
 
 
 @pytest.mark.skipif(
-    not (DATA.exists() and SCORER.exists()), reason=f"FG-R2R data or scorer not found under {SHARED}"
+    not (DATA.exists() and SCORER.exists()), reason=f"FG-R2R data or scorer not found ({DATA}, {SCORER})"
 )
 def test_official_scorer_on_heldout_beats_baseline() -> None:
     entries = fgr2r_eval.select(json.loads(DATA.read_text()), "heldout")
