@@ -59,42 +59,6 @@ def _config(
     return cfg
 
 
-def _preflight(client, cfg) -> dict[str, dict[str, Any]]:
-    """Asks every model-backed service what answers each stage, before any episode runs: an endpoint
-    that cannot serve (unreachable, wrong key, unknown model) or a backend other than the one asked for
-    is one clear line. Returns {stage: {backend, model, structured}} for run.json."""
-    want = {
-        "forward": cfg.planner.forward_backend,
-        "now": cfg.planner.now_backend,
-        "backward": cfg.judge.backend,
-    }
-    facts: dict[str, dict[str, Any]] = {}
-    for service, info in client.preflight().items():
-        for stage, about in (info.get("stages") or {}).items():
-            if stage in want and about.get("backend") != want[stage]:
-                _check_backends(cfg, [{"stage": stage, "backend": about.get("backend")}])
-            if not about.get("ok", True):
-                raise UserError(f"the {service}'s {stage} model cannot serve: {about.get('error')}")
-            facts[stage] = {k: about.get(k) for k in ("backend", "model", "structured")}
-    return facts
-
-
-def _check_backends(cfg, record_calls: list[dict]) -> None:
-    """A running system answers with its own backends: refuse results that would be mislabelled."""
-    want = {
-        "forward": cfg.planner.forward_backend,
-        "now": cfg.planner.now_backend,
-        "backward": cfg.judge.backend,
-    }
-    for call in record_calls:
-        stage, got = call.get("stage"), call.get("backend")
-        if stage in want and got != want[stage]:
-            raise UserError(
-                f"the running {'judge' if stage == 'backward' else 'planner'} answers {stage} with the "
-                f"{got!r} backend, not {want[stage]!r}: restart it with that backend, or drop --backend"
-            )
-
-
 def _say(text: str) -> None:
     console.print(f"[dim]{text}[/]")
 
@@ -174,6 +138,7 @@ def nav(
     """
     from tsnav.dataset.episodes import find_episode
     from tsnav.navigator.episode import FAULTS, score, spec_of
+    from tsnav.navigator.evaluate import check_backends, preflight, stage_backends
     from tsnav.navigator.loop import EpisodeSpec, Navigator
     from tsnav.run_system import system_for_run
     from tsnav.services.sim.scenes import is_seed, load_scene, parse_pose
@@ -205,11 +170,11 @@ def nav(
             client.publish(spec.episode_id, event)
             _narrate(event)
 
-        _preflight(client, cfg)
+        preflight(client, stage_backends(cfg))
         navigator = Navigator(client, cfg.nav, 0, sink)
         try:
             result = navigator.run(spec)
-            _check_backends(cfg, result.calls)
+            check_backends(stage_backends(cfg), result.calls)
             record: dict[str, Any] = {"episode_id": spec.episode_id, "end": result.end, **result.usage()}
             path = client.trajectory(0)["positions"]
             if ep is not None:
@@ -285,10 +250,19 @@ def evaluate(
 
     Example: [bold]tsnav eval --split val_unseen --stages forward,now,backward --out runs/full[/]
     """
-    from tsnav.dataset.episodes import dataset_id, load_split, read_ids, select_episodes
+    from tsnav.dataset.episodes import load_split, read_ids, select_episodes
     from tsnav.navigator import baselines
     from tsnav.navigator.episode import run_episode
-    from tsnav.navigator.evaluate import Budget, BudgetSpent, RunFolder
+    from tsnav.navigator.evaluate import (
+        Budget,
+        BudgetSpent,
+        RunFolder,
+        check_backends,
+        preflight,
+        run_label,
+        run_manifest,
+        stage_backends,
+    )
     from tsnav.navigator.evaluate import evaluate as run_eval
     from tsnav.run_system import system_for_run
 
@@ -302,29 +276,10 @@ def evaluate(
         if episodes < 1:
             raise UserError("--episodes must be at least 1")
         eps = eps[:episodes]
-    backends = {
-        "forward": cfg.planner.forward_backend,
-        "now": cfg.planner.now_backend,
-        "backward": cfg.judge.backend,
-    }
-    used = set(backends.values())
-    label = "-".join([used.pop() if len(used) == 1 else "mixed", cfg.nav.stages.replace(",", "+")])
-    if agent != "three-step":
-        label = agent
+    backends = stage_backends(cfg)
+    label = run_label(cfg, agent)
     folder_path = out or Path("runs") / f"{split}-{label}"
-    run = {
-        "split": split,
-        "dataset": dataset_id(split),
-        "episodes": [e.episode_id for e in eps],
-        "agent": agent,
-        "stages": cfg.nav.stages if agent == "three-step" else None,
-        "backends": backends if agent == "three-step" else None,
-        "model": cfg.llm.model or None,
-        "describer": cfg.nav.describer or cfg.perception.describer,
-        "predictor": cfg.perception.predictor,
-        "nav": {k: v for k, v in vars(cfg.nav).items() if k not in ("stages", "describer")},
-        "oracle": agent == "oracle",
-    }
+    run = run_manifest(split, eps, cfg, agent)
     model_stages = [k for k, v in backends.items() if v != "rules"]
     if max_cost_usd is not None and model_stages and cfg.llm.price(cfg.llm.model) is None:
         raise UserError(
@@ -354,12 +309,12 @@ def evaluate(
         ) as progress,
     ):
         if agent == "three-step":
-            folder.note("llm", _preflight(client, cfg))
+            folder.note("llm", preflight(client, backends))
         task = progress.add_task(split, total=len(eps), completed=len(eps) - todo, sr="-", spl="-", errors=0)
 
         def on_record(record: dict[str, Any]) -> None:
             if agent == "three-step" and record.get("status") == "ok":
-                _check_backends(cfg, [{"stage": k, "backend": v} for k, v in record["backends"].items()])
+                check_backends(backends, [{"stage": k, "backend": v} for k, v in record["backends"].items()])
             s = folder.stats(run["episodes"])
             progress.update(
                 task,

@@ -28,7 +28,8 @@ from pathlib import Path
 from typing import Any
 
 from tsnav import metrics
-from tsnav.dataset.episodes import Episode
+from tsnav.config import TsnavConfig
+from tsnav.dataset.episodes import Episode, dataset_id
 from tsnav.errors import UserError
 from tsnav.navigator.client import ServiceGone
 from tsnav.navigator.config import NavConfig
@@ -215,6 +216,69 @@ class Budget:
 
 class BudgetSpent(Exception):
     """The run stopped because its budget was spent (not a failure: --resume continues it)."""
+
+
+# ------------------------------------------------------------------------------------ a run's bookkeeping
+def stage_backends(cfg: TsnavConfig) -> dict[str, str]:
+    """The backend the configuration asks of each stage: what a run's records must be answered by."""
+    return {
+        "forward": cfg.planner.forward_backend,
+        "now": cfg.planner.now_backend,
+        "backward": cfg.judge.backend,
+    }
+
+
+def check_backends(want: dict[str, str], calls: list[dict[str, Any]]) -> None:
+    """A running system answers with its own backends: refuse results that would be mislabelled."""
+    for call in calls:
+        stage, got = call.get("stage"), call.get("backend")
+        if stage in want and got != want[stage]:
+            raise UserError(
+                f"the running {'judge' if stage == 'backward' else 'planner'} answers {stage} with the "
+                f"{got!r} backend, not {want[stage]!r}: restart it with that backend, or drop --backend"
+            )
+
+
+def preflight(client: Any, want: dict[str, str]) -> dict[str, dict[str, Any]]:
+    """Asks every model-backed service what answers each stage, before any episode runs: an endpoint
+    that cannot serve (unreachable, wrong key, unknown model) or a backend other than the one asked for
+    is one clear line. Returns {stage: {backend, model, structured}} for run.json."""
+    facts: dict[str, dict[str, Any]] = {}
+    for service, info in client.preflight().items():
+        for stage, about in (info.get("stages") or {}).items():
+            if stage in want:
+                check_backends(want, [{"stage": stage, "backend": about.get("backend")}])
+            if not about.get("ok", True):
+                raise UserError(f"the {service}'s {stage} model cannot serve: {about.get('error')}")
+            facts[stage] = {k: about.get(k) for k in ("backend", "model", "structured")}
+    return facts
+
+
+def run_label(cfg: TsnavConfig, agent: str) -> str:
+    """A run's short name (the default folder's and the table's): backend and stages, or the baseline."""
+    if agent != "three-step":
+        return agent
+    used = set(stage_backends(cfg).values())
+    return "-".join([used.pop() if len(used) == 1 else "mixed", cfg.nav.stages.replace(",", "+")])
+
+
+def run_manifest(split: str, episodes: list[Episode], cfg: TsnavConfig, agent: str) -> dict[str, Any]:
+    """What a run is, as run.json records it and --resume compares it: split, dataset, episodes, agent,
+    stages, backends, model, describer, predictor and the navigator's budgets."""
+    three_step = agent == "three-step"
+    return {
+        "split": split,
+        "dataset": dataset_id(split),
+        "episodes": [e.episode_id for e in episodes],
+        "agent": agent,
+        "stages": cfg.nav.stages if three_step else None,
+        "backends": stage_backends(cfg) if three_step else None,
+        "model": cfg.llm.model or None,
+        "describer": cfg.nav.describer or cfg.perception.describer,
+        "predictor": cfg.perception.predictor,
+        "nav": {k: v for k, v in vars(cfg.nav).items() if k not in ("stages", "describer")},
+        "oracle": agent == "oracle",
+    }
 
 
 RETRIED_FAULTS = ("ServiceGone", "RouterLost")  # the system broke, not the episode: run it again
