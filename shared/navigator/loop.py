@@ -243,6 +243,16 @@ def clockwise_to(pose: dict[str, float], x: float, y: float) -> tuple[float, flo
     return wrap(pose["heading"] - math.atan2(dy, dx)), math.hypot(dx, dy)
 
 
+@dataclass
+class _SubGoal:
+    """What the loop counts while it pursues one sub-goal."""
+
+    began_at: int  # result.decisions when the sub-goal began
+    steps: int = 0  # look-now decisions since it began, a backtrack or a stay
+    stays: int = 0
+    looked: bool = False  # a look-around on this sub-goal: a doubtful continue then goes on
+
+
 class Navigator:
     """Runs episodes on one sim worker through `services`; each event also goes to `sink`."""
 
@@ -403,31 +413,51 @@ class Navigator:
 
     # ------------------------------------------------------------------ the loop
     def run(self, spec: EpisodeSpec) -> NavResult:
-        """Navigates one episode by the three-step loop of the module docstring; its NavResult."""
+        """Navigates one episode by the three-step loop of the module docstring; its NavResult.
+
+        The episode's state lives on the navigator while it runs (the plan, the trajectory tau and its
+        reliable index, the history, the candidates in view); each sub-goal is pursued by look-now
+        decisions until it seems reached, and then audited, which applies one meta-skill.
+        """
+        self._look_forward(spec)
+        while self._k < len(self._plan) and self._result.decisions < self._budget:
+            self._pursue(self._plan[self._k])
+            if self._result.end == "no way":
+                break
+        result = self._result
+        result.sub_goals_done = self._k
+        if self._k >= len(self._plan):
+            self.s.action(self.worker, "STOP")
+            result.stopped, result.end = True, "stopped"
+        self._emit("result", stopped=result.stopped, end=result.end, decisions=result.decisions)
+        return result
+
+    def _look_forward(self, spec: EpisodeSpec) -> None:
+        """Resets the sim, perceives, plans the sub-goals (look forward, or the whole instruction as one)
+        and sets up the episode's state."""
         self._ep = spec.episode_id
         self._start_map()
         cfg = self.cfg
-        result = NavResult(spec.episode_id, stopped=False, end="step budget")
+        result = self._result = NavResult(spec.episode_id, stopped=False, end="step budget")
         self.calls = result.calls  # the describer's calls go in with the stages'; read on a fault
         obs = self._moved(self.s.reset(self.worker, spec.reset_map()))
-        cands = self._perceive(obs)
-
+        self._cands = self._perceive(obs)
         planned = None
         if "forward" in self.stages:
-            fw = self.s.forward(spec.instruction, self._for_planner(cands) if cfg.send_views else None)
+            fw = self.s.forward(spec.instruction, self._for_planner(self._cands) if cfg.send_views else None)
             planned = fw["call"]
             result.calls.append(planned)
             plan = [{"text": s["text"], "landmarks": list(s["landmarks"])} for s in fw["sub_instructions"]]
         else:
             plan = [{"text": spec.instruction, "landmarks": []}]
+        self._plan = plan
         result.plan, result.sub_goals = plan, len(plan)
-        budget = max(cfg.max_steps, cfg.steps_per_sub_goal * len(plan))
+        self._budget = max(cfg.max_steps, cfg.steps_per_sub_goal * len(plan))
         self._emit("plan", sub_instructions=plan, call=planned)
-
-        tau: list[Visit] = [Visit(self._pose["x"], self._pose["y"], self._pose["heading"])]
-        reliable = 0  # index r of x_r in tau
-        history: list[str] = []
-        k = 0
+        self._tau: list[Visit] = [Visit(self._pose["x"], self._pose["y"], self._pose["heading"])]
+        self._reliable = 0  # index r of x_r in tau
+        self._history: list[str] = []
+        self._k = 0  # the sub-goal pursued
         # (x, y, world yaw) of every way found blocked, kept all episode: walls do not move, and an
         # agent that forgets them walks back to the same spot and bumps into the same wall
         self._blocked: list[tuple[float, float, float]] = []
@@ -435,135 +465,150 @@ class Navigator:
         # deterministic reasoner back at x_r would otherwise take the same way again
         self._tried: list[tuple[float, float, float]] = []
         # what the agent learnt about the candidates of this pose (look-around, backtrack)
-        notes: dict[int, str] = {}
-        been: list[tuple[float, float]] = []  # every viewpoint stood at, kept through backtracks
-        while k < len(plan) and result.decisions < budget:
-            goal = plan[k]
-            stays = 0
-            steps_here = 0
-            looked = False  # a look-around on this sub-goal: a doubtful continue then goes on
-            began_at = result.decisions
-            history.append(began(k + 1, goal["text"]))
-            while result.decisions < budget:
-                cands = self._open(cands)
-                if not cands:
-                    cands = self._dead_end(k, tau, history, result)
-                    if not cands:
-                        result.end = "no way"
-                        break
-                    continue
-                learnt = {
-                    **self._revisits(cands, tau, been),
-                    **notes,
-                    **self._tried_notes(cands),
-                    **self._blocked_notes(cands),
-                }
-                for j, way in self._door_notes(cands).items():  # the way to a room goes with any other note
-                    learnt[j] = f"{way}; {learnt[j]}" if j in learnt else way
-                shown = self._annotated(cands, learnt)
-                d = self.s.now(
-                    sub_instruction=goal["text"],
-                    landmarks=goal["landmarks"],
-                    next_sub_instruction=plan[k + 1]["text"] if k + 1 < len(plan) else None,
-                    history=history[-12:],
-                    candidates=self._for_planner(shown),
-                )
-                result.calls.append(d["call"])
-                result.decisions += 1
-                steps_here += 1
-                stays_here = d["choice"] == HERE  # done where it stands: no move (protocol.HERE)
-                self._emit(
-                    "decision",
-                    sub_goal=k,
-                    choice=d["choice"],
-                    thought=d["thought"],
-                    distance_m=d["distance_m"],
-                    complete=d["complete"],
-                    heading=None if stays_here else cands[d["choice"]]["heading"],
-                    call=d["call"],
-                )
-                if stays_here:
-                    history.append(f"{STAYED} {result.decisions}: {d['thought']}")
-                    reached = True
-                else:
-                    ways_blocked = len(self._blocked)
-                    cands = self._walk(cands[d["choice"]], k, tau, been, history, result)
-                    notes = {}
-                    # `now` mode stops when the model says complete; with a plan, a sub-goal is also
-                    # ready when its landmark is estimated closer than the threshold (paper section 3.4).
-                    # Neither holds for a way found blocked: the agent never got to the waypoint judged
-                    near = "forward" in self.stages and d["distance_m"] < cfg.distance_threshold_m
-                    reached = (d["complete"] or near) and len(self._blocked) == ways_blocked
-                if not reached and steps_here < cfg.max_subgoal_steps:
-                    continue
-                if "backward" not in self.stages:
-                    k += 1
-                    break
-                verdict = self._audit(plan, k, tau, reliable, result, may_look=not looked)
-                if verdict != "continue" and result.decisions - began_at >= cfg.max_subgoal_decisions:
-                    # searched long enough: the later sub-goals' landmarks get their chance
-                    self._emit("escalation", skill=verdict, to="continue")
-                    verdict = "continue"
-                if verdict == "stay" and stays >= cfg.max_stays:
-                    verdict = self._escalate("stay", result)
-                if verdict == "backtrack":
-                    if result.backtracks >= cfg.max_backtracks or len(tau) - 1 <= reliable:
-                        verdict = self._escalate("backtrack", result)
-                    else:
-                        result.backtracks += 1
-                        steps_here = 0
-                        origin, first = tau[reliable], tau[reliable + 1]
-                        wrong_yaw = math.atan2(first.y - origin.y, first.x - origin.x)
-                        obs = self._retrace(way_back(tau[reliable:]))
-                        obs = self._face(origin.heading)  # as it stood there: the sub-goal's turns hold again
-                        del tau[reliable + 1 :]
-                        cands = self._perceive(obs)
-                        self._tried.append((origin.x, origin.y, wrong_yaw))
-                        notes = {}
-                        history.append(f"{WENT_BACK} {reliable} ended: the way taken from there was wrong")
-                        history.append(began(k + 1, goal["text"], again=True))
-                        self._emit("skill", skill="backtrack", to=reliable, pose=self._pose)
-                        continue
-                if verdict == "look_around":
-                    if result.look_arounds >= cfg.max_look_arounds:
-                        verdict = "continue"
-                    elif self._looked_here():
-                        # the views beyond every way from this spot are in the history already: a second
-                        # look shows the same, and each round trip only adds path
-                        self._emit("escalation", skill="look_around", to="continue", why="looked from here")
-                        verdict = "continue"
-                    else:
-                        result.look_arounds += 1
-                        self._looked_from.append((self._pose["x"], self._pose["y"]))
-                        sightings, cands = self._look_around(cands)
-                        history.append(
-                            f"{LOOKED_AROUND} {result.decisions}: "
-                            + ("; ".join(f"beyond {w}: {t}" for w, t in sightings.values()) or "nothing")
-                        )
-                        notes = {i: f"beyond it: {t}" for i, (_, t) in sightings.items()}
-                        self._emit("skill", skill="look_around", seen={str(i): t for i, t in notes.items()})
-                        looked = True
-                        steps_here = max(0, cfg.max_subgoal_steps - cfg.look_around_steps)
-                        continue
-                if verdict == "stay":
-                    stays += 1
-                    result.stays += 1
-                    steps_here = 0
-                    self._emit("skill", skill="stay")
-                    continue
-                # continue
-                self._emit("skill", skill="continue", sub_goal=k)
-                reliable = len(tau) - 1
-                k += 1
-                break
-            if result.end == "no way":
-                break
-        result.sub_goals_done = k
-        if k >= len(plan):
-            self.s.action(self.worker, "STOP")
-            result.stopped, result.end = True, "stopped"
-        self._emit("result", stopped=result.stopped, end=result.end, decisions=result.decisions)
-        return result
+        self._notes: dict[int, str] = {}
+        self._been: list[tuple[float, float]] = []  # every viewpoint stood at, kept through backtracks
+
+    def _pursue(self, goal: dict[str, Any]) -> None:
+        """Pursues sub-goal k until the audit lets the agent go on (k advances), the decision budget is
+        spent, or no way is left (result.end "no way")."""
+        cfg, result = self.cfg, self._result
+        sub = _SubGoal(began_at=result.decisions)
+        self._history.append(began(self._k + 1, goal["text"]))
+        while result.decisions < self._budget:
+            self._cands = self._open(self._cands)
+            if not self._cands:
+                self._cands = self._dead_end(self._k, self._tau, self._history, result)
+                if not self._cands:
+                    result.end = "no way"
+                    return
+                continue
+            sub.steps += 1
+            reached = self._look_now(goal)
+            if not reached and sub.steps < cfg.max_subgoal_steps:
+                continue
+            if "backward" not in self.stages:
+                self._k += 1
+                return
+            verdict = self._audit(
+                self._plan, self._k, self._tau, self._reliable, result, may_look=not sub.looked
+            )
+            if verdict != "continue" and result.decisions - sub.began_at >= cfg.max_subgoal_decisions:
+                # searched long enough: the later sub-goals' landmarks get their chance
+                self._emit("escalation", skill=verdict, to="continue")
+                verdict = "continue"
+            if verdict == "stay" and sub.stays >= cfg.max_stays:
+                verdict = self._escalate("stay", result)
+            if verdict == "backtrack" and (verdict := self._backtrack(goal, sub)) is None:
+                continue
+            if verdict == "look_around" and (verdict := self._look_around_skill(sub)) is None:
+                continue
+            if verdict == "stay":
+                self._stay(sub)
+                continue
+            self._emit("skill", skill="continue", sub_goal=self._k)
+            self._reliable = len(self._tau) - 1
+            self._k += 1
+            return
+
+    def _look_now(self, goal: dict[str, Any]) -> bool:
+        """One look-now decision on the candidates in view, with what the agent learnt about them, and
+        its move; whether the sub-goal now seems reached (it stayed, or the model judged it complete or
+        its landmark near, and the way was not blocked)."""
+        cfg, result, plan, k = self.cfg, self._result, self._plan, self._k
+        cands = self._cands
+        learnt = {
+            **self._revisits(cands, self._tau, self._been),
+            **self._notes,
+            **self._tried_notes(cands),
+            **self._blocked_notes(cands),
+        }
+        for j, way in self._door_notes(cands).items():  # the way to a room goes with any other note
+            learnt[j] = f"{way}; {learnt[j]}" if j in learnt else way
+        shown = self._annotated(cands, learnt)
+        d = self.s.now(
+            sub_instruction=goal["text"],
+            landmarks=goal["landmarks"],
+            next_sub_instruction=plan[k + 1]["text"] if k + 1 < len(plan) else None,
+            history=self._history[-12:],
+            candidates=self._for_planner(shown),
+        )
+        result.calls.append(d["call"])
+        result.decisions += 1
+        stays_here = d["choice"] == HERE  # done where it stands: no move (protocol.HERE)
+        self._emit(
+            "decision",
+            sub_goal=k,
+            choice=d["choice"],
+            thought=d["thought"],
+            distance_m=d["distance_m"],
+            complete=d["complete"],
+            heading=None if stays_here else cands[d["choice"]]["heading"],
+            call=d["call"],
+        )
+        if stays_here:
+            self._history.append(f"{STAYED} {result.decisions}: {d['thought']}")
+            return True
+        ways_blocked = len(self._blocked)
+        self._cands = self._walk(cands[d["choice"]], k, self._tau, self._been, self._history, result)
+        self._notes = {}
+        # `now` mode stops when the model says complete; with a plan, a sub-goal is also ready when its
+        # landmark is estimated closer than the threshold (paper section 3.4). Neither holds for a way
+        # found blocked: the agent never got to the waypoint judged
+        near = "forward" in self.stages and d["distance_m"] < cfg.distance_threshold_m
+        return (d["complete"] or near) and len(self._blocked) == ways_blocked
+
+    def _backtrack(self, goal: dict[str, Any], sub: _SubGoal) -> str | None:
+        """The backtrack meta-skill: drive back through tau to the last reliable viewpoint x_r, face as
+        it stood there, forget the way taken from it and begin the sub-goal again. None once done; the
+        verdict it escalates to when no backtrack is left or there is nowhere to go back to."""
+        result, tau, reliable = self._result, self._tau, self._reliable
+        if result.backtracks >= self.cfg.max_backtracks or len(tau) - 1 <= reliable:
+            return self._escalate("backtrack", result)
+        result.backtracks += 1
+        sub.steps = 0
+        origin, first = tau[reliable], tau[reliable + 1]
+        wrong_yaw = math.atan2(first.y - origin.y, first.x - origin.x)
+        obs = self._retrace(way_back(tau[reliable:]))
+        obs = self._face(origin.heading)  # as it stood there: the sub-goal's turns hold again
+        del tau[reliable + 1 :]
+        self._cands = self._perceive(obs)
+        self._tried.append((origin.x, origin.y, wrong_yaw))
+        self._notes = {}
+        self._history.append(f"{WENT_BACK} {reliable} ended: the way taken from there was wrong")
+        self._history.append(began(self._k + 1, goal["text"], again=True))
+        self._emit("skill", skill="backtrack", to=reliable, pose=self._pose)
+        return None
+
+    def _look_around_skill(self, sub: _SubGoal) -> str | None:
+        """The look-around meta-skill: visit the best ways for a view beyond each and note what was seen
+        on their candidates. None once done; "continue" when none is left or this spot was looked from."""
+        cfg, result = self.cfg, self._result
+        if result.look_arounds >= cfg.max_look_arounds:
+            return "continue"
+        if self._looked_here():
+            # the views beyond every way from this spot are in the history already: a second look shows
+            # the same, and each round trip only adds path
+            self._emit("escalation", skill="look_around", to="continue", why="looked from here")
+            return "continue"
+        result.look_arounds += 1
+        self._looked_from.append((self._pose["x"], self._pose["y"]))
+        sightings, self._cands = self._look_around(self._cands)
+        self._history.append(
+            f"{LOOKED_AROUND} {result.decisions}: "
+            + ("; ".join(f"beyond {w}: {t}" for w, t in sightings.values()) or "nothing")
+        )
+        self._notes = {i: f"beyond it: {t}" for i, (_, t) in sightings.items()}
+        self._emit("skill", skill="look_around", seen={str(i): t for i, t in self._notes.items()})
+        sub.looked = True
+        sub.steps = max(0, cfg.max_subgoal_steps - cfg.look_around_steps)
+        return None
+
+    def _stay(self, sub: _SubGoal) -> None:
+        """The stay meta-skill: keep pursuing this sub-goal from here, with a fresh step allowance."""
+        sub.stays += 1
+        self._result.stays += 1
+        sub.steps = 0
+        self._emit("skill", skill="stay")
 
     def _walk(
         self,
