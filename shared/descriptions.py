@@ -16,6 +16,8 @@ import re
 from collections.abc import Sequence
 from typing import Protocol
 
+from tsnav.protocol import wrap
+
 DOORWAY_RE = re.compile(r"doorway into an? ([a-z ]+?) (\d+(?:\.\d+)?) m")
 
 
@@ -34,7 +36,7 @@ def article(word: str) -> str:
 
 def heading_word(heading: float) -> str:
     """A clockwise-positive relative heading (radians) in words."""
-    deg = math.degrees((heading + math.pi) % (2 * math.pi) - math.pi)
+    deg = math.degrees(wrap(heading))
     a = abs(deg)
     side = "right" if deg > 0 else "left"
     if a < 15:
