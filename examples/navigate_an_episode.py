@@ -1,15 +1,15 @@
 """Run the three-step navigator on one benchmark episode over a tsnav system of real processes.
 
-`tsnav.local` starts a router and the four services on a free port (what `tsnav nav` does when no
+`tsnav.ops.local` starts a router and the four services on a free port (what `tsnav nav` does when no
 system is running); the navigator talks to them over Zenoh only, and the evaluator scores the
 executed path afterwards.
 """
 
-from tsnav import local
 from tsnav.dataset.episodes import find_episode
+from tsnav.evaluation.episode import run_episode
 from tsnav.navigator.client import SystemClient
 from tsnav.navigator.config import NavConfig
-from tsnav.navigator.episode import run_episode
+from tsnav.ops import local
 
 episode = find_episode("val_unseen:3")
 print(episode.instruction)

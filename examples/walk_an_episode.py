@@ -1,9 +1,9 @@
 """Walk the first val_unseen episode a little, by hand, and score it with the VLN-CE metrics."""
 
-from tsnav import metrics
 from tsnav.dataset.episodes import find_episode
-from tsnav.services.sim.generator import generate_house
+from tsnav.evaluation import metrics
 from tsnav.services.sim.world import Action, World
+from tsnav.world.generator import generate_house
 
 episode = find_episode("val_unseen:0")
 print(episode.instruction)

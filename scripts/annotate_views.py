@@ -30,11 +30,11 @@ import numpy as np
 import typer
 
 from tsnav.dataset.episodes import Episode, load_split
-from tsnav.errors import UserError
-from tsnav.services.sim.house import House
+from tsnav.kernel.errors import UserError
 from tsnav.services.sim.scenes import load_scene
-from tsnav.services.sim.topdown import MapCanvas, draw_house, panorama_strip
 from tsnav.services.sim.world import World
+from tsnav.world.house import House
+from tsnav.world.topdown import MapCanvas, draw_house, panorama_strip
 
 # left to right as panorama_strip lays the views out: degrees clockwise from straight ahead
 STRIP_HEADINGS = (-150, -120, -90, -60, -30, 0, 30, 60, 90, 120, 150, 180)

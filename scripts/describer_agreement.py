@@ -88,9 +88,9 @@ def view_centres(views: int = 12) -> list[float]:
 def described_pairs(
     houses: Sequence[int], per_house: int, weights: str | None = None, seed: int = 7
 ) -> list[tuple[Described, Described]]:
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.navgraph import build_navgraph
     from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
 
     seg = S.Segmenter(weights)
     pairs = []

@@ -21,9 +21,9 @@ import typer
 
 from tsnav.dataset.episodes import HUMAN_SPLITS, dataset_id, load_split
 from tsnav.dataset.human import source_ids
-from tsnav.errors import UserError
-from tsnav.navigator.evaluate import summarise
-from tsnav.navigator.report import Run, markdown, read_run
+from tsnav.evaluation.evaluate import summarise
+from tsnav.evaluation.report import Run, markdown, read_run
+from tsnav.kernel.errors import UserError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True)
 KIND = {"human_dev": "human-written", "reworded_dev": "reworded by hand"}

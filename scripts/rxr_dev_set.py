@@ -21,7 +21,7 @@ import typer
 
 from tsnav.dataset.build import SPLIT_SPECS, house_episodes
 from tsnav.dataset.episodes import data_root, encode_split, load_split
-from tsnav.services.sim.generator import GENERATOR_VERSION
+from tsnav.world.generator import GENERATOR_VERSION
 
 EXTRA_HOUSES = tuple(range(1020, 1040))  # the train houses rxr_val_seen does not use
 EXTRA_CODE = 6  # a random stream of its own (the shipped splits use 1–5)

@@ -1,5 +1,5 @@
 """Fixtures shared across the suite: a small hand-made house, tsnav systems of real processes
-(tsnav.local starts them), and a real OpenAI-compatible server (llama.cpp serving Gemma 3 270M)."""
+(tsnav.ops.local starts them), and a real OpenAI-compatible server (llama.cpp serving Gemma 3 270M)."""
 
 from __future__ import annotations
 
@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from tsnav import local
-from tsnav.services.sim.house import Rect
+from tsnav.ops import local
 from tsnav.services.sim.scenes import hand_built_house
 from tsnav.services.sim.world import World
+from tsnav.world.house import Rect
 
 
 @pytest.fixture(scope="session")

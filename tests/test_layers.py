@@ -12,58 +12,38 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = {"shared": "tsnav", "services": "tsnav.services"}  # pyproject.toml's package-dir
+SOURCES = {"shared/tsnav": "tsnav", "services": "tsnav.services"}  # pyproject.toml's package-dir
 
-KERNEL = {
-    "tsnav",
-    "tsnav.protocol",
-    "tsnav.bus",
-    "tsnav.serve",
-    "tsnav.router",
-    "tsnav.config",
-    "tsnav.errors",
-    "tsnav.descriptions",  # the grammars of the wire's two texts (docs/PROTOCOL.md): a candidate's
-    "tsnav.history",  # description and the history lines, written and read in different layers
-}
-OPS = {"tsnav.launcher", "tsnav.local", "tsnav.run_system", "tsnav.inprocess", "tsnav.tap", "tsnav.secure"}
-OPS |= {"tsnav.fabric_bench", "tsnav.llm_bench"}
-NAVIGATOR = {"tsnav.metrics"}  # the VLN-CE metrics the evaluation reports
-
+# a module's layer is its home: the package right under tsnav (each service is a layer of its own)
+LAYERS = ("kernel", "world", "llm", "navigator", "dataset", "evaluation", "ops", "bench", "cli")
+BELOW_OPS = {"kernel", "world", "llm", "service", "dataset", "navigator", "evaluation"}
 # what each layer may import besides itself; the CLI may import everything
 ALLOWED = {
     "kernel": set(),
+    "world": {"kernel"},
     "llm": {"kernel"},
-    "service": {"kernel", "llm"},  # and its own service's modules: never another service's
-    "navigator": {"kernel", "dataset"},  # episodes come as the dataset's Episode
-    "dataset": {"kernel", "service:sim"},  # episodes are drawn on the sim's houses, with its geodesics
-    "ops": {"kernel", "llm", "service", "dataset", "navigator"},  # they start and compose the rest
+    "service": {"kernel", "llm", "world"},  # and its own service's modules: never another service's
+    "navigator": {"kernel"},
+    "dataset": {"kernel", "world", "service:sim"},  # episodes are drawn with the sim's geodesics
+    "evaluation": {"kernel", "navigator", "dataset"},  # episodes come as the dataset's Episode
+    "ops": BELOW_OPS,  # they start and compose the rest
+    "bench": BELOW_OPS | {"ops"},
 }
 
 DEBT = {
     # perception's training and evaluation code renders houses and reads the splits: it belongs in a
     # training package of its own, outside the service
     ("tsnav.services.perception.segmenter", "tsnav.dataset.build"),
-    ("tsnav.services.perception.segmenter", "tsnav.services.sim.generator"),
     ("tsnav.services.perception.segmenter", "tsnav.services.sim.navgraph"),
     ("tsnav.services.perception.segmenter", "tsnav.services.sim.world"),
     ("tsnav.services.perception.tagger", "tsnav.dataset.build"),
-    ("tsnav.services.perception.tagger", "tsnav.services.sim.generator"),
     ("tsnav.services.perception.tagger", "tsnav.services.sim.navgraph"),
     ("tsnav.services.perception.tagger", "tsnav.services.sim.world"),
     ("tsnav.services.perception.waypoints.evaluate", "tsnav.dataset.build"),
     ("tsnav.services.perception.waypoints.train", "tsnav.dataset.build"),
     ("tsnav.services.perception.waypoints.train", "tsnav.dataset.episodes"),
-    ("tsnav.services.perception.waypoints.train", "tsnav.services.sim.generator"),
-    ("tsnav.services.perception.waypoints.data", "tsnav.services.sim.generator"),
     ("tsnav.services.perception.waypoints.data", "tsnav.services.sim.navgraph"),
     ("tsnav.services.perception.waypoints.data", "tsnav.services.sim.world"),
-    # the describers' label space is the sim's catalogue (categories, room types): a shared vocabulary
-    # module would hold it; the candidate views' drawing reuses the sim's top-down helpers
-    ("tsnav.services.perception.segmenter", "tsnav.services.sim.catalogue"),
-    ("tsnav.services.perception.segmenter", "tsnav.services.sim.house"),
-    ("tsnav.services.perception.tagger", "tsnav.services.sim.catalogue"),
-    ("tsnav.services.perception.tagger", "tsnav.services.sim.house"),
-    ("tsnav.services.perception.views", "tsnav.services.sim.topdown"),
 }
 
 
@@ -80,20 +60,16 @@ def modules() -> dict[str, Path]:
 
 
 def layer(module: str) -> str:
-    """The layer a module belongs to: kernel, llm, service:<name>, navigator, dataset, ops or cli."""
-    if module in KERNEL:
-        return "kernel"
-    if module in OPS:
-        return "ops"
-    if module in NAVIGATOR:
-        return "navigator"
+    """The layer a module belongs to: its home under tsnav, or service:<name> for a service's modules."""
     parts = module.split(".")
-    if parts[1] == "services" and len(parts) > 2:
-        return f"service:{parts[2]}"
-    if parts[1] in ("llm", "navigator", "dataset", "cli"):
-        return parts[1]
+    if module in ("tsnav", "tsnav.services"):  # the packages' roots hold only a version and a docstring
+        return "kernel"
     if parts[1] == "__main__":
         return "cli"
+    if parts[1] == "services" and len(parts) > 2:
+        return f"service:{parts[2]}"
+    if parts[1] in LAYERS:
+        return parts[1]
     raise AssertionError(f"{module} belongs to no layer: add it to one in tests/test_layers.py")
 
 
@@ -105,7 +81,7 @@ def allowed(importer: str, imported: str) -> bool:
 
 def imports(path: Path, module: str, known: dict[str, Path]) -> set[str]:
     """The tsnav modules `path` imports, at module level or inside functions, each resolved to the
-    longest known module name (`from tsnav.bus import request` -> tsnav.bus)."""
+    longest known module name (`from tsnav.kernel.bus import request` -> tsnav.kernel.bus)."""
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     names: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
@@ -141,12 +117,12 @@ def test_every_import_between_layers_follows_the_rules_or_is_listed_debt():
 
 def test_the_kernel_imports_no_layer_above_it():
     known = modules()
-    for module in KERNEL:
+    for module in (m for m in known if layer(m) == "kernel"):
         assert {t for t in imports(known[module], module, known) if layer(t) != "kernel"} == set(), module
 
 
 def test_a_module_outside_every_layer_is_named():
-    assert layer("tsnav.services.sim.world") == "service:sim" and layer("tsnav.tap") == "ops"
+    assert layer("tsnav.services.sim.world") == "service:sim" and layer("tsnav.ops.tap") == "ops"
     try:
         layer("tsnav.newthing")
     except AssertionError as exc:

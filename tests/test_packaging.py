@@ -10,7 +10,7 @@ def test_every_package_folder_is_listed():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     listed = set(config["packages"])
     found = set()
-    for folder, name in (("shared", "tsnav"), ("services", "tsnav.services")):
+    for folder, name in (("shared/tsnav", "tsnav"), ("services", "tsnav.services")):
         for init in (ROOT / folder).rglob("__init__.py"):
             rel = init.parent.relative_to(ROOT / folder)
             found.add(".".join([name, *rel.parts]))

@@ -2,6 +2,6 @@
 
 import sys
 
-from tsnav.serve import main
+from tsnav.kernel.serve import main
 
 sys.exit(main("llm"))

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from importlib.util import find_spec
 from pathlib import Path
 
-from tsnav.errors import UserError
+from tsnav.kernel.errors import UserError
 from tsnav.llm.config import LLMServerConfig
 
 INSTALL = "pip install -e '.[llm]'"

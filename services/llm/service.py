@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 
 import zenoh
 
-from tsnav.bus import Service
-from tsnav.config import TsnavConfig
+from tsnav.kernel.bus import Service
+from tsnav.kernel.config import TsnavConfig
 from tsnav.services.llm import core
 
 if TYPE_CHECKING:

@@ -2,37 +2,34 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
 
-
-def _help(text: str, default: Any) -> Any:
-    return field(default=default, metadata={"help": text})
+from tsnav.kernel.fields import setting
 
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    predictor: str = _help(
+    predictor: str = setting(
         "waypoint predictor: learned (CWP-style, shipped weights) or geometric (no weights)", "learned"
     )
-    describer: str = _help(
+    describer: str = setting(
         "candidate descriptions: segmenter (a per-pixel model over the panorama's RGB-D only), semantic "
         "(the sim's segmentation + depth: privileged, named so in every result), tagger (a model over "
         "the view), mllm (view captions from the [llm] endpoint), none",
         "segmenter",
     )
-    segmenter_mirror: bool = _help(
+    segmenter_mirror: bool = setting(
         "the segmenter also reads each view mirrored and averages the two (held-out mIoU 0.580 -> 0.591, "
         "twice its model time: about 110 ms more per panorama on one core here); false for speed",
         True,
     )
-    view_size: int = _help("width and height of each candidate's view, pixels", 224)
-    view_jpeg: bool = _help("send candidate views as JPEG instead of raw RGB", False)
-    threads: int = _help("CPU threads a learned predictor may use", 2)
-    caption_max_tokens: int = _help(
+    view_size: int = setting("width and height of each candidate's view, pixels", 224)
+    view_jpeg: bool = setting("send candidate views as JPEG instead of raw RGB", False)
+    threads: int = setting("CPU threads a learned predictor may use", 2)
+    caption_max_tokens: int = setting(
         "answer length limit of one candidate's caption in the mllm describer's one call per step", 96
     )
-    concurrency: int = _help(
+    concurrency: int = setting(
         "requests served at once; 0: llm.concurrency with the mllm describer, else 1 (CPU-bound)", 0
     )
-    inbox: int = _help("requests waiting beyond those being served; more are answered busy at once", 64)
+    inbox: int = setting("requests waiting beyond those being served; more are answered busy at once", 64)

@@ -23,12 +23,12 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from tsnav import protocol
-from tsnav.descriptions import heading_word
+from tsnav.kernel import protocol
+from tsnav.kernel.descriptions import heading_word
+from tsnav.kernel.protocol import MALFORMED, ProtocolError, wrap
 from tsnav.llm.calls import call_stage
 from tsnav.llm.config import LLMConfig
 from tsnav.llm.stages import make_backend, stages_info
-from tsnav.protocol import MALFORMED, ProtocolError, wrap
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tsnav.descriptions import description
+from tsnav.kernel.descriptions import description
 
 WINDOW = math.radians(25)
 MIN_PIXELS = 12

@@ -6,7 +6,7 @@ the same panorama every candidate's view is re-projected from. A U-Net-like CNN 
 of each view with
 
 - what it shows: nothing (a door frame, the void), a room surface (floor, wall, ceiling), or one of
-  the catalogue's categories (services/sim/catalogue.py, shared by every split);
+  the catalogue's categories (shared/tsnav/world/catalogue.py, shared by every split);
 - the type of the room that surface or object belongs to (ROOM_TYPES);
 - whether that room is the one the agent stands in, or another seen through a doorway;
 - for objects, the colour word of the object (from its pixels: the model sees only the image).
@@ -49,7 +49,7 @@ from scipy import ndimage
 from torch import nn
 from torch.nn import functional as F
 
-from tsnav.descriptions import description
+from tsnav.kernel.descriptions import description
 from tsnav.services.perception.checkpoints import cache_dir, read_checkpoint, restore, save_half
 from tsnav.services.perception.describe import (
     DOORWAY_SHARE,
@@ -59,8 +59,8 @@ from tsnav.services.perception.describe import (
     _pixel_geometry,
 )
 from tsnav.services.perception.tagger import downsample, round_to_float16
-from tsnav.services.sim.catalogue import CATALOGUE, COLOURS
-from tsnav.services.sim.house import ROOM_TYPES
+from tsnav.world.catalogue import CATALOGUE, COLOURS
+from tsnav.world.house import ROOM_TYPES
 
 WEIGHTS_FILE = "segmenter.pt"
 CARD_FILE = "card.json"
@@ -207,9 +207,9 @@ def render_dataset(
     if cache and path.exists():
         with np.load(path) as z:
             return {k: z[k] for k in z.files}
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.navgraph import build_navgraph
     from tsnav.services.sim.world import PoseError, World
+    from tsnav.world.generator import generate_house
 
     xs, ys, house_of = [], [], []
     for k, h in enumerate(houses):

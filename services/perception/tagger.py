@@ -36,10 +36,10 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from tsnav.descriptions import article, heading_word
+from tsnav.kernel.descriptions import article, heading_word
 from tsnav.services.perception.checkpoints import cache_dir, read_checkpoint, restore, save_half
-from tsnav.services.sim.catalogue import CATALOGUE
-from tsnav.services.sim.house import ROOM_TYPES
+from tsnav.world.catalogue import CATALOGUE
+from tsnav.world.house import ROOM_TYPES
 
 WEIGHTS_FILE = "tagger.pt"
 CARD_FILE = "card.json"
@@ -110,9 +110,9 @@ def render_views(
     if cache and path.exists():
         with np.load(path) as z:
             return {k: z[k] for k in z.files}
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.navgraph import build_navgraph
     from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
 
     rgb, frac, room, house_of = [], [], [], []
     for k, h in enumerate(houses):

@@ -45,7 +45,7 @@ def candidate_view(
 
 def draw_candidates(rgb: np.ndarray, candidates: list[dict], hfov: float = 90.0) -> np.ndarray:
     """The panorama strip (view 0 in the middle) with each candidate's heading marked and labelled."""
-    from tsnav.services.sim.topdown import panorama_strip
+    from tsnav.world.topdown import panorama_strip
 
     views, h, w = rgb.shape[:3]
     strip = panorama_strip(rgb).copy()

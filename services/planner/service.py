@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import zenoh
 
-from tsnav import protocol
-from tsnav.bus import QueuedService
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import QueuedService
 from tsnav.services.planner.core import Planner
 
 

@@ -1,6 +1,5 @@
-"""The MuJoCo simulator service: houses, the agent, its sensors and actions, geodesics."""
+"""The MuJoCo simulator service: the agent in a compiled house, its sensors and actions, geodesics.
 
-import os
-
-# Offscreen rendering needs the GL platform chosen before mujoco is first imported; EGL works headless.
-os.environ.setdefault("MUJOCO_GL", "egl")
+The house itself comes from tsnav.world; the GL platform is chosen where a context is opened
+(render.py, MUJOCO_GL, EGL by default), not when this package is imported.
+"""

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tsnav.services.sim.catalogue import Part
+from tsnav.world.catalogue import Part
 
 SEGMENTS = 16  # around a cylinder; enough for a round look at 224 px
 

@@ -15,10 +15,10 @@ from xml.sax.saxutils import quoteattr
 import mujoco
 import numpy as np
 
-from tsnav.services.sim.catalogue import CATALOGUE, Part, build_parts
 from tsnav.services.sim.config import SimConfig
-from tsnav.services.sim.house import EXTERIOR, House, PlacedObject, Wall
 from tsnav.services.sim.meshes import Mesh, axis_rotation, mesh_asset, part_triangles, placed
+from tsnav.world.catalogue import CATALOGUE, Part, build_parts
+from tsnav.world.house import EXTERIOR, House, PlacedObject, Wall
 
 GROUP_STRUCTURE, GROUP_FURNITURE, GROUP_SEGMENTATION, GROUP_COLLISION, GROUP_AGENT = 0, 1, 2, 3, 4
 RGB_GROUPS = (GROUP_STRUCTURE, GROUP_FURNITURE)

@@ -15,8 +15,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from tsnav.services.sim.house import House
 from tsnav.services.sim.navmesh import NavGrid
+from tsnav.world.house import House
 
 
 @dataclass

@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from tsnav.errors import UserError
-from tsnav.services.sim.catalogue import CATALOGUE
-from tsnav.services.sim.floorplan import extract_walls
-from tsnav.services.sim.generator import MAX_SEED, generate_house
-from tsnav.services.sim.house import ROOM_TYPES, Door, House, Rect, Room
+from tsnav.kernel.errors import UserError
 from tsnav.services.sim.mjcf import FLOOR_MATERIALS
 from tsnav.services.sim.world import World
+from tsnav.world.catalogue import CATALOGUE
+from tsnav.world.floorplan import extract_walls
+from tsnav.world.generator import MAX_SEED, generate_house
+from tsnav.world.house import ROOM_TYPES, Door, House, Rect, Room
 
 SCENE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")  # no dots or slashes: never a path
 MAX_HOUSE_SIDE_M = 100.0  # generated houses are under 20 m a side; the grid grows with the square

@@ -15,12 +15,12 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from tsnav.errors import UserError
+from tsnav.kernel.errors import UserError
 from tsnav.services.sim.config import SimConfig
-from tsnav.services.sim.house import EXTERIOR, House
 from tsnav.services.sim.mjcf import house_to_mjcf
 from tsnav.services.sim.navmesh import GridSpec, NavGrid
 from tsnav.services.sim.render import PanoramaRenderer
+from tsnav.world.house import EXTERIOR, House
 
 PENETRATION_TOLERANCE = 1e-4  # metres; contacts shallower than this count as touching, not colliding
 SUBSTEP = 0.05  # a forward step is checked in pieces this long, so it slides instead of tunnelling

@@ -1,7 +1,7 @@
 """deploy/README.md's multi-host recipe on one machine, and the deploy files themselves.
 
 Every role is its own process and they meet only through the router's endpoint: the router alone
-(`python -m tsnav.router`), the sim joined with `tsnav serve sim --connect EP` (no listen endpoints, so
+(`python -m tsnav.kernel.router`), the sim joined with `tsnav serve sim --connect EP` (no listen endpoints, so
 nothing can reach it except through the router), a client doing reset/act/observe, and `tsnav status`
 from a fourth process. The planner and judge run the same way as `python -m tsnav.services.<name>`, each
 with its own configuration file, as they would on hosts of their own.
@@ -22,16 +22,16 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from tsnav.config import load
+from tsnav.kernel.config import load
 from tsnav.llm.schemas import parse_backward, parse_forward, parse_now
-from tsnav.local import free_port
+from tsnav.ops.local import free_port
 
 PY = sys.executable
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
 CLIENT = r"""
 import json, sys
-from tsnav import bus, config, protocol
+from tsnav.kernel import bus, config, protocol
 from tsnav.dataset.episodes import find_episode
 
 ns, endpoint = sys.argv[1], sys.argv[2]
@@ -52,7 +52,7 @@ with bus.open_session(cfg.bus, listen=[]) as s:
 
 REASONER_CLIENT = r"""
 import json, sys
-from tsnav import bus, config, protocol
+from tsnav.kernel import bus, config, protocol
 
 ns, endpoint = sys.argv[1], sys.argv[2]
 cfg = config.load(None, [f"bus.namespace={ns}", f'bus.connect=["{endpoint}"]', "bus.mode=client"], env={})
@@ -148,8 +148,8 @@ def spawn(args: list[str], env: dict, procs: list) -> subprocess.Popen:
 
 
 def start_router(ep: str, env: dict, procs: list) -> subprocess.Popen:
-    """Host A: `python -m tsnav.router` on its own, waited for until it listens."""
-    router = spawn([PY, "-m", "tsnav.router", "--listen", ep], env, procs)
+    """Host A: `python -m tsnav.kernel.router` on its own, waited for until it listens."""
+    router = spawn([PY, "-m", "tsnav.kernel.router", "--listen", ep], env, procs)
     Lines(router).wait_for("router listening on")
     return router
 
@@ -378,7 +378,7 @@ def test_the_acl_denies_by_default_and_names_every_role():
 
 
 def test_the_secure_router_in_deploy_is_the_one_tsnav_writes():
-    from tsnav.secure import router_config
+    from tsnav.ops.secure import router_config
 
     conf = zenoh.Config.from_file(str(DEPLOY / "secure" / "router-secure.json5"))
     ours = router_config(

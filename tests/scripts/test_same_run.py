@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from tsnav.dataset.episodes import load_split
-from tsnav.inprocess import InProcessServices
+from tsnav.evaluation.evaluate import RunFolder, evaluate
 from tsnav.navigator.config import NavConfig
-from tsnav.navigator.evaluate import RunFolder, evaluate
+from tsnav.ops.inprocess import InProcessServices
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "same_run.py"
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tsnav.protocol import wrap
+from tsnav.kernel.protocol import wrap
 
 ANGLE_BINS = 120
 DISTANCE_BINS = 12

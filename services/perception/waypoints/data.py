@@ -20,9 +20,9 @@ from tsnav.services.perception.waypoints.base import (
     relative,
     to_world,
 )
-from tsnav.services.sim.generator import generate_house
 from tsnav.services.sim.navgraph import NavGraph, build_navgraph
 from tsnav.services.sim.world import World
+from tsnav.world.generator import generate_house
 
 
 @dataclass

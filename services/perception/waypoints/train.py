@@ -202,7 +202,7 @@ def build_dataset(
 def dataset_key(houses: Sequence[int], per_house: int, seed: int, input_size: int, use_rgb: bool) -> str:
     """The cache file stem of a dataset: dataset and generator versions and every parameter that shapes it."""
     from tsnav.dataset.episodes import DATASET_NAME, DATASET_VERSION
-    from tsnav.services.sim.generator import GENERATOR_VERSION
+    from tsnav.world.generator import GENERATOR_VERSION
 
     h = tuple(houses)
     rgb = "_rgb" if use_rgb else ""
@@ -470,7 +470,7 @@ def train_waypoints(
     best = info["best"]
 
     from tsnav.dataset.episodes import DATASET_NAME, DATASET_VERSION, dataset_id
-    from tsnav.services.sim.generator import GENERATOR_VERSION
+    from tsnav.world.generator import GENERATOR_VERSION
 
     try:
         train_id = dataset_id("train")

@@ -43,7 +43,7 @@ import math
 import re
 from collections.abc import Sequence
 
-from tsnav.descriptions import DOORWAY_RE
+from tsnav.kernel.descriptions import DOORWAY_RE
 from tsnav.llm.schemas import BackwardAnswer
 from tsnav.llm.stages import BackwardRequest, ReplayStep
 from tsnav.services.planner.backends.rules_forward import landmarks as text_landmarks

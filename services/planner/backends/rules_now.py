@@ -33,14 +33,14 @@ described objects, room and the room they lead into, and the textual history. Ea
     room "seen before", as good as one in view and no "straight back" when it is within a step,
     REMEMBERED_NEAR_M, by the way walked; an abandonment and a visit cost once for each time the note counts), and the
     history: a turn one step of this sub-instruction has made is not asked again
-    (``tsnav.history.turns_since_began``), and a landmark the last step walked up to is where the agent
-    stands even when no candidate's view shows it any more (``tsnav.history.last_step``,
+    (``tsnav.kernel.history.turns_since_began``), and a landmark the last step walked up to is where the agent
+    stands even when no candidate's view shows it any more (``tsnav.kernel.history.last_step``,
     ``after_walking``: "turn left at the painting" is due). Once a step of the sub-instruction walked
     up to its landmark, a turn at it is due at full weight and never straight back, and a step from
-    there that made it ends the sub-goal (``tsnav.history.steps_since_began``). "The lamp on your
+    there that made it ends the sub-goal (``tsnav.kernel.history.steps_since_began``). "The lamp on your
     left" names a side, not a turn (``Direction.side``).
 (f) counts and places — "the second door on the left", "the last bedroom" take the n-th doorway on that
-    side, counting those the history says were walked by (``tsnav.history.doorways_passed``) and those
+    side, counting those the history says were walked by (``tsnav.kernel.history.doorways_passed``) and those
     in view, nearest first (``ordinal_doorway``, ``ordinal_target``); "the other bedroom" is not the one
     the agent stands in until a doorway into one was walked through (``names_another``); "between the
     bed and the wardrobe" is the point halfway between their nearest sightings (``midpoint``).
@@ -84,8 +84,8 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-from tsnav.descriptions import DOORWAY_RE
-from tsnav.history import (
+from tsnav.kernel.descriptions import DOORWAY_RE
+from tsnav.kernel.history import (
     BEGAN,
     REMEMBERED_RE,
     STAYED,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tsnav import protocol
+from tsnav.kernel import protocol
 from tsnav.llm.schemas import SchemaError
 from tsnav.llm.stages import Backend
 from tsnav.services.judge import core

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from tsnav import launcher, local
-from tsnav.config import load
-from tsnav.errors import UserError
+from tsnav.kernel.config import load
+from tsnav.kernel.errors import UserError
 from tsnav.llm.config import LLMServerConfig
+from tsnav.ops import launcher, local
 from tsnav.services.llm import core
 from tsnav.services.llm.proxy import Balancer
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tsnav.services.sim.config import SimConfig
-from tsnav.services.sim.service import SimWorker
+from tsnav.services.sim.core import SimWorker
 
 
 @pytest.fixture(scope="session")

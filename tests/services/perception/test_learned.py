@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tsnav.protocol import wrap
+from tsnav.kernel.protocol import wrap
 from tsnav.services.perception.waypoints import data
 from tsnav.services.perception.waypoints import train as T
 from tsnav.services.perception.waypoints.base import (

@@ -13,10 +13,10 @@ import dataclasses
 
 import pytest
 
-from tsnav import protocol
-from tsnav.bus import request
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import request
 from tsnav.llm.config import LLMConfig
-from tsnav.local import free_port
+from tsnav.ops.local import free_port
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.core import Perception
 

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from tsnav import protocol
-from tsnav.descriptions import heading_word
-from tsnav.protocol import wrap
+from tsnav.kernel import protocol
+from tsnav.kernel.descriptions import heading_word
+from tsnav.kernel.protocol import wrap
 from tsnav.services.perception.core import OTHER_WAY, OTHER_WAY_MIN_M, Perception, read_panorama
 from tsnav.services.perception.describe import describe
 from tsnav.services.perception.views import candidate_view

@@ -15,8 +15,8 @@ from tsnav.llm.wire import candidate_from
 from tsnav.services.perception import segmenter as S
 from tsnav.services.perception.core import Perception
 from tsnav.services.planner.backends.rules_now import described_bearings, described_names
-from tsnav.services.sim.catalogue import CATALOGUE
-from tsnav.services.sim.house import ROOM_TYPES
+from tsnav.world.catalogue import CATALOGUE
+from tsnav.world.house import ROOM_TYPES
 
 TINY = {"input_size": 16, "channels": (4, 4, 4, 4, 4), "decoder": (4, 4, 4)}
 
@@ -315,8 +315,8 @@ def test_the_text_is_what_the_reasoner_parses(shipped, observation):
 
 def _facing(house_seed: int, categories: tuple[str, ...], metres: float = 2.0):
     """A navigable pose `metres` in front of an object of one of `categories`, facing it."""
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
 
     house = generate_house(house_seed)
     world = World(house)

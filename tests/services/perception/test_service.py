@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import zenoh
 
-from tsnav import protocol
-from tsnav.bus import RemoteError, request
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import RemoteError, request
 
 
 @pytest.fixture(scope="module")

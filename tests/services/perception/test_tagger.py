@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from tsnav.services.perception import tagger as T
-from tsnav.services.sim.catalogue import CATALOGUE
-from tsnav.services.sim.house import ROOM_TYPES
+from tsnav.world.catalogue import CATALOGUE
+from tsnav.world.house import ROOM_TYPES
 
 TINY = (4, 4, 4)
 
@@ -85,8 +85,8 @@ def shipped():
 
 @pytest.fixture(scope="module")
 def house_2000_panorama():
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
 
     world = World(generate_house(2000))
     grid = world.grid

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tsnav import protocol
+from tsnav.kernel import protocol
 from tsnav.llm.config import LLMConfig
 from tsnav.llm.schemas import NowAnswer, SchemaError
 from tsnav.llm.stages import Backend, make_backend

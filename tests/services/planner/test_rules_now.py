@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from tsnav.history import BEGAN
+from tsnav.kernel.history import BEGAN
+from tsnav.kernel.protocol import HERE
 from tsnav.llm.schemas import SchemaError, parse_now
 from tsnav.llm.stages import Candidate, NowRequest, SeenObject
-from tsnav.protocol import HERE
 from tsnav.services.planner.backends.rules_now import (
     _DEFERRED_RE,
     TURN_SEARCH_STEPS,

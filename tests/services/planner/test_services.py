@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from tsnav import protocol
-from tsnav.bus import RemoteError, request
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import RemoteError, request
 
 
 @pytest.fixture(scope="module")

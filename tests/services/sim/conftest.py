@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from tsnav.services.sim.generator import generate_house
 from tsnav.services.sim.world import World
+from tsnav.world.generator import generate_house
 
 
 @pytest.fixture(scope="session")

@@ -5,9 +5,9 @@ def test_a_world_drawn_with_nothing_has_the_same_navigable_grid():
     """What `tsnav dataset build` uses: the collision boxes alone give the very grid the sim navigates."""
     import numpy as np
 
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.mjcf import house_to_mjcf
     from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
 
     house = generate_house(1003)
     bare = house_to_mjcf(house, drawn=False)

@@ -107,8 +107,8 @@ def test_navgraph_covers_the_floor_and_every_doorway(world, graph):
 def test_navgraph_leaves_out_floor_walled_off_from_the_rest():
     """Generated house 5153 has a pocket of floor no door reaches; a node put there can join nothing,
     so the graph leaves it out instead of failing (its building raised before)."""
-    from tsnav.services.sim.generator import generate_house
     from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
 
     world = World(generate_house(5153))
     try:

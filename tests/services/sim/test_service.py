@@ -12,13 +12,13 @@ import time
 import numpy as np
 import pytest
 
-from tsnav import protocol
-from tsnav.bus import NoReply, RemoteError, request
 from tsnav.dataset.episodes import find_episode
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import NoReply, RemoteError, request
 from tsnav.services.sim.config import SimConfig
-from tsnav.services.sim.generator import generate_house
-from tsnav.services.sim.service import SimWorker
+from tsnav.services.sim.core import SimWorker
 from tsnav.services.sim.world import World
+from tsnav.world.generator import generate_house
 
 
 def episode_map(ref: str) -> dict:

@@ -1,0 +1,184 @@
+"""`tsnav bench fabric`: what the Zenoh fabric costs, against same-run baselines.
+
+1. A full panorama observation through the sim service from another process, against rendering the
+   same panorama in this process.
+2. The observation's exact payload served by a plain zenoh-python queryable and fetched with a plain
+   get (no tsnav encoding, decoding or service code), against the same bytes through tsnav's protocol
+   (request envelope, msgpack, the reply decoded to arrays).
+3. The sim's step time (an act round trip) with and without a `tsnav tap --hz` on the pose topic.
+Everything runs as separate processes meeting at a router on free local ports, torn down at the end.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from tsnav.dataset.episodes import find_episode
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import open_session, request
+from tsnav.kernel.config import load
+from tsnav.ops import local
+
+
+def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
+    """A stand-in server (run in its own process): replies to every query with a recorded observation,
+    either as the raw bytes with plain zenoh-python ("raw") or through tsnav's handler ("tsnav")."""
+    from tsnav.kernel.bus import handle_query
+
+    cfg = load(flags={"bus.connect": (endpoint,), "bus.namespace": ns}, env={})
+    payload = Path(path).read_bytes()
+    cached = {k: v for k, v in protocol.decode(payload).items() if k not in ("v", "id", "ok")}
+    session = open_session(cfg.bus)
+
+    def raw(query) -> None:
+        query.reply(query.key_expr, payload)
+
+    def ours(query) -> None:
+        handle_query(query, lambda _msg: cached)
+
+    queryable = session.declare_queryable(f"bench/{ns}/{mode}", raw if mode == "raw" else ours)
+    print("ready", flush=True)
+    sys.stdin.read()  # until the benchmark closes our stdin
+    queryable.undeclare()
+    session.close()
+
+
+def _median_ms(fn: Callable[[], object], rounds: int) -> float:
+    fn()
+    samples = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        fn()
+        samples.append((time.perf_counter() - t) * 1000)
+    return statistics.median(samples)
+
+
+def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=lambda _: None) -> dict:
+    """The three measurements of the module docstring on a local system with one sim worker, as a dict."""
+    from tsnav.services.sim.world import World
+    from tsnav.world.generator import generate_house
+
+    e = find_episode(episode)
+    ep_map = {
+        "episode_id": e.episode_id,
+        "scene": e.scene,
+        "start_position": list(e.start_position),
+        "start_heading": e.start_heading,
+    }
+    world = World(generate_house(e.scene))
+    world.reset(*e.start_position, e.start_heading)
+    out: dict = {"episode": episode, "rounds": rounds}
+    with local.running([("sim", [])], "bench") as system:
+        session, ns, endpoint, env = system.session, system.namespace, system.endpoint, system.env
+        progress("panorama round trip")
+        request(session, protocol.sim_key(ns, 0, "reset"), 60, episode=ep_map)
+        observe = protocol.sim_key(ns, 0, "observe")
+        samples: dict[str, list[float]] = {"remote": [], "local": []}
+        request(session, observe, 30)
+        world.panorama()
+        for _ in range(rounds):  # interleaved, so both see the same machine load
+            t = time.perf_counter()
+            request(session, observe, 30)
+            samples["remote"].append((time.perf_counter() - t) * 1000)
+            t = time.perf_counter()
+            world.panorama()
+            samples["local"].append((time.perf_counter() - t) * 1000)
+        remote, in_process = statistics.median(samples["remote"]), statistics.median(samples["local"])
+        out["panorama"] = {
+            "ms_through_sim_service": round(remote, 2),
+            "ms_rendered_in_process": round(in_process, 2),
+            "transport_overhead": round(remote / in_process - 1, 3),
+        }
+
+        progress("protocol vs raw zenoh")
+        reply_msg = request(session, observe, 30)
+        payload = protocol.reply(
+            reply_msg["id"], **{k: v for k, v in reply_msg.items() if k not in ("v", "id", "ok")}
+        )
+        blob = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"tsnav_bench_{os.getpid()}.bin")
+        with open(blob, "wb") as f:
+            f.write(payload)
+        servers = []
+        for mode in ("raw", "tsnav"):
+            code = f"from tsnav.bench.fabric import serve_blob; serve_blob({endpoint!r}, {ns!r}, {blob!r}, {mode!r})"
+            srv = subprocess.Popen(
+                [sys.executable, "-c", code],
+                env=env,
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            srv.stdout.readline()
+            servers.append(srv)
+        time.sleep(0.5)
+        try:
+
+            def raw_get() -> None:
+                for rep in session.get(f"bench/{ns}/raw", timeout=30):
+                    rep.ok.payload.to_bytes()
+
+            def tsnav_get() -> None:
+                request(session, f"bench/{ns}/tsnav", 30)
+
+            raw_ms, ours_ms = [], []
+            raw_get()
+            tsnav_get()
+            for _ in range(rounds):
+                raw_ms.append(_median_ms(raw_get, 1))
+                ours_ms.append(_median_ms(tsnav_get, 1))
+            r, o = statistics.median(raw_ms), statistics.median(ours_ms)
+            out["protocol"] = {
+                "payload_bytes": len(payload),
+                "ms_raw_zenoh_get": round(r, 2),
+                "ms_tsnav_request": round(o, 2),
+                "protocol_overhead": round(o / r - 1, 3),
+            }
+        finally:
+            for p in servers:
+                p.stdin.close()
+                p.wait(10)
+            os.remove(blob)
+
+        progress("step time with a tap")
+        act = protocol.sim_key(ns, 0, "act")
+
+        def step() -> None:
+            request(session, act, 30, action="TURN_LEFT", panorama=False)
+
+        alone = _median_ms(step, rounds * 5)
+        tap = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "tsnav",
+                "tap",
+                protocol.sim_key(ns, 0, "pose"),
+                "--hz",
+                "--connect",
+                endpoint,
+                "--duration",
+                "120",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        time.sleep(2.0)
+        try:
+            tapped = _median_ms(step, rounds * 5)
+        finally:
+            tap.terminate()
+            tap.wait(10)
+        out["tap"] = {
+            "ms_step_alone": round(alone, 3),
+            "ms_step_with_tap_hz": round(tapped, 3),
+            "ratio": round(tapped / alone, 3),
+        }
+    world.close()
+    return out

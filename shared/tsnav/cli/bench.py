@@ -1,0 +1,213 @@
+"""`tsnav bench …`: performance figures, each reported against a baseline from the same run."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+app = typer.Typer(help="Measure performance (figures for docs/BENCHMARKS.md).", no_args_is_help=True)
+console = Console()
+
+
+def _machine() -> dict:
+    return {"cpu_count": os.cpu_count(), "platform": platform.platform()}
+
+
+def _figures(title: str) -> Table:
+    """A figure / value / same-run baseline table, the shape every benchmark reports in."""
+    table = Table(title=title)
+    table.add_column("figure")
+    table.add_column("value", justify="right")
+    table.add_column("baseline / note")
+    return table
+
+
+def _write(result: dict, path: Path | None) -> None:
+    if path:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result, indent=2))
+        console.print(f"wrote {path}")
+
+
+@app.command("sim")
+def sim(
+    scene: int = typer.Option(2000, help="House seed for the panorama, action and geodesic figures."),
+    rounds: int = typer.Option(
+        15, min=3, help="Interleaved rounds per rendering variant (medians reported)."
+    ),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Panorama rendering, low-level actions, geodesic queries and house generation.
+
+    Example: [bold]tsnav bench sim --rounds 20 --json runs/bench_sim.json[/]
+    """
+    from tsnav.bench.sim import run_sim_bench
+
+    with console.status("benchmarking") as status:
+        result = run_sim_bench(scene, rounds, progress=lambda stage: status.update(f"benchmarking {stage}"))
+    result["machine"] = _machine()
+    p, a, g, h = result["panorama"], result["actions"], result["geodesic"], result["generation"]
+    table = _figures(f"tsnav bench sim (house {p['house']}: {p['rooms']} rooms, {p['objects']} objects)")
+    ms = p["ms"]
+    table.add_row(
+        "panorama, 12 RGB + 12 depth + segmentation",
+        f"{ms['tsnav']:.1f} ms",
+        f"bare MuJoCo loop {ms['bare']:.1f} ms (ratio {p['ratio_vs_bare']:.2f})",
+    )
+    table.add_row(
+        "panorama without segmentation",
+        f"{ms['tsnav_no_seg']:.1f} ms",
+        f"bare {ms['bare_no_seg']:.1f} ms (ratio {p['ratio_vs_bare_no_seg']:.2f})",
+    )
+    table.add_row(
+        "same house, one geom per part",
+        f"{ms['unmerged']:.1f} ms",
+        f"merged meshes are {p['merging_speedup']:.2f}x faster "
+        f"({p['drawn_geoms_unmerged']} vs {p['drawn_geoms_rgb_pass']} drawn geoms)",
+    )
+    table.add_row("with shadows", f"{ms['shadows']:.1f} ms", f"{p['shadow_cost']:.1f}x the default")
+    table.add_row(
+        "low-level action with collision check",
+        f"{a['us_per_action']:.0f} us",
+        f"one bare mj_collision {a['us_bare_collision_query']:.0f} us",
+    )
+    table.add_row(
+        "geodesic query (field built)",
+        f"{g['us_per_query']:.0f} us",
+        f"field build {g['ms_field_build']:.1f} ms; batched {g['us_per_query_batched']:.2f} us/point",
+    )
+    table.add_row(
+        "house generation",
+        f"{h['ms_generate_median']:.0f} ms",
+        f"max {h['ms_generate_max']:.0f} ms over {h['houses']}; compile {h['ms_compile_median']:.0f} ms, "
+        f"grid {h['ms_grid_median']:.0f} ms",
+    )
+    console.print(table)
+    _write(result, json_out)
+
+
+@app.command("fabric")
+def fabric(
+    episode: str = typer.Option("val_unseen:0", help="Episode whose start pose is observed (SPLIT:ID)."),
+    rounds: int = typer.Option(20, min=3, help="Timed rounds per figure (medians reported)."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """What the Zenoh fabric costs: a panorama through the sim service, the protocol against raw zenoh,
+    and the sim's step time with a tap running. Starts its own router and sim service on free ports.
+
+    Example: [bold]tsnav bench fabric --rounds 30 --json docs/bench/fabric.json[/]
+    """
+    from tsnav.bench.fabric import run_fabric_bench
+
+    with console.status("benchmarking") as status:
+        result = run_fabric_bench(
+            episode, rounds, progress=lambda stage: status.update(f"benchmarking {stage}")
+        )
+    result["machine"] = _machine()
+    p, q, t = result["panorama"], result["protocol"], result["tap"]
+    table = _figures("tsnav bench fabric (one host, loopback)")
+    table.add_row(
+        "panorama observation through the sim service",
+        f"{p['ms_through_sim_service']:.1f} ms",
+        f"rendered in-process {p['ms_rendered_in_process']:.1f} ms "
+        f"(transport adds {100 * p['transport_overhead']:.0f} %)",
+    )
+    table.add_row(
+        f"tsnav request, {q['payload_bytes'] / 1e6:.1f} MB observation",
+        f"{q['ms_tsnav_request']:.2f} ms",
+        f"raw zenoh get of the same bytes {q['ms_raw_zenoh_get']:.2f} ms "
+        f"(protocol adds {100 * q['protocol_overhead']:.0f} %)",
+    )
+    table.add_row(
+        "sim step (act round trip) with tap --hz on poses",
+        f"{t['ms_step_with_tap_hz']:.3f} ms",
+        f"without the tap {t['ms_step_alone']:.3f} ms (ratio {t['ratio']:.2f})",
+    )
+    console.print(table)
+    _write(result, json_out)
+
+
+@app.command("waypoints")
+def waypoints(
+    split: str = typer.Option("val_unseen", help="Split whose houses give the panoramas."),
+    predictor: list[str] = typer.Option(
+        ["geometric", "learned"], "--predictor", "-p", help="Predictors to score."
+    ),
+    per_house: int = typer.Option(20, min=1, help="Panoramas per house (at distinct nav-graph nodes)."),
+    threads: int = typer.Option(2, min=1, help="CPU threads for the learned predictor."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Score waypoint predictors against the nav graph with CWP's metrics (Δ, |Δ|, %Open, d_C, d_H)
+    and their CPU latency per panorama, on the same panoramas.
+
+    Example: [bold]tsnav bench waypoints --split val_unseen --json docs/bench/waypoints.json[/]
+    """
+    from tsnav.services.perception.core import make_predictor
+    from tsnav.services.perception.waypoints.evaluate import evaluate
+
+    predictors = {name: make_predictor(name, threads) for name in predictor}
+    with console.status("rendering and scoring") as status:
+        result = evaluate(
+            predictors, split, per_house, progress=lambda done, total: status.update(f"house {done}/{total}")
+        )
+    result["machine"] = _machine()
+    table = Table(
+        title=f"tsnav bench waypoints: {result['panoramas']} panoramas in {result['houses']} {split} houses"
+    )
+    for col in ("predictor", "Δ", "|Δ|", "%Open", "d_C (m)", "d_H (m)", "ms / panorama"):
+        table.add_column(col, justify="right")
+    for name, m in result["predictors"].items():
+        table.add_row(
+            name,
+            f"{m['delta']:+.2f}",
+            f"{m['abs_delta']:.2f}",
+            f"{100 * m['open']:.1f}",
+            f"{m['d_c']:.2f}",
+            f"{m['d_h']:.2f}",
+            f"{m['latency_ms']:.1f}",
+        )
+    console.print(table)
+    _write(result, json_out)
+
+
+@app.command("llm")
+def llm(
+    concurrency: str = typer.Option("1,2,4", "--concurrency", help="Levels to measure, comma-separated."),
+    episodes: int = typer.Option(4, "--episodes", min=1, help="Episodes per level (the first of --split)."),
+    split: str = typer.Option("val_seen", "--split", help="Split the episodes come from."),
+    gguf: str = typer.Option("", "--gguf", help="Model file; default: the packaged Gemma 3 270M."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Episodes per minute of the full protocol through a real local llama.cpp server, at each
+    concurrency (engines, planner and judge workers, episodes at once), against concurrency 1.
+
+    Needs the `llm` extra (pip install -e ".[llm]"). Example: [bold]tsnav bench llm --concurrency 1,2[/]
+    """
+    from tsnav.bench.llm import run_llm_bench
+    from tsnav.kernel.errors import UserError
+
+    try:
+        levels = tuple(int(c) for c in concurrency.split(",") if c.strip())
+    except ValueError:
+        raise UserError(f"--concurrency {concurrency!r} must be integers, e.g. 1,2,4") from None
+    if not levels or min(levels) < 1:
+        raise UserError("--concurrency needs levels of at least 1")
+    with console.status("benchmarking") as status:
+        result = run_llm_bench(levels, episodes, split, gguf, say=lambda text: status.update(text))
+    result["machine"] = _machine()
+    table = _figures(f"tsnav bench llm: {episodes} {split} episodes, {result['model']}")
+    for r in result["levels"]:
+        note = f"{r['vs_concurrency_1']:.2f}x concurrency 1" if r["vs_concurrency_1"] else "-"
+        table.add_row(
+            f"concurrency {r['concurrency']}: episodes / minute",
+            f"{r['episodes_per_min']:.2f}",
+            f"{note}; {r['model_calls']} model calls, {r['errors']} errors, {r['wall_s']:.0f} s",
+        )
+    console.print(table)
+    _write(result, json_out)

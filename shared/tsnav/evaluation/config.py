@@ -1,0 +1,22 @@
+"""Evaluation settings, the `[eval]` section: how an evaluation rides out faults of the system it runs on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tsnav.kernel.fields import setting
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """The `[eval]` section: how an evaluation rides out faults of the system it runs on."""
+
+    retries: int = setting(
+        "runs of an episode again after a fault (a service or the router lost), once every service is back,"
+        " before it is recorded as an error",
+        2,
+    )
+    wait_back_s: float = setting(
+        "how long an evaluation waits for a lost service to come back before it stops (--resume goes on)",
+        120.0,
+    )
