@@ -23,6 +23,7 @@ import numpy as np
 
 from tsnav.services.perception import segmenter as S
 from tsnav.services.perception.describe import SeenObject, describe
+from tsnav.training import segmenter as SF
 
 Described = tuple[str, list[SeenObject], str | None, str | None]  # describe()'s (text, seen, here, leads)
 
@@ -118,7 +119,7 @@ def described_pairs(
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument(
-        "--houses", default="1036-1039", type=S.parse_houses, help="a house seed or a range, e.g. 1036-1039"
+        "--houses", default="1036-1039", type=SF.parse_houses, help="a house seed or a range, e.g. 1036-1039"
     )
     ap.add_argument("--per-house", type=int, default=15, help="panoramas per house")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")

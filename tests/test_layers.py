@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SOURCES = {"shared/tsnav": "tsnav", "services": "tsnav.services"}  # pyproject.toml's package-dir
 
 # a module's layer is its home: the package right under tsnav (each service is a layer of its own)
-LAYERS = ("kernel", "world", "llm", "navigator", "dataset", "evaluation", "ops", "bench", "cli")
+LAYERS = ("kernel", "world", "llm", "navigator", "dataset", "evaluation", "training", "ops", "bench", "cli")
 BELOW_OPS = {"kernel", "world", "llm", "service", "dataset", "navigator", "evaluation"}
 # what each layer may import besides itself; the CLI may import everything
 ALLOWED = {
@@ -26,25 +26,12 @@ ALLOWED = {
     "navigator": {"kernel"},
     "dataset": {"kernel", "world", "service:sim"},  # episodes are drawn with the sim's geodesics
     "evaluation": {"kernel", "navigator", "dataset"},  # episodes come as the dataset's Episode
+    "training": BELOW_OPS,  # it renders houses with the sim, reads the splits, writes perception's weights
     "ops": BELOW_OPS,  # they start and compose the rest
     "bench": BELOW_OPS | {"ops"},
 }
 
-DEBT = {
-    # perception's training and evaluation code renders houses and reads the splits: it belongs in a
-    # training package of its own, outside the service
-    ("tsnav.services.perception.segmenter", "tsnav.dataset.build"),
-    ("tsnav.services.perception.segmenter", "tsnav.services.sim.navgraph"),
-    ("tsnav.services.perception.segmenter", "tsnav.services.sim.world"),
-    ("tsnav.services.perception.tagger", "tsnav.dataset.build"),
-    ("tsnav.services.perception.tagger", "tsnav.services.sim.navgraph"),
-    ("tsnav.services.perception.tagger", "tsnav.services.sim.world"),
-    ("tsnav.services.perception.waypoints.evaluate", "tsnav.dataset.build"),
-    ("tsnav.services.perception.waypoints.train", "tsnav.dataset.build"),
-    ("tsnav.services.perception.waypoints.train", "tsnav.dataset.episodes"),
-    ("tsnav.services.perception.waypoints.data", "tsnav.services.sim.navgraph"),
-    ("tsnav.services.perception.waypoints.data", "tsnav.services.sim.world"),
-}
+DEBT: set[tuple[str, str]] = set()  # none left: add one only with its reason, and a plan to remove it
 
 
 def modules() -> dict[str, Path]:

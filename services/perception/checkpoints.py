@@ -1,19 +1,12 @@
-"""What perception's trained models (tagger, segmenter, waypoint predictor) share: their render cache,
-and float16 weights files with a format number, read back with one clear error for a missing, unreadable or stale file."""
+"""What perception's trained models (tagger, segmenter, waypoint predictor) share: float16 weights files with a format number, read back with one clear error for a missing, unreadable or stale file."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import nn
-
-
-def cache_dir(name: str) -> Path:
-    """Where a model keeps its rendered training data: ``$TSNAV_CACHE_DIR/<name>`` (default ~/.cache/tsnav)."""
-    return Path(os.environ.get("TSNAV_CACHE_DIR", Path.home() / ".cache" / "tsnav")) / name
 
 
 def save_half(path: Path, model: nn.Module, fmt: int, **fields: Any) -> None:

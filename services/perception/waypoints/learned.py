@@ -238,7 +238,7 @@ def load_checkpoint(path: Path | str) -> tuple[CWPSmall, dict]:
     if not path.is_file():
         raise WeightsError(
             f"learned waypoint weights not found at {path}; train them with `tsnav train waypoints` "
-            "(tsnav.services.perception.waypoints.train) or pass weights=PATH"
+            "(tsnav.training.waypoints.train) or pass weights=PATH"
         )
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True)

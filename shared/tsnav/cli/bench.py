@@ -149,7 +149,7 @@ def waypoints(
     Example: [bold]tsnav bench waypoints --split val_unseen --json docs/bench/waypoints.json[/]
     """
     from tsnav.services.perception.core import make_predictor
-    from tsnav.services.perception.waypoints.evaluate import evaluate
+    from tsnav.training.waypoints.evaluate import evaluate
 
     predictors = {name: make_predictor(name, threads) for name in predictor}
     with console.status("rendering and scoring") as status:

@@ -30,7 +30,7 @@ def waypoints(
 
     Example: [bold]tsnav train waypoints --out-dir runs/cwp[/]
     """
-    from tsnav.services.perception.waypoints.train import train_waypoints
+    from tsnav.training.waypoints.train import train_waypoints
 
     with console.status("training") as status:
         card = train_waypoints(
@@ -61,7 +61,7 @@ def tagger(
 
     Example: [bold]tsnav train tagger --out-dir runs/tagger[/]
     """
-    from tsnav.services.perception.tagger import train_tagger
+    from tsnav.training.tagger import train_tagger
 
     with console.status("training") as status:
         card = train_tagger(out_dir, epochs, per_house, threads, progress=lambda msg: status.update(str(msg)))
@@ -97,7 +97,7 @@ def segmenter(
 
     Example: [bold]tsnav train segmenter --out-dir runs/segmenter[/]
     """
-    from tsnav.services.perception.segmenter import (
+    from tsnav.training.segmenter import (
         EXTRA_HOUSES,
         check_extra_houses,
         parse_houses,

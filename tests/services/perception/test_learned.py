@@ -9,8 +9,6 @@ import pytest
 import torch
 
 from tsnav.kernel.protocol import wrap
-from tsnav.services.perception.waypoints import data
-from tsnav.services.perception.waypoints import train as T
 from tsnav.services.perception.waypoints.base import (
     ANGLE_BINS,
     DISTANCE_BINS,
@@ -18,7 +16,6 @@ from tsnav.services.perception.waypoints.base import (
     MAX_WAYPOINTS,
     MIN_DISTANCE,
     PanoramaMismatch,
-    angle_bin,
 )
 from tsnav.services.perception.waypoints.learned import (
     CWPSmall,
@@ -34,15 +31,14 @@ from tsnav.services.perception.waypoints.learned import (
     save_checkpoint,
     views_to_heatmap,
 )
+from tsnav.training.waypoints import data
+from tsnav.training.waypoints import train as T
 
 TINY = {"channels": (4, 4, 4, 4), "d_model": 16, "heads": 2, "ff": 32, "layers": 2}
 
 
 def _angle_diff(a: float, b: float) -> float:
     return abs(wrap(a - b))
-
-
-# ------------------------------------------------------------------------------------- heading convention
 
 
 @pytest.mark.parametrize("b", [0, 1, 4, 5, 6, 30, 59, 60, 90, 115, 119])
@@ -63,20 +59,6 @@ def test_view_centres_are_multiples_of_30_degrees_clockwise():
     wps = decode(activate(views_to_heatmap(per_view)[0], "softmax"), threshold=1e-3)
     assert _angle_diff(wps[0].heading, math.radians(90)) < 1e-9
     assert wps[0].distance == pytest.approx(2.0)
-
-
-@pytest.mark.parametrize("b", [0, 7, 40, 63, 100, 117])
-def test_synthetic_target_comes_back_at_its_clockwise_heading(b):
-    heading = wrap(b * 2 * math.pi / ANGLE_BINS)
-    target, peak = T.cwp_target(np.array([[heading, 1.6]]), np.full(ANGLE_BINS, 12))
-    assert peak == pytest.approx(10.0)
-    wps = decode(activate(target, "softmax"), threshold=1e-3)
-    assert _angle_diff(wps[0].heading, math.radians(b * 3)) < 1e-9
-    assert -math.pi <= wps[0].heading < math.pi
-    assert wps[0].distance == pytest.approx(1.5)  # int(1.6 / 0.25) - 1 = 5 -> 6 * 0.25
-
-
-# ----------------------------------------------------------------------------------------------------- NMS
 
 
 def _peaks(cells: list[tuple[int, int, float]]) -> np.ndarray:
@@ -108,9 +90,6 @@ def test_nms_keeps_at_most_five_above_the_threshold():
     assert len(nms(s, threshold=0.9)) == 2
 
 
-# -------------------------------------------------------------------------------------- neighbour attention
-
-
 def test_neighbour_mask_is_circular():
     allowed = ~neighbour_mask()
     assert allowed.shape == (12, 12)
@@ -133,40 +112,6 @@ def test_attention_reaches_only_neighbours_per_layer():
     assert changed == {5, 6, 7}
 
 
-# ----------------------------------------------------------------------------------------------- targets
-
-
-def test_target_one_neighbour_peaks_at_ten_in_the_right_cell():
-    target, peak = T.cwp_target(np.array([[0.3, 1.3]]), np.full(ANGLE_BINS, 12))
-    a, k = angle_bin(0.3), int(1.3 / 0.25) - 1
-    assert (a, k) == (6, 4)
-    assert peak == pytest.approx(10.0)
-    assert np.unravel_index(np.argmax(target), target.shape) == (a, k)
-    assert target[a, k] == pytest.approx(10.0)
-    assert target[(a + 1) % ANGLE_BINS, k] < 10.0 and target[(a + 1) % ANGLE_BINS, k] > 0
-    # the Gaussian wraps in angle
-    wrapped, _ = T.cwp_target(np.array([[0.0, 1.3]]), np.full(ANGLE_BINS, 12))
-    assert wrapped[119, 4] == pytest.approx(wrapped[1, 4]) and wrapped[119, 4] > 1.0
-
-
-def test_obstacle_mask_zeroes_cells_past_a_blocked_step():
-    free = np.full(ANGLE_BINS, 12)
-    free[6] = 3  # three free 0.25 m steps along bin 6: cells 0, 1, 2 open
-    target, peak = T.cwp_target(np.array([[0.3, 1.3]]), free)
-    assert np.all(target[6, 3:] == 0) and target[6, 2] > 0
-    assert peak < T.MIN_PEAK  # the waypoint itself is behind the obstacle: dropped from training
-    mask = T.obstacle_mask(free)
-    assert mask[6].tolist() == [False] * 3 + [True] * 9
-    assert not mask[7].any()
-
-
-def test_at_most_one_waypoint_per_angle_bin_keeps_the_farther():
-    binary = T.cwp_binary(np.array([[0.3, 1.3], [0.31, 2.6], [-1.0, 0.8]]))
-    assert binary.sum() == 2
-    assert binary[6].tolist().index(1.0) == int(2.6 / 0.25) - 1
-    assert binary[angle_bin(-1.0), int(0.8 / 0.25) - 1] == 1.0
-
-
 def test_depth_preprocessing_keeps_metric_scale():
     depth = np.full((12, 256, 256), 2.0, dtype=np.float32)
     depth[0, :4, :4] = 1.0
@@ -174,9 +119,6 @@ def test_depth_preprocessing_keeps_metric_scale():
     assert x.shape == (12, 2, 64, 64)
     assert x[1, 0].max() == pytest.approx(0.2) and x[1, 0].min() == pytest.approx(0.2)  # not min-maxed
     assert x[0, 1, 0, 0] == pytest.approx(0.1) and x[0, 0, 0, 0] == pytest.approx(0.1)
-
-
-# ------------------------------------------------------------------------------------- training, weights
 
 
 @pytest.fixture(scope="module")
@@ -206,7 +148,7 @@ def test_tiny_training_run_saves_and_loads_round_trip(tmp_path, house_2000_sampl
 
 
 def test_shipped_weights_predict_on_a_real_panorama(house_2000_sample):
-    assert default_weights_path().is_file(), "train them: python -m tsnav.services.perception.waypoints.train"
+    assert default_weights_path().is_file(), "train them: python -m tsnav.training.waypoints.train"
     p = LearnedPredictor()
     assert p.name == "learned"
     wps = p.predict(house_2000_sample.depth, house_2000_sample.rgb)

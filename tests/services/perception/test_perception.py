@@ -21,9 +21,9 @@ from tsnav.services.perception.waypoints.base import (
     relative,
     to_world,
 )
-from tsnav.services.perception.waypoints.data import free_steps, ground_truth, is_open
 from tsnav.services.perception.waypoints.geometric import GeometricPredictor
-from tsnav.services.perception.waypoints.metrics import MAX_PENALTY, panorama_metrics
+from tsnav.training.waypoints.data import free_steps, ground_truth, is_open
+from tsnav.training.waypoints.metrics import MAX_PENALTY, panorama_metrics
 
 
 def test_heading_conventions_round_trip():

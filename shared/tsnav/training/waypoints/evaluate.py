@@ -13,8 +13,8 @@ from collections.abc import Callable
 from tsnav.dataset.build import SPLIT_SPECS
 from tsnav.kernel.errors import UserError
 from tsnav.services.perception.waypoints.base import WaypointPredictor
-from tsnav.services.perception.waypoints.data import is_open, iter_samples
-from tsnav.services.perception.waypoints.metrics import mean_metrics, panorama_metrics
+from tsnav.training.waypoints.data import is_open, iter_samples
+from tsnav.training.waypoints.metrics import mean_metrics, panorama_metrics
 
 
 def evaluate(

@@ -18,7 +18,7 @@ view order mirrors the world (targets' angle bin b -> -b).
 The rendered dataset is cached as a compressed .npz under $TSNAV_CACHE_DIR (default
 ~/.cache/tsnav/waypoints), keyed by DATASET_TAG and the sampling parameters.
 
-CLI: `python -m tsnav.services.perception.waypoints.train [--epochs N] [--per-house N] ...`, or
+CLI: `python -m tsnav.training.waypoints.train [--epochs N] [--per-house N] ...`, or
 `tsnav train waypoints` once the CLI wires it to `main`. `--evaluate` reports a weights file on
 val_unseen instead of training.
 """
@@ -41,8 +41,6 @@ import torch
 from scipy.ndimage import gaussian_filter
 
 from tsnav.dataset.build import SPLIT_SPECS
-from tsnav.services.perception.checkpoints import cache_dir
-from tsnav.services.perception.waypoints import data
 from tsnav.services.perception.waypoints.base import (
     ANGLE_BINS,
     DISTANCE_BINS,
@@ -65,16 +63,15 @@ from tsnav.services.perception.waypoints.learned import (
     preprocess_rgb,
     save_checkpoint,
 )
-from tsnav.services.perception.waypoints.metrics import mean_metrics, panorama_metrics
+from tsnav.training.common import FIT_HOUSES, HELDOUT_HOUSES, cache_dir, train_epochs
+from tsnav.training.waypoints import data
+from tsnav.training.waypoints.metrics import mean_metrics, panorama_metrics
 
 DATASET_TAG = "cwp-targets-v1"  # bump when the targets or the stored arrays change
 TARGET_PEAK = 10.0
 MIN_PEAK = 7.5
 SIGMA = (1.0, 2.0)  # angle bins, distance bins
 
-TRAIN_SPLIT_HOUSES: tuple[int, ...] = tuple(SPLIT_SPECS["train"].houses)
-HOLDOUT_HOUSES: tuple[int, ...] = TRAIN_SPLIT_HOUSES[-4:]  # 1036-1039: model and threshold selection
-FIT_HOUSES: tuple[int, ...] = TRAIN_SPLIT_HOUSES[:-4]  # 1000-1035
 VAL_HOUSES: tuple[int, ...] = tuple(SPLIT_SPECS["val_unseen"].houses)
 
 DEFAULTS: dict[str, Any] = {
@@ -357,9 +354,6 @@ def fit(
     model = CWPSmall(config)
     use_rgb = model.config["use_rgb"]
     n = len(train_ds["depth"])
-    steps = max(epochs * math.ceil(n / batch_size), 1)
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=lr, total_steps=steps, pct_start=0.1)
     depth_all = torch.from_numpy(train_ds["depth"])
     target_all = torch.from_numpy(train_ds["target"])
     rgb_all = torch.from_numpy(train_ds["rgb"]) if use_rgb else None
@@ -367,28 +361,17 @@ def fit(
     best: dict[str, Any] | None = None
     best_state = None
     gts = gt_list(holdout) if holdout is not None and len(holdout["depth"]) else None
-    for epoch in range(epochs):
-        model.train()
-        t0 = time.perf_counter()
-        order = rng.permutation(n)
-        total = 0.0
-        for i in range(0, n, batch_size):
-            idx = torch.from_numpy(order[i : i + batch_size])
-            d = depth_all[idx].float()
-            t = target_all[idx].float()
-            r = rgb_all[idx].permute(0, 1, 4, 2, 3).float() / 255.0 if rgb_all is not None else None
-            d, t, r = augment(d, t, rng, r)
-            loss = torch.nn.functional.mse_loss(model(d, r), t)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            sched.step()
-            total += float(loss.detach()) * len(idx)
-        row: dict[str, Any] = {
-            "epoch": epoch + 1,
-            "loss": total / max(n, 1),
-            "seconds": time.perf_counter() - t0,
-        }
+
+    def batch_loss(idx: torch.Tensor) -> torch.Tensor:
+        d = depth_all[idx].float()
+        t = target_all[idx].float()
+        r = rgb_all[idx].permute(0, 1, 4, 2, 3).float() / 255.0 if rgb_all is not None else None
+        d, t, r = augment(d, t, rng, r)
+        return torch.nn.functional.mse_loss(model(d, r), t)
+
+    def epoch_done(epoch: int, loss: float, seconds: float) -> None:
+        nonlocal best, best_state
+        row: dict[str, Any] = {"epoch": epoch + 1, "loss": loss, "seconds": seconds}
         if gts is not None:
             tuned = tune_threshold(predict_logits(model, holdout), gts, holdout["free"])
             row.update(tuned)
@@ -397,6 +380,19 @@ def fit(
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         history.append(row)
         progress("train", epoch + 1, epochs)
+
+    train_epochs(
+        model,
+        n,
+        batch_loss,
+        epochs=epochs,
+        batch=batch_size,
+        lr=lr,
+        rng=rng,
+        weight_decay=weight_decay,
+        warmup=0.1,
+        epoch_done=epoch_done,
+    )
     if best_state is not None:
         model.load_state_dict(best_state)
     else:
@@ -449,7 +445,7 @@ def train_waypoints(
         parts.append(ds)
         sources.append({"path": str(path), "cached": hit})
     hold, hpath, hhit = cached_dataset(
-        HOLDOUT_HOUSES,
+        HELDOUT_HOUSES,
         per_house,
         DEFAULTS["holdout_seed"],
         size,
@@ -486,7 +482,7 @@ def train_waypoints(
             "house_generator": GENERATOR_VERSION,
             "targets": DATASET_TAG,
             "fit_houses": [FIT_HOUSES[0], FIT_HOUSES[-1]],
-            "holdout_houses": [HOLDOUT_HOUSES[0], HOLDOUT_HOUSES[-1]],
+            "holdout_houses": [HELDOUT_HOUSES[0], HELDOUT_HOUSES[-1]],
             "per_house": per_house,
             "seeds": list(seeds),
             "holdout_seed": DEFAULTS["holdout_seed"],

@@ -1,0 +1,1 @@
+"""Fitting the CWP-style waypoint predictor and measuring it against the nav graph."""
