@@ -42,6 +42,7 @@ import itertools
 import math
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from tsnav.kernel.descriptions import DOORWAY_RE
 from tsnav.llm.schemas import BackwardAnswer
@@ -52,6 +53,7 @@ from tsnav.services.planner.backends.rules_now import (
     HEAD_MATCH,
     TURN_MIN_DEG,
     TURN_SEARCH_STEPS,
+    Direction,
     Similarity,
     after_walking,
     all_landmarks,
@@ -234,199 +236,302 @@ def _turns(replay: Sequence[ReplayStep]) -> list[float]:
     return [s.turn_deg for s in replay if abs(s.turn_deg) >= TURN_MIN_DEG]
 
 
-def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_similarity) -> BackwardAnswer:
-    """Audit ``request.replay`` and pick continue / stay / backtrack / look_around with a confidence."""
+@dataclass
+class _Trail:
+    """What the audit reads from the plan and the replay: the current sub-goal's landmarks and way, this
+    sub-goal's own steps, and what the finished ones followed or missed (``missed`` grows rule by rule)."""
+
+    request: BackwardRequest
+    similarity: Similarity
+    followed: str
+    missed: list[str]
+    bonus: int  # added to each confidence: the finished sub-goals in order, few missed
+    marks: list[str]
+    enter: list[str]
+    leave: list[str]
+    objects: list[str]
+    targets: list[str]  # what should show: the object landmarks, else any landmark not left
+    direction: Direction | None
+    current: int  # the current sub-goal's index
+    mine: list[ReplayStep]  # this sub-goal's steps
+    began_in: str | None  # the room this sub-goal began in
+    entered_then: bool  # the step that ended the sub-goal before walked from another room into this one
+    seen: list[tuple[int, float | None]]  # the steps (and distances) a target showed at
+    own: list[int]  # those while on this sub-goal
+    passing: bool  # the text walks by its object landmarks
+    deferred: bool  # "turn left at X", "at X, turn left"
+
+    @property
+    def replay(self) -> Sequence[ReplayStep]:
+        return self.request.replay
+
+    @property
+    def last(self) -> ReplayStep | None:
+        return self.request.replay[-1] if self.request.replay else None
+
+    def answer(self, decision: str, confidence: int, reason: str) -> BackwardAnswer:
+        """The verdict, its confidence clamped to 0..10 (a look-around never above 5)."""
+        c = max(0, min(10, confidence))
+        if decision == "look_around":
+            c = min(c, 5)
+        return BackwardAnswer(self.followed, "; ".join(self.missed) or "nothing", decision, c, reason)
+
+
+def _trail(request: BackwardRequest, similarity: Similarity) -> _Trail:
     replay = request.replay
     in_order, followed, missed = _audit(request.finished, replay, similarity)
     marks = all_landmarks(request.current, request.current_landmarks)
     enter, leave, _, objects = sort_marks(request.current, marks)
     targets = objects or [m for m in marks if m not in leave]
-    direction = direction_of(request.current)
-    recent = replay[-RECENT_STEPS:]
-    last = replay[-1] if replay else None
-    bonus = (1 if in_order else -2) - min(2, len(missed))
-
-    def answer(decision: str, confidence: int, reason: str) -> BackwardAnswer:
-        c = max(0, min(10, confidence))
-        if decision == "look_around":
-            c = min(c, 5)
-        return BackwardAnswer(followed, "; ".join(missed) or "nothing", decision, c, reason)
-
-    if is_description(request.current):  # "the TV will be in front of you": nothing was asked to do
-        seen = bool(_sightings(targets, recent, similarity))
-        return answer(
-            "continue", (7 if seen else 6) + bonus, "A description of what is there; no move asked."
-        )
-
-    # --- contradictions: backtrack. Only this sub-goal's steps count: the steps before it began were
-    # right for the sub-goals they followed (a short "exit the bathroom" has not failed yet because the
-    # steps that walked into the bathroom are in it)
+    # only this sub-goal's steps count against it: the steps before it began were right for the sub-goals
+    # they followed (a short "exit the bathroom" has not failed yet because the steps that walked into
+    # the bathroom are in it)
     current = len(request.finished)
     mine = [s for s in replay if s.sub_goal in (None, current)]
     start = len(replay) - len(mine)  # the first step of this sub-goal
     before = replay[start - 1] if start >= 1 else None
-    began_in = before.room if before is not None else (mine[0].room if mine else None)
-    # the step that ended the sub-goal before walked from another room into this one
-    entered_then = start >= 2 and _changed_room(replay[start - 2], replay[start - 1], similarity)
-    for mark in leave:
+    seen = _sightings(targets, replay, similarity) if targets else []
+    return _Trail(
+        request=request,
+        similarity=similarity,
+        followed=followed,
+        missed=missed,
+        bonus=(1 if in_order else -2) - min(2, len(missed)),
+        marks=marks,
+        enter=enter,
+        leave=leave,
+        objects=objects,
+        targets=targets,
+        direction=direction_of(request.current),
+        current=current,
+        mine=mine,
+        began_in=before.room if before is not None else (mine[0].room if mine else None),
+        entered_then=start >= 2 and _changed_room(replay[start - 2], replay[start - 1], similarity),
+        seen=seen,
+        own=[i for i, _ in seen if replay[i].sub_goal in (None, current)],
+        passing=walks_by(request.current, objects),
+        deferred=bool(objects) and turns_at_landmark(request.current),
+    )
+
+
+def _left_rooms(t: _Trail) -> BackwardAnswer | None:
+    """A room the text says to leave, still around the agent: backtrack (or stay, if the sub-goal began
+    there); a room the plan left, walked back into: reported."""
+    similarity, mine = t.similarity, t.mine
+    for mark in t.leave:
         tail = mine[-STUCK_STEPS:]
         if len(tail) >= STUCK_STEPS and all(_in_room(mark, s, similarity) for s in tail):
-            missed.append(f"still in the {mark} after {len(tail)} steps")
-            if began_in is not None and similarity(mark, began_in) >= 0.99:
+            t.missed.append(f"still in the {mark} after {len(tail)} steps")
+            if t.began_in is not None and similarity(mark, t.began_in) >= 0.99:
                 # the sub-goal began in this room: going back to where it began leaves nothing behind
-                return answer(
+                return t.answer(
                     "stay",
-                    5 + bonus,
+                    5 + t.bonus,
                     f"Still in the {mark} after {len(tail)} steps: the way out is not found yet.",
                 )
-            return answer(
-                "backtrack", 7 + bonus, f"Told to leave the {mark} but the last {len(tail)} steps are in it."
+            return t.answer(
+                "backtrack",
+                7 + t.bonus,
+                f"Told to leave the {mark} but the last {len(tail)} steps are in it.",
             )
-    if last is not None:
+    if t.last is not None:
         left_behind: dict[str, str] = {}  # rooms the plan left and did not enter again: room -> why
-        for text in (*request.finished, request.current):
+        for text in (*t.request.finished, t.request.current):
             entered, left, _ = room_goals(text, all_landmarks(text, ()))
             for e in entered:  # "enter the other bedroom" brings a bedroom back into the route
-                left_behind = {m: t for m, t in left_behind.items() if similarity(m, e) < 0.99}
-            if text is not request.current:
+                left_behind = {m: w for m, w in left_behind.items() if similarity(m, e) < 0.99}
+            if text is not t.request.current:
                 left_behind.update({m: text for m in left})
         tail = mine[-BACK_IN_STEPS:]
         for mark, text in left_behind.items():
             if len(tail) == BACK_IN_STEPS and all(_in_room(mark, s, similarity) for s in tail):
                 # reported, not undone: back at x_r, look now (which already shuns doorways into rooms
                 # the route left) would take the same way in again, and the retrace only adds path
-                missed.append(f"back in the {mark} that '{text}' said to leave")
-    seen = _sightings(targets, replay, similarity) if targets else []
-    own = [i for i, _ in seen if replay[i].sub_goal in (None, current)]  # sightings while on this sub-goal
-    passing = walks_by(request.current, objects)
-    if own and passing:
-        return answer("continue", 6 + bonus, f"The {targets[-1]} was passed at step {own[-1]}.")
-    if own and own[-1] <= len(replay) - 1 - LOST_STEPS:
-        missed.append(f"walked past the {targets[-1]}")
-        return answer(
+                t.missed.append(f"back in the {mark} that '{text}' said to leave")
+    return None
+
+
+def _passed_or_lost(t: _Trail) -> BackwardAnswer | None:
+    """A landmark seen on this sub-goal: passed (continue), or lost for LOST_STEPS steps (backtrack)."""
+    if t.own and t.passing:
+        return t.answer("continue", 6 + t.bonus, f"The {t.targets[-1]} was passed at step {t.own[-1]}.")
+    lost = len(t.replay) - 1 - t.own[-1] if t.own else 0
+    if t.own and lost >= LOST_STEPS:
+        t.missed.append(f"walked past the {t.targets[-1]}")
+        return t.answer(
             "backtrack",
-            6 + bonus,
-            f"The {targets[-1]} was seen at step {own[-1]} and lost for {len(replay) - 1 - own[-1]} steps.",
+            6 + t.bonus,
+            f"The {t.targets[-1]} was seen at step {t.own[-1]} and lost for {lost} steps.",
         )
-    deferred = bool(objects) and turns_at_landmark(request.current)  # "turn left at X", "at X, turn left"
-    both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", without_emphasis(request.current)))
+    return None
+
+
+def _wrong_turn(t: _Trail) -> BackwardAnswer | None:
+    """A turn asked, and the last steps all turned the other way: backtrack."""
+    direction, last, similarity = t.direction, t.last, t.similarity
+    both_ways = {"left", "right"} <= set(re.findall(r"\b(left|right)\b", without_emphasis(t.request.current)))
     rooms_done = last is not None and (
-        any(_in_room(m, last, similarity) for m in enter)
+        any(_in_room(m, last, similarity) for m in t.enter)
         or (
-            not enter
-            and bool(leave)
+            not t.enter
+            and bool(t.leave)
             and bool(last.room)
-            and not any(_in_room(m, last, similarity) for m in leave)
+            and not any(_in_room(m, last, similarity) for m in t.leave)
         )
     )
     if (
         direction is not None
         and direction.word != "straight"
-        and not (deferred or both_ways or direction.side)  # "the lamp on your left" asks no turn
+        and not (t.deferred or both_ways or direction.side)  # "the lamp on your left" asks no turn
         and not rooms_done  # in the room it was sent to, the way it turned was the way there
     ):
-        made = _turns(mine[-STUCK_STEPS:])
+        made = _turns(t.mine[-STUCK_STEPS:])
         want = direction.target
-        if made and want != math.pi and all(t * want < 0 for t in made):
-            missed.append(f"a {direction.word} turn (turned the other way)")
-            return answer(
-                "backtrack", 6 + bonus, f"'{direction.word}' was asked but the last turns went the other way."
+        if made and want != math.pi and all(x * want < 0 for x in made):
+            t.missed.append(f"a {direction.word} turn (turned the other way)")
+            return t.answer(
+                "backtrack",
+                6 + t.bonus,
+                f"'{direction.word}' was asked but the last turns went the other way.",
             )
+    return None
 
-    # --- evidence for the current sub-goal
-    arrive = destinations(request.current, enter)  # not a room to pass through on the way
-    if last is not None:
-        for mark in arrive:
-            if (
-                names_another(mark)
-                and began_in is not None
-                and similarity(mark, began_in) >= 0.99
-                and not entered_then
-                and not any(s.room and not _in_room(mark, s, similarity) for s in mine)
-            ):  # "the other bedroom": still in the one it began in, not one the step before entered
-                missed.append(f"not in the {mark} yet")
-                return answer(
-                    "stay", 5 + bonus, f"The agent is still in the {began_in} it began in, not the {mark}."
-                )
-            if _in_room(mark, last, similarity) and not objects:
-                return answer("continue", 8 + bonus, f"The agent is in the {mark}.")
-        if enter and not objects and last.room and not any(_in_room(m, last, similarity) for m in arrive):
-            crossed = next(
-                (
-                    m
-                    for m in arrive
-                    if not _along(request.current, m) and _walked_through(m, last, similarity)
-                ),
-                None,
+
+def _rooms_reached(t: _Trail) -> BackwardAnswer | None:
+    """A room to arrive in: in it (continue), crossed on the way, still in the one it began in or not
+    there yet (stay), or strayed into one the route never names (backtrack)."""
+    last, similarity, began_in = t.last, t.similarity, t.began_in
+    if last is None:
+        return None
+    arrive = destinations(t.request.current, t.enter)  # not a room to pass through on the way
+    for mark in arrive:
+        if (
+            names_another(mark)
+            and began_in is not None
+            and similarity(mark, began_in) >= 0.99
+            and not t.entered_then
+            and not any(s.room and not _in_room(mark, s, similarity) for s in t.mine)
+        ):  # "the other bedroom": still in the one it began in, not one the step before entered
+            t.missed.append(f"not in the {mark} yet")
+            return t.answer(
+                "stay", 5 + t.bonus, f"The agent is still in the {began_in} it began in, not the {mark}."
             )
-            if any(similarity(last.room, r) >= 0.99 for r in (began_in, *leave) if r):
-                crossed = None  # back in the room it was to leave, or began in: no crossing
-            # a narrow hall, crossed in one step: it was entered, and the walk went on
-            if crossed is not None:
-                return answer(
-                    "continue", 6 + bonus, f"The agent went through the {crossed} into the {last.room}."
-                )
-            missed.append(f"not in the {arrive[-1]} yet")
-            if _strayed(last.room, began_in, (*request.finished, request.current), similarity):
-                missed.append(f"walked into the {last.room}")
-                return answer(
-                    "backtrack",
-                    6 + bonus,
-                    f"The agent walked into the {last.room}, which the route never names.",
-                )
-            return answer("stay", 5 + bonus, f"The agent is in the {last.room}, not yet in the {arrive[-1]}.")
-    if deferred and direction is not None and direction.word != "straight":
-        j = _turned_at(targets, replay, len(replay) - len(mine), direction.target, similarity)
+        if _in_room(mark, last, similarity) and not t.objects:
+            return t.answer("continue", 8 + t.bonus, f"The agent is in the {mark}.")
+    if not (
+        t.enter and not t.objects and last.room and not any(_in_room(m, last, similarity) for m in arrive)
+    ):
+        return None
+    crossed = next(
+        (m for m in arrive if not _along(t.request.current, m) and _walked_through(m, last, similarity)), None
+    )
+    if any(similarity(last.room, r) >= 0.99 for r in (began_in, *t.leave) if r):
+        crossed = None  # back in the room it was to leave, or began in: no crossing
+    # a narrow hall, crossed in one step: it was entered, and the walk went on
+    if crossed is not None:
+        return t.answer(
+            "continue", 6 + t.bonus, f"The agent went through the {crossed} into the {last.room}."
+        )
+    t.missed.append(f"not in the {arrive[-1]} yet")
+    if _strayed(last.room, began_in, (*t.request.finished, t.request.current), similarity):
+        t.missed.append(f"walked into the {last.room}")
+        return t.answer(
+            "backtrack", 6 + t.bonus, f"The agent walked into the {last.room}, which the route never names."
+        )
+    return t.answer("stay", 5 + t.bonus, f"The agent is in the {last.room}, not yet in the {arrive[-1]}.")
+
+
+def _landmark_in_view(t: _Trail) -> BackwardAnswer | None:
+    """A turn asked at a landmark, made there (continue); a landmark in the last steps: near enough
+    (continue), far (stay), or reached with its turn still to make (stay)."""
+    direction, replay, targets = t.direction, t.replay, t.targets
+    turn_asked = t.deferred and direction is not None and direction.word != "straight"
+    if turn_asked:
+        j = _turned_at(targets, replay, len(replay) - len(t.mine), direction.target, t.similarity)
         if j is not None:
-            return answer(
+            return t.answer(
                 "continue",
-                7 + bonus,
+                7 + t.bonus,
                 f"The '{direction.word}' turn was made at the {targets[-1]} (step {j}).",
             )
-    recent_seen = [(i, d) for i, d in seen if i >= len(replay) - RECENT_STEPS]
-    if recent_seen:
-        i, d = recent_seen[-1]
-        if d is not None and d > NEAR_M:
-            return answer("stay", 5 + bonus, f"The {targets[-1]} shows at step {i} but {d:.1f} m away.")
-        if (
-            deferred
-            and direction is not None
-            and direction.word != "straight"
-            and not _turned(replay[-RECENT_STEPS:], direction.target)
-            and len(own) < AT_LANDMARK_TRIES  # it has tried the turn there often enough: accept
-        ):
-            return answer(
-                "stay", 6 + bonus, f"At the {targets[-1]}, but the '{direction.word}' turn is still to make."
-            )
-        near = 2 if d is not None and d <= 1.5 else 1
-        return answer("continue", 6 + near + bonus, f"The {targets[-1]} shows in the last steps (step {i}).")
-    if not targets and direction is not None:
-        if not mine and (direction.bare or direction.word == "straight"):
-            # look now took no step for a lone turn or way on: it handed it on to the next sub-goal, whose
-            # first step makes it on the way (`rules_now.hands_on_turn`)
-            return answer(
-                "continue", 6 + bonus, "No step of its own: it goes with the next sub-goal's first step."
-            )
-        made = _turns(recent)
-        if direction.target == math.pi and any(abs(t) >= 135 for t in made):
-            return answer("continue", 7 + bonus, "The agent turned around.")
-        if direction.word != "straight" and any(t * direction.target > 0 for t in made):
-            return answer("continue", 7 + bonus, f"The {direction.word} turn was made.")
-        if direction.word == "straight" and replay:
-            return answer("continue", 6 + bonus, "The agent walked on.")
-        if mine and not any(t * direction.target < 0 for t in _turns(mine)):
-            # no way the waypoints offered turned that way, and look now let the turn go: waiting here
-            # for one that never shows only adds path; the next sub-goal's landmarks lead on
-            return answer("continue", 4 + bonus, f"No way turned {direction.word}; the agent kept its line.")
-        return answer("stay", 4 + bonus, f"No clear '{direction.word}' turn in the last steps.")
-    if not targets:
-        return answer("continue", 5 + bonus, "Nothing to check in this sub-instruction; the agent moved on.")
-    if passing:  # a thing to walk by, not in view: walking on is all it asks; searching only adds path
-        return answer("continue", 5, f"The {targets[-1]} was not seen; walking by it asks nothing more.")
-    missed.append(f"the {targets[-1]} not seen yet")
-    walked = sum(1 for s in replay if s.sub_goal == current)
-    if walked >= WANDER_STEPS:
-        return answer(
-            "continue", 3 + min(0, bonus), f"The {targets[-1]} was never seen in {walked} steps; going on."
+    recent_seen = [(i, d) for i, d in t.seen if i >= len(replay) - RECENT_STEPS]
+    if not recent_seen:
+        return None
+    i, d = recent_seen[-1]
+    if d is not None and d > NEAR_M:
+        return t.answer("stay", 5 + t.bonus, f"The {targets[-1]} shows at step {i} but {d:.1f} m away.")
+    if (
+        turn_asked
+        and not _turned(replay[-RECENT_STEPS:], direction.target)
+        and len(t.own) < AT_LANDMARK_TRIES  # it has tried the turn there often enough: accept
+    ):
+        return t.answer(
+            "stay", 6 + t.bonus, f"At the {targets[-1]}, but the '{direction.word}' turn is still to make."
         )
-    return answer("look_around", 4 + min(0, bonus), f"The {targets[-1]} was never seen; nothing contradicts.")
+    near = 2 if d is not None and d <= 1.5 else 1
+    return t.answer("continue", 6 + near + t.bonus, f"The {targets[-1]} shows in the last steps (step {i}).")
+
+
+def _turn_only(t: _Trail) -> BackwardAnswer | None:
+    """Nothing to see, only a way to go: whether the turn (or the way on) was made."""
+    direction, bonus = t.direction, t.bonus
+    if t.targets or direction is None:
+        return None
+    if not t.mine and (direction.bare or direction.word == "straight"):
+        # look now took no step for a lone turn or way on: it handed it on to the next sub-goal, whose
+        # first step makes it on the way (`rules_now.hands_on_turn`)
+        return t.answer(
+            "continue", 6 + bonus, "No step of its own: it goes with the next sub-goal's first step."
+        )
+    made = _turns(t.replay[-RECENT_STEPS:])
+    if direction.target == math.pi and any(abs(x) >= 135 for x in made):
+        return t.answer("continue", 7 + bonus, "The agent turned around.")
+    if direction.word != "straight" and any(x * direction.target > 0 for x in made):
+        return t.answer("continue", 7 + bonus, f"The {direction.word} turn was made.")
+    if direction.word == "straight" and t.replay:
+        return t.answer("continue", 6 + bonus, "The agent walked on.")
+    if t.mine and not any(x * direction.target < 0 for x in _turns(t.mine)):
+        # no way the waypoints offered turned that way, and look now let the turn go: waiting here
+        # for one that never shows only adds path; the next sub-goal's landmarks lead on
+        return t.answer("continue", 4 + bonus, f"No way turned {direction.word}; the agent kept its line.")
+    return t.answer("stay", 4 + bonus, f"No clear '{direction.word}' turn in the last steps.")
+
+
+def _not_seen(t: _Trail) -> BackwardAnswer:
+    """The landmark never seen: walk on past a thing to walk by or after WANDER_STEPS, else look around."""
+    if not t.targets:
+        return t.answer(
+            "continue", 5 + t.bonus, "Nothing to check in this sub-instruction; the agent moved on."
+        )
+    if t.passing:  # a thing to walk by, not in view: walking on is all it asks; searching only adds path
+        return t.answer("continue", 5, f"The {t.targets[-1]} was not seen; walking by it asks nothing more.")
+    t.missed.append(f"the {t.targets[-1]} not seen yet")
+    walked = sum(1 for s in t.replay if s.sub_goal == t.current)
+    if walked >= WANDER_STEPS:
+        return t.answer(
+            "continue",
+            3 + min(0, t.bonus),
+            f"The {t.targets[-1]} was never seen in {walked} steps; going on.",
+        )
+    return t.answer(
+        "look_around", 4 + min(0, t.bonus), f"The {t.targets[-1]} was never seen; nothing contradicts."
+    )
+
+
+def decide_backward(request: BackwardRequest, similarity: Similarity = lexical_similarity) -> BackwardAnswer:
+    """Audit ``request.replay`` and pick continue / stay / backtrack / look_around with a confidence.
+
+    The rules run in order, the first to answer decides: contradictions first (a room not left, a
+    landmark walked past, a turn the wrong way: backtrack), then the evidence for the current sub-goal
+    (the room reached, the landmark in view, the turn made), and last what was never seen."""
+    t = _trail(request, similarity)
+    if is_description(request.current):  # "the TV will be in front of you": nothing was asked to do
+        seen = bool(_sightings(t.targets, request.replay[-RECENT_STEPS:], similarity))
+        return t.answer(
+            "continue", (7 if seen else 6) + t.bonus, "A description of what is there; no move asked."
+        )
+    for rule in (_left_rooms, _passed_or_lost, _wrong_turn, _rooms_reached, _landmark_in_view, _turn_only):
+        answer = rule(t)
+        if answer is not None:
+            return answer
+    return _not_seen(t)

@@ -1207,23 +1207,34 @@ class _Score:
             self.because = self.because or reason
 
 
-def _score(
-    c: Candidate,
-    objects_marks: list[str],
-    enter: list[str],
-    leave: list[str],
-    mention: list[str],
-    direction: Direction | None,
-    back_penalty: float,
-    similarity: Similarity,
-    doorway: bool,
-    left_rooms: Iterable[str],
-    arrive: Sequence[str],
-    fresh: Sequence[str] = (),
-    recent_rooms: Sequence[str] = (),
-) -> _Score:
-    """How well candidate ``c`` advances the sub-instruction; ``fresh`` are the "other" rooms it asks for
-    (``names_another``) not entered yet, which the room the agent stands in is not."""
+@dataclass(frozen=True)
+class _Asks:
+    """What a sub-instruction asks a candidate to show or do, as _score weighs it."""
+
+    objects: Sequence[str] = ()  # the object landmarks, the last the goal
+    enter: Sequence[str] = ()
+    leave: Sequence[str] = ()
+    mention: Sequence[str] = ()
+    direction: Direction | None = None
+    back_penalty: float = 0.0
+    doorway: bool = False
+    left_rooms: Sequence[str] = ()  # rooms the route left, or passes by: not the way
+    arrive: Sequence[str] = ()  # the rooms to arrive in, not only to pass through
+    fresh: Sequence[str] = ()  # the "other" rooms asked for (names_another) not entered yet
+    recent_rooms: Sequence[str] = ()  # rooms the last walks went through
+
+
+def _score(c: Candidate, asks: _Asks, similarity: Similarity) -> _Score:
+    """How well candidate ``c`` advances what the sub-instruction asks; the room the agent stands in is
+    none of the ``fresh`` rooms it asks for."""
+    objects_marks, enter, leave, mention = (
+        list(asks.objects),
+        list(asks.enter),
+        list(asks.leave),
+        list(asks.mention),
+    )
+    direction, back_penalty, doorway = asks.direction, asks.back_penalty, asks.doorway
+    left_rooms, arrive, fresh, recent_rooms = asks.left_rooms, asks.arrive, asks.fresh, asks.recent_rooms
     s = _Score(reasons=[])
     named = not enter or any(same_room(m, c.leads_to, similarity) for m in enter)
     if doorway and c.leads_to is not None and named:
@@ -1378,7 +1389,7 @@ def _next_evidence(cands: Sequence[Candidate], text: str, similarity: Similarity
     for c in cands:
         s = _Score(reasons=[])
         if not visits(c.description.lower()):
-            seen = _score(c, things, [], [], [], None, 0.0, similarity, False, (), ())
+            seen = _score(c, _Asks(objects=things), similarity)
             s.add(seen.evidence, seen.because)
             if any(same_room(m, c.leads_to, similarity) for m in rooms):
                 s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
@@ -1525,317 +1536,356 @@ def _keeps_line(direction: Direction, c: Candidate) -> bool:
     )
 
 
-def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
-    """Choose the candidate that best advances ``request.sub_instruction``; SchemaError without candidates."""
-    cands = request.candidates
-    if not cands:
-        raise SchemaError("there are no candidates to choose from")
-    text = with_carried_turn(request.sub_instruction, request.history)
-    if is_description(text):
-        return NowAnswer(
-            thought=f"'{text}' says what the agent should see and asks no move, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
-        )
+def _stay(thought: str) -> NowAnswer:
+    """Done where the agent stands: no step, the sub-goal complete."""
+    return NowAnswer(thought=thought, distance_m=0.0, choice=HERE, complete=True)
+
+
+@dataclass
+class _Reading:
+    """What look now makes of one sub-instruction, its candidates and the history, built up rule by rule
+    (decide_now): the landmarks by role, the way asked, and where the agent stands on the sub-goal."""
+
+    request: NowRequest
+    similarity: Similarity
+    text: str
+    marks: list[str]
+    direction: Direction | None
+    enter: list[str]
+    leave: list[str]
+    mention: list[str]
+    objects: list[str]  # the object landmarks, the last the goal
+    doorway: bool  # the text names a doorway, door or other structure
+    back_penalty: float
+    stop_like: bool
+    at: str | None  # an object landmark within reach
+    here: str | None  # the room the agent stands in
+    doorways: list[str]  # the rooms the doorways walked through on this sub-goal led into
+    fresh: list[str]  # "other" rooms asked for and not entered yet
+    walked: float  # metres on this sub-goal
+    asked: float | None  # metres the text asks to walk
+    to_the_end: bool  # "to the end of the hall"
+    # set by the turn rules
+    opens_with_turn: bool = False
+    last_turn: bool = True
+    door_turn: bool = False
+    counted: int | None = None  # the candidate through the doorway an ordinal counts
+
+    @property
+    def cands(self) -> Sequence[Candidate]:
+        return self.request.candidates
+
+    @property
+    def lone_turn(self) -> bool:
+        """ "turn left" and nothing else: no landmark, no room."""
+        d = self.direction
+        return d is not None and d.bare and d.word != "straight" and not self.marks
+
+
+def _read(request: NowRequest, text: str, similarity: Similarity) -> _Reading:
+    """The sub-instruction's landmarks, way and distances, and what the history says of this sub-goal."""
+    cands, history = request.candidates, request.history
     marks = all_landmarks(text, request.landmarks)
-    direction = direction_of(text)
-    if hands_on_turn(text, marks, direction, request.next_sub_instruction):
-        return NowAnswer(
-            thought=f"For '{text}' this {CARRIED} ('{request.next_sub_instruction}'): one step makes it on "
-            "the way there, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
-        )
-    enter, leave, mention, object_marks = sort_marks(text, marks)
-    doorway = any(is_structure(m) for m in marks)
-    went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in request.history[-1:])
-    back_penalty = BACK_PENALTY * (1.5 if went_back else 1.0)
+    enter, leave, mention, objects = sort_marks(text, marks)
+    went_back = any("went back" in h.lower() or "backtrack" in h.lower() for h in history[-1:])
     stop_like = asks_stop(text, marks)
-    if stop_like and enter and object_marks and room_after(text, enter[-1], object_marks[-1]):
+    if stop_like and enter and objects and room_after(text, enter[-1], objects[-1]):
         stop_like = False  # "past the fridge until you reach the dining area": the room ends it
-    at = _standing_at(cands, object_marks, similarity, last_step(request.history))
     here = cands[0].room
-    ahead = _stop_ahead(request, similarity)
-    if ahead is not None and not stop_like and all(same_room(m, here, similarity) for m in enter):
-        # "pass the TV cabinet. Stop in front of the bed.", the bed within reach already: a step for the
-        # pass would only walk away from where the route ends
-        return NowAnswer(
-            thought=f"For '{text}' the next sub-instruction stops at the {ahead}, within {AT_RADIUS:.0f} m "
-            "already, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
-        )
     # the doorways walked through on this sub-goal, and by the step that ended the one before ("turn
     # left" through the bedroom door, then "go into the other bedroom": that bedroom is the other one)
-    walks = steps_since_began(request.history) or [s for s in [last_step(request.history)] if s]
+    walks = steps_since_began(history) or [s for s in [last_step(history)] if s]
     doorways = [found.group(1) for step in walks if (found := DOORWAY_RE.search(step.towards))]
     fresh = [m for m in enter if names_another(m) and not any(same_room(m, d, similarity) for d in doorways)]
-    arrived = next(
-        (
-            m
-            for m in destinations(text, enter)
-            if same_room(m, here, similarity) and _arrival(text, m) and m not in fresh
-        ),
-        None,
+    # "walk about six metres (down the corridor)": a distance to cover where no new room or stop decides
+    room_or_stop = (objects and stop_like) or any(not same_room(m, here, similarity) for m in enter)
+    asked = None if room_or_stop else distance_asked(text)
+    # "to the end of the hall and into the bathroom": the room decides
+    to_the_end = bool(_END_RE.search(text.lower())) and distance_asked(text) is None and not room_or_stop
+    return _Reading(
+        request=request,
+        similarity=similarity,
+        text=text,
+        marks=marks,
+        direction=direction_of(text),
+        enter=enter,
+        leave=leave,
+        mention=mention,
+        objects=objects,
+        doorway=any(is_structure(m) for m in marks),
+        back_penalty=BACK_PENALTY * (1.5 if went_back else 1.0),
+        stop_like=stop_like,
+        at=_standing_at(cands, objects, similarity, last_step(history)),
+        here=here,
+        doorways=doorways,
+        fresh=fresh,
+        walked=sum(step.metres for step in steps_since_began(history)),
+        asked=asked,
+        to_the_end=to_the_end,
     )
-    if arrived is not None and not object_marks and not leave:
+
+
+def _done_already(r: _Reading) -> NowAnswer | None:
+    """Stays when what the sub-instruction asks is done where the agent stands, before any turn."""
+    text, here, similarity = r.text, r.here, r.similarity
+    nxt = r.request.next_sub_instruction
+    if hands_on_turn(text, r.marks, r.direction, nxt):
+        return _stay(
+            f"For '{text}' this {CARRIED} ('{nxt}'): one step makes it on the way there, so it stays."
+        )
+    ahead = _stop_ahead(r.request, similarity)
+    if ahead is not None and not r.stop_like and all(same_room(m, here, similarity) for m in r.enter):
+        # "pass the TV cabinet. Stop in front of the bed.", the bed within reach already: a step for the
+        # pass would only walk away from where the route ends
+        return _stay(
+            f"For '{text}' the next sub-instruction stops at the {ahead}, within {AT_RADIUS:.0f} m already, "
+            "so it stays."
+        )
+    arrived = any(
+        same_room(m, here, similarity) and _arrival(text, m) and m not in r.fresh
+        for m in destinations(text, r.enter)
+    )
+    if arrived and not r.objects and not r.leave:
         # "go into the kitchen", already in the kitchen: done here; a step would only walk about in it
         # ("out of the hall into the kitchen" is a crossing: at the threshold the floor around the agent
         # may already be the kitchen's, and the step is what takes it through)
-        return NowAnswer(
-            thought=f"For '{text}' the agent already stands in the {here}, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
-        )
-    out_already = here is not None and not any(same_room(m, here, similarity) for m in leave)
-    if leave and out_already and not (enter or object_marks or direction):
+        return _stay(f"For '{text}' the agent already stands in the {here}, so it stays.")
+    out_already = here is not None and not any(same_room(m, here, similarity) for m in r.leave)
+    if r.leave and out_already and not (r.enter or r.objects or r.direction):
         # "head out of the bedroom", standing in the hall already: done here; a step would only carry
         # the agent on into whatever room lies ahead, past where the next sub-goal begins
-        return NowAnswer(
-            thought=f"For '{text}' the agent already stands in the {here}, out of the {leave[0]}, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
+        return _stay(
+            f"For '{text}' the agent already stands in the {here}, out of the {r.leave[0]}, so it stays."
         )
-    walked = sum(step.metres for step in steps_since_began(request.history))
-    # "walk about six metres (down the corridor)": a distance to cover where no new room or stop decides
-    asked = distance_asked(text)
-    if asked is not None and (
-        (object_marks and stop_like) or any(not same_room(m, here, similarity) for m in enter)
-    ):
-        asked = None
-    to_the_end = bool(_END_RE.search(text.lower())) and asked is None
-    if to_the_end and (
-        (object_marks and stop_like) or any(not same_room(m, here, similarity) for m in enter)
-    ):
-        to_the_end = False  # "to the end of the hall and into the bathroom": the room decides
-    if to_the_end and walked > 0 and not _onward(cands):
-        return NowAnswer(
-            thought=f"For '{text}' no way leads on ahead in the {here or 'room'}: this is its end, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
+    if r.to_the_end and r.walked > 0 and not _onward(r.cands):
+        return _stay(
+            f"For '{text}' no way leads on ahead in the {here or 'room'}: this is its end, so it stays."
         )
-    if asked is not None and 0 < walked >= asked - DISTANCE_SLACK:
-        return NowAnswer(
-            thought=f"For '{text}' the agent has walked {walked:.1f} m of the {asked:.1f} m asked, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
+    if r.asked is not None and 0 < r.walked >= r.asked - DISTANCE_SLACK:
+        return _stay(
+            f"For '{text}' the agent has walked {r.walked:.1f} m of the {r.asked:.1f} m asked, so it stays."
         )
-    chain = turn_chain(direction, turns_since_began(request.history), text)
-    opens_with_turn = chain is None and turns_first(text)  # "turn left, then walk past the hall table"
-    last_turn = chain is None or chain[1]
+    return None
+
+
+def _turn_rules(r: _Reading) -> NowAnswer | None:
+    """A turn asked at a landmark, in a chain, after a doorway or still to make: the answer when the
+    turn decides the step, else the way (r.direction) the scores should favour."""
+    text, cands, history, similarity = r.text, r.cands, r.request.history, r.similarity
+    chain = turn_chain(r.direction, turns_since_began(history), text)
+    r.opens_with_turn = chain is None and turns_first(text)  # "turn left, then walk past the hall table"
+    r.last_turn = chain is None or chain[1]
     if chain is not None:
-        direction = chain[0]
+        r.direction = chain[0]
+    direction = r.direction
     turn_at = (
         direction is not None
         and direction.word != "straight"
         and not direction.side
-        and bool(object_marks)
-        and last_turn
+        and bool(r.objects)
+        and r.last_turn
         and turns_at_landmark(text)
     )
-    if stop_like and at is not None and not turn_at:
+    if r.stop_like and r.at is not None and not turn_at:
         # "stop at the sofa", the sofa within reach: done here; any candidate would walk past it
-        return NowAnswer(
-            thought=f"For '{text}' the {at} is within {AT_RADIUS:.0f} m of where the agent stands, so it stays.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
+        return _stay(
+            f"For '{text}' the {r.at} is within {AT_RADIUS:.0f} m of where the agent stands, so it stays."
         )
-    reached = _reached_since_began(request.history, object_marks[-1], similarity) if turn_at else None
+    reached = _reached_since_began(history, r.objects[-1], similarity) if turn_at else None
     where = f"is within {AT_RADIUS:.0f} m"
     if reached is not None and direction is not None:
-        since, r = reached
-        if any(angle_diff(step.turn, direction.target) <= TURN_MADE for step in since[r:]):
+        since, k = reached
+        if any(angle_diff(step.turn, direction.target) <= TURN_MADE for step in since[k:]):
             # "turn right at the painting": walked up to it, and a step from there made the turn
-            return NowAnswer(
-                thought=f"For '{text}' the {object_marks[-1]} was reached and the '{direction.word}' turn made "
-                "since; it stays.",
-                distance_m=0.0,
-                choice=HERE,
-                complete=True,
+            return _stay(
+                f"For '{text}' the {r.objects[-1]} was reached and the '{direction.word}' turn made since; "
+                "it stays."
             )
-        where = "was reached" if at is None else where
-        at = at or object_marks[-1]  # reached, turn still to make: not deferred any longer
+        where = "was reached" if r.at is None else where
+        r.at = r.at or r.objects[-1]  # reached, turn still to make: not deferred any longer
     if (
-        at is not None
+        r.at is not None
         and direction is not None
         and not direction.side
         and direction.word != "straight"
-        and not opens_with_turn
+        and not r.opens_with_turn
     ):
-        # "turn left at the painting", the painting within reach: the turn is what is left to do
-        # (not "pass the lamp on your left": that names a side, and walking on past it does it);
-        # a way straight back is no turn unless the text asks for one, and a way found blocked none at all
-        free = [i for i, c in enumerate(cands) if BLOCKED not in c.description.lower()] or list(
-            range(len(cands))
-        )
-        ways = [i for i in free if abs(cands[i].heading) <= BACK_ANGLE or direction.word == "around"]
-        k = min(ways or free, key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
-        c = cands[k]
-        turns = angle_diff(c.heading, direction.target) <= TURN_TOLERANCE
-        return NowAnswer(
-            thought=f"For '{text}' the {at} {where}, so the '{direction.word}' turn is due: "
-            f"candidate {c.index} ({c.heading_word}, {c.distance:.1f} m)"
-            + ("." if turns else f", though no way leads {direction.word} from here yet."),
-            distance_m=0.0 if turns else DEFAULT_DISTANCE,
-            choice=k,
-            complete=turns,
-        )
-    if turn_at and at is None and reached is None:
-        since = steps_since_began(request.history)
-        if len(since) >= TURN_SEARCH_STEPS and not _in_sight(cands, since, object_marks[-1], similarity):
+        return _turn_due(r, direction, where)
+    if turn_at and r.at is None and reached is None:
+        since = steps_since_began(history)
+        if len(since) >= TURN_SEARCH_STEPS and not _in_sight(cands, since, r.objects[-1], similarity):
             # "turn left at the piano", and no piano has shown in any view for that many steps: the
             # turn's place is not here; the next sub-instruction leads instead of a search for it
-            return NowAnswer(
-                thought=f"For '{text}' no {object_marks[-1]} has come into view in {len(since)} steps: the "
-                "turn is let go here and the next sub-instruction leads.",
-                distance_m=0.0,
-                choice=HERE,
-                complete=True,
+            return _stay(
+                f"For '{text}' no {r.objects[-1]} has come into view in {len(since)} steps: the turn is let go "
+                "here and the next sub-instruction leads."
             )
     if chain is None:
-        direction = _still_to_turn(direction, turns_since_began(request.history))
+        direction = _still_to_turn(direction, turns_since_began(history))
     elif chain[2]:
         direction = Direction(0.0, 0.6, "straight", False)  # every chained turn made: walk on
-    if direction is not None and object_marks and last_turn and turns_at_landmark(text):
+    if direction is not None and r.objects and r.last_turn and turns_at_landmark(text):
         # "turn right at the painting" before the painting: the turn waits, the landmark leads
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
     # "once through the door, turn left": the turn comes after a doorway, which the way leads through first
-    door_turn = (
+    r.door_turn = (
         direction is not None
         and direction.word != "straight"
-        and doorway
-        and not (object_marks or enter or leave)
+        and r.doorway
+        and not (r.objects or r.enter or r.leave)
         and bool(_LEAD_TURN_RE.search(text.lower()))
     )
-    if door_turn and direction is not None and not doorways:
+    if r.door_turn and direction is not None and not r.doorways:
         direction = Direction(direction.target, direction.weight * DEFERRED_FACTOR, direction.word, False)
-    passed = rooms_passed(text, mention)
-    mention = [m for m in mention if m not in passed]
-    away = [m for m in rooms_left(request.history, text) if not any(same_room(m, e) for e in enter + mention)]
+    r.direction = direction
+    return None
+
+
+def _turn_due(r: _Reading, direction: Direction, where: str) -> NowAnswer:
+    """ "turn left at the painting", the painting within reach: the turn is what is left to do (not "pass
+    the lamp on your left": that names a side, and walking on past it does it); a way straight back is
+    no turn unless the text asks for one, and a way found blocked none at all."""
+    cands = r.cands
+    free = [i for i, c in enumerate(cands) if BLOCKED not in c.description.lower()] or list(range(len(cands)))
+    ways = [i for i in free if abs(cands[i].heading) <= BACK_ANGLE or direction.word == "around"]
+    k = min(ways or free, key=lambda i: (angle_diff(cands[i].heading, direction.target), i))
+    c = cands[k]
+    turns = angle_diff(c.heading, direction.target) <= TURN_TOLERANCE
+    return NowAnswer(
+        thought=f"For '{r.text}' the {r.at} {where}, so the '{direction.word}' turn is due: "
+        f"candidate {c.index} ({c.heading_word}, {c.distance:.1f} m)"
+        + ("." if turns else f", though no way leads {direction.word} from here yet."),
+        distance_m=0.0 if turns else DEFAULT_DISTANCE,
+        choice=k,
+        complete=turns,
+    )
+
+
+def _scores(r: _Reading) -> list[_Score]:
+    """Every candidate's score for the sub-instruction, with the next one's evidence when nothing in
+    view answers this one, and a penalty for leaving the room a stop lies in."""
+    cands, history, similarity, here = r.cands, r.request.history, r.similarity, r.here
+    passed = rooms_passed(r.text, r.mention)
+    r.mention = [m for m in r.mention if m not in passed]
+    away = [m for m in rooms_left(history, r.text) if not any(same_room(m, e) for e in r.enter + r.mention)]
     away += passed  # "down the hall, past the office": the office is not the way
-    arrive = destinations(text, enter)
-    recent_rooms = rooms_walked(request.history)
-    scores = [
-        _score(
-            c,
-            object_marks,
-            enter,
-            leave,
-            mention,
-            direction,
-            back_penalty,
-            similarity,
-            doorway,
-            away,
-            arrive,
-            fresh,
-            recent_rooms,
-        )
-        for c in cands
-    ]
-    if request.next_sub_instruction and not any(sc.evidence for sc in scores):
+    asks = _Asks(
+        objects=r.objects,
+        enter=r.enter,
+        leave=r.leave,
+        mention=r.mention,
+        direction=r.direction,
+        back_penalty=r.back_penalty,
+        doorway=r.doorway,
+        left_rooms=away,
+        arrive=destinations(r.text, r.enter),
+        fresh=r.fresh,
+        recent_rooms=rooms_walked(history),
+    )
+    scores = [_score(c, asks, similarity) for c in cands]
+    nxt = r.request.next_sub_instruction
+    if nxt and not any(sc.evidence for sc in scores):
         # nothing in view answers this sub-instruction: what the next one names is the likelier way on
         # than the longest free one ("go through the door into the bedroom. Stop at the orange bed.")
-        for sc, then in zip(
-            scores, _next_evidence(cands, request.next_sub_instruction, similarity), strict=True
-        ):
+        for sc, then in zip(scores, _next_evidence(cands, nxt, similarity), strict=True):
             if then.evidence:
                 sc.add(
-                    LOOKAHEAD_FACTOR * then.evidence,
-                    f"{then.because}, which the next sub-instruction names",
+                    LOOKAHEAD_FACTOR * then.evidence, f"{then.because}, which the next sub-instruction names"
                 )
     if (
-        stop_like
-        and object_marks
-        and not (enter or leave or mention)
-        and not _in_sight(cands, (), object_marks[-1], similarity)
-        and ((named := last_room_named(request.history)) is None or same_room(named, here, similarity))
+        r.stop_like
+        and r.objects
+        and not (r.enter or r.leave or r.mention)
+        and not _in_sight(cands, (), r.objects[-1], similarity)
+        and ((named := last_room_named(history)) is None or same_room(named, here, similarity))
     ):
         # "stop in front of the lamp", the lamp nowhere in view: it is in the room the route has come to,
         # since a route tells a room change; a doorway out of it is not where to look
         for c, sc in zip(cands, scores, strict=True):
             if c.leads_to is not None and not same_room(c.leads_to, here, similarity):
                 sc.add(-STAY_IN_ROOM_PENALTY, f"leaves the {here or 'room'}, which the text does not")
-    pair = between(text)
-    mid = midpoint(cands, pair, similarity) if pair else None
-    if mid is not None:  # "stop between the bed and the wardrobe": the goal is the point halfway
-        if stop_like and mid.distance <= REACH_RADIUS:
-            return NowAnswer(
-                thought=f"For '{text}' the agent stands {mid.distance:.1f} m from the middle of the {mid.name}, "
-                "so it stays.",
-                distance_m=0.0,
-                choice=HERE,
-                complete=True,
+    return scores
+
+
+def _between_rule(r: _Reading, scores: list[_Score]) -> NowAnswer | None:
+    """ "stop between the bed and the wardrobe": the goal is the point halfway."""
+    pair = between(r.text)
+    mid = midpoint(r.cands, pair, r.similarity) if pair else None
+    if mid is None:
+        return None
+    if r.stop_like and mid.distance <= REACH_RADIUS:
+        return _stay(
+            f"For '{r.text}' the agent stands {mid.distance:.1f} m from the middle of the {mid.name}, so it stays."
+        )
+    for c, sc in zip(r.cands, scores, strict=True):
+        gap = waypoint_to(c, mid.heading, mid.distance)
+        sc.add(LANDMARK_WEIGHT * max(0.0, 1.0 - gap / 4.0), f"heads between the {mid.name}")
+        sc.landmark, sc.landmark_distance, sc.is_goal = mid.name, gap, True
+    return None
+
+
+def _ordinal_rule(r: _Reading, scores: list[_Score]) -> NowAnswer | None:
+    """ "the second door on the left": the doorway counted is favoured, the others and the other side's
+    are not; done once that many were walked by, when the text only passes them."""
+    ordinal = ordinal_doorway(r.text, r.direction)
+    if ordinal is None:
+        return None
+    doors, r.counted, passed = ordinal_target(ordinal, r.cands, r.request.history, r.similarity)
+    if ordinal.passing and passed >= ordinal.n:
+        return _stay(f"For '{r.text}' the agent has walked by {passed} such doorways, so it stays.")
+    if r.counted is not None or ordinal.passing or passed < ordinal.n:
+        for i in doors:  # an earlier doorway (or any, when counting those walked by) is not the one
+            hit = i == r.counted
+            scores[i].add(
+                ORDINAL_WEIGHT if hit else -ORDINAL_WEIGHT,
+                f"is the doorway counted ({passed} walked by)" if hit else "is not the doorway counted",
             )
-        for c, sc in zip(cands, scores, strict=True):
-            gap = waypoint_to(c, mid.heading, mid.distance)
-            sc.add(LANDMARK_WEIGHT * max(0.0, 1.0 - gap / 4.0), f"heads between the {mid.name}")
-            sc.landmark, sc.landmark_distance, sc.is_goal = mid.name, gap, True
-    ordinal = ordinal_doorway(text, direction)
-    counted = None
-    if ordinal is not None:
-        doors, counted, passed = ordinal_target(ordinal, cands, request.history, similarity)
-        if ordinal.passing and passed >= ordinal.n:
-            return NowAnswer(
-                thought=f"For '{text}' the agent has walked by {passed} such doorways, so it stays.",
-                distance_m=0.0,
-                choice=HERE,
-                complete=True,
-            )
-        if counted is not None or ordinal.passing or passed < ordinal.n:
-            for i in doors:  # an earlier doorway (or any, when counting those walked by) is not the one
-                hit = i == counted
-                scores[i].add(
-                    ORDINAL_WEIGHT if hit else -ORDINAL_WEIGHT,
-                    f"is the doorway counted ({passed} walked by)" if hit else "is not the doorway counted",
-                )
-            if ordinal.side is not None:  # nor is one on the other side
-                for i, c in enumerate(cands):
-                    if c.leads_to is not None and _on_side(c, "left" if ordinal.side == "right" else "right"):
-                        scores[i].add(-ORDINAL_WEIGHT, f"is not on the {ordinal.side}")
-    k = max(range(len(cands)), key=lambda i: (round(scores[i].total, 9), -i))
-    lone_turn = direction is not None and direction.bare and direction.word != "straight" and not marks
+        if ordinal.side is not None:  # nor is one on the other side
+            for i, c in enumerate(r.cands):
+                if c.leads_to is not None and _on_side(c, "left" if ordinal.side == "right" else "right"):
+                    scores[i].add(-ORDINAL_WEIGHT, f"is not on the {ordinal.side}")
+    return None
+
+
+def _turn_further_on(r: _Reading, scores: list[_Score], k: int) -> NowAnswer | None:
+    """A turn asked and no way making it from here: the agent keeps its line a few steps, then lets the
+    turn go and the next sub-instruction leads, instead of searching for a way the waypoints may never show."""
+    direction, cands, text = r.direction, r.cands, r.text
+    if direction is None:
+        return None
+    since = steps_since_began(r.request.history)
     if (
-        opens_with_turn
-        and direction is not None
+        r.opens_with_turn
         and direction.word not in ("straight", "around")  # the turn not made yet
         and not _bare_turn_made(direction, cands[k])
         and not scores[k].evidence
-        and len(steps_since_began(request.history)) < BARE_TURN_STEPS
+        and len(since) < BARE_TURN_STEPS
         and (onward := _ways_keeping_line(direction, cands))
     ):
         # no way leads that way and nothing the rest names is in view: the turn is further on, as for a
         # lone turn, so the agent keeps its line a step before the rest of the sub-instruction leads
         return _keep_line(text, direction, cands, scores, onward)
-    if lone_turn and not _bare_turn_made(direction, cands[k]):
+    if r.lone_turn and not _bare_turn_made(direction, cands[k]):
         # "turn left" and no way leads left: the turn is further on ("down the hall. Turn left."), so the
-        # agent keeps its line for BARE_TURN_STEPS steps, then lets the turn go and the next
-        # sub-instruction leads, instead of searching for a way the waypoints may never show
-        since = steps_since_began(request.history)
+        # agent keeps its line for BARE_TURN_STEPS steps
         kept_line = all(
             abs(step.turn) < math.radians(TURN_MIN_DEG) or step.turn * direction.target > 0 for step in since
         )
         if len(since) >= BARE_TURN_STEPS and kept_line:  # a step the other way is a turn missed: search on
-            return NowAnswer(
-                thought=f"For '{text}' no way has led {direction.word} since it began: the turn is let go here "
-                "and the next sub-instruction leads.",
-                distance_m=0.0,
-                choice=HERE,
-                complete=True,
+            return _stay(
+                f"For '{text}' no way has led {direction.word} since it began: the turn is let go here "
+                "and the next sub-instruction leads."
             )
         onward = _ways_keeping_line(direction, cands)
         if onward:
             return _keep_line(text, direction, cands, scores, onward)
-    chosen, s = cands[k], scores[k]
+    return None
 
+
+def _step(r: _Reading, scores: list[_Score], k: int) -> NowAnswer:
+    """The step to candidate k: how far the goal lies beyond it, and whether it completes the sub-goal."""
+    text, chosen, s = r.text, r.cands[k], scores[k]
+    enter, leave, objects, direction = r.enter, r.leave, r.objects, r.direction
     if s.landmark is not None and s.landmark_distance is not None and s.is_goal:
         distance = s.landmark_distance  # an earlier landmark on the way says nothing of the goal's distance
     elif enter and s.room_reached and s.room_distance is not None:
@@ -1846,52 +1896,71 @@ def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity)
         distance = DEFAULT_DISTANCE
 
     complete, why_done = False, ""
-    walk_on = s.landmark is None and not (enter or leave) and asked is None and counted is None
-    passing = walks_by(text, object_marks) and not (enter or leave) and asked is None and counted is None
-    if passing and (walk_on or at is not None) and not _goes_on(chosen, came=last_step(request.history)):
+    walk_on = s.landmark is None and not (enter or leave) and r.asked is None and r.counted is None
+    passing = walks_by(text, objects) and not (enter or leave) and r.asked is None and r.counted is None
+    if passing and (walk_on or r.at is not None) and not _goes_on(chosen, came=last_step(r.request.history)):
         # "head past the fridge", beside it already or none in view, and the best way turns back or
         # loops: the pass is done here (a step back walks away from it), and the next sub-goal leads
         seen = (
-            f"the {at} is within {AT_RADIUS:.0f} m" if at is not None else f"no {object_marks[-1]} is in view"
+            f"the {r.at} is within {AT_RADIUS:.0f} m" if r.at is not None else f"no {objects[-1]} is in view"
         )
-        return NowAnswer(
-            thought=f"For '{text}' {seen} and no way leads on, so it stays and the next sub-instruction leads.",
-            distance_m=0.0,
-            choice=HERE,
-            complete=True,
+        return _stay(
+            f"For '{text}' {seen} and no way leads on, so it stays and the next sub-instruction leads."
         )
     if walk_on and passing:
         # "pass the bookshelf", none in view: walking on is all it asks; a search only adds path
-        complete, why_done = True, f"no {object_marks[-1]} in view, so it walks on"
-    elif object_marks and s.landmark is not None and stop_like:
+        complete, why_done = True, f"no {objects[-1]} in view, so it walks on"
+    elif objects and s.landmark is not None and r.stop_like:
         complete = s.is_goal and distance <= REACH_RADIUS
-    elif object_marks and at is not None and not enter:
+    elif objects and r.at is not None and not enter:
         complete, distance = True, 0.0  # "walk past the sofa", the sofa within reach
-    elif to_the_end:
-        complete = False  # until no way leads on (above)
-    elif asked is not None:
-        complete = walked + chosen.distance >= asked - DISTANCE_SLACK
-        distance = max(0.0, asked - walked - chosen.distance)
-    elif (enter or leave) and not (object_marks and stop_like):
+    elif r.to_the_end:
+        complete = False  # until no way leads on (_done_already)
+    elif r.asked is not None:
+        complete = r.walked + chosen.distance >= r.asked - DISTANCE_SLACK
+        distance = max(0.0, r.asked - r.walked - chosen.distance)
+    elif (enter or leave) and not (objects and r.stop_like):
         # "walk past the bed into the bathroom": the room is the goal, the bed only on the way
         complete = s.room_reached
-    elif counted == k and not object_marks:
+    elif r.counted == k and not objects:
         door = doorway_distance(chosen)
         complete = door is None or chosen.distance >= door - 0.5  # this step goes through it
-    elif direction is None and not (marks or enter or leave):
+    elif direction is None and not (r.marks or enter or leave):
         complete = True  # nothing to find or turn ("Proceed."): one step does it
-    elif door_turn and direction is not None:
-        complete = bool(doorways) and angle_diff(chosen.heading, direction.target) <= TURN_MADE
-    elif lone_turn:
+    elif r.door_turn and direction is not None:
+        complete = bool(r.doorways) and angle_diff(chosen.heading, direction.target) <= TURN_MADE
+    elif r.lone_turn:
         complete = _bare_turn_made(direction, chosen)
-    elif direction is not None and (direction.bare or not (marks or enter or leave)):
+    elif direction is not None and (direction.bare or not (r.marks or enter or leave)):
         # a turn with nothing else to find ("turn all the way around"): done once the choice makes it
         complete = angle_diff(chosen.heading, direction.target) <= math.radians(45)
 
-    reasons = [r for r in (s.reasons or []) if r] + ([why_done] if complete and why_done else [])
+    reasons = [r_ for r_ in (s.reasons or []) if r_] + ([why_done] if complete and why_done else [])
     why = ", ".join(reasons) if reasons else "nothing in the text matches, so it keeps the longest free way"
     thought = (
         f"For '{text}' candidate {chosen.index} ({chosen.heading_word}, {chosen.distance:.1f} m) {why}"
         f"; about {distance:.1f} m to the goal{', which this reaches' if complete else ''}."
     )
     return NowAnswer(thought=thought, distance_m=round(float(distance), 2), choice=k, complete=complete)
+
+
+def decide_now(request: NowRequest, similarity: Similarity = lexical_similarity) -> NowAnswer:
+    """Choose the candidate that best advances ``request.sub_instruction``; SchemaError without candidates.
+
+    The rules run in order, each free to answer: what is done already, the turns, then the candidates'
+    scores (a point between two landmarks, a counted doorway), a turn further on, and the step."""
+    if not request.candidates:
+        raise SchemaError("there are no candidates to choose from")
+    text = with_carried_turn(request.sub_instruction, request.history)
+    if is_description(text):
+        return _stay(f"'{text}' says what the agent should see and asks no move, so it stays.")
+    r = _read(request, text, similarity)
+    answer = _done_already(r) or _turn_rules(r)
+    if answer is not None:
+        return answer
+    scores = _scores(r)
+    answer = _between_rule(r, scores) or _ordinal_rule(r, scores)
+    if answer is not None:
+        return answer
+    k = max(range(len(r.cands)), key=lambda i: (round(scores[i].total, 9), -i))
+    return _turn_further_on(r, scores, k) or _step(r, scores, k)
