@@ -71,6 +71,8 @@ class Forward:
         self.client: httpx2.AsyncClient | None = None  # opened and closed with the app (lifespan)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        """Sends the request to the least busy engine and streams its reply back, hop-by-hop headers left
+        out; a 502 if the engine cannot be reached."""
         assert self.client is not None
         request = Request(scope, receive)
         upstream = self.balancer.acquire()

@@ -57,6 +57,8 @@ class PanoramaRenderer:
     """Renders the agent's fixed view cameras. Owns one GL context; use from one thread."""
 
     def __init__(self, model: mujoco.MjModel, sensors: SensorConfig):
+        """Opens a GL context big enough for every sensor and sets up the scene, one fixed camera per view
+        (view_0, ...) and the read buffers; a ValueError if the model lacks a view's camera."""
         self.model = model
         self.sensors = sensors
         size = max(sensors.depth_size, sensors.segmentation_size, sensors.rgb_size)
@@ -143,6 +145,8 @@ class PanoramaRenderer:
         return RawPanorama(rgb=rgb, depth=depth, geom_ids=geom_ids)
 
     def _segment(self, data: mujoco.MjData) -> np.ndarray:
+        """Model geom id per pixel of every view (-1 for nothing), from one ID-colour pass over the
+        segmentation groups."""
         s, scn = self.sensors, self._scene
         flags = scn.flags
         flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = 1

@@ -46,6 +46,8 @@ class SimService(Service):
             self._threads.append(thread)
 
     def _serve(self, worker: SimWorker, inbox: queue.Queue, pano_pub) -> None:
+        """A worker thread's loop: answers its queued queries in order until the service stops, publishing
+        each new panorama if configured, then closes the worker."""
         try:
             while not self.stopping.is_set():
                 try:

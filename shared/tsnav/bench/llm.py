@@ -36,6 +36,8 @@ BUDGETS = (  # short episodes that still plan, decide and audit (as the CI test 
 
 
 def _level(c: int, episodes: list, gguf: str, say: Callable[[str], None]) -> dict[str, Any]:
+    """One concurrency level's row: the episodes timed running `c` at a time, on a fresh local model server
+    with `c` engines and a system of its own."""
     port = local.free_port()
     server = [f"llm.server.port={port}", f"llm.server.parallel={c}", f"llm.server.alias={ALIAS}"]
     if gguf:

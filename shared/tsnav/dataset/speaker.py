@@ -25,7 +25,7 @@ from __future__ import annotations
 import itertools
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -344,6 +344,9 @@ def _smooth_rooms(labels: list[int], contain: list[list[int]], s: np.ndarray) ->
 
 
 def _detect_turns(p: np.ndarray, s: np.ndarray) -> list[tuple[int, float]]:
+    """Turns along the path as (point index, signed angle): peaks of the change of direction over
+    TURN_WINDOW either side beyond TURN_MIN_DEG; turns within TURN_MERGE of each other become their net
+    turn, or none if that is small."""
     n = len(p)
     length = float(s[-1])
     if length < 2 * STEP:
@@ -414,8 +417,55 @@ def analyse_route(house: House, path: np.ndarray, start_heading: float) -> Route
     length = float(s[-1])
     if length < 1e-6:
         raise ValueError("path has zero length")
+    contain, runs = _room_runs(house, p, s)
+    path_rooms = frozenset(r for c in contain for r in c)
+    heading = np.array([math.cos(start_heading), math.sin(start_heading)])
+    first_dir, init_angle, initial, turns = _initial_and_turns(p, s, heading)
+
+    def tangent(i: int) -> np.ndarray:
+        n = len(p)
+        t = p[min(i + 2, n - 1)] - p[max(i - 2, 0)]
+        return t if np.linalg.norm(t) > 1e-9 else first_dir
+
+    distinct = _distinctive(house)
+    passes = _passes(house, raw, p, s, contain, path_rooms, distinct, tangent)
+    g = p[-1]
+    goal_rooms = _rooms_containing(house.rooms, g[0], g[1]) or [runs[-1][0]]
+    goal = _goal(house, p, s, runs, goal_rooms, path_rooms, distinct)
+    skip = {goal.obj.id} if goal.obj is not None else set()
+    passes = [ps for ps in passes if ps.obj.id not in skip and 0.5 <= ps.s <= length - 1.0]
+    passes.sort(key=lambda ps: (ps.s, ps.obj.id))
+    goal_dir = p[-1] - p[int(np.searchsorted(s, max(length - TURN_WINDOW, 0.0)).clip(0, len(p) - 1))]
+    if np.linalg.norm(goal_dir) < 1e-9:
+        goal_dir = tangent(len(p) - 1)
+    start_rooms = [r for r in _rooms_containing(house.rooms, p[0][0], p[0][1]) if r == runs[0][0]] or [
+        runs[0][0]
+    ]
+    start_view = _sightings(house, distinct, p[0], heading, start_rooms, set())
+    goal_view = tuple(
+        v for v in _sightings(house, distinct, g, goal_dir, goal_rooms, skip) if v.where != "behind"
+    )
+    return RouteAnalysis(
+        path=p,
+        s=s,
+        length=length,
+        initial_turn=initial,  # type: ignore[arg-type]
+        initial_angle=init_angle,
+        segments=tuple((r[0], float(s[r[1]]), float(s[r[2]])) for r in runs),
+        transitions=_transitions(house, p, s, runs),
+        turns=turns,
+        passes=tuple(passes),
+        goal=goal,
+        start_view=start_view,
+        goal_view=goal_view,
+        path_rooms=path_rooms,
+    )
+
+
+def _room_runs(house: House, p: np.ndarray, s: np.ndarray) -> tuple[list[list[int]], list]:
+    """The rooms each resampled point lies in, and the smoothed runs of one room along the path (a point
+    outside every room, in a doorway, takes the room before it)."""
     n = len(p)
-    rooms_by_id = {r.id: r for r in house.rooms}
     contain = [_rooms_containing(house.rooms, x, y) for x, y in p]
     labels = [c[0] if c else -1 for c in contain]
     if all(lab < 0 for lab in labels):
@@ -426,10 +476,12 @@ def analyse_route(house: House, path: np.ndarray, start_heading: float) -> Route
     for i in range(n - 2, -1, -1):
         if labels[i] < 0:
             labels[i] = labels[i + 1]
-    runs = _smooth_rooms(labels, contain, s)
-    path_rooms = frozenset(r for c in contain for r in c)
-    segments = tuple((r[0], float(s[r[1]]), float(s[r[2]])) for r in runs)
+    return contain, _smooth_rooms(labels, contain, s)
 
+
+def _transitions(house: House, p: np.ndarray, s: np.ndarray, runs: list) -> tuple[Transition, ...]:
+    """Each change of room along the path, with the door between the two rooms it went through (within
+    1.5 m of the crossing), if any."""
     transitions = []
     for a, b in itertools.pairwise(runs):
         i = b[1]
@@ -443,8 +495,15 @@ def analyse_route(house: House, path: np.ndarray, start_heading: float) -> Route
                 if dist < best:
                     door, best = d, dist
         transitions.append(Transition(float(s[i]), i, a[0], b[0], door))
+    return tuple(transitions)
 
-    # initial direction and turns
+
+def _initial_and_turns(
+    p: np.ndarray, s: np.ndarray, heading: np.ndarray
+) -> tuple[np.ndarray, float, str, tuple[Turn, ...]]:
+    """The way first walked, the initial turn from the start heading (its angle and word: a turn right
+    at the start is that turn), and the turns after it."""
+    n, length = len(p), float(s[-1])
     turns_raw = _detect_turns(p, s)
     first_dir_idx = int(np.searchsorted(s, min(TURN_WINDOW, length)).clip(0, n - 1))
     first_dir = p[first_dir_idx] - p[0]
@@ -453,20 +512,27 @@ def analyse_route(house: House, path: np.ndarray, start_heading: float) -> Route
         j = int(np.searchsorted(s, s[k] + TURN_WINDOW).clip(0, n - 1))
         if np.linalg.norm(p[j] - p[k]) > 1e-6:
             first_dir = p[j] - p[k]
-    heading = np.array([math.cos(start_heading), math.sin(start_heading)])
     init_angle = _angle(heading, first_dir) if np.linalg.norm(first_dir) > 1e-9 else 0.0
     a = abs(math.degrees(init_angle))
     initial = "straight" if a <= 35 else "around" if a > 140 else "left" if init_angle > 0 else "right"
     turns = tuple(
         Turn(float(s[k]), k, _classify_turn(ang), ang) for k, ang in turns_raw if s[k] < length - 0.3
     )
+    return first_dir, init_angle, initial, turns
 
-    def tangent(i: int) -> np.ndarray:
-        t = p[min(i + 2, n - 1)] - p[max(i - 2, 0)]
-        return t if np.linalg.norm(t) > 1e-9 else first_dir
 
-    # landmarks passed
-    distinct = _distinctive(house)
+def _passes(
+    house: House,
+    raw: np.ndarray,
+    p: np.ndarray,
+    s: np.ndarray,
+    contain: list[list[int]],
+    path_rooms: frozenset[int],
+    distinct: dict[int, bool],
+    tangent: Callable[[int], np.ndarray],
+) -> list[Passing]:
+    """The distinctive objects the path walks by (within reach of their footprint, in a room it goes
+    through), each at its nearest point, on its side, with its salience."""
     passes = []
     for obj in house.objects:
         if obj.id not in distinct or not _eligible(obj) or obj.room not in path_rooms:
@@ -489,14 +555,21 @@ def analyse_route(house: House, path: np.ndarray, start_heading: float) -> Route
         passes.append(
             Passing(float(s[i]), i, obj, side, float(fd[i]), bool(fd[i] == 0), sal, distinct[obj.id])
         )
+    return passes
 
-    # the goal
+
+def _goal(
+    house: House,
+    p: np.ndarray,
+    s: np.ndarray,
+    runs: list,
+    goal_rooms: list[int],
+    path_rooms: frozenset[int],
+    distinct: dict[int, bool],
+) -> Goal:
+    """Where the path ends: by the most telling object within reach (next to it, in front of it, or on a
+    flat one), else by the room (_goal_without_object)."""
     g = p[-1]
-    goal_rooms = _rooms_containing(house.rooms, g[0], g[1]) or [runs[-1][0]]
-    last_room = runs[-1][0]
-    goal_dir = p[-1] - p[int(np.searchsorted(s, max(length - TURN_WINDOW, 0.0)).clip(0, n - 1))]
-    if np.linalg.norm(goal_dir) < 1e-9:
-        goal_dir = tangent(n - 1)
     near_goal = []
     for obj in house.objects:
         if obj.id not in distinct or not _eligible(obj) or obj.room not in goal_rooms:
@@ -507,64 +580,45 @@ def analyse_route(house: House, path: np.ndarray, start_heading: float) -> Route
         if fd <= limit and np.linalg.norm(centre - g) <= MAX_CENTRE:
             near_goal.append((fd - 0.5 * _SALIENCE.get(obj.category, 0.3), fd, obj))
     near_goal.sort(key=lambda t: (t[0], t[2].id))
-    goal: Goal
-    if near_goal:
-        _, fd, obj = near_goal[0]
-        rel: Literal["next_to", "in_front", "on"] = "next_to"
-        if obj.category in _FLAT and fd == 0:
-            rel = "on"
-        else:
-            d = g - np.array([obj.x, obj.y])
-            c, sn = math.cos(obj.yaw), math.sin(obj.yaw)
-            lx, ly = d[0] * c + d[1] * sn, -d[0] * sn + d[1] * c
-            if _wall_mounted(obj) or (ly > obj.depth / 2 and abs(lx) <= obj.width / 2 + 0.25):
-                rel = "in_front"
-        goal = Goal("object", obj.room, obj, rel, needs_colour=distinct[obj.id])
+    if not near_goal:
+        rooms_by_id = {r.id: r for r in house.rooms}
+        return _goal_without_object(house, p, s, g, runs, goal_rooms, path_rooms, rooms_by_id, runs[-1][0])
+    _, fd, obj = near_goal[0]
+    rel: Literal["next_to", "in_front", "on"] = "next_to"
+    if obj.category in _FLAT and fd == 0:
+        rel = "on"
     else:
-        goal = _goal_without_object(house, p, s, g, runs, goal_rooms, path_rooms, rooms_by_id, last_room)
+        d = g - np.array([obj.x, obj.y])
+        c, sn = math.cos(obj.yaw), math.sin(obj.yaw)
+        lx, ly = d[0] * c + d[1] * sn, -d[0] * sn + d[1] * c
+        if _wall_mounted(obj) or (ly > obj.depth / 2 and abs(lx) <= obj.width / 2 + 0.25):
+            rel = "in_front"
+    return Goal("object", obj.room, obj, rel, needs_colour=distinct[obj.id])
 
-    skip = {goal.obj.id} if goal.obj is not None else set()
-    passes = [ps for ps in passes if ps.obj.id not in skip and 0.5 <= ps.s <= length - 1.0]
-    passes.sort(key=lambda ps: (ps.s, ps.obj.id))
 
-    def sightings(point, direction, rooms, exclude) -> tuple[Sighting, ...]:
-        out = []
-        for obj in house.objects:
-            if obj.id in exclude or obj.id not in distinct or not _eligible(obj) or obj.room not in rooms:
-                continue
-            fd = float(_footprint_distance(obj, point[None])[0])
-            centre = np.array([obj.x, obj.y])
-            limit = 1.0 if _wall_mounted(obj) else GOAL_RADIUS
-            if fd <= limit and np.linalg.norm(centre - point) <= MAX_CENTRE and obj.category not in _FLAT:
-                out.append((-_SALIENCE.get(obj.category, 0.3), obj.id, obj))
-        out.sort(key=lambda t: (t[0], t[1]))
-        return tuple(
-            Sighting(o, _relative(direction, np.array([o.x, o.y]) - point), distinct[o.id]) for *_, o in out
-        )
-
-    start_rooms = [r for r in _rooms_containing(house.rooms, p[0][0], p[0][1]) if r == runs[0][0]] or [
-        runs[0][0]
-    ]
-    start_view = sightings(p[0], heading, start_rooms, set())
-    goal_view = tuple(v for v in sightings(g, goal_dir, goal_rooms, skip) if v.where != "behind")
-    return RouteAnalysis(
-        path=p,
-        s=s,
-        length=length,
-        initial_turn=initial,  # type: ignore[arg-type]
-        initial_angle=init_angle,
-        segments=segments,
-        transitions=tuple(transitions),
-        turns=turns,
-        passes=tuple(passes),
-        goal=goal,
-        start_view=start_view,
-        goal_view=goal_view,
-        path_rooms=path_rooms,
+def _sightings(
+    house: House, distinct: dict[int, bool], point: np.ndarray, direction: np.ndarray, rooms, exclude
+) -> tuple[Sighting, ...]:
+    """The distinctive objects within reach of `point` in `rooms` (none in `exclude`, no flat ones), most
+    salient first, each where it lies seen facing `direction`."""
+    out = []
+    for obj in house.objects:
+        if obj.id in exclude or obj.id not in distinct or not _eligible(obj) or obj.room not in rooms:
+            continue
+        fd = float(_footprint_distance(obj, point[None])[0])
+        centre = np.array([obj.x, obj.y])
+        limit = 1.0 if _wall_mounted(obj) else GOAL_RADIUS
+        if fd <= limit and np.linalg.norm(centre - point) <= MAX_CENTRE and obj.category not in _FLAT:
+            out.append((-_SALIENCE.get(obj.category, 0.3), obj.id, obj))
+    out.sort(key=lambda t: (t[0], t[1]))
+    return tuple(
+        Sighting(o, _relative(direction, np.array([o.x, o.y]) - point), distinct[o.id]) for *_, o in out
     )
 
 
 def _goal_without_object(house, p, s, g, runs, goal_rooms, path_rooms, rooms_by_id, last_room) -> Goal:
+    """The goal when no object is near it: a doorway (into a room, or out of the one just walked), just
+    inside the last room entered, its middle, or anywhere in it."""
     length = float(s[-1])
     back = int(np.searchsorted(s, max(length - 0.75, 0.0)).clip(0, len(p) - 1))
     came_from_c = _rooms_containing(house.rooms, p[back][0], p[back][1])
@@ -917,6 +971,8 @@ _NUMBERS = ("zero", "one", "two", "three", "four", "five", "six", "seven", "eigh
 
 
 def _distance_phrase(d: float, unseen: bool, rng: np.random.Generator) -> str:
+    """A rough distance in words: steps or metres for the seen families, paces, stretches or metres for the
+    unseen ones."""
     steps = max(round(d / 0.7), 1)
     metres = max(round(d), 1)
     if unseen:
@@ -950,7 +1006,19 @@ class _Step:
 
 
 def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator, detail: int) -> list[_Step]:
-    rooms = {r.id: r for r in house.rooms}
+    """The steps an instruction for route `a` says, in walking order: rooms, turns, landmarks, the stop;
+    rough distances for RxR, and as many as the style's length allows. `rng` draws in a fixed order, so
+    the same seed writes the same instruction."""
+    steps = _room_steps(a, {r.id: r for r in house.rooms}, style, rng)
+    steps += _landmark_steps(a, style, rng, detail)
+    steps = _end_steps(a, steps, style, rng)
+    if style == "rxr" and detail >= 0:
+        steps = _with_distances(steps, detail)
+    return _fit_length(steps, style, rng, detail)
+
+
+def _room_steps(a: RouteAnalysis, rooms: dict, style: Style, rng: np.random.Generator) -> list[_Step]:
+    """The initial turn, then each room left, entered or walked along (a hallway)."""
     steps: list[_Step] = []
     if a.initial_turn != "straight":
         steps.append(_Step("init", 0.0, 9.0, {"dir": a.initial_turn}))
@@ -975,8 +1043,13 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
             kind = t.door.kind if t.door is not None else "opening"
             pr = 8.0 if t.dst == goal_room and k == len(a.transitions) - 1 else 7.0
             steps.append(_Step("enter", t.s, pr, {"room": t.dst, "door": kind}))
+    return steps
 
-    # landmarks: the best ones per room visit, turn anchors, pairs on both sides
+
+def _landmark_steps(a: RouteAnalysis, style: Style, rng: np.random.Generator, detail: int) -> list[_Step]:
+    """Turns (with the landmark they are made at), the best landmarks per room visit, and once a pair on
+    both sides ("between the X and the Y")."""
+    steps: list[_Step] = []
     passes = list(a.passes)
     anchors: dict[int, Passing] = {}
     for ti, t in enumerate(a.turns):
@@ -1033,7 +1106,11 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
     for p in chosen:
         if p.obj.id not in used_between:
             steps.append(_Step("pass", p.s, 2.5 + p.salience, {"p": p}))
+    return steps
 
+
+def _end_steps(a: RouteAnalysis, steps: list[_Step], style: Style, rng: np.random.Generator) -> list[_Step]:
+    """An approach to an object goal, the stop, all in walking order; a U-turn keeps the walk before it."""
     goal = a.goal
     last_event = max([st.s for st in steps], default=0.0)
     if goal.kind == "object" and a.length - last_event >= 2.0 and (style == "rxr" or rng.random() < 0.5):
@@ -1047,31 +1124,37 @@ def _plan(a: RouteAnalysis, house: House, style: Style, rng: np.random.Generator
         steps.append(_Step("walk", 0.0, 9.0, {"dist": a.length}))
     steps.append(_Step("stop", a.length, 10.0, {"goal": goal}))
     steps.sort(key=lambda st: (st.kind == "stop", st.s, -st.priority))
-
     for k, st in enumerate(steps):  # a U-turn on the way only makes sense after the walk before it
         if st.kind == "turn" and st.params["dir"] == "around":
             before = [b for b in steps[:k] if b.kind in ("hall", "enter", "exit")]
             before = before or [b for b in steps[:k] if b.kind in ("pass", "between")]
             if before:
                 before[-1].priority = max(before[-1].priority, 7.6)
+    return steps
 
-    if style == "rxr" and detail >= 0:  # rough distances before turns and the stop
-        out: list[_Step] = []
-        prev_s = 0.0
-        prev_kind = ""
-        for st in steps:
-            gap = st.s - prev_s
-            min_gap = 1.5 if detail <= 0 else 1.0
-            if (
-                st.kind in ("turn", "stop", "approach")
-                and gap >= min_gap
-                and prev_kind not in ("pass", "between", "approach")
-            ):
-                out.append(_Step("walk", st.s - 0.001, 1.0, {"dist": gap}))
-            out.append(st)
-            prev_s, prev_kind = st.s, st.kind
-        steps = out
 
+def _with_distances(steps: list[_Step], detail: int) -> list[_Step]:
+    """RxR's rough distances: a walk of the gap before a turn, the stop or an approach."""
+    out: list[_Step] = []
+    prev_s = 0.0
+    prev_kind = ""
+    for st in steps:
+        gap = st.s - prev_s
+        min_gap = 1.5 if detail <= 0 else 1.0
+        if (
+            st.kind in ("turn", "stop", "approach")
+            and gap >= min_gap
+            and prev_kind not in ("pass", "between", "approach")
+        ):
+            out.append(_Step("walk", st.s - 0.001, 1.0, {"dist": gap}))
+        out.append(st)
+        prev_s, prev_kind = st.s, st.kind
+    return out
+
+
+def _fit_length(steps: list[_Step], style: Style, rng: np.random.Generator, detail: int) -> list[_Step]:
+    """As many steps as the style says: R2R's 2-6 (minor things dropped first, then rooms folded into
+    "through the X into the Y"), RxR's all but at the shorter detail levels."""
     if style == "r2r":
         structural = sum(st.priority >= 6.0 for st in steps)  # rooms, the initial turn, U-turns, the stop
         cap = int(np.clip(max(int(rng.integers(4, 7)), min(structural, 6)) + detail, 2, 6))
@@ -1123,6 +1206,8 @@ class _Clause:
 
 class _Realiser:
     def __init__(self, house: House, family: str, style: Style, rng: np.random.Generator, detail: int):
+        """Holds one instruction's state: the family's templates, the names already given, the rooms and
+        landmarks mentioned and the wordings used."""
         self.house = house
         self.family = family
         self.t = _FAMILIES[family]
@@ -1354,6 +1439,8 @@ def _realise(
     rng: np.random.Generator,
     detail: int,
 ) -> Instruction:
+    """The instruction for the planned steps in one family: clauses joined into sentences and, for rxr,
+    often a sentence on where the walk starts and the view at the goal."""
     r = _Realiser(house, family, style, rng, detail)
     pre: list[str] = []
     if style == "rxr" and (detail >= 1 or rng.random() < 0.6):

@@ -284,6 +284,141 @@ def run_manifest(split: str, episodes: list[Episode], cfg: TsnavConfig, agent: s
 RETRIED_FAULTS = ("ServiceGone", "RouterLost")  # the system broke, not the episode: run it again
 
 
+class _Pool:
+    """One evaluation's workers: each takes the next episode not done, runs it on its own sim worker and
+    writes its record; faults of the system are waited out, retried or stop the run (see evaluate)."""
+
+    def __init__(
+        self,
+        services,
+        folder: RunFolder,
+        cfg: NavConfig,
+        episodes: list[Episode],
+        publish: Callable[[str, dict], None] | None,
+        on_record: Callable[[dict[str, Any]], None] | None,
+        wait_back_s: float,
+        runner: Callable[..., tuple[dict, Any]],
+        budget: Budget | None,
+        retries: int,
+    ):
+        self.services, self.folder, self.cfg = services, folder, cfg
+        self.publish, self.on_record, self.runner = publish, on_record, runner
+        self.wait_back_s, self.retries = wait_back_s, retries
+        self.budget = budget or Budget()
+        self.todo: queue.Queue[Episode] = queue.Queue()
+        done = folder.done()
+        for ep in episodes:
+            if ep.episode_id not in done:
+                self.todo.put(ep)
+        self.failures: list[BaseException] = []
+        self.lock = threading.Lock()
+        self.stopping = threading.Event()  # Ctrl-C: faults from now on are the shutdown's, not the system's
+        self.tries: dict[str, int] = {}
+        self.retried: dict[str, dict[str, Any]] = {}  # episode -> the usage of its attempts a fault cut short
+        self.watched = hasattr(services, "wait_for")
+
+    def services_back(self) -> bool:
+        """Every service is live (waiting up to wait_back_s); else the run stops with ServiceGone."""
+        if not self.watched or not self.services.wait_for(list(REQUIRED), 0.0):
+            return True
+        missing = self.services.wait_for(list(REQUIRED), self.wait_back_s)
+        if missing and not self.stopping.is_set():
+            self.failures.append(ServiceGone(missing[0], f"not back after {self.wait_back_s:.0f} s"))
+        return not missing
+
+    def run_one(self, ep: Episode, worker: int) -> dict[str, Any]:
+        """The episode's record, its events written to its log (and published); a bug is an `error` record."""
+        with self.folder.event_log(ep.episode_id) as log:
+
+            def sink(event: dict[str, Any]) -> None:
+                log.write(_json(event) + "\n")
+                if self.publish is not None:
+                    self.publish(ep.episode_id, event)
+
+            if self.tries.get(ep.episode_id):
+                sink({"type": "retry", "episode_id": ep.episode_id, "attempt": self.tries[ep.episode_id] + 1})
+            try:
+                return self.runner(self.services, self.cfg, ep, worker=worker, sink=sink)[0]
+            except Exception as exc:  # a bug in this episode: say so in its record and go on
+                log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
+                return {
+                    "episode_id": ep.episode_id,
+                    "scene": ep.scene,
+                    "worker": worker,
+                    "status": "error",
+                    "error": f"internal {type(exc).__name__}: {exc} (traceback in logs/{ep.episode_id}.jsonl)",
+                }
+
+    def budget_spent(self) -> bool:
+        """Whether the budget is spent (noted once as the run's BudgetSpent)."""
+        with self.lock:
+            why = self.budget.spent()
+            if why is not None and not any(isinstance(f, BudgetSpent) for f in self.failures):
+                self.failures.append(BudgetSpent(why))
+            return why is not None
+
+    def work(self, worker: int) -> None:
+        """Episodes one after another on sim worker `worker`, until none is left or the run stops."""
+        while not self.failures:  # after a failure, each worker stops once its episode is written
+            if self.budget_spent():
+                return
+            try:
+                ep = self.todo.get_nowait()
+            except queue.Empty:
+                return
+            if not self.services_back():
+                return  # not started: --resume runs it
+            try:
+                record = self.run_one(ep, worker)
+            except BaseException as exc:  # interrupted or killed: stop, keep what is written
+                self.failures.append(exc)
+                return
+            if not self.finish(ep, record):
+                return
+
+    def finish(self, ep: Episode, record: dict[str, Any]) -> bool:
+        """Writes the record, or queues the episode again after a fault; False when the run stops."""
+        fault = record.get("fault")
+        if fault is not None and self.stopping.is_set():
+            return False  # the shutdown broke it: abandoned, not a false error; --resume runs it
+        back = record["status"] == "ok" or self.services_back()
+        tries = self.tries.get(ep.episode_id, 0)
+        if back and fault in RETRIED_FAULTS and tries < self.retries:
+            self.tries[ep.episode_id] = tries + 1
+            _add_usage(self.retried.setdefault(ep.episode_id, {}), record)
+            with self.lock:
+                self.budget.add(record)  # a discarded attempt's calls were made and paid all the same
+            self.todo.put(ep)  # the system is whole again: the episode runs again later in this run
+            return True
+        if tries:
+            record["attempts"] = tries + 1
+            record["retried_usage"] = self.retried[ep.episode_id]
+        self.folder.append(record)
+        with self.lock:
+            self.budget.add(record)
+        if self.on_record is not None:
+            self.on_record(record)
+        return back  # the services stay down: the run stops, --resume goes on
+
+    def run(self, parallel: int) -> None:
+        """`parallel` workers until they are done; Ctrl-C lets the running episodes finish, then stops."""
+        threads = [
+            threading.Thread(target=self.work, args=(w,), name=f"eval-{w}", daemon=True)
+            for w in range(parallel)
+        ]
+        for t in threads:
+            t.start()
+        try:
+            for t in threads:
+                while t.is_alive():
+                    t.join(0.2)
+        except KeyboardInterrupt as exc:  # Ctrl-C: the episodes running now finish, then the run stops
+            self.stopping.set()
+            self.failures.append(exc)
+            for t in threads:
+                t.join()
+
+
 def evaluate(
     services,
     episodes: list[Episode],
@@ -305,107 +440,20 @@ def evaluate(
     rest can be run later with --resume). An episode cut short by Ctrl-C is abandoned, not recorded:
     --resume runs it. Once `budget` is spent no episode starts: BudgetSpent.
     """
-    ids = [e.episode_id for e in episodes]
-    todo: queue.Queue[Episode] = queue.Queue()
-    done = folder.done()
-    for ep in episodes:
-        if ep.episode_id not in done:
-            todo.put(ep)
-    failures: list[BaseException] = []
-    budget = budget or Budget()
-    lock = threading.Lock()
-    stopping = threading.Event()  # Ctrl-C: faults from now on are the shutdown's, not the system's
-    tries: dict[str, int] = {}
-    retried: dict[str, dict[str, Any]] = {}  # episode -> the usage of its attempts a fault cut short
-    watched = hasattr(services, "wait_for")
-
-    def services_back() -> bool:
-        """Every service is live (waiting up to wait_back_s); else the run stops with ServiceGone."""
-        if not watched or not services.wait_for(list(REQUIRED), 0.0):
-            return True
-        missing = services.wait_for(list(REQUIRED), wait_back_s)
-        if missing and not stopping.is_set():
-            failures.append(ServiceGone(missing[0], f"not back after {wait_back_s:.0f} s"))
-        return not missing
-
-    def run_one(ep: Episode, worker: int) -> dict[str, Any]:
-        with folder.event_log(ep.episode_id) as log:
-
-            def sink(event: dict[str, Any]) -> None:
-                log.write(_json(event) + "\n")
-                if publish is not None:
-                    publish(ep.episode_id, event)
-
-            if tries.get(ep.episode_id):
-                sink({"type": "retry", "episode_id": ep.episode_id, "attempt": tries[ep.episode_id] + 1})
-            try:
-                return runner(services, cfg, ep, worker=worker, sink=sink)[0]
-            except Exception as exc:  # a bug in this episode: say so in its record and go on
-                log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
-                return {
-                    "episode_id": ep.episode_id,
-                    "scene": ep.scene,
-                    "worker": worker,
-                    "status": "error",
-                    "error": f"internal {type(exc).__name__}: {exc} (traceback in logs/{ep.episode_id}.jsonl)",
-                }
-
-    def work(worker: int) -> None:
-        while not failures:  # after a failure, each worker stops once its episode is written
-            with lock:
-                why = budget.spent()
-                if why is not None:
-                    if not any(isinstance(f, BudgetSpent) for f in failures):
-                        failures.append(BudgetSpent(why))
-                    return
-            try:
-                ep = todo.get_nowait()
-            except queue.Empty:
-                return
-            if not services_back():
-                return  # not started: --resume runs it
-            try:
-                record = run_one(ep, worker)
-            except BaseException as exc:  # interrupted or killed: stop, keep what is written
-                failures.append(exc)
-                return
-            fault = record.get("fault")
-            if fault is not None and stopping.is_set():
-                return  # the shutdown broke it: abandoned, not a false error; --resume runs it
-            back = record["status"] == "ok" or services_back()
-            if back and fault in RETRIED_FAULTS and tries.get(ep.episode_id, 0) < retries:
-                tries[ep.episode_id] = tries.get(ep.episode_id, 0) + 1
-                _add_usage(retried.setdefault(ep.episode_id, {}), record)
-                with lock:
-                    budget.add(record)  # a discarded attempt's calls were made and paid all the same
-                todo.put(ep)  # the system is whole again: the episode runs again later in this run
-                continue
-            if tries.get(ep.episode_id):
-                record["attempts"] = tries[ep.episode_id] + 1
-                record["retried_usage"] = retried[ep.episode_id]
-            folder.append(record)
-            with lock:
-                budget.add(record)
-            if on_record is not None:
-                on_record(record)
-            if not back:
-                return  # the services stay down: the run stops, --resume goes on
-
-    threads = [
-        threading.Thread(target=work, args=(w,), name=f"eval-{w}", daemon=True) for w in range(parallel)
-    ]
-    for t in threads:
-        t.start()
-    try:
-        for t in threads:
-            while t.is_alive():
-                t.join(0.2)
-    except KeyboardInterrupt as exc:  # Ctrl-C: the episodes running now finish, then the run stops
-        stopping.set()
-        failures.append(exc)
-        for t in threads:
-            t.join()
-    stats = folder.write_stats(ids)
-    if failures:
-        raise failures[0]
+    pool = _Pool(
+        services,
+        folder,
+        cfg,
+        episodes,
+        publish=publish,
+        on_record=on_record,
+        wait_back_s=wait_back_s,
+        runner=runner,
+        budget=budget,
+        retries=retries,
+    )
+    pool.run(parallel)
+    stats = folder.write_stats([e.episode_id for e in episodes])
+    if pool.failures:
+        raise pool.failures[0]
     return stats

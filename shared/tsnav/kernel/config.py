@@ -98,6 +98,8 @@ TsnavConfig.__module__ = __name__  # pickles and reprs as tsnav.kernel.config.Ts
 
 
 def _coerce(value: Any, kind: Any, where: str) -> Any:
+    """`value` checked against its annotated type: tables built as dataclasses or dicts, lists (or a lone
+    string) as tuples, an int taken as a float; a mismatch is a ConfigError naming `where`."""
     origin = typing.get_origin(kind)
     if dataclasses.is_dataclass(kind):
         if not isinstance(value, Mapping):
@@ -229,6 +231,8 @@ def to_toml(cfg: Any) -> str:
         return repr(v)
 
     def section(obj: Any, name: str) -> None:
+        """Appends a table of the plain fields of `obj`, each after its help text, then a table per nested
+        section."""
         scalars = [f for f in dataclasses.fields(obj) if not dataclasses.is_dataclass(getattr(obj, f.name))]
         if scalars:
             lines.append(f"[{name}]")

@@ -87,6 +87,8 @@ class ResponseCache:
             return self._load(path)
 
     def _load(self, path: Path) -> dict[str, dict[str, Any]]:
+        """The records of one store file, read once and then kept; unreadable lines are skipped with a
+        warning and the latest record of a key wins. Callers hold the lock."""
         table = self._tables.get(path)
         if table is None:
             table = {}

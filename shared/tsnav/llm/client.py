@@ -80,6 +80,8 @@ class Endpoint:
         name: str = "openai",
         sleep: Callable[[float], None] = time.sleep,
     ) -> None:
+        """Takes the model and base URL from the configuration or the environment (a ValueError without a
+        model) and, unless given a client, makes an OpenAI one with the SDK's retries off."""
         self.llm = llm
         self.name = name
         self.model = llm.model or os.environ.get("TSNAV_OPENAI_MODEL") or ""
@@ -119,6 +121,9 @@ class Endpoint:
         return self._mode
 
     def _probe(self) -> str:
+        """The first structured-output mode the server honours for a one-field schema, or "off" once a
+        plain request is answered; a replay cache gives the recorded outcome and a recording one stores it.
+        EndpointError if the server cannot be reached or does not answer."""
         key_args = (self.name, self.model, "structured-probe", PROBE_MESSAGES)
         if self.cache is not None and self.cache.mode == "replay":
             return str(self.cache.fetch(*key_args, call=lambda: None)["mode"])

@@ -211,6 +211,8 @@ class OpenAIBackend(Backend):
         call: Call,
         max_tokens: int | None = None,
     ):
+        """The stage's parsed answer to its rendered prompt; an answer that fails ``parse`` is asked again
+        once, quoting the error, while the call has attempts left, and then raises SchemaError."""
         prompt = self._prompts[stage]
 
         def schema(dialect: str) -> dict[str, Any]:

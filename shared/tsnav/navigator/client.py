@@ -61,6 +61,8 @@ class SystemClient:
     """Requests to sim workers, perception, planner and judge, and event publication."""
 
     def __init__(self, session: zenoh.Session, namespace: str, timeout_s: float):
+        """Subscribes to the namespace's liveliness tokens, those already there included, to know each
+        service's live instances; requests wait `timeout_s` unless a stage's budget says otherwise."""
         self.session = session
         self.ns = namespace
         self.timeout = timeout_s
@@ -124,6 +126,9 @@ class SystemClient:
             return self._changed.wait_for(lambda: not self._live[service], within)
 
     def _call(self, service: str, key: str, timeout: float | None = None, /, **fields: Any) -> dict[str, Any]:
+        """The service's answer to a request on `key`, within `timeout` or the key's budget, asked again
+        while the service is busy. A silence is ServiceGone or RouterLost where a vanished service or lost
+        router explains it, else NoReply."""
         if not self.alive(service) and self.wait_for([service], TOKEN_GRACE_S):
             raise RouterLost(service) if self.router_lost() else ServiceGone(service)
         wait = timeout or self.budgets.get(key, self.timeout)

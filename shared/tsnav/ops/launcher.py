@@ -258,6 +258,9 @@ class Launcher:
         backoff_s: float = 0.5,
         stable_s: float = 300.0,
     ):
+        """At most `restart_limit` restarts in a row, the count reset after `stable_s` of running;
+        `log_lines` last lines go with an exit's report, and by default a child's lines are printed behind
+        its name."""
         self.restart_limit = max(0, int(restart_limit))
         self.grace_s = grace_s
         self.on_line = on_line or (lambda child, line: print(f"[{child.name}] {line}", flush=True))
@@ -280,6 +283,8 @@ class Launcher:
         return child
 
     def _spawn(self, child: Child) -> None:
+        """Starts a fresh process for the child, in its own session so that a terminal's Ctrl-C reaches
+        only `up`, with a thread pumping its merged output."""
         env = {**os.environ, "PYTHONUNBUFFERED": "1", **child.spec.env}
         child.ready.clear()
         child.returncode = None
@@ -365,6 +370,8 @@ class Launcher:
             self._stop_group(group, 0.0 if force else grace)
 
     def _stop_group(self, group: Iterable[Child], grace: float) -> None:
+        """Signals every running child of the group (SIGKILL at once when `grace` is 0), SIGKILLs those
+        still there after `grace` seconds and reports each one stopped."""
         running = [c for c in group if c.proc is not None]
         for child in running:
             if child.proc.poll() is None:
@@ -532,6 +539,8 @@ class Up:
     """`tsnav up` for one configuration: router, services, readiness, watching, stopping."""
 
     def __init__(self, cfg, opts: UpOptions, console=None, stop: threading.Event | None = None):
+        """Checks the options (known services, something to start, and with --secure the router and a role
+        for every service) and prepares the launcher, endpoints and state record; starts nothing."""
         from rich.console import Console
 
         self.ns = check_namespace(cfg.bus.namespace)
@@ -643,6 +652,9 @@ class Up:
                 signal.signal(sig, handler)
 
     def _install_signals(self) -> dict:
+        """Makes SIGINT, SIGTERM and SIGHUP (unless ignored, as under nohup) ask the run to stop, a second
+        one without grace; the previous handlers, for run to put back (none off the main thread)."""
+
         def on_signal(_signum, _frame):
             if self.stop.is_set():
                 self.force.set()  # a second Ctrl-C: no grace period
@@ -684,6 +696,8 @@ class Up:
         return [*self.opts.overrides, *own]
 
     def _start_router(self, deadline: float) -> bool:
+        """Starts the router and waits until it says it listens; False if it exits or misses `deadline`
+        (reported), or when asked to stop."""
         argv = router_argv(self.opts.config, self._overrides(ROUTER))
         router = self.launcher.start(ChildSpec(ROUTER, argv, ready_line=ROUTER_READY, stop_last=True))
         self.save()
@@ -699,6 +713,8 @@ class Up:
         return True
 
     def _watch_liveliness(self) -> bool:
+        """Opens this process's own client session and subscribes to the namespace's liveliness tokens,
+        those already there included, queueing each change for drain; False if no router answers."""
         import zenoh
 
         from tsnav.kernel.bus import open_session
@@ -726,6 +742,8 @@ class Up:
         return self.cfg.up.ready_timeout_s
 
     def _wait_ready(self, t0: float) -> bool:
+        """Waits until every child is ready (the router listening, each service's token seen); False if one
+        exits or misses its ready timeout (reported), or when asked to stop."""
         while True:
             self.drain(announce=False)
             self.launcher.poll(restart=False)

@@ -193,6 +193,9 @@ def _pem_key(key) -> bytes:
 
 
 def _cert(subject: str, key, issuer_name, issuer_key, *, ca: bool = False, hosts=(), server: bool = False):
+    """A certificate for common name `subject` signed by the issuer (self-signed without `issuer_name`),
+    valid CA_DAYS days. A leaf is for client authentication (and server, for the router) and names `hosts`,
+    or tsnav-client without them."""
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID

@@ -303,6 +303,8 @@ Builder = Callable[[float, float, float, np.ndarray, np.random.Generator], list[
 
 
 def _bed(w, d, h, c, rng):
+    """Bed with its headboard at the back, a linen mattress and pillows, a blanket in the main colour and
+    sometimes a darker cushion."""
     hw, hd = w / 2, d / 2
     frame = _pick(rng, (WOOD, DARK_WOOD, LIGHT_WOOD))
     hb = 0.07  # headboard thickness
@@ -329,6 +331,7 @@ def _bed(w, d, h, c, rng):
 
 
 def _nightstand(w, d, h, c, rng):
+    """Bedside cabinet with two knobbed drawers, or one drawer over an open niche."""
     hw, hd = w / 2, d / 2
     yf = hd - PANEL_T - HANDLE_T
     parts = [
@@ -371,6 +374,8 @@ def _dresser(w, d, h, c, rng):
 
 
 def _desk(w, d, h, c, rng):
+    """Desk top in the main colour on four legs with a modesty panel, or (wide desks, half the time) a
+    drawer pedestal at the +x end in place of two legs."""
     hw, hd = w / 2, d / 2
     top_t = 0.03
     leg_c = _pick(rng, (_shade(c, 0.8), DARK_METAL, CHROME))
@@ -391,6 +396,8 @@ def _desk(w, d, h, c, rng):
 
 
 def _office_chair(w, d, h, c, rng):
+    """Swivel chair: a black cross base and chrome post, seat and back in the main colour, usually with
+    armrests."""
     hw, hd = w / 2, d / 2
     r = min(hw, hd) - 0.005
     seat_z0, seat_z1 = 0.42, 0.50
@@ -413,6 +420,8 @@ def _office_chair(w, d, h, c, rng):
 
 
 def _bookshelf(w, d, h, c, rng):
+    """Open bookcase with three or four compartments, each holding a row of books in mixed tones and
+    heights."""
     hw, hd = w / 2, d / 2
     t = 0.02
     n = int(np.clip(round((h - 0.06) / 0.4), 3, 4))
@@ -462,6 +471,8 @@ def _book(rng: np.random.Generator) -> RGBA:
 
 
 def _sofa_like(w, d, h, c, rng, n_cushions: int):
+    """Sofa or armchair: arms, back and ``n_cushions`` seat cushions in shades of the main colour, with up
+    to two throw pillows near the arms (a sofa) or one centred (an armchair)."""
     hw, hd = w / 2, d / 2
     arm = 0.13 if w < 1.2 else 0.18
     back_t = min(0.22, 0.25 * d)
@@ -541,6 +552,8 @@ def _dining_table(w, d, h, c, rng):
 
 
 def _chair(w, d, h, c, rng):
+    """Wooden dining chair in the main colour, its seat a lighter shade or an accent colour and its back
+    posts continuing the back legs."""
     hw, hd = w / 2, d / 2
     seat_z = 0.46
     leg = 0.035
@@ -555,6 +568,7 @@ def _chair(w, d, h, c, rng):
 
 
 def _refrigerator(w, d, h, c, rng):
+    """Refrigerator with side-by-side doors (some wide units) or a fridge door over a freezer door."""
     hw, hd = w / 2, d / 2
     yf = hd - PANEL_T - HANDLE_T - 0.005
     seam_c = DARK_METAL
@@ -606,6 +620,8 @@ def _kitchen_counter(w, d, h, c, rng):
 
 
 def _kitchen_island(w, d, h, c, rng):
+    """Island with a stone top that overhangs the +y side for seating and cabinet doors facing -y (the
+    kitchen side)."""
     hw, hd = w / 2, d / 2
     over = 0.25  # seating overhang on the +y side
     yb = -hd + 0.025 + PANEL_T + HANDLE_T  # fronts face -y (the kitchen side)
@@ -621,6 +637,8 @@ def _kitchen_island(w, d, h, c, rng):
 
 
 def _kitchen_sink(w, d, h, c, rng):
+    """Sink unit: a base cabinet with a steel basin and a chrome faucet, its worktop SINK_FAUCET_HEIGHT
+    below ``h`` so that it lines up with the counters."""
     hw, hd = w / 2, d / 2
     top = h - SINK_FAUCET_HEIGHT
     parts = _worktop_unit(w, d, top, c, 2 if w >= 0.7 else 1, drawers=False)
@@ -639,6 +657,8 @@ def _kitchen_sink(w, d, h, c, rng):
 
 
 def _stove(w, d, h, c, rng):
+    """Freestanding cooker: a black cooktop with four burners over an oven door with a window, and a
+    control strip of knobs."""
     hw, hd = w / 2, d / 2
     yf = hd - 0.04
     parts = [
@@ -659,6 +679,7 @@ def _stove(w, d, h, c, rng):
 
 
 def _dishwasher(w, d, h, c, rng):
+    """Built-in dishwasher under a stone worktop like the counters', with a control strip and a bar handle."""
     hw, hd = w / 2, d / 2
     yf = hd - 0.025 - PANEL_T - HANDLE_T
     return [
@@ -680,6 +701,7 @@ def _dishwasher(w, d, h, c, rng):
 
 
 def _microwave(w, d, h, c, rng):
+    """Microwave with a dark window in its door and a control panel with a display at the +x side."""
     hw, hd = w / 2, d / 2
     yf = hd - 0.01
     panel_w = min(0.12, 0.25 * w)
@@ -720,6 +742,7 @@ def _coffee_machine(w, d, h, c, rng):
 
 
 def _toilet(w, d, h, c, rng):
+    """Toilet with its cistern at the back, a bowl and seat on a pedestal and a chrome flush button."""
     hw, hd = w / 2, d / 2
     tank_d = 0.19
     rim_z = 0.40
@@ -738,6 +761,8 @@ def _toilet(w, d, h, c, rng):
 
 
 def _bathtub(w, d, h, c, rng):
+    """Bathtub: four walls round a paler inner floor, so the hollow reads, with a spout and taps at the -x
+    end."""
     hw, hd = w / 2, d / 2
     t = 0.08
     inner = (0.80, 0.84, 0.87, 1.0)  # cooler tone so the hollow reads
@@ -754,6 +779,8 @@ def _bathtub(w, d, h, c, rng):
 
 
 def _shower(w, d, h, c, rng):
+    """Shower enclosure: a tray, a tiled back wall in the main colour, glass panels leaving a door gap at
+    +x, and a chrome head."""
     hw, hd = w / 2, d / 2
     gt = 0.01
     tray_h = 0.07
@@ -772,6 +799,8 @@ def _shower(w, d, h, c, rng):
 
 
 def _bathroom_sink(w, d, h, c, rng):
+    """Vanity unit with a porcelain countertop, vessel basin and faucet; the countertop is
+    VANITY_FAUCET_HEIGHT below ``h``."""
     hw, hd = w / 2, d / 2
     top = h - VANITY_FAUCET_HEIGHT
     yf = hd - 0.02 - PANEL_T - HANDLE_T
@@ -795,6 +824,7 @@ def _bathroom_sink(w, d, h, c, rng):
 
 
 def _mirror(w, d, h, c, rng):
+    """Mirror in a frame of the main colour, with a pale streak that reads as a reflection."""
     hw, hd = w / 2, d / 2
     f = min(0.04, 0.1 * min(w, h))
     return [
@@ -813,6 +843,8 @@ def _mirror(w, d, h, c, rng):
 
 
 def _painting(w, d, h, c, rng):
+    """Framed canvas in the main colour with either a landscape (a ground band and a sun) or two or three
+    abstract blocks in accent colours."""
     hw, hd = w / 2, d / 2
     f = min(0.045, 0.08 * min(w, h))
     frame = _pick(rng, (DARK_WOOD, BLACK_PLASTIC, GOLD, LINEN, WOOD))
@@ -849,6 +881,8 @@ def _television(w, d, h, c, rng):
 
 
 def _tv_stand(w, d, h, c, rng):
+    """Low cabinet with an open niche between two doors, carrying a television on a foot sized to fit
+    within ``h``."""
     hw, hd = w / 2, d / 2
     hs = min(0.5, 0.4 * h)
     yf = hd - PANEL_T - HANDLE_T
@@ -920,6 +954,7 @@ def _floor_lamp(w, d, h, c, rng):
 
 
 def _table_lamp(w, d, h, c, rng):
+    """Table lamp: a ceramic body in the main colour on a base, under a pale or lighter-toned shade."""
     hw, hd = w / 2, d / 2
     r = min(hw, hd)
     shade_h = 0.38 * h
@@ -935,6 +970,8 @@ def _table_lamp(w, d, h, c, rng):
 
 
 def _potted_plant(w, d, h, c, rng):
+    """Pot in the main colour with soil and three to five leaf clusters; plants over 0.9 m tall get a
+    trunk."""
     hw, hd = w / 2, d / 2
     R = min(hw, hd)
     rp = 0.6 * R
@@ -962,6 +999,8 @@ def _potted_plant(w, d, h, c, rng):
 
 
 def _wall_clock(w, d, h, c, rng):
+    """Round wall clock with a rim in the main colour, a pale face, four hour ticks and its hands at three
+    o'clock."""
     hd = d / 2
     r = min(w, h) / 2
     zc = h / 2
@@ -981,6 +1020,7 @@ def _wall_clock(w, d, h, c, rng):
 
 
 def _towel_rack(w, d, h, c, rng):
+    """Chrome towel bar on two brackets with a towel in the main colour hanging over it."""
     hw, hd = w / 2, d / 2
     bar_r = 0.012
     bar_y = hd - bar_r - 0.02
@@ -997,6 +1037,8 @@ def _towel_rack(w, d, h, c, rng):
 
 
 def _washer_like(w, d, h, c, rng, dryer: bool):
+    """Front-loading washing machine or dryer with a round door, a dial and a display; the dryer has duller
+    door tones and a vent, the washer a drawer in its control panel."""
     hw, hd = w / 2, d / 2
     yf = hd - 0.012
     panel_z0 = h - 0.13
@@ -1032,6 +1074,7 @@ def _dryer(w, d, h, c, rng):
 
 
 def _laundry_basket(w, d, h, c, rng):
+    """Open basket with a heap of clothes in accent colours bulging over the rim."""
     hw, hd = w / 2, d / 2
     t = 0.015
     rim = h - 0.07
@@ -1052,6 +1095,7 @@ def _laundry_basket(w, d, h, c, rng):
 
 
 def _shoe_rack(w, d, h, c, rng):
+    """Open rack with two or three shelves (three from 0.7 m tall), each holding one or two pairs of shoes."""
     hw, hd = w / 2, d / 2
     t = 0.02
     levels = 2 if h < 0.7 else 3
@@ -1076,6 +1120,7 @@ def _shoe_rack(w, d, h, c, rng):
 
 
 def _coat_rack(w, d, h, c, rng):
+    """Coat stand: a pole on a round base with crossed hooks, hung with one or two coats in accent colours."""
     hw, hd = w / 2, d / 2
     r = min(hw, hd)
     arm = min(0.17, r - 0.01)
@@ -1123,6 +1168,8 @@ def _trash_can(w, d, h, c, rng):
 
 
 def _piano(w, d, h, c, rng):
+    """Upright piano with its keyboard projecting at the front: white keys, ten black keys and a fallboard
+    rail."""
     hw, hd = w / 2, d / 2
     kd = 0.28  # keyboard depth in front of the cabinet
     kz = 0.70
@@ -1145,6 +1192,8 @@ def _piano(w, d, h, c, rng):
 
 
 def _fireplace(w, d, h, c, rng):
+    """Brick surround in a shade of the main colour round a black opening with logs and a flame, on a stone
+    hearth under a mantel shelf."""
     hw, hd = w / 2, d / 2
     brick = _shade(c, 0.85)
     pw = float(np.clip(0.2 * w, 0.18, 0.3))
@@ -1202,6 +1251,8 @@ def _monitor(w, d, h, c, rng):
 
 
 def _storage_shelf(w, d, h, c, rng):
+    """Open shelving unit with four posts and three or four shelves (four from 1.5 m tall), up to two bins
+    on each but the top one."""
     hw, hd = w / 2, d / 2
     t = 0.03
     n = 4 if h >= 1.5 else 3
@@ -1245,6 +1296,8 @@ class ObjectKind:
     build: Builder  # (w, d, h, main rgba, rng) -> parts
 
     def __post_init__(self) -> None:
+        """Freezes ``rooms`` and ``colours`` and refuses unknown rooms, weights other than 1 or 2, unknown
+        colours and bad size ranges."""
         object.__setattr__(self, "rooms", MappingProxyType(dict(self.rooms)))
         object.__setattr__(self, "colours", tuple(self.colours))
         bad_rooms = [r for r, wt in self.rooms.items() if r not in ROOM_TYPES or wt not in (1, 2)]
@@ -1263,6 +1316,7 @@ class ObjectKind:
 
 
 def _k(category: str, rooms: Mapping[str, int], anchor: Anchor, w, d, h, colours, build: Builder, **kw):
+    """Shorthand for an ObjectKind in the table below, its main fields given by position."""
     return ObjectKind(
         category=category,
         rooms=rooms,

@@ -178,6 +178,9 @@ def _place_band(
 
 
 def _draw_layout(rng: np.random.Generator, types: list[str]) -> tuple[dict[int, Rect], float] | None:
+    """One candidate layout: room rectangles by index and the house's length along x, or None if a band
+    cannot fit. The public band lies on the low-y side of the hallway (if any), the private band beyond it;
+    the main bedroom gets 25% more area."""
     areas = [float(rng.uniform(*AREA_RANGES[t])) if t != "hallway" else 0.0 for t in types]
     first_bed = types.index("bedroom")
     areas[first_bed] *= 1.25  # the main bedroom
@@ -306,6 +309,8 @@ def _connect(
 
 
 def _make_door(rng: np.random.Generator, did: int, types: list[str], a: int, b: int, wall: Wall) -> Door:
+    """A 0.9–1.0 m door or, often between open-plan rooms and sometimes between hallway and living room, a
+    wider and taller opening, at a random point of the wall at least 0.15 m from its ends."""
     public_pair = {types[a], types[b]} <= OPEN_PLAN
     hall_living = {types[a], types[b]} == {"hallway", "living_room"}
     end_gap = 0.15  # solid wall kept at each end of the doorway

@@ -64,6 +64,8 @@ class _RoomCanvas:
 
 
 def _inner_rect(room: Room, outline: Rect) -> Rect:
+    """The room's free floor: its rectangle less half an exterior wall on sides along the house outline and
+    half an interior wall on the others."""
     r = room.rect
 
     def half(on_outline: bool) -> float:
@@ -84,6 +86,8 @@ def _door_side(door: Door, inner: Rect) -> str:
 
 
 def _new_canvas(room: Room, outline: Rect, doors: list[Door]) -> _RoomCanvas:
+    """An empty canvas of the room with each of its doorways' clearance zone marked, and a cell just inside
+    each doorway for the corridor check."""
     inner = _inner_rect(room, outline)
     shape = (max(round(inner.depth / CELL), 1), max(round(inner.width / CELL), 1))
     canvas = _RoomCanvas(
@@ -177,6 +181,7 @@ class Furnisher:
     def _add(
         self, canvas: _RoomCanvas, kind: ObjectKind, x, y, z, yaw, w, d, h, colour, on=None
     ) -> PlacedObject:
+        """Records a placed object, with the next id and its position and size rounded to 0.1 mm."""
         obj = PlacedObject(
             id=len(self.objects),
             category=kind.category,
@@ -227,6 +232,9 @@ class Furnisher:
         return True
 
     def _try_wall(self, canvas: _RoomCanvas, kind: ObjectKind, corner: bool, tries: int = 25):
+        """Stands the kind with its back to a random wall (at one end of it for corner kinds); the object
+        and the wall's side, or None. Tall pieces (over 1.15 m) are noted so that wall-mounted things above
+        them hang at 1.6 m or higher."""
         inner = canvas.inner
         for _ in range(tries):
             side = str(self.rng.choice(list(SIDE_YAW)))
@@ -257,6 +265,8 @@ class Furnisher:
     def _try_middle(
         self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 25, margin: float = MIDDLE_MARGIN
     ):
+        """Stands the kind free with a margin all round, first near the room centre and then anywhere; None
+        if it does not fit. A dining table first asks for a wider margin, for its chairs."""
         inner = canvas.inner
         seats = kind.category == "dining_table"  # leave room for the chairs that come with it
         for attempt in range(tries):
@@ -293,6 +303,8 @@ class Furnisher:
         return self._add(canvas, kind, cx, cy, 0.0, yaw, w, d, h, self._colour(kind))
 
     def _try_wall_mount(self, canvas: _RoomCanvas, kind: ObjectKind, tries: int = 20):
+        """Hangs the kind on a wall clear of doorways and other wall-mounted things, and above 1.6 m over
+        tall furniture; None if no spot is found."""
         inner = canvas.inner
         door_sides = {
             (_door_side(dr, inner), dr.x if dr.axis == "x" else dr.y, dr.width)
@@ -336,6 +348,8 @@ class Furnisher:
         return None
 
     def _try_on_top(self, canvas: _RoomCanvas, kind: ObjectKind):
+        """Stands the kind on a random host in the room (one of TOP_HOSTS with nothing on it yet); None if
+        there is none or the kind is too big for it."""
         hosts = [
             o
             for o in self.objects
@@ -394,6 +408,8 @@ class Furnisher:
         return host.x + c * lx - s * ly, host.y + s * lx + c * ly
 
     def _beside(self, canvas: _RoomCanvas, host: PlacedObject, kind: ObjectKind, slots) -> None:
+        """Adds a ``kind`` at each slot that fits: (0, 1) in front of the host facing it, (±1, 0) at its
+        side with its back in line with the host's. Nothing where the room type never has the kind."""
         if canvas.room.type not in kind.rooms:
             return
         for sx, sy in slots:
@@ -419,6 +435,8 @@ class Furnisher:
                 )
 
     def _chairs_around(self, canvas: _RoomCanvas, table: PlacedObject) -> None:
+        """Sets chairs of one colour and size round a dining table: one to three along each long side, and
+        one at each end of a table over 1.3 m wide; chairs that do not fit are left out."""
         kind = CATALOGUE["chair"]
         if canvas.room.type not in kind.rooms:
             return
