@@ -150,7 +150,7 @@ def test_episode_metrics_are_those_of_the_executed_path(services, episodes):
 
 
 def test_a_spent_budget_stops_the_run_cleanly_and_resume_goes_on(tmp_path, services, episodes):
-    def paid(_services, _cfg, ep, worker=0, sink=None):
+    def paid(_services, _cfg, ep, worker=0, sink=None, **kw):
         """A test double for a model-backed episode: 3 model calls at $0.01 each, nothing navigated."""
         m = {k: 0.0 for k in ("TL", "NE", "nDTW", "OSR", "SR", "SPL", "SDTW")}
         record = {"episode_id": ep.episode_id, "status": "ok", "metrics": m, "decisions": 3}
@@ -247,7 +247,7 @@ def test_the_calls_of_an_attempt_a_fault_cut_short_are_paid_for_and_counted(tmp_
     attempts: dict[str, int] = {}
     m = {k: 0.0 for k in ("TL", "NE", "nDTW", "OSR", "SR", "SPL", "SDTW")}
 
-    def paid(_services, _cfg, ep, worker=0, sink=None):
+    def paid(_services, _cfg, ep, worker=0, sink=None, **kw):
         attempts[ep.episode_id] = attempts.get(ep.episode_id, 0) + 1
         if ep.episode_id == episodes[0].episode_id and attempts[ep.episode_id] == 1:
             cut, _ = _fault(ep, worker)

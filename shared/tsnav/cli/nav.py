@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import functools
 import json
 import time
 from dataclasses import replace
@@ -251,7 +250,6 @@ def evaluate(
     Example: [bold]tsnav eval --split val_unseen --stages forward,now,backward --out runs/full[/]
     """
     from tsnav.dataset.episodes import load_split, read_ids, select_episodes
-    from tsnav.evaluation.episode import run_episode
     from tsnav.evaluation.evaluate import (
         Budget,
         BudgetSpent,
@@ -293,7 +291,6 @@ def evaluate(
         f"[bold]{agent}[/] on {run['dataset']}: {len(eps)} episodes ({len(eps) - todo} done), "
         f"stages {run['stages']}, backends {backends}, describer {run['describer']}, out {folder_path}"
     )
-    runner = functools.partial(run_episode, agent=agent)
     t0 = time.monotonic()
     budget = Budget(max_cost_usd, max_calls)
     stopped = None
@@ -333,7 +330,7 @@ def evaluate(
                 parallel,
                 publish=client.publish,
                 on_record=on_record,
-                runner=runner,
+                agent=agent,
                 budget=budget,
                 retries=cfg.eval.retries,
                 wait_back_s=cfg.eval.wait_back_s,

@@ -300,10 +300,11 @@ class _Pool:
         runner: Callable[..., tuple[dict, Any]],
         budget: Budget | None,
         retries: int,
+        agent: str,
     ):
         self.services, self.folder, self.cfg = services, folder, cfg
         self.publish, self.on_record, self.runner = publish, on_record, runner
-        self.wait_back_s, self.retries = wait_back_s, retries
+        self.wait_back_s, self.retries, self.agent = wait_back_s, retries, agent
         self.budget = budget or Budget()
         self.todo: queue.Queue[Episode] = queue.Queue()
         done = folder.done()
@@ -338,7 +339,7 @@ class _Pool:
             if self.tries.get(ep.episode_id):
                 sink({"type": "retry", "episode_id": ep.episode_id, "attempt": self.tries[ep.episode_id] + 1})
             try:
-                return self.runner(self.services, self.cfg, ep, worker=worker, sink=sink)[0]
+                return self.runner(self.services, self.cfg, ep, worker=worker, sink=sink, agent=self.agent)[0]
             except Exception as exc:  # a bug in this episode: say so in its record and go on
                 log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
                 return {
@@ -431,8 +432,10 @@ def evaluate(
     runner: Callable[..., tuple[dict, Any]] = run_episode,
     budget: Budget | None = None,
     retries: int = 2,
+    agent: str = "three-step",
 ) -> dict[str, Any]:
-    """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1; returns stats.
+    """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1, each with
+    `agent` (the method, or a baseline of tsnav.navigator.baselines); returns stats.
 
     No episode starts while a service is missing: its worker waits up to `wait_back_s` for every
     service first. An episode ended by a lost service or router is run again once they are back, up
@@ -451,6 +454,7 @@ def evaluate(
         runner=runner,
         budget=budget,
         retries=retries,
+        agent=agent,
     )
     pool.run(parallel)
     stats = folder.write_stats([e.episode_id for e in episodes])
