@@ -1225,17 +1225,20 @@ class _Asks:
 
 
 def _score(c: Candidate, asks: _Asks, similarity: Similarity) -> _Score:
-    """How well candidate ``c`` advances what the sub-instruction asks; the room the agent stands in is
-    none of the ``fresh`` rooms it asks for."""
-    objects_marks, enter, leave, mention = (
-        list(asks.objects),
-        list(asks.enter),
-        list(asks.leave),
-        list(asks.mention),
-    )
-    direction, back_penalty, doorway = asks.direction, asks.back_penalty, asks.doorway
-    left_rooms, arrive, fresh, recent_rooms = asks.left_rooms, asks.arrive, asks.fresh, asks.recent_rooms
+    """How well candidate ``c`` advances what the sub-instruction asks, in four parts added in this order
+    (the first reason that earns something is the score's ``because``): the things it shows, what the
+    agent's memory of the way says of it, the rooms it leads into or out of, and its direction."""
     s = _Score(reasons=[])
+    _score_things(s, c, asks, similarity)
+    remembered, close = _score_memory(s, c, asks, similarity)
+    _score_rooms(s, c, asks, similarity)
+    _score_way(s, c, asks, similarity, remembered, close)
+    return s
+
+
+def _score_things(s: _Score, c: Candidate, asks: _Asks, similarity: Similarity) -> None:
+    """A doorway asked for, and the best match of an object landmark among what the candidate shows."""
+    objects_marks, enter, doorway = list(asks.objects), list(asks.enter), asks.doorway
     named = not enter or any(same_room(m, c.leads_to, similarity) for m in enter)
     if doorway and c.leads_to is not None and named:
         # "go through the door": any doorway; "through the door into the bathroom": that room's only
@@ -1255,6 +1258,12 @@ def _score(c: Candidate, asks: _Asks, similarity: Similarity) -> _Score:
                 s.landmark_distance = waypoint_to(c, o.heading, o.distance)
                 s.is_goal = k == len(objects_marks) - 1
     s.add(best, f"sees the {s.landmark}" if s.landmark else None)
+
+
+def _score_memory(s: _Score, c: Candidate, asks: _Asks, similarity: Similarity) -> tuple[str | None, bool]:
+    """What the notes on the candidate say: a landmark beyond it, a doorway seen before into a room asked
+    for (returned, with whether it is a step back), where the agent has been, a way tried or blocked."""
+    objects_marks, enter, mention = list(asks.objects), list(asks.enter), list(asks.mention)
     low = c.description.lower()
     if BEYOND in low:
         past = described_names(low.split(BEYOND, 1)[1])
@@ -1287,6 +1296,13 @@ def _score(c: Candidate, asks: _Asks, similarity: Similarity) -> _Score:
         s.add(-BLOCKED_PENALTY, "was blocked when tried")
     elif times := tries(low):
         s.add(-TRIED_PENALTY * times, "was tried before")
+    return remembered, close
+
+
+def _score_rooms(s: _Score, c: Candidate, asks: _Asks, similarity: Similarity) -> None:
+    """Rooms to enter (reached when one to arrive in), to leave, hinted at, left by the route, mentioned."""
+    enter, leave, mention = list(asks.enter), list(asks.leave), list(asks.mention)
+    left_rooms, arrive, fresh = asks.left_rooms, asks.arrive, asks.fresh
     for mark in enter:  # a room to pass through (not in ``arrive``) leads on, but is not reached
         if same_room(mark, c.leads_to, similarity):
             s.add(ROOM_TRANSITION_WEIGHT, f"leads into the {c.leads_to}")
@@ -1319,6 +1335,14 @@ def _score(c: Candidate, asks: _Asks, similarity: Similarity) -> _Score:
             s.add(ROOM_MENTION_WEIGHT, f"leads into the {c.leads_to}")
         elif same_room(mark, c.room, similarity):
             s.add(0.5)
+
+
+def _score_way(
+    s: _Score, c: Candidate, asks: _Asks, similarity: Similarity, remembered: str | None, close: bool
+) -> None:
+    """The direction asked, a way back shunned unless it returns to a room overshot, progress, ahead."""
+    enter, mention, direction = list(asks.enter), list(asks.mention), asks.direction
+    back_penalty, recent_rooms = asks.back_penalty, asks.recent_rooms
     if direction is not None:
         closeness = max(-1.0, 1.0 - angle_diff(c.heading, direction.target) / (math.pi / 2))
         s.add(
@@ -1334,7 +1358,6 @@ def _score(c: Candidate, asks: _Asks, similarity: Similarity) -> _Score:
         s.add(-back_penalty)
     s.add(PROGRESS_WEIGHT * min(c.distance, 3.0) / 3.0)
     s.add(AHEAD_WEIGHT * math.cos(c.heading))  # keep going the way the agent faces when all else is equal
-    return s
 
 
 def asks_stop(text: str, marks: Iterable[str]) -> bool:
