@@ -75,110 +75,128 @@ def run_fabric_bench(episode: str = "val_unseen:0", rounds: int = 20, progress=l
     world.reset(*e.start_position, e.start_heading)
     out: dict = {"episode": episode, "rounds": rounds}
     with local.running([("sim", [])], "bench") as system:
-        session, ns, endpoint, env = system.session, system.namespace, system.endpoint, system.env
-        progress("panorama round trip")
-        request(session, protocol.sim_key(ns, 0, "reset"), 60, episode=ep_map)
-        observe = protocol.sim_key(ns, 0, "observe")
-        samples: dict[str, list[float]] = {"remote": [], "local": []}
-        request(session, observe, 30)
-        world.panorama()
-        for _ in range(rounds):  # interleaved, so both see the same machine load
-            t = time.perf_counter()
-            request(session, observe, 30)
-            samples["remote"].append((time.perf_counter() - t) * 1000)
-            t = time.perf_counter()
-            world.panorama()
-            samples["local"].append((time.perf_counter() - t) * 1000)
-        remote, in_process = statistics.median(samples["remote"]), statistics.median(samples["local"])
-        out["panorama"] = {
-            "ms_through_sim_service": round(remote, 2),
-            "ms_rendered_in_process": round(in_process, 2),
-            "transport_overhead": round(remote / in_process - 1, 3),
-        }
-
-        progress("protocol vs raw zenoh")
-        reply_msg = request(session, observe, 30)
-        payload = protocol.reply(
-            reply_msg["id"], **{k: v for k, v in reply_msg.items() if k not in ("v", "id", "ok")}
-        )
-        blob = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"tsnav_bench_{os.getpid()}.bin")
-        with open(blob, "wb") as f:
-            f.write(payload)
-        servers = []
-        for mode in ("raw", "tsnav"):
-            code = f"from tsnav.bench.fabric import serve_blob; serve_blob({endpoint!r}, {ns!r}, {blob!r}, {mode!r})"
-            srv = subprocess.Popen(
-                [sys.executable, "-c", code],
-                env=env,
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                text=True,
-            )
-            srv.stdout.readline()
-            servers.append(srv)
-        time.sleep(0.5)
-        try:
-
-            def raw_get() -> None:
-                for rep in session.get(f"bench/{ns}/raw", timeout=30):
-                    rep.ok.payload.to_bytes()
-
-            def tsnav_get() -> None:
-                request(session, f"bench/{ns}/tsnav", 30)
-
-            raw_ms, ours_ms = [], []
-            raw_get()
-            tsnav_get()
-            for _ in range(rounds):
-                raw_ms.append(_median_ms(raw_get, 1))
-                ours_ms.append(_median_ms(tsnav_get, 1))
-            r, o = statistics.median(raw_ms), statistics.median(ours_ms)
-            out["protocol"] = {
-                "payload_bytes": len(payload),
-                "ms_raw_zenoh_get": round(r, 2),
-                "ms_tsnav_request": round(o, 2),
-                "protocol_overhead": round(o / r - 1, 3),
-            }
-        finally:
-            for p in servers:
-                p.stdin.close()
-                p.wait(10)
-            os.remove(blob)
-
-        progress("step time with a tap")
-        act = protocol.sim_key(ns, 0, "act")
-
-        def step() -> None:
-            request(session, act, 30, action="TURN_LEFT", panorama=False)
-
-        alone = _median_ms(step, rounds * 5)
-        tap = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "tsnav",
-                "tap",
-                protocol.sim_key(ns, 0, "pose"),
-                "--hz",
-                "--connect",
-                endpoint,
-                "--duration",
-                "120",
-            ],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-        )
-        time.sleep(2.0)
-        try:
-            tapped = _median_ms(step, rounds * 5)
-        finally:
-            tap.terminate()
-            tap.wait(10)
-        out["tap"] = {
-            "ms_step_alone": round(alone, 3),
-            "ms_step_with_tap_hz": round(tapped, 3),
-            "ratio": round(tapped / alone, 3),
-        }
+        out["panorama"] = _panorama_round_trip(system, ep_map, world, rounds, progress)
+        out["protocol"] = _protocol_overhead(system, rounds, progress)
+        out["tap"] = _tap_cost(system, rounds, progress)
     world.close()
     return out
+
+
+def _panorama_round_trip(system, ep_map: dict, world, rounds: int, progress) -> dict:
+    """A panorama observed through the sim service from this process, against rendering it here."""
+    session, ns = system.session, system.namespace
+    progress("panorama round trip")
+    request(session, protocol.sim_key(ns, 0, "reset"), 60, episode=ep_map)
+    observe = protocol.sim_key(ns, 0, "observe")
+    samples: dict[str, list[float]] = {"remote": [], "local": []}
+    request(session, observe, 30)
+    world.panorama()
+    for _ in range(rounds):  # interleaved, so both see the same machine load
+        t = time.perf_counter()
+        request(session, observe, 30)
+        samples["remote"].append((time.perf_counter() - t) * 1000)
+        t = time.perf_counter()
+        world.panorama()
+        samples["local"].append((time.perf_counter() - t) * 1000)
+    remote, in_process = statistics.median(samples["remote"]), statistics.median(samples["local"])
+    return {
+        "ms_through_sim_service": round(remote, 2),
+        "ms_rendered_in_process": round(in_process, 2),
+        "transport_overhead": round(remote / in_process - 1, 3),
+    }
+
+
+def _protocol_overhead(system, rounds: int, progress) -> dict:
+    """The same reply's bytes served by a bare zenoh-python queryable and by tsnav's protocol."""
+    session, ns, endpoint, env = system.session, system.namespace, system.endpoint, system.env
+    observe = protocol.sim_key(ns, 0, "observe")
+    progress("protocol vs raw zenoh")
+    reply_msg = request(session, observe, 30)
+    payload = protocol.reply(
+        reply_msg["id"], **{k: v for k, v in reply_msg.items() if k not in ("v", "id", "ok")}
+    )
+    blob = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"tsnav_bench_{os.getpid()}.bin")
+    with open(blob, "wb") as f:
+        f.write(payload)
+    servers = []
+    for mode in ("raw", "tsnav"):
+        code = (
+            f"from tsnav.bench.fabric import serve_blob; serve_blob({endpoint!r}, {ns!r}, {blob!r}, {mode!r})"
+        )
+        srv = subprocess.Popen(
+            [sys.executable, "-c", code],
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        srv.stdout.readline()
+        servers.append(srv)
+    time.sleep(0.5)
+    try:
+
+        def raw_get() -> None:
+            for rep in session.get(f"bench/{ns}/raw", timeout=30):
+                rep.ok.payload.to_bytes()
+
+        def tsnav_get() -> None:
+            request(session, f"bench/{ns}/tsnav", 30)
+
+        raw_ms, ours_ms = [], []
+        raw_get()
+        tsnav_get()
+        for _ in range(rounds):
+            raw_ms.append(_median_ms(raw_get, 1))
+            ours_ms.append(_median_ms(tsnav_get, 1))
+        r, o = statistics.median(raw_ms), statistics.median(ours_ms)
+        return {
+            "payload_bytes": len(payload),
+            "ms_raw_zenoh_get": round(r, 2),
+            "ms_tsnav_request": round(o, 2),
+            "protocol_overhead": round(o / r - 1, 3),
+        }
+    finally:
+        for p in servers:
+            p.stdin.close()
+            p.wait(10)
+        os.remove(blob)
+
+
+def _tap_cost(system, rounds: int, progress) -> dict:
+    """A sim step's time alone, and with `tsnav tap --hz` subscribed to its poses."""
+    session, ns, endpoint, env = system.session, system.namespace, system.endpoint, system.env
+    progress("step time with a tap")
+    act = protocol.sim_key(ns, 0, "act")
+
+    def step() -> None:
+        request(session, act, 30, action="TURN_LEFT", panorama=False)
+
+    alone = _median_ms(step, rounds * 5)
+    tap = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "tsnav",
+            "tap",
+            protocol.sim_key(ns, 0, "pose"),
+            "--hz",
+            "--connect",
+            endpoint,
+            "--duration",
+            "120",
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    time.sleep(2.0)
+    try:
+        tapped = _median_ms(step, rounds * 5)
+    finally:
+        tap.terminate()
+        tap.wait(10)
+    return {
+        "ms_step_alone": round(alone, 3),
+        "ms_step_with_tap_hz": round(tapped, 3),
+        "ratio": round(tapped / alone, 3),
+    }

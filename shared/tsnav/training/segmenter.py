@@ -330,11 +330,7 @@ def train_segmenter(
         progress(f"rendered {done}/{total} houses ({time.time() - t0:.0f} s)")
 
     size = int(cfg["input_size"])
-    parts = [render_dataset(fit_houses, per_house, size, progress=rendered, cache=cache)]
-    for k in range(0, len(extra_houses), EXTRA_CHUNK):
-        chunk = extra_houses[k : k + EXTRA_CHUNK]
-        parts.append(render_dataset(chunk, per_house, size, progress=rendered, cache=cache))
-    tr = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    tr = _fitting_views(fit_houses, extra_houses, per_house, size, rendered, cache)
     ho = render_dataset(heldout_houses, per_house, size, progress=rendered, cache=cache)
     t_data = time.time() - t0
     progress(f"{len(tr['x'])} fitting views, {len(ho['x'])} held-out views")
@@ -344,11 +340,45 @@ def train_segmenter(
     held = evaluate_maps(predict_maps(model, ho["x"]), ho["labels"])
     progress(f"held-out: {json.dumps({k: v for k, v in held.items() if k != 'per_class_iou'})}")
     save_weights(out / WEIGHTS_FILE, model, cfg)
-    card = {
-        "describer": "segmenter",
-        "format": FORMAT_VERSION,
-        "reading": READING,
-        "command": command
+    recipe = {"epochs": epochs, "per_house": per_house, "threads": threads, "lr": lr, "init": init}
+    recipe |= {
+        "command": command,
+        "before": before,
+        "fit_s": t_fit,
+        "render_s": t_data,
+        "wall_s": time.time() - t0,
+    }
+    houses = {"fit": fit_houses, "extra": extra_houses, "heldout": heldout_houses}
+    card = _card(cfg, model, out, recipe, houses, len(tr["x"]), len(ho["x"]), held)
+    (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    (out / "README.md").write_text(card_readme(card))
+    return card
+
+
+def _fitting_views(
+    fit_houses: Sequence[int],
+    extra_houses: Sequence[int],
+    per_house: int,
+    size: int,
+    rendered: Callable[[int, int], None],
+    cache: bool,
+) -> dict[str, np.ndarray]:
+    """The train houses' views and the extra houses', rendered (or read from the cache) EXTRA_CHUNK
+    houses at a time, so that more extra houses add to the renders already made."""
+    parts = [render_dataset(fit_houses, per_house, size, progress=rendered, cache=cache)]
+    for k in range(0, len(extra_houses), EXTRA_CHUNK):
+        chunk = extra_houses[k : k + EXTRA_CHUNK]
+        parts.append(render_dataset(chunk, per_house, size, progress=rendered, cache=cache))
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _command_line(recipe: dict[str, Any], extra_houses: Sequence[int]) -> str:
+    """The command that reproduces the fit: the given one with every setting that is not the default."""
+    epochs, per_house, threads, lr, init = (
+        recipe[k] for k in ("epochs", "per_house", "threads", "lr", "init")
+    )
+    return (
+        recipe["command"]
         + (f" --epochs {epochs}" if epochs != DEFAULT_EPOCHS else "")
         + (f" --per-house {per_house}" if per_house != DEFAULT_PER_HOUSE else "")
         + (f" --threads {threads}" if threads != 1 else "")
@@ -361,7 +391,31 @@ def train_segmenter(
             f" --init {init} --lr {lr:g}"
             if init is not None
             else (f" --lr {lr:g}" if lr != DEFAULT_LR else "")
-        ),
+        )
+    )
+
+
+def _card(
+    cfg: dict,
+    model: SegmenterNet,
+    out: Path,
+    recipe: dict[str, Any],
+    houses: dict[str, Sequence[int]],
+    fit_views: int,
+    heldout_views: int,
+    held: dict[str, Any],
+) -> dict[str, Any]:
+    """card.json: what the weights are, what they were fitted on and how, and the held-out figures."""
+    size = int(cfg["input_size"])
+    epochs, per_house, threads, lr, init = (
+        recipe[k] for k in ("epochs", "per_house", "threads", "lr", "init")
+    )
+    fit_houses, extra_houses, heldout_houses = houses["fit"], houses["extra"], houses["heldout"]
+    card = {
+        "describer": "segmenter",
+        "format": FORMAT_VERSION,
+        "reading": READING,
+        "command": _command_line(recipe, extra_houses),
         "architecture": (
             f"U-Net-like CNN: conv3x3+BN+ReLU stem {cfg['channels'][0]} at full resolution, four stride-2 "
             f"stages {list(cfg['channels'][1:])} (two convs each; the last adds a linear map of its global "
@@ -393,28 +447,26 @@ def train_segmenter(
             "poses": "nav-graph nodes, uniform random heading (seed [0, house, 5])",
             "panoramas_per_house": per_house,
             "views_per_panorama": VIEWS_KEPT,
-            "fit_views": len(tr["x"]),
-            "heldout_views": len(ho["x"]),
+            "fit_views": fit_views,
+            "heldout_views": heldout_views,
             "seed": SEED,
         },
         "training": {
             "epochs": epochs,
             "optimiser": f"AdamW lr {lr:g} one-cycle, weight decay 1e-4, batch 32",
-            "init": None if init is None else init_record(init.name, before),
+            "init": None if init is None else init_record(init.name, recipe["before"]),
             "loss": "CE class (inverse-sqrt-frequency weights capped at 10) + CE room type + BCE same room "
             "+ 0.5 CE colour",
             "augmentation": "horizontal flip, brightness x0.8-1.2",
             "threads": threads,
             "machine": f"{platform.machine()} {os.cpu_count()}-core CPU (shared), torch {torch.__version__}",
-            "render_s": round(t_data, 1),
-            "fit_s": round(t_fit, 1),
-            "wall_s": round(time.time() - t0, 1),
+            "render_s": round(recipe["render_s"], 1),
+            "fit_s": round(recipe["fit_s"], 1),
+            "wall_s": round(recipe["wall_s"], 1),
         },
         "heldout_train_houses": held,
         "licence": "Apache-2.0 (as the project); trained here on renders of the project's generated houses",
     }
-    (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
-    (out / "README.md").write_text(card_readme(card))
     return card
 
 

@@ -281,6 +281,34 @@ def train_tagger(
     held = metrics(probs, y_ho, room_probs, ho["room"], threshold, vocab)
     progress(f"held-out: {json.dumps({k: v for k, v in held.items() if k != 'per_category'})}")
     save_weights(out / WEIGHTS_FILE, model, vocab, threshold, cfg)
+    recipe = {"epochs": epochs, "per_house": per_house, "threads": threads, "min_views": min_views}
+    timing = {"render_s": t_data, "fit_s": t_fit, "wall_s": time.time() - t0}
+    houses = {
+        "fit": fit_houses,
+        "heldout": heldout_houses,
+        "fit_views": len(tr["rgb"]),
+        "heldout_views": len(ho["rgb"]),
+    }
+    card = _card(cfg, model, out, recipe, houses, vocab, threshold, held, timing)
+    (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
+    return card
+
+
+def _card(
+    cfg: dict,
+    model: TaggerNet,
+    out: Path,
+    recipe: dict[str, Any],
+    houses: dict[str, Any],
+    vocab: list[str],
+    threshold: float,
+    held: dict[str, Any],
+    timing: dict[str, float],
+) -> dict[str, Any]:
+    """card.json: the model, its labels, vocabulary and threshold, the data and the held-out figures."""
+    epochs, per_house, threads, min_views = (
+        recipe[k] for k in ("epochs", "per_house", "threads", "min_views")
+    )
     card = {
         "describer": "tagger",
         "format": FORMAT_VERSION,
@@ -306,12 +334,12 @@ def train_tagger(
         "threshold": threshold,
         "threshold_rule": "one threshold for all tags maximising micro F1 on the held-out train houses",
         "data": {
-            "fit_houses": [min(fit_houses), max(fit_houses)],
-            "heldout_houses": [min(heldout_houses), max(heldout_houses)],
+            "fit_houses": [min(houses["fit"]), max(houses["fit"])],
+            "heldout_houses": [min(houses["heldout"]), max(houses["heldout"])],
             "panoramas_per_house": per_house,
             "views_per_panorama": 12,
-            "fit_views": len(tr["rgb"]),
-            "heldout_views": len(ho["rgb"]),
+            "fit_views": houses["fit_views"],
+            "heldout_views": houses["heldout_views"],
             "seed": SEED,
         },
         "training": {
@@ -320,13 +348,12 @@ def train_tagger(
             "loss": "BCE (pos_weight sqrt((1-p)/p) capped 1..10) + CE",
             "augmentation": "horizontal flip, brightness x0.8-1.2",
             "threads": threads,
-            "render_s": round(t_data, 1),
-            "fit_s": round(t_fit, 1),
-            "wall_s": round(time.time() - t0, 1),
+            "render_s": round(timing["render_s"], 1),
+            "fit_s": round(timing["fit_s"], 1),
+            "wall_s": round(timing["wall_s"], 1),
         },
         "heldout_train": held,
     }
-    (out / CARD_FILE).write_text(json.dumps(card, indent=2) + "\n")
     return card
 
 

@@ -439,6 +439,44 @@ def train_waypoints(
     cache_path = Path(cache) if cache is not None else None
     size = DEFAULT_CONFIG["input_size"]
 
+    full, hold, sources = _rendered(per_house, seeds, size, use_rgb, cache_path, progress)
+    keep = full["peak"] >= MIN_PEAK
+    train_ds = select(full, keep)
+    render_s = time.perf_counter() - start
+
+    config = {**DEFAULT_CONFIG, "use_rgb": use_rgb}
+    t0 = time.perf_counter()
+    model, info = fit(train_ds, hold, config, epochs=epochs, progress=progress)
+    train_s = time.perf_counter() - t0
+    best = info["best"]
+
+    timing = {"render": render_s, "train": train_s, "total": time.perf_counter() - start}
+    recipe = {
+        "per_house": per_house,
+        "seeds": seeds,
+        "epochs": epochs,
+        "threads": threads,
+        "command": command,
+    }
+    card = _card(model, config, info, recipe, full, keep, hold, sources, timing)
+    out.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(out / WEIGHTS_FILE, model, best["threshold"], best["activation"], extra=card)
+    card["weights_bytes"] = (out / WEIGHTS_FILE).stat().st_size
+    card["wall_time_s"]["total"] = time.perf_counter() - start
+    (out / "card.json").write_text(json.dumps(card, indent=2) + "\n")
+    return card
+
+
+def _rendered(
+    per_house: int,
+    seeds: Sequence[int],
+    size: int,
+    use_rgb: bool,
+    cache_path: Path | None,
+    progress: Progress,
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], list[dict[str, Any]]]:
+    """The fit houses' samples over every seed's pass, the held-out houses' samples, and where each came
+    from (rendered now or read from the cache)."""
     parts, sources = [], []
     for s in seeds:
         ds, path, hit = cached_dataset(FIT_HOUSES, per_house, s, size, use_rgb, cache_path, progress)
@@ -454,17 +492,25 @@ def train_waypoints(
         lambda st, d, t: progress("holdout", d, t),
     )
     sources.append({"path": str(hpath), "cached": hhit})
-    full = concat(parts)
-    keep = full["peak"] >= MIN_PEAK
-    train_ds = select(full, keep)
-    render_s = time.perf_counter() - start
+    return concat(parts), hold, sources
 
-    config = {**DEFAULT_CONFIG, "use_rgb": use_rgb}
-    t0 = time.perf_counter()
-    model, info = fit(train_ds, hold, config, epochs=epochs, progress=progress)
-    train_s = time.perf_counter() - t0
-    best = info["best"]
 
+def _card(
+    model: CWPSmall,
+    config: dict[str, Any],
+    info: dict[str, Any],
+    recipe: dict[str, Any],
+    full: dict[str, np.ndarray],
+    keep: np.ndarray,
+    hold: dict[str, np.ndarray],
+    sources: list[dict[str, Any]],
+    timing: dict[str, float],
+) -> dict[str, Any]:
+    """card.json: the model, the data it was fitted on, how, and its held-out figures."""
+    per_house, seeds, epochs, threads, command = (
+        recipe[k] for k in ("per_house", "seeds", "epochs", "threads", "command")
+    )
+    use_rgb, size, best = config["use_rgb"], DEFAULT_CONFIG["input_size"], info["best"]
     from tsnav.dataset.episodes import DATASET_NAME, DATASET_VERSION, dataset_id
     from tsnav.world.generator import GENERATOR_VERSION
 
@@ -517,15 +563,10 @@ def train_waypoints(
         "inference": {"activation": best["activation"], "threshold": best["threshold"], "nms_box": [7, 5]},
         "holdout_metrics": best["metrics"],
         "command": command or "tsnav train waypoints",
-        "wall_time_s": {"render": render_s, "train": train_s, "total": time.perf_counter() - start},
+        "wall_time_s": timing,
         "torch": str(torch.__version__),
         "python": platform.python_version(),
     }
-    out.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out / WEIGHTS_FILE, model, best["threshold"], best["activation"], extra=card)
-    card["weights_bytes"] = (out / WEIGHTS_FILE).stat().st_size
-    card["wall_time_s"]["total"] = time.perf_counter() - start
-    (out / "card.json").write_text(json.dumps(card, indent=2) + "\n")
     return card
 
 
