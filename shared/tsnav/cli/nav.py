@@ -249,12 +249,11 @@ def evaluate(
 
     Example: [bold]tsnav eval --split val_unseen --stages forward,now,backward --out runs/full[/]
     """
-    from tsnav.dataset.episodes import load_split, read_ids, select_episodes
     from tsnav.evaluation.evaluate import (
-        Budget,
         BudgetSpent,
         RunFolder,
-        check_backends,
+        budget_for,
+        choose_episodes,
         preflight,
         run_label,
         run_manifest,
@@ -267,23 +266,12 @@ def evaluate(
     cfg = _config(config, overrides, stages, backend, cache)
     if agent not in baselines.AGENTS:
         raise UserError(f"unknown agent {agent!r} ({', '.join(baselines.AGENTS)})")
-    eps = load_split(split)
-    if ids_from is not None:
-        eps = select_episodes(eps, read_ids(ids_from), split)
-    if episodes is not None:
-        if episodes < 1:
-            raise UserError("--episodes must be at least 1")
-        eps = eps[:episodes]
+    eps = choose_episodes(split, ids_from, episodes)
     backends = stage_backends(cfg)
     label = run_label(cfg, agent)
     folder_path = out or Path("runs") / f"{split}-{label}"
     run = run_manifest(split, eps, cfg, agent)
-    model_stages = [k for k, v in backends.items() if v != "rules"]
-    if max_cost_usd is not None and model_stages and cfg.llm.price(cfg.llm.model) is None:
-        raise UserError(
-            f"--max-cost-usd needs a price for model {cfg.llm.model!r}: add it to [llm.prices] "
-            "(USD per million input and output tokens)"
-        )
+    budget = budget_for(cfg, backends, max_cost_usd, max_calls)
     folder = RunFolder(folder_path, run, resume)
     done = folder.done()
     todo = len([e for e in eps if e.episode_id not in done])
@@ -292,35 +280,15 @@ def evaluate(
         f"stages {run['stages']}, backends {backends}, describer {run['describer']}, out {folder_path}"
     )
     t0 = time.monotonic()
-    budget = Budget(max_cost_usd, max_calls)
     stopped = None
     with (
         system_for_run(cfg, parallel, _say, log_dir=folder_path / "services") as client,
-        Progress(
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("SR {task.fields[sr]}  SPL {task.fields[spl]}  errors {task.fields[errors]}"),
-            TimeElapsedColumn(),
-            console=console,
-        ) as progress,
+        _progress_bar() as progress,
     ):
         if agent == "three-step":
             folder.note("llm", preflight(client, backends))
         task = progress.add_task(split, total=len(eps), completed=len(eps) - todo, sr="-", spl="-", errors=0)
-
-        def on_record(record: dict[str, Any]) -> None:
-            if agent == "three-step" and record.get("status") == "ok":
-                check_backends(backends, [{"stage": k, "backend": v} for k, v in record["backends"].items()])
-            s = folder.stats(run["episodes"])
-            progress.update(
-                task,
-                advance=1,
-                sr=f"{100 * s['SR']:.1f}" if s.get("episodes") else "-",
-                spl=f"{100 * s['SPL']:.1f}" if s.get("episodes") else "-",
-                errors=s["errors"],
-            )
-
+        on_record = _on_record(progress, task, folder, run, backends if agent == "three-step" else None)
         try:
             stats = run_eval(
                 client,
@@ -345,6 +313,38 @@ def evaluate(
             f"[red]{stats['errors']} episode(s) ended with an error[/]: {', '.join(stats['error_episodes'])}"
         )
     console.print(f"{time.monotonic() - t0:.0f} s · results in {folder_path}/stats.json and episodes.jsonl")
+
+
+def _progress_bar() -> Progress:
+    """The evaluation's bar, with the running SR, SPL and errors."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("SR {task.fields[sr]}  SPL {task.fields[spl]}  errors {task.fields[errors]}"),
+        TimeElapsedColumn(),
+        console=console,
+    )
+
+
+def _on_record(progress: Progress, task, folder, run: dict[str, Any], backends: dict[str, str] | None):
+    """What each written record does: check it ran on the backends asked for (the method's runs), then
+    move the bar on with the running figures."""
+    from tsnav.evaluation.evaluate import check_backends
+
+    def on_record(record: dict[str, Any]) -> None:
+        if backends is not None and record.get("status") == "ok":
+            check_backends(backends, [{"stage": k, "backend": v} for k, v in record["backends"].items()])
+        s = folder.stats(run["episodes"])
+        progress.update(
+            task,
+            advance=1,
+            sr=f"{100 * s['SR']:.1f}" if s.get("episodes") else "-",
+            spl=f"{100 * s['SPL']:.1f}" if s.get("episodes") else "-",
+            errors=s["errors"],
+        )
+
+    return on_record
 
 
 # ---------------------------------------------------------------------------------------------- report

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from tsnav.dataset.episodes import Episode, dataset_id
+from tsnav.dataset.episodes import Episode, dataset_id, load_split, read_ids, select_episodes
 from tsnav.evaluation import metrics
 from tsnav.evaluation.episode import run_episode
 from tsnav.kernel.config import TsnavConfig
@@ -212,6 +212,31 @@ class Budget:
         if self.max_calls is not None and self.calls >= self.max_calls:
             return f"made {self.calls} model calls of --max-calls {self.max_calls}"
         return None
+
+
+def budget_for(
+    cfg: TsnavConfig, backends: dict[str, str], max_cost_usd: float | None, max_calls: int | None
+) -> Budget:
+    """The run's budget; a dollar limit for a model-backed run needs the model's price, or it is refused."""
+    model_stages = [k for k, v in backends.items() if v != "rules"]
+    if max_cost_usd is not None and model_stages and cfg.llm.price(cfg.llm.model) is None:
+        raise UserError(
+            f"--max-cost-usd needs a price for model {cfg.llm.model!r}: add it to [llm.prices] "
+            "(USD per million input and output tokens)"
+        )
+    return Budget(max_cost_usd, max_calls)
+
+
+def choose_episodes(split: str, ids_from: Path | None = None, first: int | None = None) -> list[Episode]:
+    """The split's episodes to evaluate: those an ids file lists (in its order), then the first N."""
+    eps = load_split(split)
+    if ids_from is not None:
+        eps = select_episodes(eps, read_ids(ids_from), split)
+    if first is not None:
+        if first < 1:
+            raise UserError("--episodes must be at least 1")
+        eps = eps[:first]
+    return eps
 
 
 class BudgetSpent(Exception):
