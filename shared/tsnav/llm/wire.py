@@ -76,7 +76,7 @@ def candidate_from(msg: Any, k: int) -> Candidate:
         )
     image = msg.get("view")
     if image is not None and not (
-        isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3
+        isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
     ):
         raise ProtocolError(MALFORMED, f"candidates[{k}].view must be a uint8 (H, W, 3) array")
     return Candidate(
