@@ -104,7 +104,9 @@ def test_every_import_between_layers_follows_the_rules_or_is_listed_debt():
 
 def test_the_kernel_imports_no_layer_above_it():
     known = modules()
-    for module in (m for m in known if layer(m) == "kernel"):
+    kernel = [m for m in known if layer(m) == "kernel"]
+    assert kernel  # the layer map still finds the kernel
+    for module in kernel:
         assert {t for t in imports(known[module], module, known) if layer(t) != "kernel"} == set(), module
 
 

@@ -88,7 +88,9 @@ def test_episodes_stand_on_the_navigable_floor(splits):
         house = generate_house(scene)
         world = World(house)
         graph = build_navgraph(house, world.grid, np.random.default_rng([scene, 17]))
-        for e in (e for e in splits["val_unseen"] if e.scene == scene):
+        in_scene = [e for e in splits["val_unseen"] if e.scene == scene]
+        assert in_scene, scene
+        for e in in_scene:
             assert world.grid.is_navigable(np.array(e.start_position))
             world.reset(*e.start_position, e.start_heading)  # MuJoCo agrees: no collision
             assert world.grid.geodesic_distance(e.start_position, e.goal_position) == pytest.approx(

@@ -139,9 +139,11 @@ def test_the_manifest_names_the_files_digest():
 
 
 def test_the_file_is_its_annotations_over_the_current_sources():
-    rebuilt = encode_split("human_dev", build_human_split("human_dev"), GENERATOR_VERSION)
+    episodes = build_human_split("human_dev")
+    rebuilt = encode_split("human_dev", episodes, GENERATOR_VERSION)
     assert rebuilt == split_path("human_dev").read_bytes()
     records = read_annotations("human_dev")
+    assert len(records) == len(episodes) >= 60  # one record per episode
     assert all(r["note"] and r["styles"] for r in records)  # the record of how each was written
 
 

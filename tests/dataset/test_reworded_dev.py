@@ -67,6 +67,7 @@ def test_every_episode_is_its_sources_path_with_a_new_wording(reworded, speaker)
 
 def test_the_voices_are_recorded_and_are_not_the_speakers(reworded):
     records = read_annotations(SPLIT)
+    assert len(records) == len(reworded)  # one record per episode
     assert all(set(r["styles"]) <= STYLES and r["note"] for r in records)
     assert {s for r in records for s in r["styles"]} == STYLES
     # the speaker's sequencing words and formal verbs, which the rewording drops

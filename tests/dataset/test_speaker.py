@@ -151,11 +151,14 @@ def test_rxr_is_longer_and_in_range(routes):
 
 
 def test_only_what_the_path_passes(routes):
+    checked = {"landmarks": 0, "rooms": 0}
     for route in routes:
         for style in ("r2r", "rxr"):
             for seed in range(3):
                 ins = route.describe(seed, style, ALL_FAMILIES)
                 assert set(ins.rooms) <= route.rooms, (ins.rooms, route.rooms)
+                checked["landmarks"] += len(ins.landmarks)
+                checked["rooms"] += len(ins.rooms)
                 for oid in ins.landmarks:
                     o = route.house.objects[oid]
                     assert o.id == oid
@@ -166,6 +169,7 @@ def test_only_what_the_path_passes(routes):
                     assert mentions(ins.text, SYNONYMS[o.category]), (o.category, ins.text)
                 for rid in ins.rooms:
                     assert mentions(ins.text, SYNONYMS[route.house.rooms[rid].type])
+    assert checked["landmarks"] and checked["rooms"], checked  # the loops above checked something
 
 
 def test_landmarks_are_mentioned_at_all(routes):

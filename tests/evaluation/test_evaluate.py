@@ -104,6 +104,7 @@ def test_parallel_episodes_on_two_workers_give_the_serial_results(tmp_path, serv
     both = RunFolder(tmp_path / "both", run, False)
     evaluate(services, episodes, both, CFG, parallel=2)
     assert {r["worker"] for r in both.records.values()} == {0, 1}
+    assert set(serial.records) == set(both.records) == {e.episode_id for e in episodes}
     for i in serial.records:
         assert both.records[i]["metrics"] == serial.records[i]["metrics"]
         assert both.records[i]["decisions"] == serial.records[i]["decisions"]

@@ -78,7 +78,9 @@ def test_answer_schemas_require_every_property_and_allow_no_other(stage):
         schema = answer_schema(stage, 3, dialect)
         roots = schema.get("anyOf", [schema])
         objects = [*roots, *(p.get("items", {}) for r in roots for p in r["properties"].values())]
-        for obj in (o for o in objects if o.get("type") == "object"):
+        typed = [o for o in objects if o.get("type") == "object"]
+        assert typed, (stage, dialect)  # at least the answer itself is an object to check
+        for obj in typed:
             assert obj["additionalProperties"] is False and obj["required"] == list(obj["properties"])
     bounds = ("maxLength", "minimum", "maximum", "minItems", "maxItems")
     assert not any(b in json.dumps(answer_schema(stage, 3, "strict")) for b in bounds)  # OpenAI's subset

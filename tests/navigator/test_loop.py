@@ -162,7 +162,9 @@ def test_a_sub_goal_searched_for_its_decision_budget_is_let_go(services, episode
     assert any(e["type"] == "decision" and e["sub_goal"] == 1 for e in events)
     # without the budget the same stays keep the agent on the first sub-goal
     _, _, events = run(services, episode, verdicts=["stay"] * 20, **{**cfg, "max_subgoal_decisions": 99})
-    assert all(e["sub_goal"] == 0 for e in events if e["type"] == "decision")
+    decisions = [e for e in events if e["type"] == "decision"]
+    # more than the budget that let the sub-goal go above, all still on the first sub-goal
+    assert len(decisions) > cfg["max_subgoal_decisions"] and all(e["sub_goal"] == 0 for e in decisions)
 
 
 def test_backtrack_drives_back_to_the_last_reliable_waypoint_and_truncates(services, episode):

@@ -148,6 +148,7 @@ def test_the_secrets_are_readable_by_their_owner_only(deployment):
 def test_the_access_control_denies_by_default_and_needs_certificate_and_user_together():
     acl = secure.access_control()
     assert acl["enabled"] and acl["default_permission"] == "deny"
+    assert {s["id"] for s in acl["subjects"]} == set(secure.ROLES)  # a subject for every role
     for s in acl["subjects"]:
         assert s["cert_common_names"] == [s["id"]] and s["usernames"] == [secure.user_of(s["id"])]
     nav = [k for g in secure.ROLES["navigator"] for k in g.keys]
@@ -354,7 +355,8 @@ def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_t
         state = json.loads((tmp_path / "tsnav" / "run" / f"{ns}.json").read_text())
         assert state["secure"] == str(folder) and state["connect"] == [f"tls/127.0.0.1:{port}"]
         assert stat.S_IMODE(folder.stat().st_mode) == 0o700
-        assert all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in folder.iterdir())
+        secrets = list(folder.iterdir())
+        assert secrets and all(stat.S_IMODE(f.stat().st_mode) == 0o600 for f in secrets)
         # status logs in as the monitor, nav as the evaluator, with nothing but the namespace given
         status = _tsnav(["status", "--format", "json", "--set", f"bus.namespace={ns}"], env)
         assert status.returncode == 0, status.stderr

@@ -52,6 +52,7 @@ def test_tiny_training_run_saves_and_loads_identically(tmp_path):
     seg = S.Segmenter(path)
     assert seg.input_size == 16
     saved = model.state_dict()
+    assert saved and seg.model.state_dict().keys() == saved.keys()  # every tensor, none missing
     for k, v in seg.model.state_dict().items():
         assert torch.equal(v, saved[k]), k  # fit() already rounded the weights to float16
     a, b = S.predict_maps(model, x), S.predict_maps(seg.model, x)

@@ -52,6 +52,7 @@ def test_tiny_training_run_saves_and_loads_identically(tmp_path):
     tagger = T.Tagger(path)
     assert tagger.vocabulary == vocab and tagger.threshold == 0.5 and tagger.input_size == 32
     saved = model.state_dict()
+    assert saved and tagger.model.state_dict().keys() == saved.keys()  # every tensor, none missing
     for k, v in tagger.model.state_dict().items():
         assert torch.equal(v, saved[k]), k  # fit() already rounded the weights to float16
     for k in range(3):

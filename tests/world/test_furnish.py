@@ -50,6 +50,7 @@ def test_rooms_get_what_belongs_in_them(houses):
 def test_objects_stand_inside_their_room_and_do_not_overlap(houses):
     for h in houses:
         floor = [o for o in h.objects if o.blocks and o.on is None]
+        assert len(floor) >= 2, h.seed  # pairs to check for overlap
         for o in h.objects:
             r = h.rooms[o.room].rect
             x0, y0, x1, y1 = _footprint(o)

@@ -152,7 +152,7 @@ def test_shipped_weights_predict_on_a_real_panorama(house_2000_sample):
     p = LearnedPredictor()
     assert p.name == "learned"
     wps = p.predict(house_2000_sample.depth, house_2000_sample.rgb)
-    assert len(wps) <= MAX_WAYPOINTS
+    assert 1 <= len(wps) <= MAX_WAYPOINTS
     for w in wps:
         assert -math.pi <= w.heading < math.pi
         assert MIN_DISTANCE <= w.distance <= MAX_DISTANCE

@@ -53,6 +53,7 @@ def test_a_dead_endpoint_degrades_every_caption_in_one_failed_call(observation, 
         assert {k: got[k] for k in SEMANTIC_FIELDS} == {k: sem[k] for k in SEMANTIC_FIELDS}
     # without segmentation there is nothing to fall back on: an empty description, still marked
     bare = perception.candidates({"panorama": without_segmentation(observation["panorama"])})
+    assert len(bare["candidates"]) == len(semantic)  # the same ways, only undescribed
     for got in bare["candidates"]:
         assert got["description"] == "" and got["caption_error"]
         assert not set(SEMANTIC_FIELDS) & set(got)
@@ -77,6 +78,7 @@ def test_one_call_captions_every_view_and_replays_offline(llama_server, observat
     cands, call = out["candidates"], out["caption_call"]
     assert call["prompt"].startswith("describe@") and not call["fallback"] and call["model_calls"] == 1
     assert call["structured"] == "json_object" and call["input_tokens"] > 0
+    assert len(cands) == len(semantic) >= 1
     assert [c.get("caption_error") for c in cands] == [None] * len(cands)
     for got, sem in zip(cands, semantic, strict=True):
         assert got["description"] and got["description"] != sem["description"]
@@ -108,4 +110,4 @@ def test_the_service_reads_llm_and_stays_up_when_the_endpoint_is_dead(bus_system
         out = request(system.session, key, 30, panorama=observation["panorama"])
         assert out["describer"] == "mllm"
         assert [c["description"] for c in out["candidates"]] == [c["description"] for c in semantic]
-        assert all(c["caption_error"] for c in out["candidates"])
+        assert out["candidates"] and all(c["caption_error"] for c in out["candidates"])

@@ -76,6 +76,7 @@ def test_geometric_finds_the_door_and_not_the_walls(two_rooms):
         assert is_open(w, np.array([2.0, 1.5]), 0.0, p), p
     # headings within ±21° of each other are suppressed
     hs = sorted(p.heading for p in wps)
+    assert len(hs) >= 2  # a pair to compare: the door ahead is not the only way
     assert all(b - a > math.radians(21) for a, b in itertools.pairwise(hs))
 
 
@@ -135,6 +136,7 @@ def test_candidates_only_mention_what_is_in_view(observation):
     out = Perception().candidates({"panorama": observation["panorama"], "describer": "semantic"})
     labels = observation["panorama"]["labels"]["objects"]
     assert 1 <= len(out["candidates"]) <= 5 and out["predictor"] == "learned"  # the default
+    assert any(c["objects"] for c in out["candidates"])  # something in view to check
     for c in out["candidates"]:
         assert c["view"].shape == (224, 224, 3) and c["description"]
         for o in c["objects"]:
@@ -191,7 +193,7 @@ def test_no_panorama_at_all():
 def test_without_descriptions(observation):
     pano = {k: v for k, v in observation["panorama"].items() if k not in ("objects", "rooms", "labels")}
     out = Perception().candidates({"panorama": pano, "describer": "none"})
-    assert all(c["description"] == "" for c in out["candidates"])
+    assert out["candidates"] and all(c["description"] == "" for c in out["candidates"])
 
 
 class FindsNoWay(GeometricPredictor):
@@ -245,7 +247,8 @@ def test_an_unknown_describer_is_a_bad_request(observation):
 def test_the_tagger_describer_uses_only_the_view(observation):
     pano = {k: v for k, v in observation["panorama"].items() if k not in ("objects", "rooms", "labels")}
     out = Perception().candidates({"panorama": pano, "describer": "tagger"})
-    assert out["describer"] == "tagger"
+    assert out["describer"] == "tagger" and out["candidates"]
+    assert any(c["tags"] for c in out["candidates"])  # some view tagged: the p checks are not vacuous
     for c in out["candidates"]:
         assert c["description"].startswith(f"{c['distance']:.1f} m")
         assert "_" not in c["description"]

@@ -155,6 +155,7 @@ def test_the_text_is_what_the_reasoner_parses(shipped, observation):
     )
     names = {c.replace("_", " ") for c in S.CATEGORIES}
     colours = set(S.COLOUR_WORDS)
+    assert out["candidates"] and any(c["objects"] for c in out["candidates"])  # parts to parse
     for k, c in enumerate(out["candidates"]):
         cand = candidate_from(c, k)  # the planner's wire decoding accepts it
         text = cand.description

@@ -54,7 +54,7 @@ def test_still_in_the_room_to_leave_backtracks_only_when_the_sub_goal_began_outs
     # began in the bedroom: going back to where the sub-goal began would leave nothing behind
     replay = [step("2.0 m ahead in the bedroom", room="bedroom") for _ in range(4)]
     ans = judge([], "Exit the bedroom.", ["bedroom"], replay)
-    assert ans.decision == "stay" and "way out" in ans.reasoning
+    assert ans.decision == "stay" and "still in the bedroom" in ans.missed
     # began in the hallway and walked into the bedroom it was to leave: the way from x_r was wrong
     into = [
         ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 0.0, sub_goal=0),
@@ -105,7 +105,7 @@ def test_a_room_the_route_never_names_is_a_wrong_turn_to_undo() -> None:
         return judge(["Leave the kitchen."], current, [], replay)
 
     ans = verdict("Go into the bedroom.", "hallway", "bathroom")
-    assert ans.decision == "backtrack" and "bathroom" in ans.reasoning
+    assert ans.decision == "backtrack" and "walked into the bathroom" in ans.missed
     # still searching from where the sub-goal began, crossing a hall or living room, or in a room the
     # route names: look again from here
     assert verdict("Go into the bedroom.", "hallway", "hallway").decision == "stay"
@@ -120,7 +120,10 @@ def test_a_doorway_walked_to_is_a_doorway_seen() -> None:
         step("a doorway into a bathroom 1.5 m right; a brown mirror 1.1 m right", dist=1.5, turn=90.0),
     ]
     ans = judge([], "Stop in the doorway leading out of the hallway.", ["doorway", "hallway"], replay)
-    assert ans.decision == "continue" and "doorway" in ans.reasoning
+    assert ans.decision == "continue" and ans.missed == "nothing"
+    # the doorway is what showed: without the step that walked to it, it is still to look for
+    before = judge([], "Stop in the doorway leading out of the hallway.", ["doorway", "hallway"], replay[:1])
+    assert before.decision == "look_around" and "doorway" in before.missed
     ans = judge([], "Turn left at the door.", ["door"], replay[:1])
     assert ans.decision != "continue" or ans.confidence < 5  # no door in sight: nothing confirms it
 
@@ -184,7 +187,7 @@ def test_backend_three_stages() -> None:
 def test_a_turn_at_a_landmark_is_done_only_with_the_turn() -> None:
     at_lamp = step("a standing lamp 1.0 m ahead", turn=0.0, objects=["standing lamp 1.0 m"])
     ans = judge(["Walk out of the bedroom."], "Turn left at the standing lamp.", ["standing lamp"], [at_lamp])
-    assert ans.decision == "stay" and "turn" in ans.reasoning
+    assert ans.decision == "stay"  # at the lamp, the turn still to make: the same lamp turned at continues
     turned = step("2.0 m left in the hallway", turn=-90.0, objects=["standing lamp 1.5 m"])
     ans = judge(
         ["Walk out of the bedroom."], "Turn left at the standing lamp.", ["standing lamp"], [at_lamp, turned]
@@ -195,7 +198,7 @@ def test_a_turn_at_a_landmark_is_done_only_with_the_turn() -> None:
 def test_a_landmark_never_seen_after_several_steps_goes_on_with_low_confidence() -> None:
     wander = [ReplayStep(f"{2 + k % 2} m ahead", "hallway", 2.0, 0.0, (), 1) for k in range(WANDER_STEPS)]
     ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander)
-    assert ans.decision == "continue" and f"never seen in {WANDER_STEPS} steps" in ans.reasoning
+    assert ans.decision == "continue" and "the piano not seen yet" in ans.missed
     assert ans.confidence <= 3
     ans = judge(["Walk out of the bedroom."], "Stop next to the piano.", ["piano"], wander[:-1])
     assert ans.decision == "look_around"
@@ -205,21 +208,21 @@ def test_walking_past_counts_only_sightings_on_the_current_sub_goal() -> None:
     earlier = ReplayStep("a black piano 5.0 m ahead", "living room", 2.0, 0.0, ("black piano 5.0 m",), 0)
     later = [ReplayStep("2.0 m ahead", "hallway", 2.0, 0.0, (), 1) for _ in range(3)]
     ans = judge(["Go into the living room."], "Walk to the piano.", ["piano"], [earlier, *later])
-    assert "lost" not in ans.reasoning
+    assert ans.decision != "backtrack" and "walked past" not in ans.missed
 
 
 def test_a_landmark_to_walk_by_is_passed_not_lost() -> None:
     sofa = ReplayStep("2.0 m ahead; a red sofa 1.0 m left", "living room", 2.0, 0.0, ("red sofa 1.0 m",), 1)
     on = [ReplayStep(f"{d} m ahead", "living room", 2.0, 0.0, (), 1) for d in (2, 3, 2)]
     ans = judge(["Enter the living room."], "Head past the red sofa.", ["red sofa"], [sofa, *on])
-    assert ans.decision == "continue" and "passed" in ans.reasoning
+    assert ans.decision == "continue" and "walked past" not in ans.missed
     ans = judge(["Enter the living room."], "Stop at the red sofa.", ["red sofa"], [sofa, *on])
-    assert ans.decision == "backtrack"  # to reach, not to pass: walking away is wrong
+    assert ans.decision == "backtrack" and "walked past the red sofa" in ans.missed  # to reach, not to pass
     ans = judge(["Enter the living room."], "Stop by the red sofa.", ["red sofa"], [sofa, *on])
     assert ans.decision == "backtrack"  # "stop by" is a stop, not a walk-by
     for text in ("Go straight, pass the red sofa.", "Turn left and pass the red sofa on your right."):
         ans = judge(["Enter the living room."], text, ["red sofa"], [sofa, *on])
-        assert ans.decision == "continue" and "passed" in ans.reasoning  # "pass" after a comma, "and"
+        assert ans.decision == "continue" and "walked past" not in ans.missed  # "pass" after a comma, "and"
 
 
 def test_only_the_current_sub_goals_steps_can_contradict_it() -> None:
@@ -254,7 +257,7 @@ def test_a_turn_made_at_the_landmark_is_done_however_far_the_walk_after_it_went(
     )
     done = ["Leave the bedroom for the hallway."]
     ans = judge(done, "Turn right at the grey framed picture.", ["grey framed picture"], [up_to, turned])
-    assert ans.decision == "continue" and "turn was made at the grey framed picture" in ans.reasoning
+    assert ans.decision == "continue" and ans.missed == "nothing"
     # the same turn made where the picture was 5 m off is no turn at it
     far = [
         ReplayStep("2.0 m ahead; a grey framed picture 9.0 m ahead", "hallway", 2.0, 0.0, (), 0),
@@ -295,7 +298,7 @@ def test_a_room_passed_through_is_not_the_room_the_sub_goal_asks_for() -> None:
     text = "Then head through the kitchen into the dining room."
     in_kitchen = step("2.0 m ahead in the kitchen", room="kitchen")
     ans = judge(["Leave the living room."], text, ["kitchen", "dining room"], [in_kitchen])
-    assert ans.decision == "stay" and "not yet in the dining room" in ans.reasoning
+    assert ans.decision == "stay" and "not in the dining room yet" in ans.missed
     in_dining = step("2.0 m ahead in the dining room", room="dining room")
     ans = judge(["Leave the living room."], text, ["kitchen", "dining room"], [in_kitchen, in_dining])
     assert ans.decision == "continue"
@@ -352,7 +355,7 @@ def test_a_narrow_hall_crossed_in_one_step_was_entered() -> None:
     lounge = ReplayStep("1.5 m right in the living room", "living room", 1.5, 90.0, (), 0)
     across = ReplayStep("a doorway into a hallway 1.1 m behind right", "bedroom", 2.3, 160.0, (), 1)
     ans = judge(["And turn right."], "Head into the hallway.", ["hallway"], [lounge, across])
-    assert ans.decision == "continue" and "through the hallway into the bedroom" in ans.reasoning
+    assert ans.decision == "continue" and "not in the hallway yet" not in ans.missed
     # a step past the doorway that still stands in the room the sub-goal began in crossed nothing
     still = ReplayStep("a doorway into a hallway 1.1 m behind right", "living room", 2.3, 160.0, (), 1)
     assert (
@@ -382,7 +385,7 @@ def test_a_turn_at_a_landmark_look_now_let_go_is_not_searched_again() -> None:
         ReplayStep("2.0 m ahead in the hallway", "hallway", 2.0, 0.0, (), 0) for _ in range(TURN_SEARCH_STEPS)
     ]
     ans = judge([], "Turn left at the piano.", ["piano"], walks)
-    assert ans.decision == "continue" and "never seen" in ans.reasoning
+    assert ans.decision == "continue" and "the piano not seen yet" in ans.missed
     assert judge([], "Turn left at the piano.", ["piano"], walks[:-1]).decision == "look_around"
 
 

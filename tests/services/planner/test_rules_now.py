@@ -90,7 +90,8 @@ def test_stop_next_to_fridge_synonym_and_complete() -> None:
     ans = ask("Stop next to the fridge.", cands, ["fridge"])
     assert ans.choice == 1 and ans.complete
     assert ans.distance_m == pytest.approx(1.0, abs=0.05)
-    assert "fridge" in ans.thought
+    # the refrigerator is what it stops by: without it nothing in view is the fridge
+    assert not ask("Stop next to the fridge.", [cands[0], cands[2]], ["fridge"]).complete
     far = [cand(0, 0, 1.0, [("white refrigerator", 0, 5.0)]), cand(1, 90, 2.0)]
     ans = ask("Stop next to the fridge.", far, ["fridge"])
     assert ans.choice == 0 and not ans.complete
@@ -139,7 +140,7 @@ def test_a_pass_with_no_way_on_is_done_where_the_agent_stands() -> None:
         cand(1, 90, 2.2, room="kitchen", desc="2.2 m right in the kitchen; been here before"),
     ]
     ans = ask("Head past the silver refrigerator.", back, history=history)
-    assert ans.choice == HERE and ans.complete and "no way leads on" in ans.thought
+    assert (ans.choice, ans.complete, ans.distance_m) == (HERE, True, 0.0)
     # a way on is walked, and does the pass
     on = ask("Head past the silver refrigerator.", [*back, cand(2, 20, 2.0, room="kitchen")], history=history)
     assert on.choice == 2 and on.complete
@@ -157,7 +158,7 @@ def test_a_turn_at_a_landmark_that_never_comes_into_view_is_let_go() -> None:
     assert ask("Turn left at the piano.", cands, history=[began, *walks]).choice != HERE  # one step short: on
     walks.append(f"step {4 + TURN_SEARCH_STEPS}: went straight 2.0 m towards 2.0 m ahead in the hallway")
     gone = ask("Turn left at the piano.", cands, history=[began, *walks])
-    assert gone.choice == HERE and gone.complete and "let go" in gone.thought
+    assert (gone.choice, gone.complete, gone.distance_m) == (HERE, True, 0.0)
     # the piano in some view: the search for it goes on
     seen = [cand(0, 0, 2.0, [("black piano", 10, 4.0)]), cand(1, -90, 2.0)]
     assert ask("Turn left at the piano.", seen, history=[began, *walks]).choice != HERE
@@ -182,14 +183,14 @@ def test_enter_kitchen() -> None:
 
 
 def test_the_door_into_a_named_room_is_that_rooms_doorway_not_any() -> None:
-    office = cand(0, 0, 2.0, leads_to="office", desc="a doorway into an office 1.0 m ahead")
-    on = cand(1, -60, 2.0, desc="2.0 m left in the hallway")
+    office = cand(0, -60, 2.0, leads_to="office", desc="a doorway into an office 1.0 m left")
+    on = cand(1, 0, 2.0, desc="2.0 m ahead in the hallway")
     # "the door into the bathroom" names which door: the office's is no better than walking on
     ans = ask("Head through the doorway into the bathroom.", [office, on], ["doorway", "bathroom"])
-    assert "doorway into the office" not in ans.thought
+    assert ans.choice == 1 and not ans.complete
     # with no room named, any doorway is the one
     ans = ask("Go through the doorway.", [office, on], ["doorway"])
-    assert ans.choice == 0 and "goes through a doorway into the office" in ans.thought
+    assert ans.choice == 0
 
 
 def test_a_way_back_into_the_room_asked_for_is_not_shunned_once_the_agent_overshot_it() -> None:
@@ -277,7 +278,7 @@ def test_single_and_none() -> None:
     assert ans.choice == 0 and ans.distance_m == 5.0 and not ans.complete
     # a thing to walk by that is nowhere in view: walking on is all it asks, not a search
     ans = ask("Go past the piano.", [cand(3, 170, 1.0)])
-    assert ans.choice == 0 and ans.complete and "no piano in view" in ans.thought
+    assert ans.choice == 0 and ans.complete
     ans = ask("Go past the piano.", [cand(3, 170, 1.0, objects=[("black piano", 170, 3.0)])])
     assert not ans.complete  # in view: walk on by it first
     with pytest.raises(SchemaError):
@@ -360,7 +361,7 @@ def test_chained_turns_are_made_one_after_the_other() -> None:
     lamp = [cand(0, 90, 2.0), cand(1, 0, 2.0, objects=[("white table lamp", 0, 1.0)]), cand(2, -90, 2.0)]
     left = [began, "step 5: turned 90° left and went 1.5 m towards 1.5 m left in the hallway"]
     ans = ask(at_lamp, lamp, ["lamp"], history=left)
-    assert ans.choice == 0 and ans.complete and "'right' turn is due" in ans.thought
+    assert (ans.choice, ans.complete, ans.distance_m) == (0, True, 0.0)  # the right turn, at the lamp
 
 
 def test_casual_leads_and_fillers_around_turns() -> None:
@@ -375,7 +376,8 @@ def test_casual_leads_and_fillers_around_turns() -> None:
     assert room_goals("In you pop.", ["bathroom"])[0] == ["bathroom"]
     assert room_goals("Bedroom's on the right; go on in.", ["bedroom"])[0] == ["bedroom"]
     loo = [cand(0, 0, 2.0, objects=[("white toilet", 0, 1.0)], room="bathroom"), cand(1, 90, 2.0)]
-    assert "the loo is within" in ask("Stop next to the loo.", loo).thought  # the thing, not the room
+    stop = ask("Stop next to the loo.", loo)
+    assert (stop.choice, stop.complete, stop.distance_m) == (HERE, True, 0.0)  # the thing, not the room
     assert room_goals("Nip into the loo.", ["loo"])[0] == ["loo"]  # ... and here the room
     table = [cand(0, 0, 2.0, objects=[("brown dining table", 0, 1.0)]), cand(1, 90, 2.0)]
     for text in ("Pull up at the dining table.", "That's you done at the dining table."):
@@ -394,7 +396,9 @@ def test_objects_typical_of_the_room_to_enter_point_to_it() -> None:
         cand(1, -60, 2.0, [("silver stove", -60, 5.0)], room="living room"),
     ]
     ans = ask("Enter the kitchen.", cands)
-    assert ans.choice == 1 and "stove" in ans.thought  # WordNet: a stove is a kitchen appliance
+    assert ans.choice == 1  # WordNet: a stove is a kitchen appliance
+    no_stove = [cands[0], cand(1, -60, 2.0, room="living room")]
+    assert ask("Enter the kitchen.", no_stove).choice == 0  # the stove is what pointed there
     inside = [cand(0, 0, 2.0, room="kitchen"), cand(1, -60, 2.0, [("white stove", -60, 3.0)], room="kitchen")]
     assert ask("Walk through the kitchen.", inside).choice == 0  # in it: no hint needed, walk on
 
@@ -440,7 +444,8 @@ def test_what_the_agent_remembers_steers_the_choice() -> None:
     remembered = "2.0 m behind left; towards the doorway into a bathroom seen before, 4.0 m"
     cands = [cand(0, 0, 2.0), cand(1, -150, 2.0, desc=remembered)]
     ans = ask("Go into the bathroom.", cands)
-    assert ans.choice == 1 and "seen before" in ans.thought
+    assert ans.choice == 1
+    assert ask("Go into the bathroom.", [cands[0], cand(1, -150, 2.0)]).choice == 0  # no memory: ahead
     # the way back through a room already walked, with a nearer room's note before the one asked for
     via = (
         "a doorway into a dining room 2.0 m left; towards the doorway into a hallway seen before, 3.0 m;"
@@ -451,7 +456,14 @@ def test_what_the_agent_remembers_steers_the_choice() -> None:
         cand(1, -90, 2.0, leads_to="dining room", desc=via),
     ]
     ans = ask("Go through the door into the kitchen.", cands)
-    assert ans.choice == 1 and "kitchen seen before" in ans.thought
+    assert ans.choice == 1
+    # the kitchen's note is what leads: with only the nearer room's note the way back is no better
+    hallway_only = (
+        "a doorway into a dining room 2.0 m left; towards the doorway into a hallway seen before, 3.0 m;"
+        " been here before"
+    )
+    cands[1] = cand(1, -90, 2.0, leads_to="dining room", desc=hallway_only)
+    assert ask("Go through the door into the kitchen.", cands).choice == 0
 
 
 def test_a_landmark_walked_up_to_is_where_the_agent_stands() -> None:
@@ -678,7 +690,9 @@ def test_a_goal_between_two_things_is_the_point_halfway() -> None:
     seen = [("brown bed", -45, 3.0), ("grey wardrobe", 45, 3.0)]
     cands = [cand(0, -45, 2.5, objects=seen), cand(1, 0, 2.0, objects=seen), cand(2, 45, 2.5, objects=seen)]
     ans = ask("Stop between the bed and the wardrobe.", cands)
-    assert ans.choice == 1 and ans.complete and "between the bed and wardrobe" in ans.thought
+    # the point halfway between them (3.0 m off at 45 degrees either side), not either thing
+    assert ans.choice == 1 and ans.complete
+    assert ans.distance_m == pytest.approx(3.0 * math.cos(R(45)) - 2.0, abs=0.05)
     near = [("brown bed", -90, 0.8), ("grey wardrobe", 90, 0.8)]
     assert ask("Stop between the bed and the wardrobe.", [cand(0, 0, 2.0, objects=near)]).choice == HERE
 
@@ -954,7 +968,8 @@ def test_a_way_past_a_landmark_within_reach_is_no_turn_to_make() -> None:
     text = "Continue past the couch, keeping it on your left."
     cands = [cand(0, 80, 2.2, objects=[("couch", -60, 1.0)]), cand(1, -100, 2.0)]
     ans = ask(text, cands)
-    assert ans.complete and "turn is due" not in ans.thought
+    # a "straight" turn due at the couch would be no way straight on: (0, False, 5.0)
+    assert (ans.choice, ans.complete, ans.distance_m) == (0, True, 0.0)
 
 
 def test_a_turn_that_opens_a_sub_instruction_is_made_before_its_landmark() -> None:
@@ -966,8 +981,9 @@ def test_a_turn_that_opens_a_sub_instruction_is_made_before_its_landmark() -> No
     # the hall table beside the agent ends the sub-instruction; it is not where the left turn is due
     at_table = [cand(0, 0, 2.0, objects=[("hall table", 20, 1.0)]), cand(1, -90, 2.0)]
     ans = ask("Turn left, then walk past the hall table.", at_table)
-    assert "turn is due" not in ans.thought
-    assert "turn is due" in ask("Turn left at the hall table.", at_table).thought
+    assert (ans.choice, ans.complete) == (0, True)  # not the left way a turn due at the table takes
+    turn = ask("Turn left at the hall table.", at_table)
+    assert (turn.choice, turn.complete, turn.distance_m) == (1, True, 0.0)
 
 
 def test_a_stop_the_next_sub_instruction_asks_within_reach_ends_this_one_where_it_stands() -> None:
@@ -977,7 +993,7 @@ def test_a_stop_the_next_sub_instruction_asks_within_reach_ends_this_one_where_i
         cand(1, -60, 1.5, room="bedroom"),
     ]
     ans = ask(passing, bed, then="Stop in front of the navy bed.")
-    assert ans.choice == HERE and ans.complete and "navy bed" in ans.thought
+    assert (ans.choice, ans.complete, ans.distance_m) == (HERE, True, 0.0)
     assert ask(passing, bed).choice == 0  # nothing said of a stop: the walk is made
     far = [
         cand(0, 30, 2.0, objects=[("navy bed", 10, 4.0)], room="bedroom"),
@@ -999,7 +1015,7 @@ def test_a_bare_turn_goes_with_the_next_sub_instruction_that_names_something() -
     assert ask("Walk ahead about three metres.", cands, then=into).choice == 0  # a walk of its own
     history = [f"{BEGAN} 1: 'Turn right.'", f"stayed at step 1: {handed.thought}", f"{BEGAN} 2: '{into}'"]
     carried = ask(into, cands, history=history)
-    assert carried.choice == 1 and "Turn right, then go through" in carried.thought
+    assert carried.choice == 1 and not carried.complete  # the turn handed on, on the way to the doorway
     assert ask(into, cands).choice == 0  # no turn handed on: straight on
 
 
@@ -1011,7 +1027,7 @@ def test_what_the_next_sub_instruction_names_leads_when_nothing_answers_this_one
     text = "Go through the door into the bathroom."
     assert ask(text, cands).choice == 0  # the longest free way
     ans = ask(text, cands, then="Stop at the green painting.")
-    assert ans.choice == 1 and "next sub-instruction" in ans.thought
+    assert ans.choice == 1 and not ans.complete
 
 
 def test_an_opening_turn_with_no_way_that_way_keeps_the_line_a_step_as_a_lone_turn_does() -> None:

@@ -117,6 +117,7 @@ def test_navgraph_leaves_out_floor_walled_off_from_the_rest():
         main = world.grid.largest_component()
         cells = world.grid.spec.cell_of(graph.nodes)
         assert main[cells[:, 0], cells[:, 1]].all(), "a node stands off the house's main floor"
+        assert len(graph.edges) > 0
         for i, j in graph.edges:
             assert world.grid.line_of_sight(graph.nodes[i], graph.nodes[j])
     finally:
