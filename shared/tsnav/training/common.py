@@ -6,8 +6,10 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -25,6 +27,80 @@ HELDOUT_HOUSES: tuple[int, ...] = TRAIN_SPLIT_HOUSES[-4:]
 def cache_dir(name: str) -> Path:
     """Where a trainer keeps its rendered data: ``$TSNAV_CACHE_DIR/<name>`` (default ~/.cache/tsnav)."""
     return Path(os.environ.get("TSNAV_CACHE_DIR", Path.home() / ".cache" / "tsnav")) / name
+
+
+def cached_arrays(
+    path: Path, build: Callable[[], dict[str, np.ndarray]], use: bool = True, compress: bool = False
+) -> dict[str, np.ndarray]:
+    """The arrays in the .npz at `path` when `use` and it exists; else `build()`'s, written there
+    atomically (through a temporary file) when `use`."""
+    if use and path.exists():
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    out = build()
+    if use:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        (np.savez_compressed if compress else np.savez)(tmp, **out)
+        tmp.replace(path)
+    return out
+
+
+@dataclass
+class Shot:
+    """One training panorama: where it was taken (a nav-graph node, a heading drawn from `rng`), what
+    the sim rendered, and the house's world and graph, for labels that need them."""
+
+    house_id: int
+    house: Any  # tsnav.world.house.House
+    node: int
+    xy: np.ndarray
+    heading: float  # world heading, anticlockwise from +x
+    panorama: Any  # tsnav.services.sim.world.Panorama
+    world: Any  # tsnav.services.sim.world.World
+    graph: Any  # tsnav.services.sim.navgraph.NavGraph
+    rng: np.random.Generator  # the house's generator, for draws a trainer makes per panorama
+
+
+def panoramas_at_nodes(
+    houses: Sequence[int],
+    per_house: int,
+    seed_of: Callable[[int], list[int]],
+    segmentation: bool = False,
+    skip_unfit: bool = False,
+    progress: Callable[[int, int], None] = lambda done, total: None,
+) -> Iterator[Shot]:
+    """`per_house` panoramas per house at nav-graph nodes in an order drawn from
+    `np.random.default_rng(seed_of(house))`, each with a heading drawn from it too. With `skip_unfit`, a
+    node the agent's body does not fit at is passed over for the next one; else its PoseError stops."""
+    from tsnav.services.sim.navgraph import build_navgraph
+    from tsnav.services.sim.world import PoseError, World
+    from tsnav.world.generator import generate_house
+
+    for k, h in enumerate(houses):
+        house = generate_house(h)
+        world = World(house)
+        try:
+            graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
+            rng = np.random.default_rng(seed_of(h))
+            made = 0
+            for n in rng.permutation(len(graph.nodes)):
+                if made == per_house:
+                    break
+                xy = graph.nodes[n]
+                heading = float(rng.uniform(0, 2 * math.pi))
+                try:
+                    world.reset(float(xy[0]), float(xy[1]), heading)
+                except PoseError:
+                    if not skip_unfit:
+                        raise
+                    continue
+                made += 1
+                pano = world.panorama(segmentation=segmentation)
+                yield Shot(h, house, int(n), xy, heading, pano, world, graph, rng)
+        finally:
+            world.close()
+        progress(k + 1, len(houses))
 
 
 EpochDone = Callable[[int, float, float], None]  # (epoch from 0, mean loss, seconds)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import os
 import platform
 import sys
@@ -51,7 +50,15 @@ from tsnav.services.perception.segmenter import (
     predict_maps,
     sample_depth,
 )
-from tsnav.training.common import FIT_HOUSES, HELDOUT_HOUSES, cache_dir, round_to_float16, train_epochs
+from tsnav.training.common import (
+    FIT_HOUSES,
+    HELDOUT_HOUSES,
+    cache_dir,
+    cached_arrays,
+    panoramas_at_nodes,
+    round_to_float16,
+    train_epochs,
+)
 from tsnav.world.house import ROOM_TYPES
 
 # more houses from the same generator, with seeds no split uses (tsnav.dataset.build.SPLIT_SPECS): on the
@@ -98,59 +105,35 @@ def render_dataset(
     cache: bool = True,
 ) -> dict[str, np.ndarray]:
     """`per_house` panoramas per house at nav-graph nodes: x (N, 7, S, S) float16, labels (N, 4, S, S)
-    int8, house (N,). The labels' maps are the segmentation render subsampled to S x S."""
+    int8, house (N,). The labels' maps are the segmentation render subsampled to S x S; a node the
+    agent's body does not fit at is passed over."""
     key = [list(houses), per_house, size, seed, views_kept, CATEGORIES, COLOUR_WORDS, "seg-v1"]
     digest = hashlib.sha1(json.dumps(key).encode()).hexdigest()[:16]
-    path = cache_dir("segmenter") / f"data_{digest}.npz"
-    if cache and path.exists():
-        with np.load(path) as z:
-            return {k: z[k] for k in z.files}
-    from tsnav.services.sim.navgraph import build_navgraph
-    from tsnav.services.sim.world import PoseError, World
-    from tsnav.world.generator import generate_house
 
-    xs, ys, house_of = [], [], []
-    for k, h in enumerate(houses):
-        house = generate_house(h)
-        world = World(house)
-        graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
-        rng = np.random.default_rng([seed, h, 5])
-        cats = [o.category for o in house.objects]
-        cols = [o.colour for o in house.objects]
-        types = [r.type for r in house.rooms]
-        made = 0
-        for n in rng.permutation(len(graph.nodes)):
-            if made == per_house:
-                break
-            xy = graph.nodes[n]
-            try:
-                world.reset(float(xy[0]), float(xy[1]), float(rng.uniform(0, 2 * math.pi)))
-            except PoseError:  # a node the agent's body does not fit at: the next one instead
-                continue
-            made += 1
-            pano = world.panorama(segmentation=True)
+    def render() -> dict[str, np.ndarray]:
+        xs, ys, house_of = [], [], []
+        shots = panoramas_at_nodes(houses, per_house, lambda h: [seed, h, 5], True, True, progress)
+        for shot in shots:
+            pano, house = shot.panorama, shot.house
             views = pano.rgb.shape[0]
             seg = pano.objects.shape[1]
             here = here_room(pano.rooms, sample_depth(pano.depth, seg))
             keep = (
-                int(rng.integers(views // views_kept)) + np.arange(views_kept) * (views // views_kept)
+                int(shot.rng.integers(views // views_kept)) + np.arange(views_kept) * (views // views_kept)
             ) % views
             x = model_input(pano.rgb, pano.depth, size)[keep]
             idx = ((np.arange(size) + 0.5) * seg / size).astype(int)
             obj = pano.objects[keep][:, idx][:, :, idx]
             room = pano.rooms[keep][:, idx][:, :, idx]
+            cats = [o.category for o in house.objects]
+            cols = [o.colour for o in house.objects]
+            types = [r.type for r in house.rooms]
             xs.append(x.astype(np.float16))
             ys.append(pixel_labels(obj, room, here, cats, cols, types))
-            house_of += [h] * len(keep)
-        world.close()
-        progress(k + 1, len(houses))
-    out = {"x": np.concatenate(xs), "labels": np.concatenate(ys), "house": np.array(house_of, np.int32)}
-    if cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, **out)
-        tmp.replace(path)
-    return out
+            house_of += [shot.house_id] * len(keep)
+        return {"x": np.concatenate(xs), "labels": np.concatenate(ys), "house": np.array(house_of, np.int32)}
+
+    return cached_arrays(cache_dir("segmenter") / f"data_{digest}.npz", render, cache)
 
 
 def parameter_count(model: nn.Module) -> int:

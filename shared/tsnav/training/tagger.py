@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -40,7 +39,15 @@ from tsnav.services.perception.tagger import (
     predict,
     to_tensor,
 )
-from tsnav.training.common import FIT_HOUSES, HELDOUT_HOUSES, cache_dir, round_to_float16, train_epochs
+from tsnav.training.common import (
+    FIT_HOUSES,
+    HELDOUT_HOUSES,
+    cache_dir,
+    cached_arrays,
+    panoramas_at_nodes,
+    round_to_float16,
+    train_epochs,
+)
 from tsnav.world.house import ROOM_TYPES
 
 OBJECT_MIN_FRACTION = 0.01  # of the segmentation view's pixels
@@ -81,46 +88,27 @@ def render_views(
 ) -> dict[str, np.ndarray]:
     """The 12 views of `per_house` panoramas per house: rgb (N, size, size, 3), fractions, room, house."""
     key = hashlib.sha1(json.dumps([list(houses), per_house, size, seed, CATEGORIES]).encode()).hexdigest()
-    path = cache_dir("tagger") / f"views_{key[:16]}.npz"
-    if cache and path.exists():
-        with np.load(path) as z:
-            return {k: z[k] for k in z.files}
-    from tsnav.services.sim.navgraph import build_navgraph
-    from tsnav.services.sim.world import World
-    from tsnav.world.generator import generate_house
 
-    rgb, frac, room, house_of = [], [], [], []
-    for k, h in enumerate(houses):
-        house = generate_house(h)
-        world = World(house)
-        graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
-        rng = np.random.default_rng([seed, h])
-        cats = [o.category for o in house.objects]
-        types = [r.type for r in house.rooms]
-        for n in rng.permutation(len(graph.nodes))[:per_house]:
-            xy = graph.nodes[n]
-            world.reset(float(xy[0]), float(xy[1]), float(rng.uniform(0, 2 * math.pi)))
-            pano = world.panorama(segmentation=True)
+    def render() -> dict[str, np.ndarray]:
+        rgb, frac, room, house_of = [], [], [], []
+        for shot in panoramas_at_nodes(houses, per_house, lambda h: [seed, h], True, progress=progress):
+            pano = shot.panorama
+            cats = [o.category for o in shot.house.objects]
+            types = [r.type for r in shot.house.rooms]
             for v in range(pano.rgb.shape[0]):
                 f, r = view_labels(pano.objects[v], pano.rooms[v], cats, types)
                 rgb.append(downsample(pano.rgb[v], size))
                 frac.append(f)
                 room.append(r)
-                house_of.append(h)
-        world.close()
-        progress(k + 1, len(houses))
-    out = {
-        "rgb": np.stack(rgb),
-        "fractions": np.stack(frac).astype(np.float16),
-        "room": np.array(room, np.int64),
-        "house": np.array(house_of, np.int32),
-    }
-    if cache:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez_compressed(tmp, **out)
-        tmp.replace(path)
-    return out
+                house_of.append(shot.house_id)
+        return {
+            "rgb": np.stack(rgb),
+            "fractions": np.stack(frac).astype(np.float16),
+            "room": np.array(room, np.int64),
+            "house": np.array(house_of, np.int32),
+        }
+
+    return cached_arrays(cache_dir("tagger") / f"views_{key[:16]}.npz", render, cache, compress=True)
 
 
 def vocabulary_of(fractions: np.ndarray, min_views: int = MIN_VIEWS) -> list[str]:

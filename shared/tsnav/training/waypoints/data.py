@@ -20,9 +20,9 @@ from tsnav.services.perception.waypoints.base import (
     relative,
     to_world,
 )
-from tsnav.services.sim.navgraph import NavGraph, build_navgraph
+from tsnav.services.sim.navgraph import NavGraph
 from tsnav.services.sim.world import World
-from tsnav.world.generator import generate_house
+from tsnav.training.common import panoramas_at_nodes
 
 
 @dataclass
@@ -70,27 +70,9 @@ def iter_samples(
     progress: Callable[[int, int], None] = lambda done, total: None,
 ) -> Iterator[Sample]:
     """Up to `per_house` panoramas per house at distinct graph nodes, deterministic from `seed`."""
-    for k, h in enumerate(houses):
-        house = generate_house(h)
-        world = World(house)
-        graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
-        rng = np.random.default_rng([seed, h])
-        nodes = rng.permutation(len(graph.nodes))[:per_house]
-        for n in nodes:
-            xy = graph.nodes[n]
-            heading = float(rng.uniform(0, 2 * math.pi))
-            world.reset(float(xy[0]), float(xy[1]), heading)
-            pano = world.panorama(segmentation=segmentation)
-            yield Sample(
-                h,
-                int(n),
-                xy,
-                heading,
-                pano.depth,
-                pano.rgb,
-                ground_truth(graph, int(n), heading),
-                world,
-                graph,
-            )
-        world.close()
-        progress(k + 1, len(houses))
+    for shot in panoramas_at_nodes(houses, per_house, lambda h: [seed, h], segmentation, progress=progress):
+        pano = shot.panorama
+        gt = ground_truth(shot.graph, shot.node, shot.heading)
+        yield Sample(
+            shot.house_id, shot.node, shot.xy, shot.heading, pano.depth, pano.rgb, gt, shot.world, shot.graph
+        )
