@@ -56,13 +56,6 @@ class Recorder:
 
 
 @pytest.fixture(scope="module")
-def services():
-    s = InProcessServices()
-    yield s
-    s.close()
-
-
-@pytest.fixture(scope="module")
 def episode():
     return find_episode(EPISODE)
 

@@ -69,13 +69,6 @@ class Recording:
 
 
 @pytest.fixture(scope="module")
-def services():
-    s = InProcessServices()
-    yield s
-    s.close()
-
-
-@pytest.fixture(scope="module")
 def episode():
     return find_episode(EPISODE)
 
