@@ -36,6 +36,7 @@ def test_split_sizes(splits):
         "test": 100,
         "rxr_val_seen": 60,
         "rxr_val_unseen": 100,
+        "dev_unseen": 100,
         "human_dev": 60,
         "reworded_dev": 100,
     }
@@ -49,13 +50,15 @@ def test_houses_are_disjoint_where_they_must_be(splits):
     assert not houses["train"] & houses["val_unseen"]
     assert not houses["train"] & houses["test"]
     assert not houses["val_unseen"] & houses["test"]
+    generated = houses["train"] | houses["val_unseen"] | houses["test"]
+    assert len(houses["dev_unseen"]) == 10 and not houses["dev_unseen"] & generated
     assert houses["val_seen"] <= houses["train"] and houses["rxr_val_seen"] <= houses["train"]
     train_pairs = {(e.scene, e.route[0], e.route[-1]) for e in splits["train"]}
     assert not train_pairs & {(e.scene, e.route[0], e.route[-1]) for e in splits["val_seen"]}
 
 
 def test_distances_are_r2r_like(splits):
-    for s in ("train", "val_seen", "val_unseen", "test"):
+    for s in ("train", "val_seen", "val_unseen", "test", "dev_unseen"):
         d = np.array([e.geodesic_distance for e in splits[s]])
         assert d.min() >= 5.0 and d.max() <= 20.0
         assert 8.5 <= d.mean() <= 11.0, (s, d.mean())
@@ -65,7 +68,7 @@ def test_distances_are_r2r_like(splits):
 
 def test_instructions_and_families(splits):
     assert {e.family for e in splits["test"]} <= set(UNSEEN_FAMILIES)
-    for s in ("train", "val_seen", "val_unseen", "rxr_val_seen", "rxr_val_unseen"):
+    for s in ("train", "val_seen", "val_unseen", "rxr_val_seen", "rxr_val_unseen", "dev_unseen"):
         assert {e.family for e in splits[s]} <= set(SEEN_FAMILIES)
     r2r = np.mean([len(e.instruction.split()) for e in splits["val_unseen"]])
     rxr = np.mean([len(e.instruction.split()) for e in splits["rxr_val_unseen"]])

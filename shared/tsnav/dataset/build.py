@@ -42,6 +42,9 @@ SPLIT_SPECS: dict[str, SplitSpec] = {
     "rxr_val_unseen": SplitSpec(tuple(range(2000, 2010)), 10, "rxr", SEEN_FAMILIES, (8.0, 25.0), 15.0, 4),
     # long instructions in train houses, to develop on without touching rxr_val_unseen
     "rxr_val_seen": SplitSpec(tuple(range(1000, 1020)), 3, "rxr", SEEN_FAMILIES, (8.0, 25.0), 15.0, 5),
+    # houses no split and no model has seen, to develop on what unseen houses cost without touching
+    # val_unseen (above all, learned perception's gap to the privileged describer)
+    "dev_unseen": SplitSpec(tuple(range(6000, 6010)), 10, "r2r", SEEN_FAMILIES, (5.0, 20.0), 12.5, 6),
 }
 
 

@@ -27,6 +27,7 @@ SPLITS = (
     "test",
     "rxr_val_seen",
     "rxr_val_unseen",
+    "dev_unseen",
     "human_dev",
     "reworded_dev",
 )
