@@ -123,6 +123,24 @@ def _check_success_distance(success_distance: float) -> None:
         )
 
 
+def _joined_back(geo: np.ndarray, executed: np.ndarray) -> np.ndarray:
+    """Where the floor grid cannot join a position to the goal (inf: a pocket the agent's own
+    collision-checked steps squeezed into, which the grid's cells close off), the distance is the way
+    back along the executed path to a position it joins, plus that position's geodesic: the shortest
+    such way over every earlier joined position. Other positions keep their geodesic."""
+    out = geo.copy()
+    if np.isfinite(out).all():
+        return out
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(executed, axis=0), axis=1))])
+    best = np.inf  # min over earlier joined positions j of geo[j] - arc[j]
+    for i in range(len(out)):
+        if np.isfinite(geo[i]):
+            best = min(best, geo[i] - arc[i])
+        elif np.isfinite(best):
+            out[i] = best + arc[i]
+    return out
+
+
 def score_episode(
     path: ArrayLike,
     reference: ArrayLike,
@@ -135,7 +153,8 @@ def score_episode(
 
     path: every position recorded at each low-level step, start through final, (N, 2) or (N, 3); it is
     deduplicated here. reference: the dense reference path R, used as given. geodesic_to_goal: floor
-    geodesic distance to the goal for each position (may be inf where the goal is unreachable).
+    geodesic distance to the goal for each position (inf where the grid cannot join it to the goal;
+    such a position is measured back along the path, `_joined_back`).
     stopped: whether the agent called STOP (required for SR). shortest_distance: L = d_geo(start, goal).
     """
     _check_success_distance(success_distance)
@@ -151,6 +170,7 @@ def score_episode(
     if np.isnan(geo).any():
         raise ValueError("geodesic_to_goal returned NaN distances")
 
+    geo = _joined_back(geo, executed)
     tl = trajectory_length(executed)
     ne = float(geo[-1])
     sr = float(bool(stopped) and ne < success_distance)
