@@ -6,6 +6,7 @@ Every bus test starts its own router (`python -m tsnav.kernel.router`) on a free
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import json
 import math
@@ -25,6 +26,8 @@ from tsnav.kernel import protocol
 from tsnav.kernel.errors import UserError
 from tsnav.ops.local import free_port
 from tsnav.ops.tap import (
+    COMPRESSED_IMAGE_SCHEMA,
+    POSE_IN_FRAME_SCHEMA,
     BandwidthMeter,
     McapRecorder,
     RateMeter,
@@ -36,10 +39,14 @@ from tsnav.ops.tap import (
     json_view,
     open_recording,
     run_tap,
+    yaw_quaternion,
 )
+from tsnav.world.topdown import panorama_strip
 
 POSE_KEY = "tsnav/test/sim/0/pose"
 JUNK_KEY = "tsnav/test/sim/0/junk"
+PANO_KEY = "tsnav/test/sim/0/panorama"
+OBS_KEY = "tsnav/test/obs"  # any key: an observation reply relayed as a put
 GARBAGE = b"\xc1 this is not msgpack"
 PUBLISHER = r"""
 import sys, time
@@ -278,6 +285,183 @@ def test_mcap_recorder_layout_and_lossless_raw(tmp_path):
     assert raw_messages(path) == {POSE_KEY: payloads, JUNK_KEY: [GARBAGE]}
 
 
+# ------------------------------------------------------------------------------------------ Foxglove channels
+VIEWS, SIDE = 12, 32
+# one flat colour per view, R, G and B all different, so a swapped channel order shows
+COLOURS = np.array([[(40 + 17 * i) % 256, (230 - 13 * i) % 256, (90 + 61 * i) % 256] for i in range(VIEWS)])
+
+
+def panorama_views() -> np.ndarray:
+    rgb = np.zeros((VIEWS, SIDE, SIDE, 3), np.uint8)
+    rgb[:] = COLOURS[:, None, None, :].astype(np.uint8)
+    return rgb
+
+
+def decoded_image(message: dict) -> np.ndarray:
+    """The RGB pixels of a foxglove.CompressedImage JSON message."""
+    import cv2
+
+    assert message["format"] == "jpeg" and message["frame_id"] == "panorama"
+    bgr = cv2.imdecode(np.frombuffer(base64.b64decode(message["data"]), np.uint8), cv2.IMREAD_COLOR)
+    assert bgr is not None
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def assert_strip_colours(image: np.ndarray) -> None:
+    """Each view's patch in the strip (view 0 in the middle, as panorama_strip lays them) is its colour."""
+    strip = panorama_strip(panorama_views())
+    assert image.shape == strip.shape == (SIDE, VIEWS * SIDE + (VIEWS - 1) * 2, 3)
+    for k in range(VIEWS):
+        i = (k + VIEWS // 2 + 1) % VIEWS
+        x0 = k * (SIDE + 2)
+        patch = image[8:-8, x0 + 8 : x0 + SIDE - 8].reshape(-1, 3).astype(float)
+        assert np.abs(patch.mean(axis=0) - COLOURS[i]).max() < 8, (k, i, patch.mean(axis=0), COLOURS[i])
+
+
+def foxglove_messages(path: Path) -> tuple[dict, dict[str, list[tuple[int, dict]]]]:
+    """(channels by topic, [(log time, JSON message)] by topic) of a recording's JSON channels."""
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        by_topic = {ch.topic: ch for ch in summary.channels.values()}
+        out: dict[str, list[tuple[int, dict]]] = {}
+        for _, ch, m in reader.iter_messages(log_time_order=True):
+            if ch.message_encoding == "json":
+                out.setdefault(ch.topic, []).append((m.log_time, json.loads(m.data)))
+    return {"channels": by_topic, "schemas": summary.schemas}, out
+
+
+def test_mcap_foxglove_image_and_pose_channels(tmp_path):
+    path = tmp_path / "fox.mcap"
+    rgb = panorama_views()
+    headings = [math.pi / 2 - 2 * math.pi * i / VIEWS for i in range(VIEWS)]
+    pano = {  # the sim's panorama publication: the panorama map plus episode_id and pose
+        "episode_id": "e0",
+        "pose": {"x": 1.5, "y": -2.0, "heading": math.pi / 2},
+        "views": VIEWS,
+        "hfov": 90.0,
+        "headings": headings,
+        "rgb": rgb,
+        "depth_mm": np.full((VIEWS, 8, 8), 1500, np.uint16),
+    }
+    obs = {  # an observation with JPEG views (sim.jpeg)
+        "id": "0123456789abcdef",
+        "ok": True,
+        "episode_id": "e0",
+        "worker": 0,
+        "pose": {"x": 0.0, "y": 0.0, "heading": math.pi},
+        "step": 3,
+        "stopped": False,
+        "panorama": {
+            "views": VIEWS,
+            "hfov": 90.0,
+            "headings": headings,
+            "rgb_jpeg": protocol.jpeg_views(rgb, 95),
+        },
+    }
+    payloads = {
+        PANO_KEY: [protocol.encode(pano)],
+        OBS_KEY: [
+            protocol.encode(obs),
+            protocol.encode({**obs, "panorama": {"views": 1, "rgb_jpeg": [b"not a jpeg"]}}),  # no image
+        ],
+        POSE_KEY: [
+            protocol.encode({"episode_id": "e0", "pose": {"x": 0.25, "y": 0.5, "heading": h}})
+            for h in (0.0, math.pi / 2, -math.pi / 4)
+        ],
+    }
+    payloads[POSE_KEY].append(
+        protocol.encode({"episode_id": "e0", "pose": {"x": 1.0, "y": 2.0}})
+    )  # no heading
+    t0 = 1_700_000_000_123_456_789
+    order = [
+        (PANO_KEY, 0),
+        (POSE_KEY, 0),
+        (OBS_KEY, 0),
+        (POSE_KEY, 1),
+        (OBS_KEY, 1),
+        (POSE_KEY, 2),
+        (POSE_KEY, 3),
+    ]
+    with McapRecorder(path, "tsnav/**") as rec:
+        for n, (key, i) in enumerate(order):
+            rec.write(TapMessage(t0 + n * 1000, key, payloads[key][i]))
+    assert rec.images == 2 and rec.poses == 6 and rec.keys == 3
+
+    meta, msgs = foxglove_messages(path)
+    channels, schemas = meta["channels"], meta["schemas"]
+    assert set(channels) == {
+        *(k + s for k in (PANO_KEY, OBS_KEY) for s in ("", "/@raw", "/image", "/pose")),
+        *(POSE_KEY + s for s in ("", "/@raw", "/pose")),
+    }
+    for key in (PANO_KEY, OBS_KEY, POSE_KEY):
+        for suffix, role, name in (
+            ("/image", "image", "foxglove.CompressedImage"),
+            ("/pose", "pose", "foxglove.PoseInFrame"),
+        ):
+            ch = channels.get(key + suffix)
+            if ch is None:
+                continue
+            assert ch.message_encoding == "json"
+            assert ch.metadata == {"tsnav.role": role, "tsnav.key": key}
+            schema = schemas[ch.schema_id]
+            assert schema.name == name and schema.encoding == "jsonschema"
+            assert json.loads(schema.data)["title"] == name
+    image_schema = json.loads(schemas[channels[PANO_KEY + "/image"].schema_id].data)
+    assert image_schema["properties"]["data"] == {"type": "string", "contentEncoding": "base64"}
+    assert set(image_schema["properties"]) == {"timestamp", "frame_id", "data", "format"}
+    assert set(image_schema["properties"]["timestamp"]["properties"]) == {"sec", "nsec"}
+
+    # the images: one from rgb, one from rgb_jpeg; the undecodable JPEG gave none
+    [(t_pano, pano_image)] = msgs[PANO_KEY + "/image"]
+    [(t_obs, obs_image)] = msgs[OBS_KEY + "/image"]
+    assert t_pano == t0 and pano_image["timestamp"] == {"sec": 1_700_000_000, "nsec": 123_456_789}
+    assert t_obs == t0 + 2000 and obs_image["timestamp"]["nsec"] == 123_458_789
+    assert_strip_colours(decoded_image(pano_image))
+    assert_strip_colours(decoded_image(obs_image))
+
+    # the poses: position in the house frame, heading as a yaw quaternion about +z
+    poses = [m for _, m in msgs[POSE_KEY + "/pose"]]
+    assert len(poses) == 3  # the pose without a heading has none
+    assert all(p["frame_id"] == "house" for p in poses)
+    assert poses[1]["pose"]["position"] == {"x": 0.25, "y": 0.5, "z": 0.0}
+    q = poses[1]["pose"]["orientation"]
+    assert (
+        q["x"] == 0
+        and q["y"] == 0
+        and math.isclose(q["z"], math.sqrt(0.5))
+        and math.isclose(q["w"], math.sqrt(0.5))
+    )
+    assert poses[0]["pose"]["orientation"] == {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+    for p, h in zip(poses, (0.0, math.pi / 2, -math.pi / 4), strict=True):
+        # the pose's +x axis, rotated by the quaternion, is the sim's forward direction (cos h, sin h)
+        o = p["pose"]["orientation"]
+        forward = (1 - 2 * (o["y"] ** 2 + o["z"] ** 2), 2 * (o["x"] * o["y"] + o["w"] * o["z"]))
+        assert np.allclose(forward, (math.cos(h), math.sin(h)))
+    [(_, pano_pose)] = msgs[PANO_KEY + "/pose"]
+    assert pano_pose["pose"]["position"] == {"x": 1.5, "y": -2.0, "z": 0.0}
+    obs_q = [m["pose"]["orientation"] for _, m in msgs[OBS_KEY + "/pose"]]
+    assert len(obs_q) == 2 and all(math.isclose(q["z"], 1.0) and abs(q["w"]) < 1e-12 for q in obs_q)
+
+    # replay reads the raw channels only, and they are the payloads, byte for byte
+    rec_read = open_recording(path)
+    assert rec_read.messages == len(order)
+    assert {channels[k + "/@raw"].id for k in payloads} == set(rec_read.keys)
+    assert raw_messages(path) == payloads
+
+
+def test_foxglove_messages_match_foxglove_schemas(tmp_path):
+    jsonschema = pytest.importorskip("jsonschema")
+    path = tmp_path / "fox.mcap"
+    msg = {"episode_id": "e", "pose": {"x": 1.0, "y": 2.0, "heading": 3.0}, "rgb": panorama_views()}
+    with McapRecorder(path) as rec:
+        rec.write(TapMessage(1_700_000_000_000_000_000, PANO_KEY, protocol.encode(msg)))
+    _, msgs = foxglove_messages(path)
+    jsonschema.validate(msgs[PANO_KEY + "/image"][0][1], COMPRESSED_IMAGE_SCHEMA)
+    jsonschema.validate(msgs[PANO_KEY + "/pose"][0][1], POSE_IN_FRAME_SCHEMA)
+    assert yaw_quaternion(3.0) == {"x": 0.0, "y": 0.0, "z": math.sin(1.5), "w": math.cos(1.5)}
+
+
 def test_recordings_that_cannot_be_replayed(tmp_path):
     with pytest.raises(UserError, match="cannot read"):
         open_recording(tmp_path / "missing.mcap")
@@ -406,11 +590,15 @@ def test_record_then_replay_is_lossless(router, procs, tmp_path):
     with open(first, "rb") as f:
         summary = make_reader(f).get_summary()
     counts = summary.statistics.channel_message_counts
+    roles = {ch.topic: ch.metadata.get("tsnav.role") for ch in summary.channels.values()}
     views = {ch.topic: ch for ch in summary.channels.values() if ch.message_encoding == "json"}
-    assert set(views) == {POSE_KEY, JUNK_KEY}
+    assert set(views) == {POSE_KEY, JUNK_KEY, POSE_KEY + "/pose"}  # the messages carry a pose
+    assert roles[POSE_KEY] == roles[JUNK_KEY] == "view" and roles[POSE_KEY + "/pose"] == "pose"
     for ch in views.values():
         assert summary.schemas[ch.schema_id].encoding == "jsonschema"
+    assert summary.schemas[views[POSE_KEY + "/pose"].schema_id].name == "foxglove.PoseInFrame"
     assert counts[views[POSE_KEY].id] == 50 and counts[views[JUNK_KEY].id] == 1
+    assert counts[views[POSE_KEY + "/pose"].id] == 50
     recorded = raw_messages(first)
     assert len(recorded[POSE_KEY]) == 50 and recorded[JUNK_KEY] == [GARBAGE]
 

@@ -6,7 +6,8 @@ Threads: a Zenoh subscriber callback (`Tap.on_sample`) runs on a Zenoh thread. I
 receive time, copies the payload, updates the meters under a lock and appends to a queue; decoding,
 printing and MCAP writing happen in the caller's (main) thread in `run_tap`.
 
-MCAP layout (`McapRecorder`), two channels per concrete key the tap receives:
+MCAP layout (`McapRecorder`), two channels per concrete key the tap receives, and up to two derived
+Foxglove channels per key:
 
 - topic `<key>`: the view, message_encoding `json`, a `jsonschema` schema inferred from the key's first
   decodable message (field types only, no `required`, so later messages may differ). The JSON is the
@@ -15,17 +16,40 @@ MCAP layout (`McapRecorder`), two channels per concrete key the tap receives:
   costs 4/3 of the array's size again in the file, so a 1.8 MB panorama would add 2.4 MB per message;
   larger arrays (and bytes fields such as JPEG views) carry only their size in the view. Non-finite
   floats become null (JSON has none). A payload that is not a tsnav message is viewed as
-  `{"tsnav_error": "...", "bytes": n}`. Foxglove opens these channels directly.
+  `{"tsnav_error": "...", "bytes": n}`. Foxglove opens these channels directly (Raw Messages, Plot).
+  Channel metadata `tsnav.role=view`, `tsnav.key=<key>`.
 - topic `<key>/@raw`: the exact payload bytes as received (normally tsnav msgpack), message_encoding
   `msgpack`, no schema (schema id 0), channel metadata `tsnav.role=raw`, `tsnav.key=<key>`. Replay reads
   only these, so it is lossless: the same key expressions, byte-identical payloads. (`@` makes a verbatim
   Zenoh chunk, so the topic can never be confused with a key a tap matched with wildcards.) Foxglove
   lists these channels but cannot decode them; ignore them there.
+- topic `<key>/image`, only for messages that carry a panorama (the sim's `sim/<w>/panorama`
+  publication is the panorama map itself; an observation holds it under `panorama`), with RGB as
+  `rgb` uint8 (views, H, W, 3) or `rgb_jpeg` (JPEG bytes per view): a `foxglove.CompressedImage`
+  (schema encoding `jsonschema`, message_encoding `json`, Foxglove's own JSON schema), the views side
+  by side as `tsnav.world.topdown.panorama_strip` lays them out (view 0, straight ahead, in the
+  middle), JPEG at quality `IMAGE_QUALITY`, `data` base64, `format` "jpeg", `frame_id` "panorama".
+  Foxglove's Image panel shows it. Metadata `tsnav.role=image`, `tsnav.key=<key>`.
+- topic `<key>/pose`, only for messages whose `pose` is `{x, y, heading}` with finite numbers (the
+  sim's `sim/<w>/pose` publications, panoramas and observations): a `foxglove.PoseInFrame` in
+  `frame_id` "house": position (x, y, 0) in house-frame metres, orientation the yaw quaternion
+  (0, 0, sin(heading/2), cos(heading/2)). The sim's heading is the agent's yaw in radians,
+  counter-clockwise from +x seen from above, a rotation about the house's +z (up) axis
+  (services/sim/world.py; the MuJoCo yaw hinge has axis 0 0 1 and forward is (cos, sin) of it), so
+  the pose's +x axis, the arrow Foxglove's 3D panel draws, points where the agent looks.
+  Metadata `tsnav.role=pose`, `tsnav.key=<key>`.
 
-Both channels get every message with the same log time: the receive time in ns since the Unix epoch
-(publish time is the same: Zenoh samples carry no publish time unless timestamping is enabled).
-Sequence numbers count per channel from 0. The file metadata record `tsnav` holds the tap's key
-expression and tsnav version. DELETE samples are shown by the echo but not recorded.
+A derived channel is registered on its key's first message that yields one; a panorama or pose that
+cannot be converted (a JPEG that does not decode, a wrong shape) gets no derived message, never an
+error: its view and raw messages are still written. Derived topics are only names for viewers: a key
+that itself ends in `/image` or `/pose` may share a topic with one, and replay, which goes by
+`tsnav.role=raw`, is unaffected.
+
+Every channel gets a key's message with the same log time: the receive time in ns since the Unix
+epoch (publish time is the same: Zenoh samples carry no publish time unless timestamping is enabled),
+and the derived messages' `timestamp` is that time too. Sequence numbers count per channel from 0. The
+file metadata record `tsnav` holds the tap's key expression and tsnav version. DELETE samples are shown
+by the echo but not recorded.
 """
 
 from __future__ import annotations
@@ -52,7 +76,12 @@ from tsnav.kernel.errors import UserError, zenoh_message
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 RAW_SUFFIX = "/@raw"
+IMAGE_SUFFIX = "/image"
+POSE_SUFFIX = "/pose"
 INLINE_LIMIT = 64 * 1024
+IMAGE_QUALITY = 85  # JPEG quality of the /image channels
+HOUSE_FRAME = "house"
+PANORAMA_FRAME = "panorama"
 
 
 # ------------------------------------------------------------------------------------------ keys
@@ -503,16 +532,141 @@ def json_schema(decoded: Any) -> dict[str, Any]:
     return {}
 
 
+_TIME_SCHEMA = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+
+# Foxglove's JSON schemas (foxglove-sdk schemas/jsonschema/CompressedImage.json and PoseInFrame.json),
+# without their descriptions and PoseInFrame's optional message_id / lineage fields.
+COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.CompressedImage",
+    "description": "A compressed image",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of image"},
+        "frame_id": {"type": "string"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+        "format": {"type": "string"},
+    },
+}
+
+POSE_IN_FRAME_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.PoseInFrame",
+    "description": "A timestamped pose for an object or reference frame in 3D space",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of pose"},
+        "frame_id": {"type": "string"},
+        "pose": {
+            "title": "foxglove.Pose",
+            "type": "object",
+            "properties": {
+                "position": {
+                    "title": "foxglove.Vector3",
+                    "type": "object",
+                    "properties": {k: {"type": "number"} for k in "xyz"},
+                    "required": ["x", "y", "z"],
+                },
+                "orientation": {
+                    "title": "foxglove.Quaternion",
+                    "type": "object",
+                    "properties": {k: {"type": "number"} for k in "xyzw"},
+                    "required": ["x", "y", "z", "w"],
+                },
+            },
+            "required": ["position", "orientation"],
+        },
+    },
+    "required": ["timestamp", "frame_id", "pose"],
+}
+
+
+def foxglove_time(t_ns: int) -> dict[str, int]:
+    """A time in ns since the Unix epoch as Foxglove's {sec, nsec}."""
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+def yaw_quaternion(heading: float) -> dict[str, float]:
+    """The unit quaternion {x, y, z, w} of a rotation by `heading` radians about +z (anticlockwise
+    seen from above, the sim's heading convention): (0, 0, sin(h/2), cos(h/2))."""
+    return {"x": 0.0, "y": 0.0, "z": math.sin(heading / 2), "w": math.cos(heading / 2)}
+
+
+def panorama_rgb(decoded: Any) -> np.ndarray | None:
+    """The RGB views (views, H, W, 3) uint8 of a message that carries a panorama, else None.
+
+    The panorama is the message itself (the sim's panorama publication) or its `panorama` map (an
+    observation); RGB as `rgb` or as `rgb_jpeg` (decoded with OpenCV, BGR turned back into RGB).
+    Raises ProtocolError for JPEG views that do not decode.
+    """
+    if not isinstance(decoded, dict):
+        return None
+    pano = decoded.get("panorama")
+    if not isinstance(pano, dict):
+        pano = decoded
+    rgb = pano.get("rgb")
+    if isinstance(rgb, np.ndarray):
+        if rgb.dtype == np.uint8 and rgb.ndim == 4 and rgb.shape[0] > 0 and rgb.shape[3] == 3:
+            return rgb
+        return None
+    views = pano.get("rgb_jpeg")
+    if isinstance(views, list) and views and all(isinstance(v, bytes | bytearray) for v in views):
+        return protocol.unjpeg_views([bytes(v) for v in views])
+    return None
+
+
+def panorama_image(rgb: np.ndarray, quality: int = IMAGE_QUALITY) -> bytes:
+    """The views as one panorama strip (tsnav.world.topdown.panorama_strip), JPEG-encoded."""
+    import cv2
+
+    from tsnav.world.topdown import panorama_strip
+
+    strip = panorama_strip(rgb)
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(strip, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise ValueError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def pose_of(decoded: Any) -> tuple[float, float, float] | None:
+    """(x, y, heading) of a message whose `pose` is {x, y, heading} with finite numbers, else None."""
+    pose = decoded.get("pose") if isinstance(decoded, dict) else None
+    if not isinstance(pose, dict):
+        return None
+    values = [pose.get(k) for k in ("x", "y", "heading")]
+    if not all(isinstance(v, int | float | np.number) and not isinstance(v, bool) for v in values):
+        return None
+    x, y, heading = (float(v) for v in values)
+    if not all(math.isfinite(v) for v in (x, y, heading)):
+        return None
+    return x, y, heading
+
+
 class McapRecorder:
-    """Writes tap messages to an MCAP file: a JSON view channel and a raw channel per key."""
+    """Writes tap messages to an MCAP file: a JSON view channel and a raw channel per key, plus
+    Foxglove image and pose channels for keys whose messages carry a panorama or a pose."""
 
     def __init__(
-        self, path: str | Path, keyexpr: str = "", inline_limit: int = INLINE_LIMIT, chunk_size: int = 1 << 20
+        self,
+        path: str | Path,
+        keyexpr: str = "",
+        inline_limit: int = INLINE_LIMIT,
+        chunk_size: int = 1 << 20,
+        image_quality: int = IMAGE_QUALITY,
     ):
         from mcap.writer import Writer
 
         self.path = Path(path)
         self.inline_limit = inline_limit
+        self.image_quality = image_quality
         try:
             self._file: BinaryIO = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         except OSError as exc:
@@ -521,8 +675,12 @@ class McapRecorder:
         self._writer.start(profile="", library=f"tsnav {__version__}")
         self._writer.add_metadata("tsnav", {"keyexpr": keyexpr, "version": __version__})
         self._channels: dict[str, tuple[int, int]] = {}  # key -> (view channel, raw channel)
+        self._derived: dict[tuple[str, str], int] = {}  # (key, role) -> image or pose channel
+        self._schemas: dict[str, int] = {}  # Foxglove schema name -> schema id
         self._seq: dict[int, int] = {}
         self.messages = 0
+        self.images = 0  # /image messages written
+        self.poses = 0  # /pose messages written
         self.closed = False
 
     def _channels_for(self, key: str, decoded: dict[str, Any] | None) -> tuple[int, int]:
@@ -546,13 +704,58 @@ class McapRecorder:
             self._channels[key] = (view, raw)
         return self._channels[key]
 
+    def _derived_channel(self, key: str, role: str) -> int:
+        if (key, role) not in self._derived:
+            schema = COMPRESSED_IMAGE_SCHEMA if role == "image" else POSE_IN_FRAME_SCHEMA
+            name = schema["title"]
+            if name not in self._schemas:
+                self._schemas[name] = self._writer.register_schema(
+                    name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+                )
+            suffix = IMAGE_SUFFIX if role == "image" else POSE_SUFFIX
+            self._derived[(key, role)] = self._writer.register_channel(
+                topic=key + suffix,
+                message_encoding="json",
+                schema_id=self._schemas[name],
+                metadata={"tsnav.role": role, "tsnav.key": key},
+            )
+        return self._derived[(key, role)]
+
     def _add(self, channel: int, t_ns: int, data: bytes) -> None:
         seq = self._seq.get(channel, 0)
         self._seq[channel] = seq + 1
         self._writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
 
+    def _write_derived(self, msg: TapMessage, decoded: dict[str, Any]) -> None:
+        stamp = foxglove_time(msg.t_ns)
+        try:
+            rgb = panorama_rgb(decoded)
+            jpeg = panorama_image(rgb, self.image_quality) if rgb is not None else None
+        except Exception:  # someone else's odd panorama: no image, the view and raw still hold it
+            jpeg = None
+        if jpeg is not None:
+            image = {
+                "timestamp": stamp,
+                "frame_id": PANORAMA_FRAME,
+                "data": base64.b64encode(jpeg).decode(),
+                "format": "jpeg",
+            }
+            self._add(self._derived_channel(msg.key, "image"), msg.t_ns, json.dumps(image).encode())
+            self.images += 1
+        pose = pose_of(decoded)
+        if pose is not None:
+            x, y, heading = pose
+            out = {
+                "timestamp": stamp,
+                "frame_id": HOUSE_FRAME,
+                "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": yaw_quaternion(heading)},
+            }
+            self._add(self._derived_channel(msg.key, "pose"), msg.t_ns, json.dumps(out).encode())
+            self.poses += 1
+
     def write(self, msg: TapMessage) -> None:
-        """Writes one message to its key's view and raw channels, registering them on its key's first."""
+        """Writes one message to its key's view and raw channels (registering them on its key's first),
+        and to its image and pose channels when it carries a panorama or a pose."""
         decoded, why = describe(msg.payload)
         view_id, raw_id = self._channels_for(msg.key, decoded)
         if decoded is None:
@@ -562,6 +765,8 @@ class McapRecorder:
         data = json.dumps(view, ensure_ascii=False, allow_nan=False).encode()
         self._add(view_id, msg.t_ns, data)
         self._add(raw_id, msg.t_ns, msg.payload)
+        if decoded is not None:
+            self._write_derived(msg, decoded)
         self.messages += 1
 
     @property
