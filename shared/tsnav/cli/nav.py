@@ -352,12 +352,20 @@ def report(
     folders: list[Path] = typer.Argument(..., help="Run folders written by tsnav eval."),
     out: Path | None = typer.Option(None, "--out", help="Also write the markdown table to this file."),
     plot: Path | None = typer.Option(None, "--plot", help="Write a bar chart of SR, SPL and nDTW (PNG)."),
+    plots: Path | None = typer.Option(
+        None,
+        "--plots",
+        help="Write metrics.png, sr_by_length.png (SR by path length) and calls_tokens.png "
+        "(calls and tokens per episode) into this folder; the last two read each run's episodes.jsonl.",
+    ),
 ) -> None:
-    """Several evaluation runs side by side: a markdown table (like the paper's) and a chart.
+    """Several evaluation runs side by side: a markdown table (like the paper's) and charts.
 
-    Example: [bold]tsnav report runs/now runs/forward-now runs/full --plot docs/images/ablation.png[/]
+    Example: [bold]tsnav report runs/now runs/forward-now runs/full --plots docs/images/ablation[/]
     """
-    from tsnav.evaluation.report import bar_chart, markdown, read_run
+    from rich.markup import escape
+
+    from tsnav.evaluation.report import bar_chart, markdown, read_run, write_plots
 
     runs = [read_run(f) for f in folders]
     text = markdown(runs)
@@ -366,4 +374,10 @@ def report(
         out.write_text(text)
     if plot is not None:
         bar_chart(runs, plot)
-        console.print(f"[dim]chart: {plot}[/]")
+        console.print(f"[dim]chart: {escape(str(plot))}[/]")
+    if plots is not None:
+        drawn = write_plots(runs, plots)
+        for path in drawn.written:
+            console.print(f"[dim]plot: {escape(str(path))}[/]")
+        for note in drawn.notes:
+            console.print(f"[yellow]note:[/] {escape(note)}")
