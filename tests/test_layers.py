@@ -25,7 +25,8 @@ ALLOWED = {
     "service": {"kernel", "llm", "world"},  # and its own service's modules: never another service's
     "navigator": {"kernel"},
     "dataset": {"kernel", "world", "service:sim"},  # episodes are drawn with the sim's geodesics
-    "evaluation": {"kernel", "navigator", "dataset"},  # episodes come as the dataset's Episode
+    # episodes come as the dataset's Episode; run folders keep the views as the world's strip pictures
+    "evaluation": {"kernel", "world", "navigator", "dataset"},
     "training": BELOW_OPS,  # it renders houses with the sim, reads the splits, writes perception's weights
     "ops": BELOW_OPS,  # they start and compose the rest
     "bench": BELOW_OPS | {"ops"},

@@ -258,8 +258,8 @@ def test_a_stop_the_grid_cannot_join_to_the_goal_is_measured_back_along_the_path
 
     path = [(0, 0), (2, 0), (4, 0), (4, 1)]
     m = score_episode(path, [(0, 0), (6, 0)], geo, stopped=True, shortest_distance=6)
-    assert m.NE == pytest.approx(2.0 + 1.0)  # 1 m back to (4, 0), then its 2 m geodesic
+    assert pytest.approx(2.0 + 1.0) == m.NE  # 1 m back to (4, 0), then its 2 m geodesic
     assert math.isfinite(m.NE) and m.SR == 0.0 and m.OSR == 1.0  # (4, 0) itself was within 3 m
     # nothing joined before the pocket: it stays unreachable
     m = score_episode([(4, 1), (4, 2)], [(4, 1), (6, 0)], geo, stopped=True, shortest_distance=3)
-    assert m.NE == math.inf and m.SR == 0.0
+    assert math.inf == m.NE and m.SR == 0.0

@@ -83,12 +83,31 @@ def run(services, episode, verdicts=None, nows=None, **cfg):
 def test_the_full_protocol_plans_decides_audits_and_stops(services, episode):
     rec, result, events = run(services, episode)
     kinds = [e["type"] for e in events]
-    assert kinds[0] == "plan" and kinds[-1] == "result"
+    assert kinds[:3] == ["start", "candidates", "plan"] and kinds[-1] == "result"
     assert {"decision", "verdict", "move", "skill"} <= set(kinds)
     assert len(rec.calls("forward")) == 1 and rec.calls("backward")
     assert result.stopped == services.sims[0].world.stopped
     assert result.decisions == len(rec.calls("now")) <= NavConfig().max_steps
     assert all(e["episode_id"] == episode.episode_id for e in events)
+
+
+def test_each_perception_is_announced_with_its_frame_and_no_pixels(services, episode):
+    frames: list[tuple[str, int, dict]] = []
+    events: list[dict] = []
+    nav = Navigator(services, NavConfig(max_steps=3), 0, events.append, lambda *f: frames.append(f))
+    nav.run(spec_of(episode))
+    start = events[0]
+    assert start["type"] == "start" and start["scene"] == episode.scene
+    assert start["instruction"] == episode.instruction and "goal" not in str(start)
+    shown = [e for e in events if e["type"] == "candidates"]
+    assert [e["frame"] for e in shown] == [f[1] for f in frames] == list(range(len(frames)))
+    assert {f[0] for f in frames} == {episode.episode_id}
+    assert all(f[2]["rgb"].shape[0] == 12 for f in frames)  # the panorama the agent perceived
+    for e in shown:
+        assert e["candidates"] and set(e["pose"]) == {"x", "y", "heading"}
+        for c in e["candidates"]:
+            assert {"index", "heading", "distance", "description"} <= set(c)
+            assert "view" not in c and "view_jpeg" not in c
 
 
 def test_requests_carry_nothing_of_the_goal_or_reference_path(services, episode):

@@ -65,7 +65,8 @@ def test_parallel_episodes_over_zenoh_publish_their_events(system, client, tmp_p
     assert {e["episode_id"] for e in seen} == {e.episode_id for e in episodes}
     for ep in episodes:
         kinds = [e["type"] for e in seen if e["episode_id"] == ep.episode_id]
-        assert kinds[0] == "plan" and kinds[-1] == "result" and "decision" in kinds
+        assert kinds[:3] == ["start", "candidates", "plan"] and kinds[-1] == "result"
+        assert "decision" in kinds
         logged = (tmp_path / "logs" / f"{ep.episode_id}.jsonl").read_text().splitlines()
         assert len(logged) == len(kinds)
 

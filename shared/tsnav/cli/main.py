@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 
 from tsnav import __version__
-from tsnav.cli import bench, dataset, nav, plan, scene, system, train
+from tsnav.cli import bench, dataset, nav, plan, scene, system, train, watch
 from tsnav.cli import tap as tap_cli
 from tsnav.kernel.errors import UserError
 
@@ -32,6 +32,8 @@ app.command("up")(system.up)
 app.command("down")(system.down)
 app.command("serve")(system.serve)
 app.command("status")(system.status)
+app.command("dashboard")(watch.dashboard)
+app.command("view")(watch.view)
 app.add_typer(system.config_app, name="config")
 tap_cli.register(app)  # tsnav tap, tsnav replay
 

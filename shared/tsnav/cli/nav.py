@@ -242,6 +242,11 @@ def evaluate(
     max_calls: int | None = typer.Option(
         None, "--max-calls", min=0, help="Start no episode once this run has made this many model calls."
     ),
+    views: bool = typer.Option(
+        False,
+        "--views",
+        help="Keep each perceived panorama in the run folder (views/), for tsnav view (eval.views).",
+    ),
     config: str | None = typer.Option(None, "--config", help="TOML configuration file."),
     overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. nav.max_steps=30."),
 ) -> None:
@@ -263,7 +268,7 @@ def evaluate(
     from tsnav.navigator import baselines
     from tsnav.ops.run_system import system_for_run
 
-    cfg = _config(config, overrides, stages, backend, cache)
+    cfg = _config(config, overrides + (["eval.views=true"] if views else []), stages, backend, cache)
     if agent not in baselines.AGENTS:
         raise UserError(f"unknown agent {agent!r} ({', '.join(baselines.AGENTS)})")
     eps = choose_episodes(split, ids_from, episodes)
@@ -272,7 +277,7 @@ def evaluate(
     folder_path = out or Path("runs") / f"{split}-{label}"
     run = run_manifest(split, eps, cfg, agent)
     budget = budget_for(cfg, backends, max_cost_usd, max_calls)
-    folder = RunFolder(folder_path, run, resume)
+    folder = RunFolder(folder_path, run, resume, views=cfg.eval.views)
     done = folder.done()
     todo = len([e for e in eps if e.episode_id not in done])
     console.print(
@@ -302,6 +307,7 @@ def evaluate(
                 budget=budget,
                 retries=cfg.eval.retries,
                 wait_back_s=cfg.eval.wait_back_s,
+                announce=lambda p: client.announce({"run": str(folder_path), "split": split, **p}),
             )
         except BudgetSpent as exc:
             stopped, stats = str(exc), folder.write_stats(run["episodes"])

@@ -59,6 +59,11 @@ def up(
         help="Reasoner for all three stages: rules or openai (default: the configuration's, and openai "
         "with --llm local).",
     ),
+    dashboard: bool = typer.Option(
+        False,
+        "--dashboard",
+        help="Also start the dashboard: a live web page of the system (dashboard.port, default 8765).",
+    ),
 ) -> None:
     """Start the router and the services as processes, stream their logs, restart what dies.
 
@@ -66,7 +71,7 @@ def up(
 
     Example: [bold]tsnav up --only sim --workers 2 --set bus.namespace=lab[/]
     or [bold]tsnav up --llm local[/] (then [bold]tsnav eval --split val_unseen --backend openai[/])
-    or [bold]tsnav up --secure[/]
+    or [bold]tsnav up --secure[/] or [bold]tsnav up --dashboard[/]
     """
     from tsnav.kernel.config import load
     from tsnav.kernel.errors import UserError
@@ -80,8 +85,11 @@ def up(
         set_ = [*(f"{key}={backend}" for key in stages), *set_]  # a --set of one stage still wins
     cfg = load(_config_path(config), set_, flags={"sim.workers": workers})
     services = [s.strip() for item in only for s in item.split(",") if s.strip()] if only else []
+    services = services or list(cfg.up.services)
+    if dashboard and "dashboard" not in services:
+        services.append("dashboard")
     opts = UpOptions(
-        services=services or list(cfg.up.services),
+        services=services,
         config=_config_path(config),
         overrides=list(set_),
         workers=workers,

@@ -17,7 +17,7 @@ from tsnav.evaluation import metrics
 from tsnav.navigator.baselines import make_agent
 from tsnav.navigator.client import NoReply, RemoteError, ServiceGone
 from tsnav.navigator.config import NavConfig
-from tsnav.navigator.loop import EpisodeSpec, EventSink, usage_of
+from tsnav.navigator.loop import EpisodeSpec, EventSink, FrameSink, usage_of
 
 # what ends an episode as `error` (a fault of the system, not a failure of the method)
 FAULTS = (ServiceGone, NoReply, RemoteError)
@@ -48,11 +48,12 @@ def run_episode(
     worker: int = 0,
     sink: EventSink | None = None,
     agent: str = "three-step",
+    frames: FrameSink | None = None,
 ) -> tuple[dict[str, Any], np.ndarray | None]:
     """The episode's record for episodes.jsonl (status ok or error), and its executed path."""
     t0 = time.perf_counter()
     record: dict[str, Any] = {"episode_id": ep.episode_id, "scene": ep.scene, "worker": worker}
-    nav = make_agent(agent, services, cfg, worker, sink, ep.goal_position)
+    nav = make_agent(agent, services, cfg, worker, sink, ep.goal_position, frames)
     try:
         result = nav.run(spec_of(ep))
         scored, path = score(services, worker, ep, result.stopped)

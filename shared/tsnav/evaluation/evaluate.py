@@ -7,6 +7,8 @@ The output folder holds
   crash is dropped on resume; the newest line of an episode wins, so an episode that ended as `error`
   and was rerun counts once;
 - `logs/<episode>.jsonl`: the episode's events;
+- `views/<episode>/<frame>.jpg` with `--views`: each panorama the agent perceived, as a strip (its
+  `candidates` event names the frame), for `tsnav view`;
 - `stats.json`: the VLN-CE aggregate over the episodes that ran (`status: ok`), episodes sorted by id, so
   a resumed run ends with the same numbers as an uninterrupted one; errors are counted, not scored;
   with what the reasoners cost (model calls, tokens, dollars) in all, per episode and per decision.
@@ -34,6 +36,7 @@ from tsnav.kernel.config import TsnavConfig
 from tsnav.kernel.errors import UserError
 from tsnav.navigator.client import ServiceGone
 from tsnav.navigator.config import NavConfig
+from tsnav.world.topdown import strip_jpeg
 
 REQUIRED = ("sim", "perception", "planner", "judge")
 
@@ -45,10 +48,11 @@ def _json(value: Any) -> str:
 class RunFolder:
     """The output folder of one evaluation run."""
 
-    def __init__(self, out: Path, run: dict[str, Any], resume: bool):
+    def __init__(self, out: Path, run: dict[str, Any], resume: bool, views: bool = False):
         self.out = Path(out)
         self.episodes_file = self.out / "episodes.jsonl"
         self.logs = self.out / "logs"
+        self.views = views
         self._lock = threading.Lock()
         run_file = self.out / "run.json"
         if run_file.exists() or self.episodes_file.exists():
@@ -129,6 +133,12 @@ class RunFolder:
     def event_log(self, episode_id: str):
         """Line-buffered: `tail -f` (or a watcher) sees each event as it happens."""
         return (self.logs / f"{episode_id}.jsonl").open("w", buffering=1)
+
+    def save_frame(self, episode_id: str, frame: int, panorama: dict[str, Any]) -> None:
+        """Writes one perceived panorama as `views/<episode>/<frame>.jpg` (a strip of its views)."""
+        folder = self.out / "views" / episode_id
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"{frame}.jpg").write_bytes(strip_jpeg(panorama))
 
     def stats(self, episode_ids: list[str]) -> dict[str, Any]:
         """The summarised records of the given episodes, in id order."""
@@ -326,9 +336,12 @@ class _Pool:
         budget: Budget | None,
         retries: int,
         agent: str,
+        announce: Callable[[dict[str, Any]], None] | None = None,
     ):
         self.services, self.folder, self.cfg = services, folder, cfg
         self.publish, self.on_record, self.runner = publish, on_record, runner
+        self.announce = announce
+        self.episodes = {e.episode_id: e for e in episodes}
         self.wait_back_s, self.retries, self.agent = wait_back_s, retries, agent
         self.budget = budget or Budget()
         self.todo: queue.Queue[Episode] = queue.Queue()
@@ -363,8 +376,11 @@ class _Pool:
 
             if self.tries.get(ep.episode_id):
                 sink({"type": "retry", "episode_id": ep.episode_id, "attempt": self.tries[ep.episode_id] + 1})
+            frames = {"frames": self.folder.save_frame} if self.folder.views else {}
             try:
-                return self.runner(self.services, self.cfg, ep, worker=worker, sink=sink, agent=self.agent)[0]
+                return self.runner(
+                    self.services, self.cfg, ep, worker=worker, sink=sink, agent=self.agent, **frames
+                )[0]
             except Exception as exc:  # a bug in this episode: say so in its record and go on
                 log.write(_json({"type": "error", "traceback": traceback.format_exc()}) + "\n")
                 return {
@@ -424,7 +440,25 @@ class _Pool:
             self.budget.add(record)
         if self.on_record is not None:
             self.on_record(record)
+        if self.announce is not None:
+            self.announce(self.progress(ep, record))
         return back  # the services stay down: the run stops, --resume goes on
+
+    def progress(self, ep: Episode, record: dict[str, Any]) -> dict[str, Any]:
+        """The run so far and the episode just written, with its goal and reference path: it has ended,
+        so a watcher may show them now (PROTOCOL.md, eval/progress)."""
+        s = self.folder.stats(list(self.episodes))
+        scored = s.get("episodes", 0)
+        episode = {k: record[k] for k in ("episode_id", "status", "metrics", "error") if k in record}
+        episode.update(goal=list(ep.goal_position), reference_path=[list(p) for p in ep.reference_path])
+        return {
+            "total": len(self.episodes),
+            "done": scored + s["errors"],
+            "errors": s["errors"],
+            "SR": s["SR"] if scored else None,
+            "SPL": s["SPL"] if scored else None,
+            "episode": episode,
+        }
 
     def run(self, parallel: int) -> None:
         """`parallel` workers until they are done; Ctrl-C lets the running episodes finish, then stops."""
@@ -458,6 +492,7 @@ def evaluate(
     budget: Budget | None = None,
     retries: int = 2,
     agent: str = "three-step",
+    announce: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1, each with
     `agent` (the method, or a baseline of tsnav.navigator.baselines); returns stats.
@@ -466,7 +501,8 @@ def evaluate(
     service first. An episode ended by a lost service or router is run again once they are back, up
     to `retries` times, and only then recorded as `error`; if they do not come back the run stops (the
     rest can be run later with --resume). An episode cut short by Ctrl-C is abandoned, not recorded:
-    --resume runs it. Once `budget` is spent no episode starts: BudgetSpent.
+    --resume runs it. Once `budget` is spent no episode starts: BudgetSpent. Each written record is
+    also given to `announce` as the run's progress (for `eval/progress` and the dashboard).
     """
     pool = _Pool(
         services,
@@ -480,6 +516,7 @@ def evaluate(
         budget=budget,
         retries=retries,
         agent=agent,
+        announce=announce,
     )
     pool.run(parallel)
     stats = folder.write_stats([e.episode_id for e in episodes])

@@ -76,6 +76,11 @@ def events_key(ns: str, episode_id: str) -> str:
     return f"{ROOT}/{_chunk(ns, 'namespace')}/episode/{_chunk(episode_id, 'episode id')}/events"
 
 
+def eval_key(ns: str) -> str:
+    """`tsnav/<ns>/eval/progress`: an evaluation's running figures after each episode it writes."""
+    return f"{ROOT}/{_chunk(ns, 'namespace')}/eval/progress"
+
+
 @dataclass(frozen=True)
 class LiveInfo:
     """What a liveliness token says about a running service instance."""

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from tsnav.navigator.config import NavConfig
-from tsnav.navigator.loop import EpisodeSpec, EventSink, Navigator, NavResult
+from tsnav.navigator.loop import EpisodeSpec, EventSink, FrameSink, Navigator, NavResult
 
 AGENTS = ("three-step", "random", "oracle")
 RANDOM_DECISIONS = (3, 8)
@@ -94,10 +94,19 @@ class OracleAgent(_Baseline):
         return result
 
 
-def make_agent(name: str, services, cfg: NavConfig, worker: int, sink: EventSink | None, goal=None):
-    """The agent called `name` (three-step, random or oracle) on one sim worker; the oracle needs `goal`."""
+def make_agent(
+    name: str,
+    services,
+    cfg: NavConfig,
+    worker: int,
+    sink: EventSink | None,
+    goal=None,
+    frames: FrameSink | None = None,
+):
+    """The agent called `name` (three-step, random or oracle) on one sim worker; the oracle needs `goal`.
+    Only the method perceives, so only it gives `frames` its panoramas."""
     if name == "three-step":
-        return Navigator(services, cfg, worker, sink)
+        return Navigator(services, cfg, worker, sink, frames)
     if name == "random":
         return RandomAgent(services, cfg, worker, sink)
     if name == "oracle":

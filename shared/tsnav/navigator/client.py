@@ -264,5 +264,9 @@ class SystemClient:
         """Publishes an event on the episode's events key, for taps and recordings."""
         self.session.put(protocol.events_key(self.ns, episode_id), protocol.encode(event))
 
+    def announce(self, progress: dict[str, Any]) -> None:
+        """Publishes an evaluation's progress on `eval/progress`, for the dashboard."""
+        self.session.put(protocol.eval_key(self.ns), protocol.encode(progress))
+
 
 __all__ = ["NoReply", "RemoteError", "ServiceGone", "SystemClient"]

@@ -61,6 +61,9 @@ from tsnav.kernel.protocol import HERE, MAX_MOVE_M, wrap
 from tsnav.navigator.config import NavConfig
 
 EventSink = Callable[[dict[str, Any]], None]
+# (episode id, frame number, the observation's panorama map): each panorama the agent perceived, for
+# run folders that keep the views (`tsnav eval --views`, `tsnav nav`); its `candidates` event names it
+FrameSink = Callable[[str, int, dict[str, Any]], None]
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
@@ -204,6 +207,12 @@ def usage_of(calls: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _shown(cand: dict[str, Any]) -> dict[str, Any]:
+    """A candidate as its `candidates` event tells it: where it is and what it shows, not its pixels."""
+    keep = ("index", "heading", "heading_word", "distance", "description", "room", "leads_to")
+    return {k: cand[k] for k in keep if k in cand}
+
+
 def way_back(visits: list[Visit]) -> list[Visit]:
     """The visits to drive through, in order, from the last of `visits` back to the first, by the
     shortest way.
@@ -274,14 +283,23 @@ class _SubGoal:
 
 
 class Navigator:
-    """Runs episodes on one sim worker through `services`; each event also goes to `sink`."""
+    """Runs episodes on one sim worker through `services`; each event also goes to `sink`, each
+    panorama perceived to `frames`."""
 
-    def __init__(self, services: Services, cfg: NavConfig, worker: int = 0, sink: EventSink | None = None):
+    def __init__(
+        self,
+        services: Services,
+        cfg: NavConfig,
+        worker: int = 0,
+        sink: EventSink | None = None,
+        frames: FrameSink | None = None,
+    ):
         self.s = services
         self.cfg = cfg
         self.stages = cfg.stage_set()
         self.worker = worker
         self.sink = sink
+        self.frames = frames
         self.calls: list[dict[str, Any]] = []  # the running episode's reasoner calls so far
 
     # ------------------------------------------------------------------ plumbing
@@ -298,8 +316,13 @@ class Navigator:
         self._looked_from: list[tuple[float, float]] = []  # every spot a look-around started from
 
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
+        """The candidates in view, announced with where the agent stands (for watchers and run logs)."""
         cands = self.s.candidates(obs["panorama"], self.cfg.describer, self.calls)
         self._remember_doors(cands)
+        frame, self._frame = self._frame, self._frame + 1
+        if self.frames is not None:
+            self.frames(self._ep, frame, obs["panorama"])
+        self._emit("candidates", frame=frame, pose=self._pose, candidates=[_shown(c) for c in cands])
         return cands
 
     def _remember_doors(self, cands: list[dict[str, Any]]) -> None:
@@ -456,11 +479,15 @@ class Navigator:
         """Resets the sim, perceives, plans the sub-goals (look forward, or the whole instruction as one)
         and sets up the episode's state."""
         self._ep = spec.episode_id
+        self._frame = 0
         self._start_map()
         cfg = self.cfg
         result = self._result = NavResult(spec.episode_id, stopped=False, end="step budget")
         self.calls = result.calls  # the describer's calls go in with the stages'; read on a fault
         obs = self._moved(self.s.reset(self.worker, spec.reset_map()))
+        self._emit(
+            "start", scene=spec.scene, instruction=spec.instruction, pose=self._pose, worker=self.worker
+        )
         self._cands = self._perceive(obs)
         planned = None
         if "forward" in self.stages:

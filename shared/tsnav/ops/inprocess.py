@@ -29,6 +29,7 @@ class InProcessServices:
         self.planner = Planner(cfg.planner, cfg.llm)
         self.judge = Judge(cfg.judge, cfg.llm)
         self.events: list[dict[str, Any]] = []
+        self.progress: list[dict[str, Any]] = []
 
     def close(self) -> None:
         """Closes each sim worker on its own thread, then shuts that thread down."""
@@ -90,3 +91,7 @@ class InProcessServices:
     def publish(self, episode_id: str, event: dict[str, Any]) -> None:
         """Keeps the event in `events` for a test to read; nothing is published."""
         self.events.append(event)
+
+    def announce(self, progress: dict[str, Any]) -> None:
+        """Keeps an evaluation's progress in `progress` for a test to read; nothing is published."""
+        self.progress.append(progress)

@@ -69,6 +69,7 @@ _DRIVE = (  # the sim's episode operations; trajectory and geodesic (ground trut
 )
 _GROUND_TRUTH = ("tsnav/*/sim/*/trajectory", "tsnav/*/sim/*/geodesic")
 _EVENTS = ("tsnav/*/episode/**",)
+_PROGRESS = ("tsnav/*/eval/progress",)  # an evaluation's running figures and scored episodes
 
 
 def _navigator(keys: tuple[str, ...]) -> tuple[Grant, ...]:
@@ -90,8 +91,13 @@ ROLES: dict[str, tuple[Grant, ...]] = {
     "llm": _service("llm"),
     # drives episodes (reset, act, observe, the three steps) and publishes their events
     "navigator": _navigator(_DRIVE),
-    # the navigator's rights and the sim's ground truth, to score (`tsnav eval`, `tsnav nav`)
-    "evaluator": _navigator(_DRIVE + _GROUND_TRUTH),
+    # the navigator's rights and the sim's ground truth, to score (`tsnav eval`, `tsnav nav`), and
+    # the run's progress with each scored episode's goal and reference path, once it has ended
+    "evaluator": (
+        *_navigator(_DRIVE + _GROUND_TRUTH),
+        Grant("ingress", ("put",), _PROGRESS),
+        Grant("egress", ("declare_subscriber",), _PROGRESS),
+    ),
     # reads every publication under any wildcard and who is alive; queries no sim, publishes nothing
     "monitor": (
         Grant("ingress", ("declare_subscriber",), _ANY),
@@ -105,6 +111,11 @@ ROLES: dict[str, tuple[Grant, ...]] = {
         *_WATCH,
     ),
 }
+# the dashboard watches as a monitor does, and announces itself like a service
+ROLES["dashboard"] = (
+    *ROLES["monitor"],
+    Grant("ingress", ("liveliness_token",), ("tsnav/@live/*/dashboard/**",)),
+)
 SERVICE_ROLES = ("sim", "perception", "planner", "judge", "llm")
 
 

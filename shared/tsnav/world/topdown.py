@@ -136,3 +136,40 @@ def panorama_strip(rgb: np.ndarray, gap: int = 2) -> np.ndarray:
     for k, i in enumerate(order):
         strip[:, k * (w + gap) : k * (w + gap) + w] = rgb[i]
     return strip
+
+
+def panorama_rgb(panorama: dict) -> np.ndarray:
+    """The views of a protocol panorama map as RGB uint8 (views, H, W, 3): `rgb`, or each `rgb_jpeg`
+    decoded (the sim sends JPEG views when `sim.jpeg` is on)."""
+    if "rgb" in panorama:
+        return np.asarray(panorama["rgb"], np.uint8)
+    views = [cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR) for b in panorama["rgb_jpeg"]]
+    if any(v is None for v in views):
+        raise ValueError("a view of the panorama is not a JPEG image")
+    return np.stack([v[..., ::-1] for v in views])
+
+
+STRIP_VIEW_PX = 160  # each view's side in a strip picture: 12 views make a 1942-pixel strip
+STRIP_GAP = 2
+
+
+def strip_jpeg(panorama: dict, view_px: int = STRIP_VIEW_PX, quality: int = 80) -> bytes:
+    """The panorama as one JPEG strip (`panorama_strip` order, views scaled to `view_px`), for pages."""
+    rgb = panorama_rgb(panorama)
+    small = np.stack([cv2.resize(v, (view_px, view_px), interpolation=cv2.INTER_AREA) for v in rgb])
+    ok, data = cv2.imencode(
+        ".jpg", panorama_strip(small, STRIP_GAP)[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise ValueError("the panorama strip could not be encoded as JPEG")
+    return data.tobytes()
+
+
+def strip_place(heading: float, views: int = 12, hfov_deg: float = 90.0) -> tuple[int, float]:
+    """Where a heading (radians clockwise of the agent's) falls in a `panorama_strip`: the slot (left to
+    right) of the view nearest it, and its place across that view, 0 (left edge) to 1 (right edge)."""
+    step = 2 * math.pi / views
+    nearest = round(heading / step) % views
+    off = math.atan2(math.sin(heading - nearest * step), math.cos(heading - nearest * step))
+    across = 0.5 + 0.5 * math.tan(off) / math.tan(math.radians(hfov_deg) / 2)
+    return (nearest - (views // 2 + 1)) % views, min(max(across, 0.0), 1.0)
