@@ -146,8 +146,8 @@ class EpisodeView:
                 {**s, "state": "done" if i < self.active else "active" if i == self.active else "todo"}
                 for i, s in enumerate(self.plan)
             ],
-            "path": self.path,
-            "marks": self.marks,
+            "path": list(self.path),  # copies: a snapshot must not grow with the view
+            "marks": list(self.marks),
             "pose": self.pose,
             "frame": self.frame,
             "candidates": self.candidates,

@@ -85,10 +85,11 @@ function drawStrip(snap) {
   const url = frameUrl(snap);
   const chosen = snap.decision ? snap.decision.choice : null;
   const width = STRIP.views * STRIP.view + (STRIP.views - 1) * STRIP.gap;
-  const markers = (snap.candidates || []).map((c) => {
-    const left = (100 * (c.slot * (STRIP.view + STRIP.gap) + c.across * STRIP.view)) / width;
-    return `<div class="marker ${c.index === chosen ? "chosen" : ""}" style="left:${left.toFixed(2)}%"><span>${c.index}</span></div>`;
-  }).join("");
+  const placed = (snap.candidates || []).map((c) => ({ c, left: (100 * (c.slot * (STRIP.view + STRIP.gap) + c.across * STRIP.view)) / width }))
+    .sort((a, b) => a.left - b.left);
+  placed.forEach((p, i) => { p.row = i && p.left - placed[i - 1].left < 2 ? placed[i - 1].row + 1 : 0; });  // same way: labels stacked
+  const markers = placed.map(({ c, left, row }) =>
+    `<div class="marker ${c.index === chosen ? "chosen" : ""}" style="left:${left.toFixed(2)}%"><span style="top:${4 + 22 * row}px">${c.index}</span></div>`).join("");
   const picture = url
     ? `<img alt="the 12-view panorama, view 0 (straight ahead) in the middle" src="${esc(url)}" onerror="this.replaceWith(Object.assign(document.createElement('div'),{className:'missing',textContent:'panorama missing: ${esc(url)}'}))">`
     : `<div class="missing">${SETTINGS.mode === "live" ? "no panorama yet" : "no panorama pictures in this run (tsnav eval --views keeps them)"}</div>`;
