@@ -100,6 +100,11 @@ class Board:
                 self.live[key] = info
             self.version += 1
 
+    def others_live(self) -> bool:
+        """Whether a service other than a dashboard is live in the namespace."""
+        with self._lock:
+            return any(i.service != "dashboard" for i in self.live.values())
+
     # -- the picture thread
     def take_panoramas(self) -> list[bytes]:
         """The newest panorama of each key not drawn yet (and forgets them)."""

@@ -65,15 +65,15 @@ class DashboardService(Service):
         self._web.start()
         host, port = sock.getsockname()[:2]
         log.info("dashboard on http://%s:%d/ (namespace %s)", host, port, ns)
-        if not self.stopping.wait(OTHERS_WAIT_S) and not any(
-            i.service != self.name for i in board.live.values()
-        ):
+
+    def _draw(self) -> None:
+        """The picture thread: the newest panorama of each worker, and new houses' maps, at frame_hz;
+        first it says so when no other service is live yet."""
+        if not self.stopping.wait(OTHERS_WAIT_S) and not self.board.others_live():
+            ns = self.cfg.bus.namespace
             log.info(
                 "no tsnav service is live on namespace %s yet: waiting for one (the page says so too)", ns
             )
-
-    def _draw(self) -> None:
-        """The picture thread: the newest panorama of each worker, and new houses' maps, at frame_hz."""
         period = 1.0 / self.cfg.dashboard.frame_hz
         while not self.stopping.wait(period):
             try:
