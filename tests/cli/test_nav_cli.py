@@ -144,8 +144,14 @@ def test_nav_narrates_an_episode_and_writes_its_files(tmp_path):
     record = json.loads((tmp_path / "record.json").read_text())
     assert set(record["metrics"]) == {"TL", "NE", "nDTW", "OSR", "SR", "SPL", "SDTW"}
     events = [json.loads(x) for x in (tmp_path / "events.jsonl").read_text().splitlines()]
-    assert events[0]["type"] == "plan" and events[-1]["type"] == "result"
+    assert events[0]["type"] == "start" and events[-1]["type"] == "result"
+    assert "plan" in {e["type"] for e in events}
     assert (tmp_path / "map.png").stat().st_size > 1000
+    frames = {e["frame"] for e in events if e["type"] == "candidates"}
+    assert frames and {int(p.stem) for p in (tmp_path / "views" / "val_unseen_0003").glob("*.jpg")} == frames
+    viewed = tsnav("view", str(tmp_path))  # the folder is a run of one episode to the viewer
+    assert viewed.returncode == 0, viewed.stderr
+    assert (tmp_path / "view" / "index.html").stat().st_size > 1000
 
 
 @pytest.mark.slow

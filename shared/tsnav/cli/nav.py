@@ -137,7 +137,7 @@ def nav(
     """
     from tsnav.dataset.episodes import find_episode
     from tsnav.evaluation.episode import FAULTS, score, spec_of
-    from tsnav.evaluation.evaluate import check_backends, preflight, stage_backends
+    from tsnav.evaluation.evaluate import check_backends, preflight, save_frame, stage_backends
     from tsnav.navigator.loop import EpisodeSpec, Navigator
     from tsnav.ops.run_system import system_for_run
     from tsnav.services.sim.scenes import is_seed, load_scene, parse_pose
@@ -170,7 +170,7 @@ def nav(
             _narrate(event)
 
         preflight(client, stage_backends(cfg))
-        navigator = Navigator(client, cfg.nav, 0, sink)
+        navigator = Navigator(client, cfg.nav, 0, sink, lambda *frame: save_frame(folder, *frame))
         try:
             result = navigator.run(spec)
             check_backends(stage_backends(cfg), result.calls)
@@ -178,7 +178,8 @@ def nav(
             path = client.trajectory(0)["positions"]
             if ep is not None:
                 scored, path = score(client, 0, ep, result.stopped)
-                record["metrics"] = scored
+                record.update(status="ok", metrics=scored)
+                client.announce(_progress_of(ep, record))
         except FAULTS as exc:
             raise UserError(f"the episode ended with an error: {exc}") from exc
     with (folder / "events.jsonl").open("w") as f:
@@ -188,7 +189,23 @@ def nav(
     _draw_map(folder / "map.png", spec.scene, path, ep)
     if ep is not None:
         console.print(_metrics_table([(spec.episode_id, {"episodes": 1, **record["metrics"]})], "metrics"))
-    console.print(f"files in {folder}: events.jsonl, record.json, map.png")
+    console.print(f"files in {folder}: events.jsonl, record.json, map.png, views/ (tsnav view {folder})")
+
+
+def _progress_of(ep, record: dict[str, Any]) -> dict[str, Any]:
+    """`eval/progress` for one scored benchmark episode: a dashboard then shows its outcome."""
+    m = record["metrics"]
+    episode = {"episode_id": ep.episode_id, "status": "ok", "metrics": m, "goal": list(ep.goal_position)}
+    episode["reference_path"] = [list(p) for p in ep.reference_path]
+    return {
+        "run": "tsnav nav",
+        "split": ep.split,
+        "total": 1,
+        "done": 1,
+        "errors": 0,
+        **{k: m[k] for k in ("SR", "SPL")},
+        "episode": episode,
+    }
 
 
 def _draw_map(path: Path, scene, executed, ep) -> None:

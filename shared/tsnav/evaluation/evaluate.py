@@ -45,6 +45,13 @@ def _json(value: Any) -> str:
     return json.dumps(value, sort_keys=True, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
 
 
+def save_frame(out: Path, episode_id: str, frame: int, panorama: dict[str, Any]) -> None:
+    """Writes one perceived panorama as `out/views/<episode>/<frame>.jpg`, a strip of its views."""
+    folder = Path(out) / "views" / episode_id
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{frame}.jpg").write_bytes(strip_jpeg(panorama))
+
+
 class RunFolder:
     """The output folder of one evaluation run."""
 
@@ -136,9 +143,7 @@ class RunFolder:
 
     def save_frame(self, episode_id: str, frame: int, panorama: dict[str, Any]) -> None:
         """Writes one perceived panorama as `views/<episode>/<frame>.jpg` (a strip of its views)."""
-        folder = self.out / "views" / episode_id
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / f"{frame}.jpg").write_bytes(strip_jpeg(panorama))
+        save_frame(self.out, episode_id, frame, panorama)
 
     def stats(self, episode_ids: list[str]) -> dict[str, Any]:
         """The summarised records of the given episodes, in id order."""
