@@ -18,7 +18,7 @@ from starlette.responses import HTMLResponse, JSONResponse, Response, StreamingR
 from starlette.routing import Route
 
 from tsnav.services.dashboard.core import Board
-from tsnav.services.dashboard.page import render
+from tsnav.services.dashboard.page import json_safe, render
 
 NO_STORE = {"Cache-Control": "no-store"}
 LIVE_SETTINGS = {"mode": "live", "map": "map/{scene}.png", "frame": "frame/{episode}.jpg?n={picture}"}
@@ -37,7 +37,7 @@ def make_app(board: Board, push_hz: float, stopping: threading.Event) -> Starlet
             while not stopping.is_set() and not await request.is_disconnected():
                 if board.version != since:
                     since, state = board.changes(since)
-                    yield f"event: state\ndata: {json.dumps(state, allow_nan=False)}\n\n"
+                    yield f"event: state\ndata: {json.dumps(json_safe(state), allow_nan=False)}\n\n"
                 await asyncio.sleep(1.0 / push_hz)
 
         return StreamingResponse(pushes(), media_type="text/event-stream", headers=NO_STORE)
@@ -55,7 +55,7 @@ def make_app(board: Board, push_hz: float, stopping: threading.Event) -> Starlet
         return Response(png, media_type="image/png")
 
     async def state(_: Request) -> JSONResponse:
-        return JSONResponse(board.changes(-1)[1], headers=NO_STORE)
+        return JSONResponse(json_safe(board.changes(-1)[1]), headers=NO_STORE)
 
     return Starlette(
         routes=[

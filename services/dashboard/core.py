@@ -125,8 +125,10 @@ class Board:
             return
         eid = msg["episode_id"]
         with self._lock:
-            number = self._frames.get(eid, (0, b""))[0] + 1
-            self._frames[eid] = (number, jpeg)
+            number = self._frames.pop(eid, (0, b""))[0] + 1
+            self._frames[eid] = (number, jpeg)  # newest last: the oldest go first beyond the limit
+            while len(self._frames) > self.max_episodes:
+                del self._frames[next(iter(self._frames))]
             self.drawn += 1
             if eid in self._episodes:
                 self._touch(eid)
@@ -137,7 +139,7 @@ class Board:
             scenes = {str(v.scene) for v in self._episodes.values() if v.scene is not None}
             todo = scenes - set(self._maps)
         for scene in todo:
-            house = house_of(scene)
+            house = house_of(scene, files=False)  # a bus message may not make it read a file
             picture = map_picture(house) if house is not None else None
             with self._lock:
                 self._maps[scene] = picture
@@ -197,7 +199,7 @@ class Board:
     def _forget_old(self) -> None:
         """Keeps at most max_episodes: the oldest ended ones go (a running one is never dropped)."""
         while len(self._episodes) > self.max_episodes:
-            ended = next((e for e, v in self._episodes.items() if v.status() != "running"), None)
+            ended = next((e for e, v in self._episodes.items() if not v.running()), None)
             if ended is None:
                 return
             del self._episodes[ended]

@@ -39,7 +39,8 @@ class EpisodeView:
     verdicts: list[dict[str, Any]] = field(default_factory=list)
     result: dict[str, Any] | None = None
     outcome: dict[str, Any] | None = None  # the evaluator's: status, metrics, goal, reference path
-    errors: list[str] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)  # `error` events: the episode ended by a fault
+    problems: list[str] = field(default_factory=list)  # events that could not be read, retries
     unknown: Counter = field(default_factory=Counter)  # event types this watcher does not know
     events: int = 0
     updated: float = 0.0
@@ -49,20 +50,26 @@ class EpisodeView:
         """Folds one event in; a malformed or unknown event is counted and noted, never raised."""
         self.events += 1
         kind = event.get("type")
-        self.updated = float(event.get("t") or self.updated)
         handler = _HANDLERS.get(kind) if isinstance(kind, str) else None
         if handler is None:
-            self.unknown[str(kind)] += 1
+            self.unknown[str(kind)[:40]] += 1
             return
         try:
+            t = event.get("t")
+            if t is not None:
+                self.updated = _number(t)
             handler(self, event)
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            self.errors.append(f"a {kind} event the dashboard cannot read ({type(exc).__name__}: {exc})")
+        except (KeyError, TypeError, ValueError, IndexError, ArithmeticError) as exc:
+            self.problems.append(f"a {kind} event that cannot be read ({type(exc).__name__}: {exc})"[:300])
 
     # -- the event types
     def _start(self, e: dict[str, Any]) -> None:
-        self.scene, self.instruction, self.worker = e.get("scene"), e.get("instruction", ""), e.get("worker")
         self._move_to(e["pose"])
+        worker = e.get("worker")
+        scene = e.get("scene")
+        self.scene = scene if isinstance(scene, int) and not isinstance(scene, bool) else _text(scene)
+        self.instruction = str(e.get("instruction", ""))
+        self.worker = None if worker is None else int(worker)
 
     def _plan(self, e: dict[str, Any]) -> None:
         self.plan = [
@@ -76,17 +83,28 @@ class EpisodeView:
         self.decision = None  # a new view: the choice on it is still to come
 
     def _decision(self, e: dict[str, Any]) -> None:
+        choice, distance = e.get("choice"), e.get("distance_m")
+        self.decision = {
+            "sub_goal": int(e.get("sub_goal", self.active)),
+            "choice": None if choice is None else int(choice),
+            "thought": str(e.get("thought", "")),
+            "distance_m": None if distance is None else _finite_or_none(distance),
+            "complete": bool(e.get("complete")),
+        }
         self.decisions += 1
-        self.active = int(e.get("sub_goal", self.active))
-        keep = ("sub_goal", "choice", "thought", "distance_m", "complete", "heading")
-        self.decision = {k: e.get(k) for k in keep}
+        self.active = self.decision["sub_goal"]
 
     def _move(self, e: dict[str, Any]) -> None:
         self._move_to(e["pose"])
 
     def _verdict(self, e: dict[str, Any]) -> None:
-        keep = ("sub_goal", "decision", "applied", "confidence", "reasoning", "missed")
-        self.verdicts = [*self.verdicts, {k: e.get(k) for k in keep}][-MAX_VERDICTS:]
+        confidence = e.get("confidence")
+        verdict: dict[str, Any] = {
+            k: str(e.get(k, "")) for k in ("decision", "applied", "reasoning", "missed")
+        }
+        verdict["sub_goal"] = int(e["sub_goal"])
+        verdict["confidence"] = None if confidence is None else _finite_or_none(confidence)
+        self.verdicts = [*self.verdicts, verdict][-MAX_VERDICTS:]
         self._audit_at = self.path[-1][:2] if self.path else None
 
     def _skill(self, e: dict[str, Any]) -> None:
@@ -98,12 +116,15 @@ class EpisodeView:
             self.marks.append({"x": x, "y": y, "kind": skill})
 
     def _escalation(self, e: dict[str, Any]) -> None:
-        self.verdicts = [*self.verdicts, {"escalation": f"{e['skill']} budget spent: {e['to']}"}][
-            -MAX_VERDICTS:
-        ]
+        note = {"escalation": f"{e['skill']} budget spent: {e['to']}"[:200]}
+        self.verdicts = [*self.verdicts, note][-MAX_VERDICTS:]
 
     def _result(self, e: dict[str, Any]) -> None:
-        self.result = {k: e.get(k) for k in ("stopped", "end", "decisions")}
+        self.result = {
+            "stopped": bool(e.get("stopped")),
+            "end": str(e.get("end")),
+            "decisions": int(e["decisions"]),
+        }
         if e.get("stopped"):
             self.active = len(self.plan)
 
@@ -114,7 +135,7 @@ class EpisodeView:
         attempt = e.get("attempt")
         fresh = EpisodeView(self.episode_id)  # a new attempt: what the last one showed no longer holds
         self.__dict__.update(fresh.__dict__)
-        self.errors = [f"attempt {attempt}: the last one ended by a fault of the system"]
+        self.problems = [f"attempt {attempt}: the last one ended by a fault of the system"]
 
     def _move_to(self, pose: dict[str, Any]) -> None:
         self.pose = _pose(pose)
@@ -131,7 +152,11 @@ class EpisodeView:
             return "success" if (self.outcome.get("metrics") or {}).get("SR") else "failure"
         if self.errors and self.result is None:
             return "error"
-        return "running" if self.result is None else "ended"
+        return "running" if self.running() else "ended"
+
+    def running(self) -> bool:
+        """Neither ended nor scored nor ended by a fault."""
+        return self.result is None and self.outcome is None and not self.errors
 
     def snapshot(self) -> dict[str, Any]:
         """The view as JSON-safe data; the goal and reference path only once the episode has ended."""
@@ -163,22 +188,45 @@ class EpisodeView:
     def notes(self) -> list[str]:
         """What the view could not show: unreadable or unknown events."""
         unknown = [f"{n} event(s) of unknown type {t!r}, not shown" for t, n in sorted(self.unknown.items())]
-        return [*self.errors, *unknown]
+        return [*self.errors, *self.problems, *unknown]
+
+
+def _number(value: Any) -> float:
+    """A finite number (a bool is not one); ValueError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{value!r} is not a finite number")
+    return float(value)
+
+
+def _finite_or_none(value: Any) -> float | None:
+    """A finite number as it is, anything else (NaN, infinity, text) as None: what JSON can carry."""
+    try:
+        return _number(value)
+    except ValueError:
+        return None
+
+
+def _text(value: Any) -> str | None:
+    return None if value is None else str(value)[:200]
 
 
 def _pose(pose: dict[str, Any]) -> dict[str, float]:
-    out = {k: float(pose[k]) for k in ("x", "y", "heading")}
-    if not all(math.isfinite(v) for v in out.values()):
-        raise ValueError(f"a pose that is not finite: {out}")
-    return out
+    return {k: _number(pose[k]) for k in ("x", "y", "heading")}
 
 
 def _placed(cand: dict[str, Any]) -> dict[str, Any]:
     """A candidate with where it falls in the panorama strip (the slot of its nearest view, and across)."""
-    heading = float(cand["heading"])
+    heading = _number(cand["heading"])
     slot, across = strip_place(heading)
-    keep = ("index", "heading_word", "distance", "description", "room", "leads_to")
-    return {**{k: cand.get(k) for k in keep}, "heading": heading, "slot": slot, "across": round(across, 4)}
+    words = {k: _text(cand.get(k)) for k in ("heading_word", "description", "room", "leads_to")}
+    return {
+        "index": int(cand["index"]),
+        "distance": _finite_or_none(cand.get("distance")),
+        **words,
+        "heading": heading,
+        "slot": slot,
+        "across": round(across, 4),
+    }
 
 
 _HANDLERS = {

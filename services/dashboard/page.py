@@ -7,15 +7,29 @@
 from __future__ import annotations
 
 import json
+import math
 from importlib.resources import files
 from typing import Any
 
 PAGE = files("tsnav.services.dashboard") / "page"
 
 
+def json_safe(value: Any) -> Any:
+    """`value` with every non-finite float as None: JSON has no NaN, and one must not break a page."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
 def _embedded(value: Any) -> str:
-    """JSON that is safe inside a <script> element (no `</script>` can close it early)."""
-    return json.dumps(value, ensure_ascii=False, allow_nan=False).replace("</", "<\\/")
+    """JSON that is inert inside a <script> element: no `<`, `>` or `&` in it can end the element or
+    switch the HTML parser's script states (`<!--<script`), since each is written as a \\u escape."""
+    text = json.dumps(json_safe(value), ensure_ascii=False, allow_nan=False)
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
 def render(settings: dict[str, Any], data: dict[str, Any] | None = None) -> str:

@@ -47,13 +47,16 @@ def map_picture(house: House, ppm: int = MAP_PPM) -> MapPicture:
     return MapPicture(png.tobytes(), frame)
 
 
-def house_of(scene: Any) -> House | None:
-    """The house a `start` event names: a seed's generated house, or a house file readable here; None
-    for anything else (the page then draws the path without the house)."""
+def house_of(scene: Any, files: bool = True) -> House | None:
+    """The house a `start` event names: a seed's generated house, or with `files` a house file readable
+    here (the viewer, on the user's own run folder; never for what arrives over the bus); None for
+    anything else (the page then draws the path without the house)."""
     text = str(scene).strip()
     if text.isascii() and text.isdigit() and len(text) <= 19:
         seed = int(text)
         return generate_house(seed) if seed <= MAX_SEED else None
+    if not files:
+        return None
     path = Path(text)
     try:
         return House.from_dict(json.loads(path.read_text())) if path.is_file() else None

@@ -212,12 +212,6 @@ def test_a_nav_folder_is_read_as_a_run_of_one_episode(run_copy, episodes, tmp_pa
     assert "record.json is missing" in data["notes"] and data["episodes"][0]["status"] == "unscored"
 
 
-@pytest.mark.xfail(
-    reason="bug: evaluate writes logs with json.dumps' default allow_nan=True, read_jsonl reads NaN back, "
-    "and page.render embeds with allow_nan=False: one NaN in a log makes `tsnav view` raise ValueError",
-    raises=ValueError,
-    strict=True,
-)
 def test_a_nan_in_a_log_does_not_stop_the_page(run_copy, episodes):
     eid = episodes[0].episode_id
     with (run_copy / "logs" / f"{eid}.jsonl").open("a") as f:

@@ -38,7 +38,7 @@ function drawProgress() {
   const el = document.getElementById("progress");
   const p = state.progress;
   if (!p) { el.innerHTML = ""; return; }
-  el.innerHTML = `<b>${esc(p.split || "evaluation")}</b> ${p.done}/${p.total} · SR ${pct(p.SR)} · SPL ${pct(p.SPL)} · errors ${p.errors}`;
+  el.innerHTML = `<b>${esc(p.split || "evaluation")}</b> ${esc(p.done)}/${esc(p.total)} · SR ${esc(pct(p.SR))} · SPL ${esc(pct(p.SPL))} · errors ${esc(p.errors)}`;
 }
 
 // ---------------------------------------------------------------------------------------------- list
@@ -89,9 +89,9 @@ function drawStrip(snap) {
     .sort((a, b) => a.left - b.left);
   placed.forEach((p, i) => { p.row = i && p.left - placed[i - 1].left < 2 ? placed[i - 1].row + 1 : 0; });  // same way: labels stacked
   const markers = placed.map(({ c, left, row }) =>
-    `<div class="marker ${c.index === chosen ? "chosen" : ""}" style="left:${left.toFixed(2)}%"><span style="top:${4 + 22 * row}px">${c.index}</span></div>`).join("");
+    `<div class="marker ${c.index === chosen ? "chosen" : ""}" style="left:${Number(left).toFixed(2)}%"><span style="top:${4 + 22 * row}px">${esc(c.index)}</span></div>`).join("");
   const picture = url
-    ? `<img alt="the 12-view panorama, view 0 (straight ahead) in the middle" src="${esc(url)}" onerror="this.replaceWith(Object.assign(document.createElement('div'),{className:'missing',textContent:'panorama missing: ${esc(url)}'}))">`
+    ? `<img class="frame" alt="the 12-view panorama, view 0 (straight ahead) in the middle" src="${esc(url)}">`
     : `<div class="missing">${SETTINGS.mode === "live" ? "no panorama yet" : "no panorama pictures in this run (tsnav eval --views keeps them)"}</div>`;
   return `<h2>Panorama <span class="dim">(candidates numbered; the chosen one in yellow)</span></h2>
           <div class="strip" id="strip">${picture}${url ? markers : ""}</div>`;
@@ -103,9 +103,9 @@ function drawCandidates(snap) {
   const width = STRIP.views * STRIP.view + (STRIP.views - 1) * STRIP.gap;
   const cards = (snap.candidates || []).map((c) => {
     const pos = (100 * c.slot * (STRIP.view + STRIP.gap)) / (width - STRIP.view);
-    const view = url ? `<div class="view" style="background-image:url('${esc(url)}');background-size:${(100 * width / STRIP.view).toFixed(1)}% 100%;background-position:${pos.toFixed(3)}% 0"></div>` : "";
-    return `<div class="cand ${c.index === chosen ? "chosen" : ""}" data-index="${c.index}">${view}
-      <b>${c.index}</b> · ${esc(c.heading_word || "")} · ${Number(c.distance).toFixed(2)} m<br>${esc(c.description || "(no description)")}</div>`;
+    const view = url ? `<div class="view" style="background-image:url(&quot;${esc(url)}&quot;);background-size:${(100 * width / STRIP.view).toFixed(1)}% 100%;background-position:${pos.toFixed(3)}% 0"></div>` : "";
+    return `<div class="cand ${c.index === chosen ? "chosen" : ""}" data-index="${esc(c.index)}">${view}
+      <b>${esc(c.index)}</b> · ${esc(c.heading_word || "")} · ${c.distance === null ? "?" : Number(c.distance).toFixed(2)} m<br>${esc(c.description || "(no description)")}</div>`;
   }).join("");
   return `<h2>Candidates <span class="dim">(the view nearest each, and what the describer said)</span></h2><div class="cands" id="candidates">${cards || '<span class="dim">none yet</span>'}</div>`;
 }
@@ -159,7 +159,7 @@ function drawPlan(snap) {
   }).join("");
   const d = snap.decision;
   const latest = d
-    ? `<div class="box" id="decision"><b>Look now</b> on sub-goal ${d.sub_goal + 1}: ${d.choice === -1 ? "stays" : "candidate " + esc(d.choice)}
+    ? `<div class="box" id="decision"><b>Look now</b> on sub-goal ${esc(d.sub_goal + 1)}: ${d.choice === -1 ? "stays" : "candidate " + esc(d.choice)}
          · landmark ${d.distance_m === null || d.distance_m === undefined ? "?" : Number(d.distance_m).toFixed(1) + " m"} · ${d.complete ? "complete" : "not complete"}<br>
          <span>${esc(d.thought)}</span></div>`
     : `<div class="box dim" id="decision">no decision on this view yet</div>`;
@@ -170,7 +170,7 @@ function drawVerdicts(snap) {
   const items = (snap.verdicts || []).map((v) => v.escalation
     ? `<li class="dim">${esc(v.escalation)}</li>`
     : `<li data-decision="${esc(v.decision)}"><b>${esc(v.applied)}</b>${v.applied !== v.decision ? ` <span class="dim">(the judge said ${esc(v.decision)})</span>` : ""}
-         · sub-goal ${v.sub_goal + 1} · confidence ${esc(v.confidence)}<br><span class="dim">${esc(v.reasoning)}</span></li>`).join("");
+         · sub-goal ${esc(v.sub_goal + 1)} · confidence ${esc(v.confidence)}<br><span class="dim">${esc(v.reasoning)}</span></li>`).join("");
   return `<h2>Look backward <span class="dim">(the judge's verdicts, in order)</span></h2><ol class="verdicts" id="verdicts">${items || '<li class="dim">none yet</li>'}</ol>`;
 }
 
@@ -206,11 +206,19 @@ function drawEpisode() {
   const status = stored ? stored.status : snap.status;  // a step of a stored run: the episode's outcome
   el.innerHTML = `${drawStepper(id)}
     <div><b>${esc(snap.episode_id)}</b> <span class="badge ${esc(status)}" id="status">${esc(status)}</span>
-      <span class="dim">house ${esc(snap.scene)}${snap.worker !== null && snap.worker !== undefined ? " · sim worker " + esc(snap.worker) : ""} · ${snap.decisions} decisions</span></div>
+      <span class="dim">house ${esc(snap.scene)}${snap.worker !== null && snap.worker !== undefined ? " · sim worker " + esc(snap.worker) : ""} · ${esc(snap.decisions)} decisions</span></div>
     <div class="instruction" id="instruction">“${esc(snap.instruction)}”</div>
     ${notes.map((n) => `<div class="note">${esc(n)}</div>`).join("")}
     ${drawOutcome(snap)}${drawStrip(snap)}${drawCandidates(snap)}
     <div class="cols"><div>${drawMap(snap)}</div><div>${drawPlan(snap)}${drawVerdicts(snap)}</div></div>`;
+  for (const img of el.querySelectorAll("img.frame")) {  // a picture gone from the folder: say which
+    img.addEventListener("error", () => {
+      const note = document.createElement("div");
+      note.className = "missing";
+      note.textContent = `panorama missing: ${img.getAttribute("src")}`;
+      img.replaceWith(note);
+    });
+  }
   if (SETTINGS.mode !== "live") {
     const set = (k) => { state.step[id] = Math.max(0, Math.min(k, DATA.episodes.find((e) => e.episode_id === id).steps.length - 1)); drawEpisode(); };
     const k = Number(document.getElementById("step").value);

@@ -92,6 +92,42 @@ def sim(
     _write(result, json_out)
 
 
+@app.command("dashboard")
+def dashboard(
+    episodes: int = typer.Option(4, min=1, help="val_seen episodes per evaluation."),
+    rounds: int = typer.Option(2, min=1, help="Alternating (without, with) rounds."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """What watching costs: the same episodes evaluated through a local system without the dashboard
+    and with it (and a page reading its pushes and pictures), alternately.
+
+    Example: [bold]tsnav bench dashboard --episodes 4 --rounds 2 --json runs/bench_dashboard.json[/]
+    """
+    from tsnav.bench.dashboard import run_dashboard_bench
+
+    with console.status("benchmarking") as status:
+        result = run_dashboard_bench(episodes, rounds, progress=lambda s: status.update(f"benchmarking {s}"))
+    result["machine"] = _machine()
+    table = _figures(f"tsnav bench dashboard ({episodes} val_seen episodes x {rounds} rounds, one host)")
+    table.add_row(
+        "dashboard CPU during an evaluation",
+        f"{100 * result['dashboard_cpu_share_of_a_core']:.1f} % of a core",
+        f"{100 * result['dashboard_cpu_share_of_system']:.1f} % of the whole system's CPU time",
+    )
+    table.add_row(
+        "evaluation wall time with the dashboard",
+        f"x {result['eval_wall_with_over_without']:.3f}",
+        "against the same episodes without it, alternating in the same run",
+    )
+    table.add_row(
+        "panoramas drawn / dropped",
+        f"{result['pictures_drawn']} / {result['panoramas_dropped']}",
+        f"{result['page_pushes']} pushes read by the page",
+    )
+    console.print(table)
+    _write(result, json_out)
+
+
 @app.command("fabric")
 def fabric(
     episode: str = typer.Option("val_unseen:0", help="Episode whose start pose is observed (SPLIT:ID)."),

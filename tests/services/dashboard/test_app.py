@@ -79,12 +79,6 @@ def test_an_episode_id_or_instruction_holding_script_end_tags_cannot_close_the_s
     assert embedded(html, "settings") == settings and embedded(html, "data") == data
 
 
-@pytest.mark.xfail(
-    reason="bug: page._embedded escapes only '</'; '<!--' then '<script' in the JSON puts the HTML parser "
-    "in the script-data double-escaped state, where the element's own </script> does not end it",
-    raises=AssertionError,
-    strict=True,
-)
 def test_an_instruction_cannot_put_the_script_in_its_double_escaped_state():
     html = render({"mode": "static"}, {"episodes": [{"instruction": "<!--<script>"}]})
     data_script = html.split('<script id="data" type="application/json">', 1)[1].split("</script>", 1)[0]
@@ -104,12 +98,6 @@ def test_state_is_the_whole_board_as_json(dash):
     assert state["progress"] is None and state["health"] == [] and state["maps"] == {}
 
 
-@pytest.mark.xfail(
-    reason="bug: EpisodeView keeps event fields as sent (a decision's distance_m, a verdict's confidence, "
-    "`t`), and /state and /stream serialise with allow_nan=False: one NaN breaks every page (500)",
-    raises=AssertionError,
-    strict=True,
-)
 def test_a_nan_in_an_event_does_not_break_the_state(dash):
     board, client, _ = dash
     board.on_event("k", start("a"))

@@ -198,12 +198,6 @@ def test_the_oldest_ended_episode_goes_first_and_a_running_one_never():
     assert [e["episode_id"] for e in board.changes(-1)[1]["listing"]] == ["b", "d", "e"]
 
 
-@pytest.mark.xfail(
-    reason="bug: status() is 'error' for a running episode that had one unreadable event (its note is in "
-    "`errors`), and Board._forget_old drops any episode whose status is not 'running'",
-    raises=AssertionError,
-    strict=True,
-)
 def test_a_running_episode_with_an_unreadable_event_is_not_dropped():
     board = Board("ns", max_episodes=2)
     board.on_event("k", start("a"))

@@ -179,12 +179,6 @@ def test_retry_resets_the_view_to_a_fresh_attempt():
     assert view.snapshot()["path"] == [[1.0, 1.0, 0]] and view.worker == 1
 
 
-@pytest.mark.xfail(
-    reason="bug: _retry puts its note in `errors`, and status() calls any episode with errors and no "
-    "result 'error', so an attempt running again shows as error (and Board may drop it as ended)",
-    raises=AssertionError,
-    strict=True,
-)
 def test_a_retried_episode_running_again_is_running():
     view = fold(ev("start", pose=pose(1.0, 1.0)), PLAN, ev("retry", attempt=2))
     view.apply(ev("start", pose=pose(1.0, 1.0)))
@@ -250,12 +244,6 @@ STILL_RAISING = {
 }
 
 
-@pytest.mark.xfail(
-    reason="bug: EpisodeView.apply reads `t` with float() outside its try (ValueError/TypeError escape), "
-    "and int(inf) / round(inf) raise OverflowError, which the handler's except does not catch",
-    raises=(ValueError, TypeError, OverflowError),
-    strict=True,
-)
 @pytest.mark.parametrize("event", STILL_RAISING.values(), ids=STILL_RAISING.keys())
 def test_a_malformed_time_or_an_infinite_number_is_a_note_too(event):
     view = fold(ev("start", pose=pose(1.0, 1.0)), PLAN)
@@ -263,19 +251,16 @@ def test_a_malformed_time_or_an_infinite_number_is_a_note_too(event):
     assert len(view.notes()) == 1
 
 
-@pytest.mark.xfail(
-    reason="bug: a candidate's index and a verdict's sub_goal are passed on as sent, and app.js writes "
-    "them into innerHTML unescaped (`${c.index}`, `v.sub_goal + 1`): text there is markup in the page",
-    raises=AssertionError,
-    strict=True,
-)
 def test_text_where_the_page_expects_a_number_is_not_passed_on():
     payload = "<img src=x onerror=alert(1)>"
     view = fold(
         ev("candidates", frame=0, pose=pose(1.0, 1.0), candidates=[cand(payload, 0.0)]),
         {**verdict(0), "sub_goal": payload},
     )
-    assert payload not in json.dumps(view.snapshot())
+    snap = view.snapshot()
+    # the page writes these fields as numbers; the notes that quote the payload it writes escaped
+    assert payload not in json.dumps([snap["candidates"], snap["verdicts"]])
+    assert len(snap["notes"]) == 2
 
 
 # -------------------------------------------------------------------------------------------- the outcome
