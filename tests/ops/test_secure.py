@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 import uuid
 from dataclasses import replace
 from pathlib import Path
@@ -337,14 +338,26 @@ def _tsnav(args: list[str], env: dict, timeout: float = 180) -> subprocess.Compl
 
 @pytest.mark.slow
 def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_themselves(tmp_path):
-    ns, port = f"su{uuid.uuid4().hex[:6]}", free_port()
+    ns, port, page = f"su{uuid.uuid4().hex[:6]}", free_port(), free_port()
     env = {k: v for k, v in os.environ.items() if not k.upper().startswith("TSNAV")}
     env.update(XDG_RUNTIME_DIR=str(tmp_path), PYTHONUNBUFFERED="1", COLUMNS="200")
     env.setdefault("MUJOCO_GL", "egl")
     sets = ["--set", f"bus.namespace={ns}", "--set", f'bus.router_listen=["tcp/127.0.0.1:{port}"]']
     log = tmp_path / "up.log"
     up = subprocess.Popen(
-        [PY, "-m", "tsnav", "up", "--secure", "--workers", "1", *sets],
+        [
+            PY,
+            "-m",
+            "tsnav",
+            "up",
+            "--secure",
+            "--workers",
+            "1",
+            "--dashboard",
+            "--set",
+            f"dashboard.port={page}",
+            *sets,
+        ],
         stdout=log.open("w"),
         stderr=subprocess.STDOUT,
         env=env,
@@ -360,7 +373,8 @@ def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_t
         # status logs in as the monitor, nav as the evaluator, with nothing but the namespace given
         status = _tsnav(["status", "--format", "json", "--set", f"bus.namespace={ns}"], env)
         assert status.returncode == 0, status.stderr
-        assert {s["service"] for s in json.loads(status.stdout)} == {"sim", "perception", "planner", "judge"}
+        live = {s["service"] for s in json.loads(status.stdout)}
+        assert live == {"sim", "perception", "planner", "judge", "dashboard"}
         # a tap on `**` records what the episode publishes, as the monitor
         mcap = tmp_path / "all.mcap"
         tap = subprocess.Popen(
@@ -409,6 +423,10 @@ def test_up_secure_runs_the_whole_system_locked_down_and_its_clients_log_in_by_t
         assert any(t.endswith("/pose") for t in topics) and any("/episode/" in t for t in topics), topics
         record = json.loads((tmp_path / "nav" / "record.json").read_text())
         assert "metrics" in record  # scored: the evaluator read the trajectory and the geodesics
+        # the dashboard, a monitor, saw the episode; the evaluator's outcome reached it too
+        with urllib.request.urlopen(f"http://127.0.0.1:{page}/state", timeout=10) as r:
+            shown = json.loads(r.read())["episodes"]["val_unseen_0000"]
+        assert shown["plan"] and shown["outcome"]["metrics"] == record["metrics"]
         # the same status without the role's files is turned away at the door
         (tmp_path / "plain.json5").write_text("{}")
         plain = _tsnav(
