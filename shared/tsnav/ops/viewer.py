@@ -234,7 +234,8 @@ def write_videos(folder: Path, out: Path | None = None, only: list[str] | None =
 
 def _video(folder: Path, ep: dict[str, Any], path: Path) -> bool:
     """Writes one episode's MP4; False when it has no picture at all."""
-    frames = [f for f in (_video_frame(folder, ep["episode_id"], s) for s in ep["steps"]) if f is not None]
+    eid, status = ep["episode_id"], ep["status"]
+    frames = [f for f in (_video_frame(folder, eid, status, s) for s in ep["steps"]) if f is not None]
     if not frames:
         return False
     h, w = frames[0].shape[:2]
@@ -251,7 +252,7 @@ def _video(folder: Path, ep: dict[str, Any], path: Path) -> bool:
     return True
 
 
-def _video_frame(folder: Path, eid: str, snap: dict[str, Any]) -> np.ndarray | None:
+def _video_frame(folder: Path, eid: str, status: str, snap: dict[str, Any]) -> np.ndarray | None:
     """One decision as a BGR picture: the strip on top; the map and the text side by side below."""
     if snap.get("frame") is None:
         return None
@@ -270,7 +271,7 @@ def _video_frame(folder: Path, eid: str, snap: dict[str, Any]) -> np.ndarray | N
         scale = min(640 / m.shape[1], below_h / m.shape[0])
         m = cv2.resize(m, (int(m.shape[1] * scale), int(m.shape[0] * scale)))
         canvas[strip.shape[0] : strip.shape[0] + m.shape[0], : m.shape[1]] = m
-    _draw_text(canvas, snap, x=660, y=strip.shape[0] + 24)
+    _draw_text(canvas, snap, status, x=660, y=strip.shape[0] + 24)
     return canvas
 
 
@@ -285,10 +286,10 @@ def _draw_path(c: MapCanvas, snap: dict[str, Any]) -> None:
         c.agent(pose["x"], pose["y"], pose["heading"], (220, 60, 40))
 
 
-def _draw_text(canvas: np.ndarray, snap: dict[str, Any], x: int, y: int) -> None:
+def _draw_text(canvas: np.ndarray, snap: dict[str, Any], status: str, x: int, y: int) -> None:
     plan = snap.get("plan") or []
     active = next((i for i, s in enumerate(plan) if s["state"] == "active"), None)
-    lines = [f"{snap['episode_id']}  ({snap['status']})"]
+    lines = [f"{snap['episode_id']}  ({status}; decision {snap['decisions']})"]
     if active is not None:
         lines += textwrap.wrap(f"sub-goal {active + 1}/{len(plan)}: {plan[active]['text']}", 58)
     d = snap.get("decision")
