@@ -602,22 +602,23 @@ def panorama_rgb(decoded: Any) -> np.ndarray | None:
     """The RGB views (views, H, W, 3) uint8 of a message that carries a panorama, else None.
 
     The panorama is the message itself (the sim's panorama publication) or its `panorama` map (an
-    observation); RGB as `rgb` or as `rgb_jpeg` (decoded with OpenCV, BGR turned back into RGB).
-    Raises ProtocolError for JPEG views that do not decode.
+    observation); RGB as `rgb` or as `rgb_jpeg` (tsnav.world.topdown.panorama_rgb). Raises
+    ValueError for JPEG views that do not decode.
     """
+    from tsnav.world.topdown import panorama_rgb as views_of
+
     if not isinstance(decoded, dict):
         return None
     pano = decoded.get("panorama")
     if not isinstance(pano, dict):
         pano = decoded
-    rgb = pano.get("rgb")
-    if isinstance(rgb, np.ndarray):
-        if rgb.dtype == np.uint8 and rgb.ndim == 4 and rgb.shape[0] > 0 and rgb.shape[3] == 3:
-            return rgb
-        return None
-    views = pano.get("rgb_jpeg")
-    if isinstance(views, list) and views and all(isinstance(v, bytes | bytearray) for v in views):
-        return protocol.unjpeg_views([bytes(v) for v in views])
+    if isinstance(pano.get("rgb"), np.ndarray) or isinstance(pano.get("rgb_jpeg"), list):
+        try:
+            return views_of(pano)
+        except ValueError:
+            if "rgb" in pano:  # an array of another shape is no panorama; an undecodable JPEG is an error
+                return None
+            raise
     return None
 
 

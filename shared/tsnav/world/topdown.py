@@ -7,6 +7,7 @@ import math
 import cv2
 import numpy as np
 
+from tsnav.kernel import protocol
 from tsnav.world.house import House
 
 ROOM_TINT: dict[str, tuple[int, int, int]] = {  # RGB
@@ -140,13 +141,19 @@ def panorama_strip(rgb: np.ndarray, gap: int = 2) -> np.ndarray:
 
 def panorama_rgb(panorama: dict) -> np.ndarray:
     """The views of a protocol panorama map as RGB uint8 (views, H, W, 3): `rgb`, or each `rgb_jpeg`
-    decoded (the sim sends JPEG views when `sim.jpeg` is on)."""
+    decoded (the sim sends JPEG views when `sim.jpeg` is on); ValueError for anything else."""
     if "rgb" in panorama:
-        return np.asarray(panorama["rgb"], np.uint8)
-    views = [cv2.imdecode(np.frombuffer(b, np.uint8), cv2.IMREAD_COLOR) for b in panorama["rgb_jpeg"]]
-    if any(v is None for v in views):
-        raise ValueError("a view of the panorama is not a JPEG image")
-    return np.stack([v[..., ::-1] for v in views])
+        rgb = np.asarray(panorama["rgb"])
+        if rgb.dtype != np.uint8 or rgb.ndim != 4 or not rgb.shape[0] or rgb.shape[3] != 3:
+            raise ValueError(f"a panorama's rgb must be uint8 (views, H, W, 3), not {rgb.dtype} {rgb.shape}")
+        return rgb
+    views = panorama.get("rgb_jpeg")
+    if not isinstance(views, list) or not views or not all(isinstance(v, bytes | bytearray) for v in views):
+        raise ValueError("a panorama needs rgb or rgb_jpeg (a JPEG per view)")
+    try:
+        return protocol.unjpeg_views([bytes(v) for v in views])
+    except protocol.ProtocolError as exc:
+        raise ValueError(str(exc)) from exc
 
 
 STRIP_VIEW_PX = 160  # each view's side in a strip picture: 12 views make a 1942-pixel strip
