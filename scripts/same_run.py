@@ -6,7 +6,8 @@ not alter behaviour (a refactor, a dependency bump).
 Compares every episode record (episodes.jsonl) and every episode's event log (logs/<id>.jsonl) field by
 field, ignoring what differs between two runs of the same code: the clock (`t`, `wall_s`,
 `latency_ms`) and which sim worker ran the episode (`worker`, with --parallel). Prints each difference
-with its place and exits 1 if there is any, 0 if the runs agree.
+with its place and exits 1 if there is any, 0 if the runs agree. `--ignore-event TYPE` (repeatable)
+leaves out an event type one of the runs' code did not publish yet (`start`, `candidates`).
 """
 
 from __future__ import annotations
@@ -35,11 +36,12 @@ def records(path: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def events(path: Path) -> list[Any]:
-    """An episode's event log, one event a line; a missing log is an empty one."""
+def events(path: Path, ignored: frozenset[str] = frozenset()) -> list[Any]:
+    """An episode's event log, one event a line, without the `ignored` types; a missing log is empty."""
     if not path.exists():
         return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    out = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return [e for e in out if e.get("type") not in ignored]
 
 
 def differences(a: Any, b: Any, where: str) -> Iterator[str]:
@@ -61,14 +63,15 @@ def differences(a: Any, b: Any, where: str) -> Iterator[str]:
         yield f"{where}: {a!r} against {b!r}"
 
 
-def compare(first: Path, second: Path) -> list[str]:
-    """Every difference between the two run folders' records and event logs."""
+def compare(first: Path, second: Path, ignored: frozenset[str] = frozenset()) -> list[str]:
+    """Every difference between the two run folders' records and event logs (`ignored` event types
+    left out)."""
     ra, rb = records(first / "episodes.jsonl"), records(second / "episodes.jsonl")
     found = [f"{i}: recorded only in {first if i in ra else second}" for i in sorted(set(ra) ^ set(rb))]
     for i in sorted(set(ra) & set(rb)):
         found += differences(ra[i], rb[i], i)
         log = Path("logs") / f"{i}.jsonl"
-        found += differences(events(first / log), events(second / log), f"{i} log")
+        found += differences(events(first / log, ignored), events(second / log, ignored), f"{i} log")
     return found
 
 
@@ -76,11 +79,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("first", type=Path, help="a run folder (tsnav eval --out)")
     parser.add_argument("second", type=Path, help="the run folder to compare it with")
+    parser.add_argument(
+        "--ignore-event", action="append", default=[], metavar="TYPE", help="an event type to leave out"
+    )
     args = parser.parse_args(argv)
     for folder in (args.first, args.second):
         if not (folder / "episodes.jsonl").is_file():
             parser.error(f"{folder} is not a run folder: it has no episodes.jsonl")
-    found = compare(args.first, args.second)
+    found = compare(args.first, args.second, frozenset(args.ignore_event))
     for line in found:
         print(line)
     n = len(records(args.first / "episodes.jsonl"))

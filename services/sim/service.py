@@ -1,5 +1,9 @@
 """The sim service: N independent worlds on Zenoh, each serving reset / act / observe for one episode.
 
+Worker ids are unique in a namespace across hosts: a starting sim asks `sim/*/info` who serves which
+worker and takes the lowest free ids (or `sim.first_worker`'s), so a second sim on another host adds
+workers instead of serving worker 0 in lockstep with the first.
+
 Each worker is a thread that owns its World (MuJoCo model, EGL context): requests for
 `tsnav/<ns>/sim/<worker>/{reset,act,observe}` are queued by the Zenoh callback and served in order by
 that thread, which also replies, so OpenGL is only ever used from the thread that created it. The
@@ -8,6 +12,7 @@ payloads are in docs/PROTOCOL.md.
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
@@ -15,35 +20,101 @@ import time
 import zenoh
 
 from tsnav.kernel import protocol
-from tsnav.kernel.bus import Service, handle_query
+from tsnav.kernel.bus import Service, gather, handle_query, sim_workers
+from tsnav.kernel.errors import UserError
 from tsnav.services.sim.core import SimWorker, pose_dict
+
+log = logging.getLogger(__name__)
+
+
+OPS = ("reset", "act", "observe", "trajectory", "geodesic")  # a worker's queryables; `info` is answered apart
+DISCOVER_S = 3.0  # how long a starting sim waits for the other sims' workers to say who they are
+SETTLE_S = 0.5  # how long it waits before it looks again for a sim that took the same ids at once
+SETTLE_ROUNDS = 4
 
 
 class SimService(Service):
     name = "sim"
 
     def start(self, session: zenoh.Session) -> None:
-        """Starts a thread per configured worker, each with a queryable and pose and panorama publishers."""
+        """Claims worker ids no other sim in the namespace serves (or sim.first_worker's), then starts a
+        thread per worker, each with its queryables and pose and panorama publishers."""
         ns = self.cfg.bus.namespace
+        self.since = time.time()
         self._threads: list[threading.Thread] = []
         self._queryables = []
-        for w in range(self.cfg.sim.workers):
-            worker = SimWorker(w, self.cfg.sim)
-            pose_pub = session.declare_publisher(protocol.sim_key(ns, w, "pose"))
-            pano_pub = session.declare_publisher(
-                protocol.sim_key(ns, w, "panorama"), congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            worker.on_step = lambda pose, pub=pose_pub, wk=worker: pub.put(
-                protocol.encode({"episode_id": wk.episode_id, "pose": pose_dict(pose)})
-            )
-            inbox: queue.Queue = queue.Queue()
-            queryable = session.declare_queryable(f"{protocol.ROOT}/{ns}/sim/{w}/*", inbox.put)
-            self._queryables.append(queryable)
-            thread = threading.Thread(
-                target=self._serve, args=(worker, inbox, pano_pub), name=f"sim-worker-{w}", daemon=True
-            )
-            thread.start()
-            self._threads.append(thread)
+        self._claims: dict[int, object] = {}  # worker id -> its `info` queryable
+        for w in self._claim(session, ns):
+            self._start_worker(session, ns, w)
+        log.info("sim %s serves worker(s) %s", self.instance, ", ".join(map(str, sorted(self._claims))))
+
+    # -- worker ids, unique in the namespace across hosts (docs/PROTOCOL.md, sim/<worker>/info)
+    def _claim(self, session: zenoh.Session, ns: str) -> list[int]:
+        """The ids this sim's workers take: the lowest free ones, found by asking every worker of the
+        namespace who it is; then asked again after SETTLE_S, in case another sim started at once and
+        took some of the same (the one that started later, by time and then name, moves)."""
+        n, first = self.cfg.sim.workers, self.cfg.sim.first_worker
+        taken = sim_workers(session, ns, DISCOVER_S)
+        if first >= 0:
+            ids = list(range(first, first + n))
+            clash = [w for w in ids if w in taken]
+            if clash:
+                who = taken[clash[0]].get("instance")
+                raise UserError(
+                    f"sim worker {clash[0]} is served already by sim {who}: choose another "
+                    "sim.first_worker, or leave it at -1 to take free ids"
+                )
+        else:
+            ids = _lowest_free(set(taken), n)
+        for w in ids:
+            self._claims[w] = self._declare_info(session, ns, w)
+        if first >= 0:
+            return ids
+        me = (self.since, self.instance)
+        others = set(taken)  # every id another sim is known to serve
+        for _ in range(SETTLE_ROUNDS):  # three sims at once: the moves themselves may meet again
+            time.sleep(SETTLE_S)
+            moved = False
+            for w in list(ids):
+                rivals = gather(session, protocol.sim_key(ns, w, "info"), DISCOVER_S)
+                if any((m["since"], m["instance"]) < me for m in rivals if m["instance"] != self.instance):
+                    others.add(w)
+                    self._claims.pop(w).undeclare()
+                    fresh = _lowest_free(others | set(self._claims), 1)[0]
+                    self._claims[fresh] = self._declare_info(session, ns, fresh)
+                    ids[ids.index(w)], moved = fresh, True
+            if not moved:
+                break
+        return ids
+
+    def _declare_info(self, session: zenoh.Session, ns: str, w: int):
+        """`sim/<w>/info`, answered at once from the Zenoh thread: who serves worker w."""
+        key = protocol.sim_key(ns, w, "info")
+        about = {"worker": w, "instance": self.instance, "since": self.since}
+
+        def answer(query: zenoh.Query) -> None:
+            rid = protocol.request_id_of(query.payload.to_bytes() if query.payload is not None else b"")
+            query.reply(key, protocol.reply(rid, **about))
+
+        return session.declare_queryable(key, answer)
+
+    def _start_worker(self, session: zenoh.Session, ns: str, w: int) -> None:
+        worker = SimWorker(w, self.cfg.sim)
+        pose_pub = session.declare_publisher(protocol.sim_key(ns, w, "pose"))
+        pano_pub = session.declare_publisher(
+            protocol.sim_key(ns, w, "panorama"), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        worker.on_step = lambda pose, pub=pose_pub, wk=worker: pub.put(
+            protocol.encode({"episode_id": wk.episode_id, "pose": pose_dict(pose)})
+        )
+        inbox: queue.Queue = queue.Queue()
+        for op in OPS:
+            self._queryables.append(session.declare_queryable(protocol.sim_key(ns, w, op), inbox.put))
+        thread = threading.Thread(
+            target=self._serve, args=(worker, inbox, pano_pub), name=f"sim-worker-{w}", daemon=True
+        )
+        thread.start()
+        self._threads.append(thread)
 
     def _serve(self, worker: SimWorker, inbox: queue.Queue, pano_pub) -> None:
         """A worker thread's loop: answers its queued queries in order until the service stops, publishing
@@ -74,7 +145,17 @@ class SimService(Service):
 
     def stop(self) -> None:
         """Undeclares the queryables and waits a few seconds for the worker threads."""
-        for q in self._queryables:
+        for q in [*self._queryables, *self._claims.values()]:
             q.undeclare()
         for t in self._threads:
             t.join(timeout=5)
+
+
+def _lowest_free(used: set[int], n: int) -> list[int]:
+    """The n lowest non-negative ids not in `used`."""
+    out, w = [], 0
+    while len(out) < n:
+        if w not in used:
+            out.append(w)
+        w += 1
+    return out

@@ -22,6 +22,16 @@ def tsnav(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.parametrize("command", [["eval", "--split", "val_unseen"], ["nav", "--episode", "val_unseen:0"]])
+def test_a_router_named_with_connect_that_does_not_answer_is_an_error_and_leaves_no_run(command, tmp_path):
+    dead = f"tcp/127.0.0.1:{free_port()}"
+    out = tsnav(*command, "--connect", dead, "--out", str(tmp_path / "run"), timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert f"no tsnav router answers at {dead} (--connect)" in out.stderr
+    assert "starting one on this machine" not in out.stdout  # no local system instead
+    assert not (tmp_path / "run" / "run.json").exists() and not (tmp_path / "run" / "episodes.jsonl").exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

@@ -25,7 +25,7 @@ from tsnav.kernel.serve import main, service_class
 from tsnav.ops import local
 
 ROOT = Path(__file__).resolve().parents[2]
-INSTALLED = ("judge", "llm", "perception", "planner", "sim")
+INSTALLED = ("dashboard", "judge", "llm", "perception", "planner", "sim")
 
 PROBE = '''
 """A service a later distribution adds: it writes down the configuration it was started with."""
@@ -113,7 +113,7 @@ def test_an_unknown_service_is_a_user_error_listing_the_installed_ones():
     with pytest.raises(UserError) as info:
         service_class("navigator")
     assert str(info.value) == (
-        "unknown service 'navigator'; installed services: judge, llm, perception, planner, sim"
+        "unknown service 'navigator'; installed services: dashboard, judge, llm, perception, planner, sim"
     )
 
 
@@ -125,7 +125,8 @@ def test_a_service_declared_by_a_later_distribution_joins_and_a_broken_one_stops
     with pytest.raises(ModuleNotFoundError, match="tsnav_no_such_module"):
         service_class("broken")
     with pytest.raises(
-        UserError, match=r"installed services: broken, judge, llm, perception, planner, probe, sim$"
+        UserError,
+        match=r"installed services: broken, dashboard, judge, llm, perception, planner, probe, sim$",
     ):
         service_class("nope")
 
@@ -137,7 +138,7 @@ def test_main_answers_an_unknown_service_with_one_line_and_exit_code_2(capsys):
     assert out == ""
     assert (
         err
-        == "error: unknown service 'navigator'; installed services: judge, llm, perception, planner, sim\n"
+        == "error: unknown service 'navigator'; installed services: dashboard, judge, llm, perception, planner, sim\n"
     )
 
 

@@ -149,10 +149,14 @@ def cfg_for(system, **flags):
 def test_a_running_system_is_used_and_checked_for_workers(system):
     said: list[str] = []
     with system_for_run(cfg_for(system), 2, said.append) as c:
-        assert c.alive("sim")
-    assert said == [f"using the running tsnav system at {system.endpoint}"]
+        assert c.alive("sim") and c.worker_ids == [0, 1]
+    assert said == [f"using the running tsnav system at {system.endpoint} (sim workers 0, 1)"]
+    with system_for_run(cfg_for(system), None, said.append) as c:
+        assert c.worker_ids == [0, 1]  # every worker, when the run does not say how many
     with (
-        pytest.raises(UserError, match=r"worker 2 does not answer.*--workers 3"),
+        pytest.raises(
+            UserError, match=r"--parallel 3 needs 3 sim workers, but .* has 2 \(0, 1\).*--workers 3"
+        ),
         system_for_run(cfg_for(system), 3, said.append),
     ):
         pass
@@ -165,6 +169,33 @@ def test_a_running_system_lacking_a_service_names_it(system):
         system_for_run(cfg, 1, lambda _: None),
     ):
         pass
+
+
+def test_a_service_setting_given_to_a_client_of_a_running_system_is_refused(system, tmp_path):
+    out = tmp_path / "run"
+    args = [
+        sys.executable, "-m", "tsnav", "eval", "--split", "val_unseen", "--episodes", "1", "--out", str(out),
+        "--set", f'bus.connect=["{system.endpoint}"]', "--set", f"bus.namespace={system.namespace}",
+        "--set", "nav.max_steps=3", "--set", "sim.jpeg=true",
+    ]  # fmt: skip
+    proc = subprocess.run(args, env=system.env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "sim.jpeg: a setting of the sim service, which runs already" in proc.stderr
+    assert "tsnav up --set sim.jpeg" in proc.stderr
+    assert not out.exists()  # a refused run leaves nothing behind
+    with (
+        pytest.raises(UserError, match=r"perception\.describer: .*the describer of a run is nav\.describer"),
+        system_for_run(cfg_for(system), 1, lambda _: None, service_keys=["perception.describer"]),
+    ):
+        pass
+
+
+def test_only_what_a_client_applies_itself_passes_to_a_running_system():
+    from tsnav.ops.run_system import service_only
+
+    given = ["nav.max_steps", "bus.namespace", "eval.views", "planner.now_backend", "judge.backend",
+             "llm.prices.gpt", "sim.jpeg", "perception.threads", "llm.cache", " planner.concurrency"]  # fmt: skip
+    assert service_only(given) == ["sim.jpeg", "perception.threads", "llm.cache", "planner.concurrency"]
 
 
 CALM: dict[str, dict] = {}  # undisturbed stats, by the test that measured them

@@ -90,3 +90,23 @@ def test_a_folder_that_is_not_a_run_is_refused(same_run, two_runs, tmp_path, cap
     with pytest.raises(SystemExit) as stop:
         same_run.main([str(two_runs[0]), str(tmp_path)])
     assert stop.value.code == 2 and "has no episodes.jsonl" in capsys.readouterr().err
+
+
+def test_event_types_an_older_run_did_not_publish_can_be_left_out(same_run, two_runs, tmp_path, capsys):
+    import shutil
+
+    first = two_runs[0]
+    older = tmp_path / "older"  # as the code before the `start` and `candidates` events wrote it
+    shutil.copytree(first, older)
+    for log in (older / "logs").glob("*.jsonl"):
+        kept = [
+            line
+            for line in log.read_text().splitlines()
+            if json.loads(line)["type"] not in ("start", "candidates")
+        ]
+        log.write_text("".join(line + "\n" for line in kept))
+    assert same_run.main([str(first), str(older)]) == 1
+    capsys.readouterr()
+    ignore = ["--ignore-event", "start", "--ignore-event", "candidates"]
+    assert same_run.main([str(first), str(older), *ignore]) == 0
+    assert "the same: 2 episodes, 0 differences" in capsys.readouterr().err

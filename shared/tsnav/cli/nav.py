@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,12 @@ BACKEND_HELP = "Reasoner for all three stages when this command starts the syste
 CACHE_HELP = "MLLM response cache: off, record, or replay (rerun with zero model calls)."
 
 
+CONNECT_HELP = (
+    "Router of a running system, e.g. tcp/10.0.0.2:7447 (repeatable; sets bus.connect): it must answer, "
+    "no system is started here instead."
+)
+
+
 def _config(
     config: str | None,
     overrides: list[str],
@@ -31,6 +38,7 @@ def _config(
     backend: str | None,
     cache: str | None,
     describer: str | None = None,
+    connect: list[str] | None = None,
 ):
     from tsnav.kernel.config import load
     from tsnav.ops.secure import as_role
@@ -50,6 +58,8 @@ def _config(
         flags["llm.cache"] = cache
     if describer is not None:
         flags["nav.describer"] = describer
+    if connect:
+        flags["bus.connect"] = tuple(connect)
     cfg = as_role(load(config, overrides, flags=flags), "evaluator")  # it scores: ground truth
     try:
         cfg.nav.stage_set()
@@ -127,6 +137,7 @@ def nav(
     out: Path | None = typer.Option(
         None, "--out", help="Folder for the episode's files (default runs/nav-ID)."
     ),
+    connect: list[str] = typer.Option([], "--connect", help=CONNECT_HELP),
     config: str | None = typer.Option(None, "--config", help="TOML configuration file."),
     overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. nav.max_steps=30."),
 ) -> None:
@@ -139,12 +150,12 @@ def nav(
     from tsnav.evaluation.episode import FAULTS, score, spec_of
     from tsnav.evaluation.evaluate import check_backends, preflight, save_frame, stage_backends
     from tsnav.navigator.loop import EpisodeSpec, Navigator
-    from tsnav.ops.run_system import system_for_run
+    from tsnav.ops.run_system import service_only, system_for_run
     from tsnav.services.sim.scenes import is_seed, load_scene, parse_pose
 
     if (instruction is None) == (episode is None):
         raise UserError("give an instruction with --scene, or --episode SPLIT:ID (not both)")
-    cfg = _config(config, overrides, stages, backend, cache)
+    cfg = _config(config, overrides, stages, backend, cache, connect=connect)
     ep = None
     if episode is not None:
         ep = find_episode(episode)
@@ -162,7 +173,10 @@ def nav(
     folder.mkdir(parents=True, exist_ok=True)
     console.print(f"[bold]{spec.episode_id}[/] in scene {spec.scene}: {spec.instruction}")
     events: list[dict[str, Any]] = []
-    with system_for_run(cfg, 1, _say, log_dir=folder / "services") as client:
+    keys = service_only([*(o.partition("=")[0] for o in overrides), *(["llm.cache"] if cache else [])])
+    with system_for_run(
+        cfg, 1, _say, log_dir=folder / "services", required=bool(connect), service_keys=keys
+    ) as client:
 
         def sink(event: dict[str, Any]) -> None:
             events.append(event)
@@ -170,14 +184,15 @@ def nav(
             _narrate(event)
 
         preflight(client, stage_backends(cfg))
-        navigator = Navigator(client, cfg.nav, 0, sink, lambda *frame: save_frame(folder, *frame))
+        worker = client.worker_ids[0]
+        navigator = Navigator(client, cfg.nav, worker, sink, lambda *frame: save_frame(folder, *frame))
         try:
             result = navigator.run(spec)
             check_backends(stage_backends(cfg), result.calls)
             record: dict[str, Any] = {"episode_id": spec.episode_id, "end": result.end, **result.usage()}
-            path = client.trajectory(0)["positions"]
+            path = client.trajectory(worker)["positions"]
             if ep is not None:
-                scored, path = score(client, 0, ep, result.stopped)
+                scored, path = score(client, worker, ep, result.stopped)
                 record.update(status="ok", metrics=scored)
                 client.announce(_progress_of(ep, record))
         except FAULTS as exc:
@@ -244,8 +259,13 @@ def evaluate(
         "three-step", "--agent", help="three-step (the method), or the baselines random and oracle."
     ),
     out: Path | None = typer.Option(None, "--out", help="Output folder (default runs/SPLIT-STAGES-BACKEND)."),
-    parallel: int = typer.Option(
-        1, "--parallel", min=1, max=16, help="Episodes at once, one sim worker each."
+    parallel: int | None = typer.Option(
+        None,
+        "--parallel",
+        min=1,
+        max=64,
+        help="Episodes at once, one sim worker each (default: every worker of a running system, on "
+        "every host; 1 for a system started for the run).",
     ),
     resume: bool = typer.Option(
         False, "--resume", help="Continue the run in --out, skipping finished episodes."
@@ -264,6 +284,7 @@ def evaluate(
         "--views",
         help="Keep each perceived panorama in the run folder (views/), for tsnav view (eval.views).",
     ),
+    connect: list[str] = typer.Option([], "--connect", help=CONNECT_HELP),
     config: str | None = typer.Option(None, "--config", help="TOML configuration file."),
     overrides: list[str] = typer.Option([], "--set", help="section.key=value, e.g. nav.max_steps=30."),
 ) -> None:
@@ -283,9 +304,10 @@ def evaluate(
     )
     from tsnav.evaluation.evaluate import evaluate as run_eval
     from tsnav.navigator import baselines
-    from tsnav.ops.run_system import system_for_run
+    from tsnav.ops.run_system import service_only, system_for_run
 
-    cfg = _config(config, overrides + (["eval.views=true"] if views else []), stages, backend, cache)
+    sets = overrides + (["eval.views=true"] if views else [])
+    cfg = _config(config, sets, stages, backend, cache, connect=connect)
     if agent not in baselines.AGENTS:
         raise UserError(f"unknown agent {agent!r} ({', '.join(baselines.AGENTS)})")
     eps = choose_episodes(split, ids_from, episodes)
@@ -303,8 +325,12 @@ def evaluate(
     )
     t0 = time.monotonic()
     stopped = None
+    keys = service_only([*(o.partition("=")[0] for o in sets), *(["llm.cache"] if cache else [])])
     with (
-        system_for_run(cfg, parallel, _say, log_dir=folder_path / "services") as client,
+        _abandoned_on_failure(folder),
+        system_for_run(
+            cfg, parallel, _say, log_dir=folder_path / "services", required=bool(connect), service_keys=keys
+        ) as client,
         _progress_bar() as progress,
     ):
         if agent == "three-step":
@@ -317,7 +343,6 @@ def evaluate(
                 eps,
                 folder,
                 cfg.nav,
-                parallel,
                 publish=client.publish,
                 on_record=on_record,
                 agent=agent,
@@ -325,6 +350,7 @@ def evaluate(
                 retries=cfg.eval.retries,
                 wait_back_s=cfg.eval.wait_back_s,
                 announce=lambda p: client.announce({"run": str(folder_path), "split": split, **p}),
+                workers=client.worker_ids,
             )
         except BudgetSpent as exc:
             stopped, stats = str(exc), folder.write_stats(run["episodes"])
@@ -336,6 +362,17 @@ def evaluate(
             f"[red]{stats['errors']} episode(s) ended with an error[/]: {', '.join(stats['error_episodes'])}"
         )
     console.print(f"{time.monotonic() - t0:.0f} s · results in {folder_path}/stats.json and episodes.jsonl")
+
+
+@contextmanager
+def _abandoned_on_failure(folder):
+    """A run that fails before its first episode is written leaves no run folder behind (a refused
+    system, a missing service, Ctrl-C while it starts): `RunFolder.abandon`."""
+    try:
+        yield
+    except BaseException:
+        folder.abandon()
+        raise
 
 
 def _progress_bar() -> Progress:

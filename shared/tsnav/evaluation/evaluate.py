@@ -62,6 +62,11 @@ class RunFolder:
         self.views = views
         self._lock = threading.Lock()
         run_file = self.out / "run.json"
+        # what this run makes, abandon() may take back
+        self.fresh, self._made_out = (
+            not run_file.exists() and not self.episodes_file.exists(),
+            not self.out.exists(),
+        )
         if run_file.exists() or self.episodes_file.exists():
             if not resume:
                 raise UserError(
@@ -83,6 +88,17 @@ class RunFolder:
         self._run_file = run_file
         self._write_run()
         self.records = self._read()
+
+    def abandon(self) -> None:
+        """Removes what this run made when no episode was written (a refused or failed start), so a
+        refusal leaves no run behind; a folder that held something before is left as it was."""
+        if not self.fresh or self.episodes_file.exists():
+            return
+        self._run_file.unlink(missing_ok=True)
+        made = (self.logs, self.out / "views", self.out / "services", *([self.out] if self._made_out else []))
+        for folder in made:  # a local system's logs of a failed start stay, with the folder
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
 
     def _write_run(self) -> None:
         tmp = self._run_file.with_name("run.json.tmp")  # atomic: a run stopped mid-write leaves no torn file
@@ -465,11 +481,10 @@ class _Pool:
             "episode": episode,
         }
 
-    def run(self, parallel: int) -> None:
-        """`parallel` workers until they are done; Ctrl-C lets the running episodes finish, then stops."""
+    def run(self, workers: list[int]) -> None:
+        """A thread per sim worker until they are done; Ctrl-C lets the running episodes finish, then stops."""
         threads = [
-            threading.Thread(target=self.work, args=(w,), name=f"eval-{w}", daemon=True)
-            for w in range(parallel)
+            threading.Thread(target=self.work, args=(w,), name=f"eval-{w}", daemon=True) for w in workers
         ]
         for t in threads:
             t.start()
@@ -498,9 +513,11 @@ def evaluate(
     retries: int = 2,
     agent: str = "three-step",
     announce: Callable[[dict[str, Any]], None] | None = None,
+    workers: list[int] | None = None,
 ) -> dict[str, Any]:
-    """Runs the episodes not yet done, `parallel` at a time on sim workers 0..parallel-1, each with
-    `agent` (the method, or a baseline of tsnav.navigator.baselines); returns stats.
+    """Runs the episodes not yet done, one at a time on each sim worker of `workers` (default
+    0..parallel-1: a system's workers may have any ids, on several hosts), each with `agent` (the
+    method, or a baseline of tsnav.navigator.baselines); returns stats.
 
     No episode starts while a service is missing: its worker waits up to `wait_back_s` for every
     service first. An episode ended by a lost service or router is run again once they are back, up
@@ -523,7 +540,7 @@ def evaluate(
         agent=agent,
         announce=announce,
     )
-    pool.run(parallel)
+    pool.run(list(workers) if workers is not None else list(range(parallel)))
     stats = folder.write_stats([e.episode_id for e in episodes])
     if pool.failures:
         raise pool.failures[0]

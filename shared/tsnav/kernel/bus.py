@@ -145,6 +145,54 @@ def request(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) 
     raise NoReply(f"no reply from {key} within {timeout:.1f} s (is the service running?)")
 
 
+def gather(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) -> list[dict[str, Any]]:
+    """Every answer to a request on `key` (a wildcard asks every matching queryable) within `timeout`:
+    the ok replies decoded, error and undecodable replies left out. For discovery (`sim/*/info`)."""
+    payload = protocol.encode(
+        {"id": protocol.new_request_id(), "deadline_s": round(float(timeout), 3), **fields}
+    )
+    out = []
+    for rep in session.get(key, payload=payload, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE):
+        if rep.ok is None:
+            continue
+        try:
+            msg = protocol.decode(rep.ok.payload.to_bytes())
+        except protocol.ProtocolError:
+            continue
+        if msg.get("ok"):
+            out.append(msg)
+    return out
+
+
+def sim_workers(session: zenoh.Session, ns: str, timeout: float = 3.0) -> dict[int, dict[str, Any]]:
+    """Every sim worker of the namespace and who serves it ({worker: {worker, instance, since}}),
+    discovered from liveliness: the sims whose tokens the router holds are asked `sim/*/info` until each
+    of them has answered (a fresh session may not know every route yet) or `timeout` passes."""
+    keys = [
+        str(r.ok.key_expr)
+        for r in session.liveliness().get(protocol.live_selector(ns), timeout=timeout)
+        if r.ok
+    ]
+    sims = set()
+    for key in keys:
+        try:
+            info = protocol.LiveInfo.parse(key)
+        except ValueError:
+            continue
+        if info.service == "sim":
+            sims.add(info.instance)
+    due = time.monotonic() + timeout
+    while True:
+        found = {
+            m["worker"]: m
+            for m in gather(session, protocol.every_worker(ns, "info"), timeout)
+            if isinstance(m.get("worker"), int)
+        }
+        if sims <= {m.get("instance") for m in found.values()} or time.monotonic() > due:
+            return found
+        time.sleep(0.2)
+
+
 class Service(ABC):
     """One tsnav process: subclasses declare their Zenoh entities in start() and release them in stop()."""
 
@@ -258,7 +306,9 @@ class QueuedService(Service):
 
     def start(self, session: zenoh.Session) -> None:
         """Declares a queryable per route and starts the worker threads that serve the inbox."""
-        self._handlers = self.routes(session)
+        shared = self.routes(session)
+        # each route on its own key too, so that a client can send a request to this instance alone
+        self._handlers = {**shared, **{protocol.instance_key(k, self.instance): h for k, h in shared.items()}}
         self._workers_n = max(1, self.concurrency())
         self._inbox_n = max(1, self.inbox_size())
         self._inbox: queue.Queue = queue.Queue()

@@ -66,9 +66,20 @@ def sim_key(ns: str, worker: int | str, op: str) -> str:
     return f"{ROOT}/{_chunk(ns, 'namespace')}/sim/{_chunk(worker, 'worker')}/{_chunk(op, 'operation')}"
 
 
+def every_worker(ns: str, op: str) -> str:
+    """`tsnav/<ns>/sim/*/<op>`: the same operation of every sim worker, on every host (`info`)."""
+    return f"{ROOT}/{_chunk(ns, 'namespace')}/sim/*/{_chunk(op, 'operation')}"
+
+
 def service_key(ns: str, service: str, op: str) -> str:
     """`tsnav/<ns>/<service>/<op>`, e.g. perception/candidates, planner/forward, judge/backward."""
     return f"{ROOT}/{_chunk(ns, 'namespace')}/{_chunk(service, 'service')}/{_chunk(op, 'operation')}"
+
+
+def instance_key(key: str, instance: str) -> str:
+    """`<key>/<instance>`: the same request to one instance of a stateless service only (each serves
+    both), so that instances share requests instead of each serving every one."""
+    return f"{key}/{_chunk(instance, 'instance')}"
 
 
 def events_key(ns: str, episode_id: str) -> str:

@@ -22,7 +22,7 @@ import numpy as np
 import zenoh
 
 from tsnav.kernel import protocol
-from tsnav.kernel.bus import NoReply, RemoteError, request
+from tsnav.kernel.bus import NoReply, RemoteError, request, sim_workers
 
 TOKEN_GRACE_S = 1.0  # a fresh client learns the live tokens asynchronously: give them this long
 HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another host)"
@@ -32,6 +32,8 @@ FROZEN_WAIT_S = 15.0  # after a silent timeout: Zenoh's lease (10 s) ends a froz
 ROUTER_POLL_S = 0.2  # how often a wait for services looks whether a lost router is back
 ROUTE_GONE_WAIT_S = 3.0  # after a request Zenoh ended early: the dead service's token deletion on its way
 MODEL_SERVICES = ("planner", "judge", "perception")
+SHUN_S = 60.0  # an instance that left a request unanswered gets no other for this long
+NO_ROUTE_S = ROUTE_GONE_WAIT_S + 2.0  # a silence this soon: no queryable serves the instance key
 # the operation each stage's budget applies to
 STAGE_OPS = {"forward": ("planner", "forward"), "now": ("planner", "now"), "backward": ("judge", "backward")}
 
@@ -70,6 +72,9 @@ class SystemClient:
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
         self.budgets: dict[str, float] = {}  # key expression -> seconds its requests may take
+        self.worker_ids: list[int] = [0]  # the sim workers a run uses (system_for_run sets them)
+        self._in_hand: dict[str, int] = defaultdict(int)  # instance -> this client's requests it holds
+        self._shunned: dict[str, float] = {}  # instance -> until when it gets no request
         self._had_router = bool(session.info.routers_zid())  # a peer system may run without one
         self._sub = session.liveliness().declare_subscriber(
             protocol.live_selector(namespace), self._on_token, history=True
@@ -86,6 +91,10 @@ class SystemClient:
             else:
                 self._live[info.service].add(info.key)
             self._changed.notify_all()
+
+    def workers(self, timeout: float = 3.0) -> list[int]:
+        """The ids of every sim worker in the namespace, on every host (each answers `sim/*/info`)."""
+        return sorted(sim_workers(self.session, self.ns, timeout))
 
     def close(self) -> None:
         """Undeclares the liveliness subscriber."""
@@ -171,6 +180,42 @@ class SystemClient:
             time.sleep(pause)
             pause = min(2 * pause, BUSY_WAIT_S[1])
 
+    def _shared(self, service: str, key: str, /, **fields: Any) -> dict[str, Any]:
+        """A request to one instance of a stateless service: the one with the fewest of this client's
+        requests in hand, past those that left one unanswered lately; after a silence, to the next one.
+        With no instance known by its token, or one whose instance key nothing serves (an older service
+        answers at once with no route), the service's shared key, which every instance serves."""
+        wait = self.budgets.get(key, self.timeout)
+        tried: list[str] = []
+        while (instance := self._pick(service, tried)) is not None:
+            with self._lock:
+                self._in_hand[instance] += 1
+            asked = time.monotonic()
+            try:
+                return self._call(service, protocol.instance_key(key, instance), wait, **fields)
+            except NoReply:
+                if time.monotonic() - asked < NO_ROUTE_S:
+                    break  # nothing serves that key: an instance that only serves the shared one
+                with self._lock:
+                    self._shunned[instance] = time.monotonic() + SHUN_S
+                tried.append(instance)
+            finally:
+                with self._lock:
+                    self._in_hand[instance] -= 1
+        if tried:
+            raise NoReply(
+                f"{key}: no instance of {service} answered within {wait:.1f} s ({', '.join(tried)})"
+            )
+        return self._call(service, key, wait, **fields)
+
+    def _pick(self, service: str, tried: list[str]) -> str | None:
+        """The live instance of `service` to ask next, or None when there is none left to try."""
+        now = time.monotonic()
+        with self._lock:
+            names = {protocol.LiveInfo.parse(k).instance for k in self._live[service]} - set(tried)
+            fresh = [n for n in names if self._shunned.get(n, 0.0) <= now] or sorted(names)
+            return min(fresh, key=lambda n: (self._in_hand[n], n)) if fresh else None
+
     # ------------------------------------------------------------------ what the services serve
     def preflight(self, services: tuple[str, ...] = MODEL_SERVICES) -> dict[str, dict[str, Any]]:
         """Each service's `info` (its reasoners, models, budgets, endpoint checks), asked before any
@@ -236,14 +281,16 @@ class SystemClient:
         fields: dict[str, Any] = {"panorama": panorama}
         if describer:
             fields["describer"] = describer
-        reply = self._call("perception", protocol.service_key(self.ns, "perception", "candidates"), **fields)
+        reply = self._shared(
+            "perception", protocol.service_key(self.ns, "perception", "candidates"), **fields
+        )
         if calls is not None and reply.get("caption_call"):
             calls.append(reply["caption_call"])
         return list(reply["candidates"])
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
         """The planner's plan: the instruction split into sub-instructions with their landmarks."""
-        return self._call(
+        return self._shared(
             "planner",
             protocol.service_key(self.ns, "planner", "forward"),
             instruction=instruction,
@@ -253,11 +300,11 @@ class SystemClient:
     def now(self, **request_fields: Any) -> dict[str, Any]:
         """The planner's look-now decision: the candidate to go to (or protocol.HERE), why, and whether
         the sub-goal is complete."""
-        return self._call("planner", protocol.service_key(self.ns, "planner", "now"), **request_fields)
+        return self._shared("planner", protocol.service_key(self.ns, "planner", "now"), **request_fields)
 
     def backward(self, **request_fields: Any) -> dict[str, Any]:
         """The judge's verdict on the current sub-goal: continue, stay, backtrack or look_around."""
-        return self._call("judge", protocol.service_key(self.ns, "judge", "backward"), **request_fields)
+        return self._shared("judge", protocol.service_key(self.ns, "judge", "backward"), **request_fields)
 
     # ------------------------------------------------------------------ events
     def publish(self, episode_id: str, event: dict[str, Any]) -> None:

@@ -23,6 +23,7 @@ class InProcessServices:
 
         cfg = cfg or TsnavConfig()
         self.sims = [SimWorker(w, cfg.sim) for w in range(workers)]
+        self.worker_ids = list(range(workers))
         # one thread per worker, as in the sim service: an EGL context works only on its own thread
         self._threads = [ThreadPoolExecutor(1, f"sim-worker-{w}") for w in range(workers)]
         self.perception = Perception(cfg.perception, cfg.llm)

@@ -59,7 +59,9 @@ _WATCH = (  # who is alive: `tsnav status`, `tsnav up`, the navigator's client
     Grant("ingress", ("liveliness_query", "declare_liveliness_subscriber"), (_LIVE,)),
     Grant("egress", ("liveliness_token", "reply"), (_LIVE,)),
 )
+_WORKERS = "tsnav/*/sim/*/info"  # who serves each sim worker: discovery, no ground truth
 _DRIVE = (  # the sim's episode operations; trajectory and geodesic (ground truth) are not among them
+    _WORKERS,
     "tsnav/*/sim/*/reset",
     "tsnav/*/sim/*/act",
     "tsnav/*/sim/*/observe",
@@ -84,7 +86,12 @@ def _navigator(keys: tuple[str, ...]) -> tuple[Grant, ...]:
 
 # role -> what it may do; a service's role has the service's name
 ROLES: dict[str, tuple[Grant, ...]] = {
-    "sim": _service("sim", publishes=True),
+    # the sim also asks who serves which worker (sim/*/info) before it takes worker ids
+    "sim": (
+        *_service("sim", publishes=True),
+        Grant("ingress", ("query",), (_WORKERS,)),
+        Grant("egress", ("reply",), (_WORKERS,)),
+    ),
     "perception": _service("perception"),
     "planner": _service("planner"),
     "judge": _service("judge"),

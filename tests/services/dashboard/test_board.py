@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import pytest
 
 from tsnav.kernel import protocol
 from tsnav.services.dashboard.core import Board
