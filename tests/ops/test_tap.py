@@ -617,3 +617,10 @@ def test_record_then_replay_is_lossless(router, procs, tmp_path):
     assert prefixed.wait() == 0, prefixed.stderr
     assert time.monotonic() - t0 > 0.45
     assert raw_messages(third) == {f"replay/{k}": v for k, v in recorded.items()}
+
+
+def test_a_tap_given_a_router_taps_through_it_in_client_mode(procs, router):
+    tap = start_tap(procs, router)  # --connect: client mode, so data from other hosts comes through it
+    assert any(f"(client mode, {router})" in line for line in tap.err), tap.err
+    peer = start_tap(procs, router, "--set", "bus.mode=peer")  # unless the operator says otherwise
+    assert any(f"(peer mode, {router})" in line for line in peer.err), peer.err

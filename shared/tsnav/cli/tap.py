@@ -20,9 +20,18 @@ def _config(config: Path | None, overrides: list[str], connect: list[str]):
     from tsnav.kernel.config import load
     from tsnav.ops.secure import as_role
 
-    return as_role(
-        load(config, overrides, flags={"bus.connect": tuple(connect) if connect else None}), "monitor"
-    )
+    return as_role(load(config, overrides, flags=connect_flags(connect, overrides)), "monitor")
+
+
+def connect_flags(connect: list[str], overrides: list[str]) -> dict:
+    """`--connect EP`: that router, in client mode unless `--set bus.mode=…` says otherwise. A peer
+    that joins a router on another host learns the services' own addresses and expects direct links to
+    them, which across hosts may not exist (loopback, other networks): through the router, in client
+    mode, everything arrives."""
+    if not connect:
+        return {}
+    chosen = any(o.partition("=")[0].strip() == "bus.mode" for o in overrides)
+    return {"bus.connect": tuple(connect), **({} if chosen else {"bus.mode": "client"})}
 
 
 def _stop_on_signals() -> threading.Event:

@@ -40,13 +40,12 @@ def dashboard(
     Example: [bold]tsnav dashboard --port 8765[/] then open http://127.0.0.1:8765/
     (or [bold]tsnav up --dashboard[/])
     """
+    from tsnav.cli.tap import connect_flags
     from tsnav.kernel.config import load
     from tsnav.ops.secure import as_role
     from tsnav.services.dashboard.service import DashboardService
 
-    flags = {"dashboard.port": port, "dashboard.host": host}
-    if connect:
-        flags["bus.connect"] = tuple(connect)
+    flags = {"dashboard.port": port, "dashboard.host": host, **connect_flags(connect, set_)}
     cfg = as_role(load(str(config) if config else None, set_, flags=flags), "dashboard")
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s dashboard %(message)s")
     raise typer.Exit(DashboardService(cfg).run())

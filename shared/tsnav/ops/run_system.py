@@ -105,11 +105,11 @@ def system_for_run(
             session.close()
         return
 
+    workers = workers or 1
     say(
         f"no tsnav system answers at {where}: starting one on this machine for this run "
         f"(router, sim with {workers} worker{'s' if workers > 1 else ''}, perception, planner, judge)"
     )
-    workers = workers or 1
     with tempfile.TemporaryDirectory(prefix="tsnav-run-") as tmp:
         conf = Path(tmp) / "run.toml"  # the run's effective configuration, for every service
         conf.write_text(to_toml(replace(cfg, sim=replace(cfg.sim, workers=workers))))
