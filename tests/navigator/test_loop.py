@@ -133,7 +133,8 @@ def test_now_only_treats_the_instruction_as_one_sub_goal_without_audit(services,
     rec, result, events = run(services, episode, stages="now")
     assert not rec.calls("forward") and not rec.calls("backward")
     assert {c["sub_instruction"] for c in rec.calls("now")} == {episode.instruction}
-    assert result.sub_goals == 1 and events[0]["sub_instructions"][0]["text"] == episode.instruction
+    plan = next(e for e in events if e["type"] == "plan")
+    assert result.sub_goals == 1 and plan["sub_instructions"][0]["text"] == episode.instruction
 
 
 def test_forward_now_advances_on_the_completion_estimate_without_audit(services, episode):

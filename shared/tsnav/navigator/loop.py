@@ -309,6 +309,7 @@ class Navigator:
 
     def _start_map(self) -> None:
         """Forgets the last episode's map: what the agent knows of a house it learns by walking it."""
+        self._frame = 0  # the panoramas perceived so far (each `candidates` event's frame)
         self._doors: list[tuple[str, float, float]] = []  # (room, x, y) of every doorway described
         self._places: list[tuple[float, float]] = []  # every spot stood at, in the order walked
         self._sightings: list[tuple[int, int]] = []  # (doorway, place it was described from)
@@ -479,7 +480,6 @@ class Navigator:
         """Resets the sim, perceives, plans the sub-goals (look forward, or the whole instruction as one)
         and sets up the episode's state."""
         self._ep = spec.episode_id
-        self._frame = 0
         self._start_map()
         cfg = self.cfg
         result = self._result = NavResult(spec.episode_id, stopped=False, end="step budget")
