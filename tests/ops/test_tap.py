@@ -514,9 +514,16 @@ def test_help_and_user_errors_are_one_line(tmp_path):
 
 
 def test_peer_mode_without_a_router_warns_and_waits():
-    out = tsnav("tap", "tsnav/**", "--connect", f"tcp/127.0.0.1:{free_port()}", "--duration", "0.3")
+    dead = f"tcp/127.0.0.1:{free_port()}"
+    out = tsnav("tap", "tsnav/**", "--connect", dead, "--set", "bus.mode=peer", "--duration", "0.3")
     assert out.returncode == 0, out.stderr
     assert "no router or peer reachable" in out.stderr and "duration reached" in out.stderr
+
+
+def test_a_router_named_with_connect_that_does_not_answer_is_an_error():
+    dead = f"tcp/127.0.0.1:{free_port()}"
+    out = tsnav("tap", "tsnav/**", "--connect", dead, "--duration", "0.3")  # client mode: it must answer
+    assert out.returncode == 2 and f"no Zenoh router reachable at {dead}" in out.stderr, out.stderr
 
 
 def test_count_prints_exactly_that_many_lines(router, procs):

@@ -25,8 +25,15 @@ from tsnav.ops import local
 
 # what a client applies itself; any other key is a service's, applied where the service starts
 CLIENT_SECTIONS = ("bus", "nav", "eval")
-# service keys a client checks against the running system (preflight) or uses itself (budgets)
-CLIENT_CHECKED = ("planner.forward_backend", "planner.now_backend", "judge.backend", "llm.prices")
+# service keys a client checks against the running system (preflight) or uses itself (budgets), and
+# the local model server's, which change no answer (a shared command line of `up --llm local` has them)
+CLIENT_CHECKED = (
+    "planner.forward_backend",
+    "planner.now_backend",
+    "judge.backend",
+    "llm.prices",
+    "llm.server.",
+)
 ARRIVAL_S = 10.0  # how long a running system's missing services are waited for (a fresh `tsnav up`)
 
 
