@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -281,7 +282,9 @@ class Perception:
             )
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
+        began = time.perf_counter()
         waypoints, made_by = self._waypoints(pano["depth"], pano["rgb"])
+        predicted = time.perf_counter()
         maps = None
         if describer == "segmenter" and waypoints:  # one pass over the panorama's RGB-D for all candidates
             maps = self.segmenter.segment(pano["rgb"], pano["depth"], pano["hfov"])
@@ -332,6 +335,11 @@ class Perception:
         reply: dict[str, Any] = {"candidates": out, "predictor": made_by, "describer": describer}
         if describer == "mllm" and out:
             reply["caption_call"] = self.caption(out, views, deadline)
+        done = time.perf_counter()  # where the time went: the waypoints, then their views and texts
+        reply["timing_ms"] = {
+            "predict": round(1000 * (predicted - began), 3),
+            "describe": round(1000 * (done - predicted), 3),
+        }
         return reply
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -125,6 +126,7 @@ class SimWorker:
                     protocol.BAD_REQUEST,
                     f"move_to needs a finite heading and 0-{protocol.MAX_MOVE_M:.0f} m distance",
                 )
+            began = time.perf_counter()
             result = world.move_to(heading, distance)
             collided, steps = result.collided, result.steps
         else:
@@ -133,9 +135,12 @@ class SimWorker:
                 raise protocol.ProtocolError(
                     protocol.BAD_REQUEST, f"unknown action {name!r} ({', '.join(ACTIONS)})"
                 )
+            began = time.perf_counter()
             collided, steps = world.step(ACTIONS[name]), 1
+        drive_ms = 1000 * (time.perf_counter() - began)
         out = self.observation(msg)
         out.update(collided=collided, steps=steps)
+        out["timing_ms"] = {**out["timing_ms"], "drive": round(drive_ms, 3)}
         return out
 
     def trajectory(self) -> dict[str, Any]:
@@ -183,7 +188,9 @@ class SimWorker:
             "step": len(world.trajectory) - 1,
             "stopped": world.stopped,
         }
+        out["timing_ms"] = {}  # where the sim's time went: render (and drive, for act)
         if protocol.field(msg, "panorama", bool, True):
+            began = time.perf_counter()
             segmentation = protocol.field(msg, "segmentation", bool, self.cfg.sensors.segmentation)
             pano = world.panorama(segmentation=segmentation)
             body: dict[str, Any] = {
@@ -202,6 +209,7 @@ class SimWorker:
                 body["labels"] = self.labels(pano.objects, pano.rooms)
             out["panorama"] = body
             self.last_panorama = {"episode_id": self.episode_id, "pose": out["pose"], **body}
+            out["timing_ms"]["render"] = round(1000 * (time.perf_counter() - began), 3)
         return out
 
     def labels(self, objects, rooms) -> dict[str, dict]:

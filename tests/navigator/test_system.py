@@ -289,7 +289,7 @@ def test_an_evaluation_killed_at_five_random_points_resumes_to_the_same_stats(sy
     import random
 
     args = [
-        sys.executable, "-m", "tsnav", "eval", "--split", "val_unseen", "--episodes", "6",
+        sys.executable, "-m", "tsnav", "eval", "--split", "val_unseen", "--episodes", "6", "--parallel", "1",
         "--set", "nav.max_steps=3",
         "--set", f'bus.connect=["{system.endpoint}"]',
         "--set", f"bus.namespace={system.namespace}",

@@ -92,6 +92,35 @@ def sim(
     _write(result, json_out)
 
 
+@app.command("step")
+def step(
+    episodes: int = typer.Option(3, min=1, help="val_seen episodes to run (every decision step counts)."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """One decision step broken into render, driving, transport, waypoint prediction, description,
+    planner, judge and the navigator's own time, with the offline `rules` reasoner (no model time).
+
+    Example: [bold]tsnav bench step --episodes 3 --json runs/bench_step.json[/]
+    """
+    from tsnav.bench.step import PARTS, run_step_bench
+
+    with console.status("benchmarking") as status:
+        result = run_step_bench(episodes, progress=lambda s: status.update(f"benchmarking {s}"))
+    result["machine"] = _machine()
+    m = result["median_ms"]
+    table = _figures(f"tsnav bench step ({result['steps']} steps of {episodes} val_seen episodes, one host)")
+    for part in PARTS:
+        table.add_row(part, f"{m[part]:.1f} ms", "median over the steps")
+    table.add_row(
+        "the whole step",
+        f"{m['step']:.1f} ms",
+        f"target under {result['target_ms']:.0f} ms; mean {result['mean_step_ms']:.1f} ms "
+        "(the parts' medians need not add up to it)",
+    )
+    console.print(table)
+    _write(result, json_out)
+
+
 @app.command("dashboard")
 def dashboard(
     episodes: int = typer.Option(4, min=1, help="val_seen episodes per evaluation."),

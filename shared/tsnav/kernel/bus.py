@@ -360,7 +360,10 @@ class QueuedService(Service):
 
             def serve(msg: dict[str, Any], h=handler, k=key, t=arrived) -> dict[str, Any]:
                 self.track(k, msg, t)
-                return {**h(msg, deadline_of(msg, t)), "served_by": self.instance}
+                began = time.perf_counter()
+                out = h(msg, deadline_of(msg, t))
+                served_ms = round(1000 * (time.perf_counter() - began), 3)  # in the handler, not waiting
+                return {**out, "served_by": self.instance, "served_ms": served_ms}
 
             try:
                 handle_query(query, serve)

@@ -1,0 +1,129 @@
+"""Capacity across hosts: two sim hosts and two perception hosts as network namespaces this test makes
+(each its own network stack, linked to this one by a veth pair), the router, planner, judge and the
+evaluation here. The sims' workers get ids unique across the hosts, one evaluation runs on all of
+them, and both perception instances serve its requests."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from tsnav.dataset.episodes import load_split
+from tsnav.evaluation.evaluate import RunFolder, evaluate
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import gather
+from tsnav.kernel.config import load
+from tsnav.navigator.config import NavConfig
+from tsnav.ops import local
+from tsnav.ops.run_system import system_for_run
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        os.geteuid() != 0 or shutil.which("ip") is None, reason="network namespaces need root and iproute2"
+    ),
+]
+PY = sys.executable
+
+
+def ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True)
+
+
+@pytest.fixture
+def hosts():
+    """Two namespaces, A and B, each reaching this host at 10.<n>.<k>.1 over its own veth link."""
+    tag = uuid.uuid4().hex[:5]
+    made: list[tuple[str, str]] = []
+    subnet = 100 + int(tag, 16) % 100
+    try:
+        for k, name in enumerate(("a", "b"), 1):
+            ns, veth = f"tsn{tag}{name}", f"tv{tag}{name}"
+            ip("netns", "add", ns)
+            made.append((ns, veth))
+            ip("link", "add", veth, "type", "veth", "peer", "name", f"{veth}p")
+            ip("link", "set", f"{veth}p", "netns", ns)
+            ip("addr", "add", f"10.{subnet}.{k}.1/24", "dev", veth)
+            ip("link", "set", veth, "up")
+            ip("netns", "exec", ns, "ip", "addr", "add", f"10.{subnet}.{k}.2/24", "dev", f"{veth}p")
+            ip("netns", "exec", ns, "ip", "link", "set", f"{veth}p", "up")
+            ip("netns", "exec", ns, "ip", "link", "set", "lo", "up")
+        yield {
+            name: (ns, f"10.{subnet}.{k}.1")
+            for k, (name, (ns, _)) in enumerate(zip("ab", made, strict=True), 1)
+        }
+    finally:
+        for ns, veth in made:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+            subprocess.run(["ip", "link", "del", veth], capture_output=True)
+
+
+def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_path):
+    port, ns = local.free_port(), f"hosts{uuid.uuid4().hex[:6]}"
+    env = {k: v for k, v in os.environ.items() if not k.upper().startswith("TSNAV")}
+    env.update(TSNAV__BUS__NAMESPACE=ns, MUJOCO_GL=env.get("MUJOCO_GL", "egl"))
+    procs: list[subprocess.Popen] = []
+    logs = tmp_path / "logs"
+    logs.mkdir()
+
+    def spawn(name: str, args: list[str], netns: str | None = None) -> None:
+        prefix = ["ip", "netns", "exec", netns] if netns else []
+        out = (logs / f"{name}.log").open("w")
+        procs.append(subprocess.Popen([*prefix, PY, *args], env=env, stdout=out, stderr=subprocess.STDOUT))
+
+    try:
+        spawn("router", ["-m", "tsnav.kernel.router", "--listen", f"tcp/0.0.0.0:{port}"])
+        _wait_line(logs / "router.log", "router listening")
+        here = f"tcp/127.0.0.1:{port}"
+        for name, (netns, gateway) in hosts.items():  # each host reaches the router over its own link
+            there = ["--connect", f"tcp/{gateway}:{port}", "--set", "bus.mode=client"]
+            spawn(f"sim-{name}", ["-m", "tsnav.services.sim", "--workers", "2", *there], netns)
+            spawn(f"perception-{name}", ["-m", "tsnav.services.perception", *there], netns)
+        for name in ("planner", "judge"):
+            spawn(name, ["-m", f"tsnav.services.{name}", "--connect", here])
+        cfg = load(flags={"bus.connect": (here,), "bus.namespace": ns}, env={})
+        episodes = load_split("val_unseen")[:4]
+        run = {"split": "val_unseen", "episodes": [e.episode_id for e in episodes]}
+        with system_for_run(cfg, None, lambda _: None, required=True) as client:
+            assert not client.wait_for(["sim", "perception", "planner", "judge"], 60), _tail(logs)
+            ids = client.workers(timeout=10)
+            assert ids == [0, 1, 2, 3], (ids, _tail(logs))
+            owners = {w: gather(client.session, protocol.sim_key(ns, w, "info"), 5.0) for w in ids}
+            assert all(len(o) == 1 for o in owners.values()), owners  # each worker served once
+            assert len({o[0]["instance"] for o in owners.values()}) == 2  # two on each sim host
+            due = time.monotonic() + 60
+            while len(client._live["perception"]) < 2 and time.monotonic() < due:  # one may still load
+                time.sleep(0.2)
+            assert len(client._live["perception"]) == 2, _tail(logs)
+            folder = RunFolder(tmp_path / "run", run, False)
+            stats = evaluate(client, episodes, folder, NavConfig(max_steps=3), workers=ids)
+        assert stats["episodes"] == 4 and stats["errors"] == 0, _tail(logs)
+        ran_on = {r["worker"] for r in folder.records.values()}
+        by_sim = {w: owners[w][0]["instance"] for w in ran_on}
+        assert len(set(by_sim.values())) == 2, by_sim  # both sim hosts ran episodes
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def _wait_line(path: Path, text: str, timeout: float = 30.0) -> None:
+    due = time.monotonic() + timeout
+    while text not in (path.read_text() if path.exists() else ""):
+        assert time.monotonic() < due, f"no {text!r} in {path.name}: {path.read_text()[-600:]}"
+        time.sleep(0.1)
+
+
+def _tail(logs: Path) -> str:
+    return "\n".join(f"{f.name}: {f.read_text()[-600:]}" for f in sorted(logs.glob("*.log")))
