@@ -96,6 +96,21 @@ def test_bench_sim_reports_ratios(tmp_path):
     assert result["actions"]["us_per_action"] > 0 and result["geodesic"]["us_per_query"] > 0
 
 
+@pytest.mark.slow
+def test_bench_step_breaks_a_step_down_against_a_same_run_baseline(tmp_path):
+    from tsnav.bench.step import PARTS
+
+    out = tsnav("bench", "step", "--episodes", "1", "--json", str(tmp_path / "s.json"))
+    assert out.returncode == 0, out.stderr
+    result = json.loads((tmp_path / "s.json").read_text())
+    assert result["describer"] == "segmenter"
+    for variant in ("shipped", "baseline"):
+        m = result[variant]["median_ms"]
+        assert result[variant]["steps"] > 0 and set(m) == {*PARTS, "step"}
+        assert m["render"] > 0 and m["describe"] > 0 and m["step"] > 0
+    assert result["step_ratio"] > 0
+
+
 def test_plan_prints_sub_instructions_and_reads_stdin():
     out = tsnav("plan", "Walk out of the bedroom and turn left. Stop next to the fridge.", "--format", "json")
     assert out.returncode == 0, out.stderr

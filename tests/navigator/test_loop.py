@@ -497,3 +497,14 @@ def test_a_sub_goal_judged_done_along_a_way_found_blocked_goes_on(services):
     assert moves[0]["collided"] and nav._blocked  # the wall: found blocked, nudge and all
     decisions = [e for e in events if e["type"] == "decision"]
     assert len(decisions) >= 2 and decisions[1]["sub_goal"] == decisions[0]["sub_goal"] == 0
+
+
+@pytest.mark.parametrize(("describer", "seen"), [("", False), ("segmenter", False), ("semantic", True)])
+def test_a_pixels_only_describer_gets_panoramas_without_the_segmentation(services, episode, describer, seen):
+    frames: list[dict] = []
+    nav = Navigator(
+        services, NavConfig(max_steps=2, describer=describer), 0, None, lambda *f: frames.append(f[2])
+    )
+    nav.run(spec_of(episode))  # "": the service's own describer, the pixels-only segmenter here
+    assert frames and all(("objects" in f) == seen for f in frames)
+    assert services.segmentation is (None if seen else False)

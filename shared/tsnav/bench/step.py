@@ -3,7 +3,8 @@
 A local system (router, sim, perception, planner, judge as processes; the `rules` reasoner, so no
 model's time hides in the figures) runs whole episodes. The client times every request and keeps
 what each reply says of its own time: the sim's `timing_ms` (render, drive), perception's
-(predict, describe), every stateless service's `served_ms`. A step is everything from one look-now
+(predict, describe), every stateless service's `served_ms`. Each episode runs twice in turn, as shipped and as
+a same-run baseline that renders every panorama's segmentation. A step is everything from one look-now
 answer to the next: the move and its panorama, perception, the judge when an audit falls in it, and
 look now. Its parts are medians over the steps; transport is each request's round trip less the
 time its service says it spent; the navigator's own is the step's wall time less all round trips.
@@ -35,6 +36,10 @@ class TimedClient(SystemClient):
     def __init__(self, *args: Any, **kwargs: Any):
         super().__init__(*args, **kwargs)
         self.samples: list[dict[str, Any]] = []
+        self.baseline = False  # the same-run baseline: every panorama with its segmentation, as before
+
+    def _seeing(self, panorama: bool) -> dict[str, Any]:
+        return {"panorama": panorama} if self.baseline else super()._seeing(panorama)
 
     def _call(self, service: str, key: str, timeout: float | None = None, /, **fields: Any) -> dict[str, Any]:
         began = time.perf_counter()
@@ -89,25 +94,34 @@ def _parts(group: list[dict[str, Any]], wall_s: float) -> dict[str, float]:
 
 
 def run_step_bench(episodes: int = 3, progress=lambda _: None) -> dict[str, Any]:
-    """Whole episodes of val_seen through a local system; the step's parts as medians (ms)."""
+    """Whole episodes of val_seen through a local system, each run twice in turn: as shipped, and as
+    the baseline that renders every panorama's segmentation (which a pixels-only describer never
+    reads); the step's parts as medians (ms), for both."""
     cfg = load(env={})
-    all_steps: list[dict[str, float]] = []
+    steps: dict[str, list[dict[str, float]]] = {"shipped": [], "baseline": []}
     with local.running(SERVICES, "benchstep") as system:
         client = TimedClient(system.session, system.namespace, 60.0)
         try:
+            client.preflight()  # as `tsnav eval` does: the stage budgets, perception's describer
             for i in range(episodes):
-                progress(f"episode {i + 1}/{episodes}")
-                client.samples = []
-                Navigator(client, cfg.nav, 0).run(spec_of(find_episode(f"val_seen:{i}")))
-                all_steps += split_steps(client.samples)
+                for variant in ("baseline", "shipped"):
+                    progress(f"episode {i + 1}/{episodes}, {variant}")
+                    client.samples, client.baseline = [], variant == "baseline"
+                    Navigator(client, cfg.nav, 0).run(spec_of(find_episode(f"val_seen:{i}")))
+                    steps[variant] += split_steps(client.samples)
         finally:
             client.close()
-    medians = {k: statistics.median(s[k] for s in all_steps) for k in (*PARTS, "step")}
-    return {
+    out: dict[str, Any] = {
         "episodes": episodes,
-        "steps": len(all_steps),
-        "describer": cfg.nav.describer or cfg.perception.describer,
-        "median_ms": {k: round(v, 2) for k, v in medians.items()},
-        "mean_step_ms": round(statistics.fmean(s["step"] for s in all_steps), 2),
+        "describer": cfg.nav.describer or client.perception_describer,
         "target_ms": TARGET_MS,
     }
+    for variant, found in steps.items():
+        medians = {k: statistics.median(s[k] for s in found) for k in (*PARTS, "step")}
+        out[variant] = {
+            "steps": len(found),
+            "median_ms": {k: round(v, 2) for k, v in medians.items()},
+            "mean_step_ms": round(statistics.fmean(s["step"] for s in found), 2),
+        }
+    out["step_ratio"] = round(out["shipped"]["median_ms"]["step"] / out["baseline"]["median_ms"]["step"], 3)
+    return out

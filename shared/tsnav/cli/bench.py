@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import time
 from pathlib import Path
 
 import typer
@@ -33,6 +34,31 @@ def _write(result: dict, path: Path | None) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result, indent=2))
         console.print(f"wrote {path}")
+
+
+@app.command("all")
+def all_benchmarks(
+    out: Path = typer.Option(Path("runs/bench"), "--out", help="Folder for each benchmark's JSON and log."),
+) -> None:
+    """Every benchmark in turn (sim, fabric, waypoints, step, dashboard, llm), each its own process
+    with settings that fit the suite in about 15 minutes on two cores; says how long each took.
+
+    Example: [bold]tsnav bench all --out runs/bench[/] (then copy what you keep into docs/bench/)
+    """
+    from tsnav.bench.suite import run_suite
+
+    t0 = time.monotonic()
+    with console.status("benchmarking") as status:
+        ran = run_suite(out, say=lambda s: status.update(f"running tsnav {s}"))
+    table = Table(title=f"tsnav bench all ({time.monotonic() - t0:.0f} s in all, figures in {out})")
+    for column in ("benchmark", "seconds", "result"):
+        table.add_column(column)
+    for r in ran:
+        result = "not run" if r.code is None else "ok" if r.code == 0 else f"exit {r.code}"
+        table.add_row(r.name, f"{r.seconds:.0f}", f"{result} {r.note}".strip())
+    console.print(table)
+    if any(r.code not in (0, None) for r in ran):
+        raise typer.Exit(1)
 
 
 @app.command("sim")
@@ -107,15 +133,16 @@ def step(
     with console.status("benchmarking") as status:
         result = run_step_bench(episodes, progress=lambda s: status.update(f"benchmarking {s}"))
     result["machine"] = _machine()
-    m = result["median_ms"]
-    table = _figures(f"tsnav bench step ({result['steps']} steps of {episodes} val_seen episodes, one host)")
+    m, b = result["shipped"]["median_ms"], result["baseline"]["median_ms"]
+    title = f"tsnav bench step ({result['shipped']['steps']} steps of {episodes} val_seen episodes, one host)"
+    table = _figures(title)
     for part in PARTS:
-        table.add_row(part, f"{m[part]:.1f} ms", "median over the steps")
+        table.add_row(part, f"{m[part]:.1f} ms", f"baseline (segmentation rendered) {b[part]:.1f} ms")
     table.add_row(
-        "the whole step",
+        "the whole step (median)",
         f"{m['step']:.1f} ms",
-        f"target under {result['target_ms']:.0f} ms; mean {result['mean_step_ms']:.1f} ms "
-        "(the parts' medians need not add up to it)",
+        f"baseline {b['step']:.1f} ms (ratio {result['step_ratio']:.2f}); target under "
+        f"{result['target_ms']:.0f} ms; the parts' medians need not add up to it",
     )
     console.print(table)
     _write(result, json_out)

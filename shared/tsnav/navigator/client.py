@@ -73,6 +73,10 @@ class SystemClient:
         self._changed = threading.Condition(self._lock)
         self.budgets: dict[str, float] = {}  # key expression -> seconds its requests may take
         self.worker_ids: list[int] = [0]  # the sim workers a run uses (system_for_run sets them)
+        # perception's own describer (its `info`, asked by preflight) and whether observations carry
+        # the segmentation: None, the sim's default, until a navigator that knows its describer says
+        self.perception_describer: str | None = None
+        self.segmentation: bool | None = None
         self._in_hand: dict[str, int] = defaultdict(int)  # instance -> this client's requests it holds
         self._shunned: dict[str, float] = {}  # instance -> until when it gets no request
         self._had_router = bool(session.info.routers_zid())  # a peer system may run without one
@@ -228,6 +232,8 @@ class SystemClient:
             except (NoReply, RemoteError):
                 continue
             infos[service] = info
+            if service == "perception" and isinstance(info.get("describer"), str):
+                self.perception_describer = info["describer"]
             for stage, about in (info.get("stages") or {}).items():
                 budget = about.get("budget_s")
                 if stage in STAGE_OPS and isinstance(budget, int | float):
@@ -238,10 +244,17 @@ class SystemClient:
         return infos
 
     # ------------------------------------------------------------------ sim
+    def _seeing(self, panorama: bool) -> dict[str, Any]:
+        """An observation request's `panorama`, and `segmentation` when the run has said (see loop)."""
+        return {
+            "panorama": panorama,
+            **({} if self.segmentation is None else {"segmentation": self.segmentation}),
+        }
+
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
         """Starts `episode` on a sim worker; its first observation (with the panorama unless told not to)."""
         return self._call(
-            "sim", protocol.sim_key(self.ns, worker, "reset"), episode=episode, panorama=panorama
+            "sim", protocol.sim_key(self.ns, worker, "reset"), episode=episode, **self._seeing(panorama)
         )
 
     def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict[str, Any]:
@@ -251,12 +264,14 @@ class SystemClient:
             "sim",
             protocol.sim_key(self.ns, worker, "act"),
             move_to={"heading": float(heading), "distance": float(distance)},
-            panorama=panorama,
+            **self._seeing(panorama),
         )
 
     def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]:
         """One low-level action (TURN_LEFT, STOP...) on a sim worker; the observation after it."""
-        return self._call("sim", protocol.sim_key(self.ns, worker, "act"), action=name, panorama=panorama)
+        return self._call(
+            "sim", protocol.sim_key(self.ns, worker, "act"), action=name, **self._seeing(panorama)
+        )
 
     def trajectory(self, worker: int) -> dict[str, Any]:
         """Every position a sim worker's agent took since reset, and whether it stopped: what is scored."""

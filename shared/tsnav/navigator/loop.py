@@ -64,6 +64,7 @@ EventSink = Callable[[dict[str, Any]], None]
 # (episode id, frame number, the observation's panorama map): each panorama the agent perceived, for
 # run folders that keep the views (`tsnav eval --views`, `tsnav nav`); its `candidates` event names it
 FrameSink = Callable[[str, int, dict[str, Any]], None]
+PIXELS_ONLY = ("segmenter", "tagger", "none")  # describers that never read the simulator's segmentation
 AROUND_M = 4.0  # objects this close to a viewpoint go into its replay step
 AROUND_MAX = 8
 REVISIT_M = 0.75  # a candidate waypoint this close to a viewpoint already stood at goes back there
@@ -307,6 +308,14 @@ class Navigator:
         if self.sink is not None:
             self.sink({"type": kind, "episode_id": self._ep, "t": round(time.time(), 3), **fields})
 
+    def _say_what_to_see(self) -> None:
+        """Observations without the segmentation when the describer reads pixels only: a third of a
+        panorama's render (docs/BENCHMARKS.md, one decision step) that nothing would read. Unknown
+        describer (the service's default, not asked): the sim's default."""
+        describer = self.cfg.describer or getattr(self.s, "perception_describer", None)
+        if hasattr(self.s, "segmentation"):  # said at every start: a client may serve runs of both kinds
+            self.s.segmentation = False if describer in PIXELS_ONLY else None
+
     def _start_map(self) -> None:
         """Forgets the last episode's map: what the agent knows of a house it learns by walking it."""
         self._frame = 0  # the panoramas perceived so far (each `candidates` event's frame)
@@ -481,6 +490,7 @@ class Navigator:
         and sets up the episode's state."""
         self._ep = spec.episode_id
         self._start_map()
+        self._say_what_to_see()
         cfg = self.cfg
         result = self._result = NavResult(spec.episode_id, stopped=False, end="step budget")
         self.calls = result.calls  # the describer's calls go in with the stages'; read on a fault

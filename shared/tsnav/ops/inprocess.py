@@ -24,6 +24,8 @@ class InProcessServices:
         cfg = cfg or TsnavConfig()
         self.sims = [SimWorker(w, cfg.sim) for w in range(workers)]
         self.worker_ids = list(range(workers))
+        self.perception_describer: str | None = cfg.perception.describer  # as SystemClient's, known here
+        self.segmentation: bool | None = None
         # one thread per worker, as in the sim service: an EGL context works only on its own thread
         self._threads = [ThreadPoolExecutor(1, f"sim-worker-{w}") for w in range(workers)]
         self.perception = Perception(cfg.perception, cfg.llm)
@@ -38,21 +40,28 @@ class InProcessServices:
             thread.submit(sim.close).result()
             thread.shutdown()
 
+    def _seeing(self, panorama: bool) -> dict[str, Any]:
+        """As SystemClient._seeing."""
+        return {
+            "panorama": panorama,
+            **({} if self.segmentation is None else {"segmentation": self.segmentation}),
+        }
+
     def _sim(self, worker: int, op: str, msg: dict[str, Any]) -> dict[str, Any]:
         return self._threads[worker].submit(self.sims[worker].handle, op, msg).result()
 
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
         """As SystemClient.reset, on an in-process sim worker."""
-        return self._sim(worker, "reset", {"episode": episode, "panorama": panorama})
+        return self._sim(worker, "reset", {"episode": episode, **self._seeing(panorama)})
 
     def move_to(self, worker: int, heading: float, distance: float, panorama: bool = True) -> dict[str, Any]:
         """As SystemClient.move_to, on an in-process sim worker."""
-        msg = {"move_to": {"heading": float(heading), "distance": float(distance)}, "panorama": panorama}
+        msg = {"move_to": {"heading": float(heading), "distance": float(distance)}, **self._seeing(panorama)}
         return self._sim(worker, "act", msg)
 
     def action(self, worker: int, name: str, panorama: bool = False) -> dict[str, Any]:
         """As SystemClient.action, on an in-process sim worker."""
-        return self._sim(worker, "act", {"action": name, "panorama": panorama})
+        return self._sim(worker, "act", {"action": name, **self._seeing(panorama)})
 
     def trajectory(self, worker: int) -> dict[str, Any]:
         """As SystemClient.trajectory, on an in-process sim worker."""
