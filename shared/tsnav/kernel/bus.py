@@ -145,6 +145,9 @@ def request(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) 
     raise NoReply(f"no reply from {key} within {timeout:.1f} s (is the service running?)")
 
 
+LISTEN_S = 1.0  # how long a fresh session listens for sim workers at least (tokens and routes arrive)
+
+
 def gather(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) -> list[dict[str, Any]]:
     """Every answer to a request on `key` (a wildcard asks every matching queryable) within `timeout`:
     the ok replies decoded, error and undecodable replies left out. For discovery (`sim/*/info`)."""
@@ -165,32 +168,42 @@ def gather(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) -
 
 
 def sim_workers(session: zenoh.Session, ns: str, timeout: float = 3.0) -> dict[int, dict[str, Any]]:
-    """Every sim worker of the namespace and who serves it ({worker: {worker, instance, since}}),
-    discovered from liveliness: the sims whose tokens the router holds are asked `sim/*/info` until each
-    of them has answered (a fresh session may not know every route yet) or `timeout` passes."""
-    keys = [
-        str(r.ok.key_expr)
-        for r in session.liveliness().get(protocol.live_selector(ns), timeout=timeout)
-        if r.ok
-    ]
-    sims = set()
-    for key in keys:
-        try:
-            info = protocol.LiveInfo.parse(key)
-        except ValueError:
-            continue
-        if info.service == "sim":
-            sims.add(info.instance)
-    due = time.monotonic() + timeout
+    """Every sim worker of the namespace and who serves it ({worker: {worker, instance, since}}).
+
+    A session just opened may not be linked to its router yet, and then knows neither the tokens nor the
+    routes (a liveliness get returns nothing at once): it waits for the link, listens at least LISTEN_S
+    after it, asking `sim/*/info` again and again, and then until every sim whose liveliness token it
+    has seen has answered, or `timeout` has passed."""
+    began = time.monotonic()
+    while not (list(session.info.routers_zid()) or list(session.info.peers_zid())):
+        if time.monotonic() - began >= timeout:  # linked to nothing: no worker can answer
+            return {}
+        time.sleep(0.05)  # a peer session may open before its link to the router is up
+    linked = time.monotonic()
+    found: dict[int, dict[str, Any]] = {}
     while True:
-        found = {
-            m["worker"]: m
-            for m in gather(session, protocol.every_worker(ns, "info"), timeout)
-            if isinstance(m.get("worker"), int)
-        }
-        if sims <= {m.get("instance") for m in found.values()} or time.monotonic() > due:
+        sims = _live_instances(session, ns, "sim")
+        for m in gather(session, protocol.every_worker(ns, "info"), min(timeout, 2.0)):
+            if isinstance(m.get("worker"), int):
+                found[m["worker"]] = m
+        answered = {m.get("instance") for m in found.values()}
+        if (time.monotonic() - linked >= LISTEN_S and sims <= answered) or time.monotonic() - began >= timeout:
             return found
         time.sleep(0.2)
+
+
+def _live_instances(session: zenoh.Session, ns: str, service: str) -> set[str]:
+    names = set()
+    for r in session.liveliness().get(protocol.live_selector(ns), timeout=1.0):
+        if r.ok is None:
+            continue
+        try:
+            info = protocol.LiveInfo.parse(str(r.ok.key_expr))
+        except ValueError:
+            continue
+        if info.service == service:
+            names.add(info.instance)
+    return names
 
 
 class Service(ABC):

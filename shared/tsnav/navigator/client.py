@@ -96,7 +96,7 @@ class SystemClient:
                 self._live[info.service].add(info.key)
             self._changed.notify_all()
 
-    def workers(self, timeout: float = 3.0) -> list[int]:
+    def workers(self, timeout: float = 10.0) -> list[int]:
         """The ids of every sim worker in the namespace, on every host (each answers `sim/*/info`)."""
         return sorted(sim_workers(self.session, self.ns, timeout))
 

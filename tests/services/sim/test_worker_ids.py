@@ -79,5 +79,5 @@ def test_a_first_worker_already_served_is_refused_with_who_serves_it(two_sims):
         text=True,
         timeout=60,
     )
-    assert proc.returncode == 2
+    assert proc.returncode == 2, proc.stdout + proc.stderr
     assert "sim worker 1 is served already by sim" in proc.stderr
