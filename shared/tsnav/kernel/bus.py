@@ -187,7 +187,9 @@ def sim_workers(session: zenoh.Session, ns: str, timeout: float = 3.0) -> dict[i
             if isinstance(m.get("worker"), int):
                 found[m["worker"]] = m
         answered = {m.get("instance") for m in found.values()}
-        if (time.monotonic() - linked >= LISTEN_S and sims <= answered) or time.monotonic() - began >= timeout:
+        if (
+            time.monotonic() - linked >= LISTEN_S and sims <= answered
+        ) or time.monotonic() - began >= timeout:
             return found
         time.sleep(0.2)
 
