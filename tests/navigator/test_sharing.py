@@ -32,10 +32,16 @@ def panorama(two_perceptions):
 
 
 def _instances(system) -> list[str]:
-    keys = [
-        str(r.ok.key_expr) for r in system.session.liveliness().get(protocol.live_selector(system.namespace))
-    ]
-    return sorted(i.instance for i in map(protocol.LiveInfo.parse, keys) if i.service == "perception")
+    """The two perception instances' names, asked until both are found: a loaded machine's router may
+    answer a liveliness query after its timeout, and an empty answer would fail the test, not the code."""
+    names: list[str] = []
+    for _ in range(10):
+        replies = system.session.liveliness().get(protocol.live_selector(system.namespace), timeout=2.0)
+        keys = [str(r.ok.key_expr) for r in replies if r.ok]
+        names = sorted(i.instance for i in map(protocol.LiveInfo.parse, keys) if i.service == "perception")
+        if len(names) == 2:
+            break
+    return names
 
 
 def test_each_instance_serves_its_own_key_alone(two_perceptions):
@@ -75,7 +81,7 @@ def test_concurrent_requests_are_spread_over_both_instances(two_perceptions, pan
     assert set(served) == set(_instances(two_perceptions)), served  # both worked, each request once
 
 
-def test_an_instance_that_stops_answering_is_skipped(two_perceptions, panorama, live_tokens):
+def test_an_instance_that_stops_answering_is_skipped(two_perceptions, panorama):
     c = SystemClient(two_perceptions.session, two_perceptions.namespace, 3.0)  # a short wait: a test
     key = protocol.service_key(two_perceptions.namespace, "perception", "candidates")
     first = _instances(two_perceptions)[0]  # the one a fresh client asks first (fewest in hand, then name)
