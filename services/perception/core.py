@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
@@ -48,6 +49,9 @@ log = logging.getLogger("tsnav.perception")
 
 VIEWS = 12
 DESCRIBERS = ("semantic", "segmenter", "tagger", "mllm", "none")
+VIEW_FORMS = ("raw", "jpeg", "none")  # how the candidates' views travel back: RGB, JPEG or not at all
+# fetch(worker, frame, deadline) -> the panorama map of a sim worker's frame (the service's wiring)
+Fetch = Callable[[int, int, float | None], dict[str, Any]]
 MIN_WAYS = 2  # fewer from the configured predictor and the geometric one adds its own
 OTHER_WAY = np.radians(45)  # a geometric waypoint this far from every learned one is another way
 OTHER_WAY_MIN_M = 1.0  # and at least this long: a shorter free way is a gap by furniture, not a way on
@@ -117,6 +121,15 @@ def _labels(labels: dict) -> dict[str, dict[int, Any]]:
     return out
 
 
+def frame_of(msg: dict[str, Any]) -> tuple[int, int]:
+    """A request's `frame` reference: (sim worker, frame number), checked."""
+    ref = protocol.field(msg, "frame", dict)
+    worker, number = protocol.field(ref, "worker", int), protocol.field(ref, "frame", int)
+    if worker < 0 or number < 0:
+        raise ProtocolError(MALFORMED, "frame worker and number must be non-negative integers")
+    return worker, number
+
+
 def read_panorama(msg: dict[str, Any]) -> dict[str, Any]:
     """The checked panorama of a request: rgb (uint8), depth (float32 m), objects/rooms/labels or None."""
     pano = protocol.field(msg, "panorama", dict)
@@ -162,11 +175,15 @@ def read_panorama(msg: dict[str, Any]) -> dict[str, Any]:
 
 
 class Perception:
-    """Stateless: every request carries the whole panorama."""
+    """Stateless: every request carries the whole panorama, or names a sim worker's frame, which
+    `fetch` (given by the service) brings from that sim."""
 
-    def __init__(self, cfg: PerceptionConfig | None = None, llm: LLMConfig | None = None):
+    def __init__(
+        self, cfg: PerceptionConfig | None = None, llm: LLMConfig | None = None, fetch: Fetch | None = None
+    ):
         self.cfg = cfg or PerceptionConfig()
         self.llm = llm or LLMConfig()
+        self.fetch = fetch
         self.predictor = make_predictor(self.cfg.predictor, self.cfg.threads)
         # the fallback when the configured predictor finds no way (see candidates)
         self.geometric = (
@@ -272,14 +289,29 @@ class Perception:
             return waypoints, self.predictor.name
         return [*waypoints, *others][:MAX_WAYPOINTS], f"{self.predictor.name}+{self.geometric.name}"
 
+    def _panorama(self, msg: dict[str, Any], deadline: float | None) -> dict[str, Any]:
+        """The request's panorama, checked: the one it carries, or the sim frame it names, fetched."""
+        if "panorama" in msg or "frame" not in msg:
+            return read_panorama(msg)
+        worker, number = frame_of(msg)
+        if self.fetch is None:
+            raise ProtocolError(
+                protocol.BAD_REQUEST, "this perception cannot fetch sim frames: send the panorama itself"
+            )
+        return read_panorama({"panorama": self.fetch(worker, number, deadline)})
+
     def candidates(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
         """The candidates reply: the checked panorama's waypoints, each with its view and description."""
-        pano = read_panorama(msg)
         describer = protocol.field(msg, "describer", str, self.cfg.describer)
         if describer not in DESCRIBERS:
             raise ProtocolError(
                 protocol.BAD_REQUEST, f"unknown describer {describer!r} ({', '.join(DESCRIBERS)})"
             )
+        form = protocol.field(msg, "views", str, "jpeg" if self.cfg.view_jpeg else "raw")
+        if form not in VIEW_FORMS:
+            raise ProtocolError(protocol.BAD_REQUEST, f"unknown views {form!r} ({', '.join(VIEW_FORMS)})")
+        fetching = time.perf_counter()
+        pano = self._panorama(msg, deadline)
         if describer == "semantic" and pano["objects"] is None:
             raise ProtocolError(MALFORMED, "the semantic describer needs the panorama's objects and rooms")
         began = time.perf_counter()
@@ -299,9 +331,9 @@ class Perception:
                 "score": w.score,
             }
             views.append(view)
-            if self.cfg.view_jpeg:
+            if form == "jpeg":
                 cand["view_jpeg"] = protocol.jpeg_views(view[None], 90)[0]
-            else:
+            elif form == "raw":
                 cand["view"] = view
             if describer in ("semantic", "mllm") and pano["objects"] is not None:
                 text, seen, here, leads = describe(
@@ -337,6 +369,7 @@ class Perception:
             reply["caption_call"] = self.caption(out, views, deadline)
         done = time.perf_counter()  # where the time went: the waypoints, then their views and texts
         reply["timing_ms"] = {
+            "fetch": round(1000 * (began - fetching), 3),
             "predict": round(1000 * (predicted - began), 3),
             "describe": round(1000 * (done - predicted), 3),
         }

@@ -36,6 +36,11 @@ class SimConfig:
     workers: int = setting("independent worlds the sim service runs, each one episode at a time", 1)
     jpeg: bool = setting("send RGB as JPEG per view (for thin links) instead of raw", False)
     jpeg_quality: int = setting("JPEG quality 1-100 when jpeg is on", 90)
+    compress: bool = setting(
+        "send depth, segmentation and raw RGB zstd-compressed (lossless): a panorama 4.2 MB -> about "
+        "0.4 MB for about 10 ms of packing; for thin links",
+        False,
+    )
     first_worker: int = setting(
         "id of this service's first worker; -1: the lowest ids no other sim in the namespace serves "
         "(asked on the bus at start), so sims on several hosts add workers",

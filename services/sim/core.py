@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -24,6 +26,8 @@ from tsnav.world.house import House
 log = logging.getLogger("tsnav.sim")
 ACTIONS = {a.name: a for a in Action}
 MAX_POSITIONS = 100_000  # geodesic queries: far more than any episode's trajectory
+GEOMETRY = ("frame", "worker", "views", "hfov", "headings")  # a panorama's fields without its pixels
+FRAMES_KEPT = 2  # panoramas a worker keeps for `frame` requests: the one perception fetches, and the last
 
 
 def pose_dict(pose: Pose) -> dict[str, float]:
@@ -41,7 +45,11 @@ class SimWorker:
         self.scene_key: str | None = None  # what the world was built from: a seed, a name, a house digest
         self.episode_id: str | None = None
         self.on_step = None  # forwarded to each world: publishes poses
-        self.last_panorama: dict[str, Any] | None = None
+        self.last_panorama: dict[str, Any] | None = None  # the newest, until the service publishes it
+        self._frames: deque[dict[str, Any]] = deque(maxlen=FRAMES_KEPT)
+        # numbers every panorama this worker renders, across episodes, from a random start: a reference
+        # to a frame of a sim that has since restarted names none of the new one's
+        self._frame_no = int.from_bytes(os.urandom(5), "little")
 
     def close(self) -> None:
         """Closes the world, if any, so that the next reset builds a new one."""
@@ -66,9 +74,11 @@ class SimWorker:
             return self.trajectory()
         if op == "geodesic":
             return self.geodesic(msg)
+        if op == "frame":
+            return self.frame(msg)
         raise protocol.ProtocolError(
             protocol.BAD_REQUEST,
-            f"unknown sim operation {op!r} (reset, act, observe, trajectory, geodesic)",
+            f"unknown sim operation {op!r} (reset, act, observe, trajectory, geodesic, frame)",
         )
 
     def reset(self, msg: dict[str, Any]) -> dict[str, Any]:
@@ -179,7 +189,8 @@ class SimWorker:
         return {"distances": field.distance(np.asarray(positions, dtype=np.float64))}
 
     def observation(self, msg: dict[str, Any]) -> dict[str, Any]:
-        """The pose and step, and unless `panorama` is false the panorama (kept in last_panorama too)."""
+        """The pose and step, and unless `panorama` is false the panorama: with its pixels, or with
+        `pixels` false only its frame number and geometry (perception then fetches the frame itself)."""
         world = self.world
         out: dict[str, Any] = {
             "episode_id": self.episode_id,
@@ -192,25 +203,51 @@ class SimWorker:
         if protocol.field(msg, "panorama", bool, True):
             began = time.perf_counter()
             segmentation = protocol.field(msg, "segmentation", bool, self.cfg.sensors.segmentation)
-            pano = world.panorama(segmentation=segmentation)
-            body: dict[str, Any] = {
-                "views": int(pano.rgb.shape[0]),
-                "hfov": self.cfg.sensors.hfov,
-                "headings": pano.view_headings.tolist(),
-                "depth_mm": protocol.depth_to_mm(pano.depth),
-            }
-            if self.cfg.jpeg:
-                body["rgb_jpeg"] = protocol.jpeg_views(pano.rgb, self.cfg.jpeg_quality)
-            else:
-                body["rgb"] = pano.rgb
-            if pano.objects is not None:
-                body["objects"] = pano.objects
-                body["rooms"] = pano.rooms
-                body["labels"] = self.labels(pano.objects, pano.rooms)
-            out["panorama"] = body
-            self.last_panorama = {"episode_id": self.episode_id, "pose": out["pose"], **body}
+            pixels = protocol.field(msg, "pixels", bool, True)
+            body = self._render(segmentation)
+            frame = {"episode_id": self.episode_id, "pose": out["pose"], **body}
+            self._frames.append(frame)
+            self.last_panorama = frame
+            out["panorama"] = body if pixels else {k: body[k] for k in GEOMETRY}
             out["timing_ms"]["render"] = round(1000 * (time.perf_counter() - began), 3)
         return out
+
+    def _render(self, segmentation: bool) -> dict[str, Any]:
+        """A new panorama's body, numbered: its pixels (packed with sim.compress) and geometry."""
+        pano = self.world.panorama(segmentation=segmentation)
+        pack = protocol.Packed if self.cfg.compress else (lambda a: a)
+        self._frame_no += 1
+        body: dict[str, Any] = {
+            "frame": self._frame_no,
+            "worker": self.index,
+            "views": int(pano.rgb.shape[0]),
+            "hfov": self.cfg.sensors.hfov,
+            "headings": pano.view_headings.tolist(),
+            "depth_mm": pack(protocol.depth_to_mm(pano.depth)),
+        }
+        if self.cfg.jpeg:
+            body["rgb_jpeg"] = protocol.jpeg_views(pano.rgb, self.cfg.jpeg_quality)
+        else:
+            body["rgb"] = pack(pano.rgb)
+        if pano.objects is not None:
+            body["objects"] = pack(pano.objects)
+            body["rooms"] = pack(pano.rooms)
+            body["labels"] = self.labels(pano.objects, pano.rooms)
+        return body
+
+    def frame(self, msg: dict[str, Any]) -> dict[str, Any]:
+        """A panorama this worker rendered lately, by its number, with its pixels: what a perception
+        service fetches when the navigator's observation carried only the number."""
+        number = protocol.field(msg, "frame", int)
+        for kept in self._frames:
+            if kept["frame"] == number:
+                return {"episode_id": kept["episode_id"], "pose": kept["pose"], "panorama": kept}
+        held = ", ".join(str(f["frame"]) for f in self._frames) or "none"
+        raise protocol.ProtocolError(
+            protocol.NO_FRAME,
+            f"sim worker {self.index} no longer holds panorama frame {number} (it keeps its last "
+            f"{FRAMES_KEPT}: {held})",
+        )
 
     def labels(self, objects, rooms) -> dict[str, dict]:
         """What the segmentation sensor's ids mean, for the ids in view only (a semantic sensor's

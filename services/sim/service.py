@@ -27,7 +27,14 @@ from tsnav.services.sim.core import SimWorker, pose_dict
 log = logging.getLogger(__name__)
 
 
-OPS = ("reset", "act", "observe", "trajectory", "geodesic")  # a worker's queryables; `info` is answered apart
+OPS = (
+    "reset",
+    "act",
+    "observe",
+    "trajectory",
+    "geodesic",
+    "frame",
+)  # a worker's queryables; `info` is answered apart
 DISCOVER_S = 10.0  # how long a starting sim waits at most for the other sims' workers to say who they are (as soon as all have, it goes on)
 SETTLE_S = 0.5  # how long it waits before it looks again for a sim that took the same ids at once
 SETTLE_ROUNDS = 4

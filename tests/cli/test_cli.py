@@ -104,11 +104,15 @@ def test_bench_step_breaks_a_step_down_against_a_same_run_baseline(tmp_path):
     assert out.returncode == 0, out.stderr
     result = json.loads((tmp_path / "s.json").read_text())
     assert result["describer"] == "segmenter"
-    for variant in ("shipped", "baseline"):
+    for variant in ("shipped", "carried", "baseline"):
         m = result[variant]["median_ms"]
         assert result[variant]["steps"] > 0 and set(m) == {*PARTS, "step"}
         assert m["render"] > 0 and m["describe"] > 0 and m["step"] > 0
-    assert result["step_ratio"] > 0
+    assert result["step_ratio"] > 0 and result["carried_ratio"] > 0
+    # the panorama crosses the navigator's link only when carried: 4 MB or more each way, else none
+    assert result["shipped"]["link_mb"]["max"] < result["link_target_mb"] == 0.5
+    assert result["carried"]["link_mb"]["median"] > 4 * result["shipped"]["link_mb"]["max"]
+    assert result["shipped"]["median_ms"]["fetch"] > 0  # perception fetched it
 
 
 def test_plan_prints_sub_instructions_and_reads_stdin():

@@ -473,8 +473,8 @@ class WallWay(Recording):
     """The real services, with one more way offered at the first look: 30 degrees left from this spot in
     house 1000, where a wall stops the agent at once (also 20 degrees either side, so the nudge fails)."""
 
-    def candidates(self, panorama, describer="", calls=None):
-        cands = self.inner.candidates(panorama, describer, calls)
+    def candidates(self, panorama, describer="", calls=None, views=True):
+        cands = self.inner.candidates(panorama, describer, calls, views)
         if not self.calls("move_to"):
             wall = {**cands[0], "index": len(cands), "heading": math.radians(-30), "distance": 2.0}
             cands = [

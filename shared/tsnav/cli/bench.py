@@ -133,16 +133,28 @@ def step(
     with console.status("benchmarking") as status:
         result = run_step_bench(episodes, progress=lambda s: status.update(f"benchmarking {s}"))
     result["machine"] = _machine()
-    m, b = result["shipped"]["median_ms"], result["baseline"]["median_ms"]
+    m, c, b = (result[v]["median_ms"] for v in ("shipped", "carried", "baseline"))
     title = f"tsnav bench step ({result['shipped']['steps']} steps of {episodes} val_seen episodes, one host)"
     table = _figures(title)
     for part in PARTS:
-        table.add_row(part, f"{m[part]:.1f} ms", f"baseline (segmentation rendered) {b[part]:.1f} ms")
+        table.add_row(
+            part,
+            f"{m[part]:.1f} ms",
+            f"carried {c[part]:.1f} ms; baseline (carried, segmentation rendered) {b[part]:.1f} ms",
+        )
     table.add_row(
         "the whole step (median)",
         f"{m['step']:.1f} ms",
-        f"baseline {b['step']:.1f} ms (ratio {result['step_ratio']:.2f}); target under "
-        f"{result['target_ms']:.0f} ms; the parts' medians need not add up to it",
+        f"carried {c['step']:.1f} ms, baseline {b['step']:.1f} ms (ratios {result['step_ratio']:.2f}, "
+        f"{result['carried_ratio']:.2f}); target under {result['target_ms']:.0f} ms; the parts' medians "
+        "need not add up to it",
+    )
+    link = {v: result[v]["link_mb"] for v in ("shipped", "carried", "baseline")}
+    table.add_row(
+        "bytes on the navigator's link per step",
+        f"{link['shipped']['median']:.3f} MB (max {link['shipped']['max']:.3f})",
+        f"carried {link['carried']['median']:.2f} MB, baseline {link['baseline']['median']:.2f} MB; "
+        f"target under {result['link_target_mb']} MB",
     )
     console.print(table)
     _write(result, json_out)

@@ -122,9 +122,14 @@ class NoReply(Exception):
     """Nobody answered: no service serves the key, or it did not reply in time."""
 
 
-def request(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) -> dict[str, Any]:
+Meter = Callable[[int, int], None]  # meter(bytes sent, bytes received) after a round trip
+
+
+def request(
+    session: zenoh.Session, key: str, timeout: float, meter: Meter | None = None, /, **fields: Any
+) -> dict[str, Any]:
     """One request/reply round trip (the first answer wins); raises RemoteError for an error reply,
-    NoReply for silence.
+    NoReply for silence. `meter`, if given, is told the payload bytes each way.
 
     The request carries `deadline_s` (the client's wait), so a service drops it unserved once the
     client has given up instead of doing the work for nobody. The first three are positional, so a
@@ -137,7 +142,10 @@ def request(session: zenoh.Session, key: str, timeout: float, /, **fields: Any) 
     for rep in replies:
         if rep.ok is None:
             raise NoReply(f"{key}: transport error {rep.err.payload.to_bytes()!r}")
-        msg = protocol.decode(rep.ok.payload.to_bytes())
+        answer = rep.ok.payload.to_bytes()
+        if meter is not None:
+            meter(len(payload), len(answer))
+        msg = protocol.decode(answer)
         if not msg.get("ok"):
             err = msg.get("error") or {}
             raise RemoteError(key, str(err.get("code")), str(err.get("message")))

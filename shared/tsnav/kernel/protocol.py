@@ -5,7 +5,9 @@ a 4-byte little-endian length N, a msgpack map of N bytes carrying `v` (the sche
 raw bytes of any NumPy arrays, which the map references as `{"__nd__": 1, "dtype", "shape", "at", "n"}`
 (offset and size within that tail). Arrays are written once and decoded as read-only views of the
 payload (no copy): msgpack's own bin type would copy every array on both sides. RGB may travel as JPEG
-per view for thin links; depth travels as uint16 millimetres.
+per view for thin links; depth travels as uint16 millimetres. An array may also travel compressed
+(`Packed`, zstd, lossless): its reference then adds `"codec": "zstd"` and `"raw"` (its size unpacked),
+and `n` is the packed size; it decodes to the same array.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ BAD_REQUEST = "bad_request"  # well-formed but unacceptable: an unknown action, 
 NO_EPISODE = "no_episode"  # act/observe before reset
 INTERNAL = "internal"  # the service failed; it keeps serving
 BUSY = "busy"  # every worker is busy and the inbox is full: ask again after a short wait
+NO_FRAME = "no_frame"  # a panorama frame the sim no longer holds, or a sim that did not give it
 
 # a stateless service's handler must answer this long before its client's `deadline_s` runs out, so
 # that a late answer (a model's fallback) still reaches the client
@@ -132,6 +135,22 @@ def live_selector(ns: str = "*") -> str:
 
 # ------------------------------------------------------------------------------------------ encoding
 HEADER = 4  # bytes of the frame's map length
+ZSTD_LEVEL = 1  # rendered depth packs 40x at level 1 in 2 ms; higher levels gain a few percent
+
+
+class Packed:
+    """An array that travels zstd-compressed (lossless): packed once, however often it is encoded."""
+
+    def __init__(self, array: np.ndarray):
+        import zstandard
+
+        self.array = np.ascontiguousarray(array)
+        self.data = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(memoryview(self.array).cast("B"))
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes it takes on the wire."""
+        return len(self.data)
 
 
 def encode(message: Mapping[str, Any]) -> bytes:
@@ -153,12 +172,37 @@ def encode(message: Mapping[str, Any]) -> bytes:
             blobs.append(memoryview(arr).cast("B") if arr.size else memoryview(b""))  # cast refuses 0-size
             offset += arr.nbytes
             return ref
+        if isinstance(obj, Packed):
+            ref = {
+                "__nd__": 1,
+                "dtype": obj.array.dtype.str,
+                "shape": list(obj.array.shape),
+                "at": offset,
+                "n": len(obj.data),
+                "codec": "zstd",
+                "raw": obj.array.nbytes,
+            }
+            blobs.append(memoryview(obj.data))
+            offset += len(obj.data)
+            return ref
         if isinstance(obj, np.generic):
             return obj.item()
         raise TypeError(f"cannot encode {type(obj).__name__}")
 
     head = msgpack.packb({"v": SCHEMA_VERSION, **message}, default=default, use_bin_type=True)
     return b"".join([len(head).to_bytes(HEADER, "little"), head, *blobs])
+
+
+def unpacked(value: Any) -> Any:
+    """A message with every Packed array replaced by the array itself: what a core's reply becomes
+    when it is handed over in-process instead of sent."""
+    if isinstance(value, Packed):
+        return value.array
+    if isinstance(value, dict):
+        return {k: unpacked(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [unpacked(v) for v in value]
+    return value
 
 
 MAX_FRAME_BYTES = 256 << 20  # a raw panorama is about 4 MB; nothing tsnav sends comes near this
@@ -199,13 +243,36 @@ def _arrays(value: Any, tail: memoryview, depth: int = 0) -> Any:
                 at, n = int(value["at"]), int(value["n"])
                 if at < 0 or at + n > len(tail):
                     raise ValueError(f"bytes {at}..{at + n} lie outside the frame's {len(tail)}")
-                return np.frombuffer(tail[at : at + n], dtype=dtype).reshape([int(s) for s in value["shape"]])
+                data = tail[at : at + n] if "codec" not in value else _unpack(value, tail[at : at + n])
+                return np.frombuffer(data, dtype=dtype).reshape([int(s) for s in value["shape"]])
             except (KeyError, TypeError, ValueError) as exc:
                 raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
         return {k: _arrays(v, tail, depth + 1) for k, v in value.items()}
     if isinstance(value, list):
         return [_arrays(v, tail, depth + 1) for v in value]
     return value
+
+
+def _unpack(ref: dict, data: memoryview) -> bytes:
+    """A packed array's bytes, unpacked to at most the size its reference states (a small payload
+    that would unpack to gigabytes is refused, not unpacked)."""
+    import zstandard
+
+    if ref["codec"] != "zstd":
+        raise ValueError(f"unknown codec {ref['codec']!r} (zstd)")
+    raw = int(ref["raw"])
+    if not 0 <= raw <= MAX_FRAME_BYTES:
+        raise ValueError(f"a packed array of {raw} bytes unpacked; at most {MAX_FRAME_BYTES >> 20} MiB")
+    try:
+        stated = zstandard.frame_content_size(data)  # the frame's own size, -1 if it omits it
+        if stated not in (-1, raw):
+            raise ValueError(f"a packed array would unpack to {stated} bytes, not the {raw} it states")
+        out = zstandard.ZstdDecompressor().decompress(data, max_output_size=raw)
+    except zstandard.ZstdError as exc:
+        raise ValueError(f"a packed array does not unpack: {exc}") from exc
+    if len(out) != raw:
+        raise ValueError(f"a packed array unpacked to {len(out)} bytes, not the {raw} it states")
+    return out
 
 
 def decode(payload: bytes | bytearray | memoryview) -> dict[str, Any]:

@@ -75,6 +75,8 @@ def candidate_from(msg: Any, k: int) -> Candidate:
             )
         )
     image = msg.get("view")
+    if image is None and isinstance(msg.get("view_jpeg"), bytes):  # perception.view_jpeg's form
+        image = protocol.unjpeg_views([msg["view_jpeg"]])[0]
     if image is not None and not (
         isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
     ):

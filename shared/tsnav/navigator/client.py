@@ -13,6 +13,7 @@ short, growing wait, within the same deadline.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections import defaultdict
@@ -22,8 +23,9 @@ import numpy as np
 import zenoh
 
 from tsnav.kernel import protocol
-from tsnav.kernel.bus import NoReply, RemoteError, request, sim_workers
+from tsnav.kernel.bus import Meter, NoReply, RemoteError, request, sim_workers
 
+log = logging.getLogger("tsnav.navigator")
 TOKEN_GRACE_S = 1.0  # a fresh client learns the live tokens asynchronously: give them this long
 HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another host)"
 INFO_TIMEOUT_S = 150.0  # an info request may probe a model endpoint (a cold local model loads first)
@@ -36,6 +38,11 @@ SHUN_S = 60.0  # an instance that left a request unanswered gets no other for th
 NO_ROUTE_S = ROUTE_GONE_WAIT_S + 2.0  # a silence this soon: no queryable serves the instance key
 # the operation each stage's budget applies to
 STAGE_OPS = {"forward": ("planner", "forward"), "now": ("planner", "now"), "backward": ("judge", "backward")}
+
+
+def has_pixels(panorama: dict[str, Any]) -> bool:
+    """Whether a panorama map carries its pixels, or only its frame number (sim's `pixels: false`)."""
+    return "rgb" in panorama or "rgb_jpeg" in panorama or "frame" not in panorama
 
 
 class ServiceGone(RuntimeError):
@@ -77,6 +84,11 @@ class SystemClient:
         # the segmentation: None, the sim's default, until a navigator that knows its describer says
         self.perception_describer: str | None = None
         self.segmentation: bool | None = None
+        # whether observations carry only their frame number, for perception to fetch (the navigator
+        # says, from nav.perception_fetches); off for good once perception has shown it cannot fetch
+        self.perception_fetches = False
+        self._fetch_refused = False
+        self.meter: Meter | None = None  # told each round trip's payload bytes (a benchmark's count)
         self._in_hand: dict[str, int] = defaultdict(int)  # instance -> this client's requests it holds
         self._shunned: dict[str, float] = {}  # instance -> until when it gets no request
         self._had_router = bool(session.info.routers_zid())  # a peer system may run without one
@@ -150,7 +162,7 @@ class SystemClient:
         pause = BUSY_WAIT_S[0]
         while True:
             try:
-                return request(self.session, key, max(0.1, due - time.monotonic()), **fields)
+                return request(self.session, key, max(0.1, due - time.monotonic()), self.meter, **fields)
             except NoReply as exc:
                 waited = time.monotonic() - start
                 if self.router_lost():
@@ -245,9 +257,11 @@ class SystemClient:
 
     # ------------------------------------------------------------------ sim
     def _seeing(self, panorama: bool) -> dict[str, Any]:
-        """An observation request's `panorama`, and `segmentation` when the run has said (see loop)."""
+        """An observation request's `panorama`, `pixels` (none when perception fetches the frame) and
+        `segmentation` when the run has said (see loop)."""
         return {
             "panorama": panorama,
+            **({"pixels": False} if panorama and self.perception_fetches and not self._fetch_refused else {}),
             **({} if self.segmentation is None else {"segmentation": self.segmentation}),
         }
 
@@ -290,18 +304,55 @@ class SystemClient:
 
     # ------------------------------------------------------------------ perception, planner, judge
     def candidates(
-        self, panorama: dict[str, Any], describer: str = "", calls: list[dict[str, Any]] | None = None
+        self,
+        panorama: dict[str, Any],
+        describer: str = "",
+        calls: list[dict[str, Any]] | None = None,
+        views: bool = True,
     ) -> list[dict[str, Any]]:
-        """The described candidates; a model call the describer made is appended to `calls`."""
-        fields: dict[str, Any] = {"panorama": panorama}
+        """The described candidates; a model call the describer made is appended to `calls`. A panorama
+        without its pixels is named by its frame, which perception fetches from the sim; if it cannot
+        (the sim dropped the frame, an older perception), the panorama goes along as before."""
+        fields: dict[str, Any] = {} if views else {"views": "none"}
         if describer:
             fields["describer"] = describer
-        reply = self._shared(
-            "perception", protocol.service_key(self.ns, "perception", "candidates"), **fields
-        )
+        key = protocol.service_key(self.ns, "perception", "candidates")
+        reply = None
+        if not has_pixels(panorama):
+            ref = {"worker": int(panorama["worker"]), "frame": int(panorama["frame"])}
+            try:
+                reply = self._shared("perception", key, frame=ref, **fields)
+            except RemoteError as exc:
+                if exc.code not in (protocol.NO_FRAME, protocol.BAD_REQUEST, protocol.MALFORMED):
+                    raise
+                if exc.code != protocol.NO_FRAME:  # it cannot fetch at all: carry every panorama from now
+                    self._fetch_refused = True
+                log.warning("perception did not fetch the panorama (%s); sending it along", exc.message)
+                panorama = self.frame_again(ref["worker"])
+        if reply is None:
+            reply = self._shared("perception", key, panorama=panorama, **fields)
         if calls is not None and reply.get("caption_call"):
             calls.append(reply["caption_call"])
         return list(reply["candidates"])
+
+    def pixels(self, panorama: dict[str, Any]) -> dict[str, Any]:
+        """The panorama with its pixels: as it is, or fetched from its sim worker by frame number (a
+        frame the sim no longer holds is rendered again where the agent stands)."""
+        if has_pixels(panorama):
+            return panorama
+        worker = int(panorama["worker"])
+        try:
+            key = protocol.sim_key(self.ns, worker, "frame")
+            return self._call("sim", key, frame=int(panorama["frame"]))["panorama"]
+        except RemoteError as exc:
+            if exc.code != protocol.NO_FRAME:
+                raise
+            return self.frame_again(worker)
+
+    def frame_again(self, worker: int) -> dict[str, Any]:
+        """The panorama where the agent stands, rendered again with its pixels (the world is still)."""
+        msg = {"panorama": True, **({} if self.segmentation is None else {"segmentation": self.segmentation})}
+        return self._call("sim", protocol.sim_key(self.ns, worker, "observe"), **msg)["panorama"]
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
         """The planner's plan: the instruction split into sub-instructions with their landmarks."""

@@ -55,6 +55,12 @@ class NavConfig:
         "send candidate view images to the planner (set with llm.images for multimodal models)", False
     )
     describer: str = setting("candidate describer asked of perception; empty: the service's default", "")
+    perception_fetches: bool = setting(
+        "perception fetches each panorama from the sim itself, so none crosses the navigator's link "
+        "(about 8 MB a decision less); false: the navigator carries it, for a perception that cannot "
+        "reach the sim. A perception that cannot fetch gets it carried anyway",
+        True,
+    )
 
     def stage_set(self) -> frozenset[str]:
         """The stages as a set; ValueError for an unknown stage or a combination the method lacks."""

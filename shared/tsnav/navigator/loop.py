@@ -103,9 +103,19 @@ class Services(Protocol):
         ...
 
     def candidates(
-        self, panorama: dict[str, Any], describer: str = "", calls: list[dict[str, Any]] | None = None
+        self,
+        panorama: dict[str, Any],
+        describer: str = "",
+        calls: list[dict[str, Any]] | None = None,
+        views: bool = True,
     ) -> list[dict[str, Any]]:
-        """The candidate waypoints of a panorama, each with its view and description (perception)."""
+        """The candidate waypoints of a panorama, each with its description and, if `views`, its view
+        (perception)."""
+        ...
+
+    def pixels(self, panorama: dict[str, Any]) -> dict[str, Any]:
+        """The panorama with its pixels: an observation's own, or fetched from the sim when it carried
+        only its frame number."""
         ...
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict:
@@ -315,6 +325,8 @@ class Navigator:
         describer = self.cfg.describer or getattr(self.s, "perception_describer", None)
         if hasattr(self.s, "segmentation"):  # said at every start: a client may serve runs of both kinds
             self.s.segmentation = False if describer in PIXELS_ONLY else None
+        if hasattr(self.s, "perception_fetches"):
+            self.s.perception_fetches = self.cfg.perception_fetches
 
     def _start_map(self) -> None:
         """Forgets the last episode's map: what the agent knows of a house it learns by walking it."""
@@ -327,11 +339,12 @@ class Navigator:
 
     def _perceive(self, obs: dict[str, Any]) -> list[dict[str, Any]]:
         """The candidates in view, announced with where the agent stands (for watchers and run logs)."""
-        cands = self.s.candidates(obs["panorama"], self.cfg.describer, self.calls)
+        # the views go to the planner only when it is sent them (they are the bulk of the reply)
+        cands = self.s.candidates(obs["panorama"], self.cfg.describer, self.calls, self.cfg.send_views)
         self._remember_doors(cands)
         frame, self._frame = self._frame, self._frame + 1
         if self.frames is not None:
-            self.frames(self._ep, frame, obs["panorama"])
+            self.frames(self._ep, frame, self.s.pixels(obs["panorama"]))
         self._emit("candidates", frame=frame, pose=self._pose, candidates=[_shown(c) for c in cands])
         return cands
 

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from tsnav.kernel import protocol
 from tsnav.kernel.config import TsnavConfig
 
 
@@ -48,7 +49,8 @@ class InProcessServices:
         }
 
     def _sim(self, worker: int, op: str, msg: dict[str, Any]) -> dict[str, Any]:
-        return self._threads[worker].submit(self.sims[worker].handle, op, msg).result()
+        reply = self._threads[worker].submit(self.sims[worker].handle, op, msg).result()
+        return protocol.unpacked(reply)
 
     def reset(self, worker: int, episode: dict[str, Any], panorama: bool = True) -> dict[str, Any]:
         """As SystemClient.reset, on an in-process sim worker."""
@@ -75,16 +77,24 @@ class InProcessServices:
         return self._sim(worker, "geodesic", msg)["distances"]
 
     def candidates(
-        self, panorama: dict[str, Any], describer: str = "", calls: list[dict[str, Any]] | None = None
+        self,
+        panorama: dict[str, Any],
+        describer: str = "",
+        calls: list[dict[str, Any]] | None = None,
+        views: bool = True,
     ) -> list[dict[str, Any]]:
-        """As SystemClient.candidates, from the in-process Perception."""
-        msg: dict[str, Any] = {"panorama": panorama}
+        """As SystemClient.candidates, from the in-process Perception (the panorama is at hand)."""
+        msg: dict[str, Any] = {"panorama": panorama, **({} if views else {"views": "none"})}
         if describer:
             msg["describer"] = describer
         reply = self.perception.candidates(msg)
         if calls is not None and reply.get("caption_call"):
             calls.append(reply["caption_call"])
         return reply["candidates"]
+
+    def pixels(self, panorama: dict[str, Any]) -> dict[str, Any]:
+        """As SystemClient.pixels: in-process observations always carry them."""
+        return panorama
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
         """As SystemClient.forward, from the in-process Planner."""
