@@ -26,7 +26,9 @@ def test_a_step_runs_from_one_look_now_answer_to_the_next_and_splits_into_its_pa
         sample("planner", "forward", 5.0, 0.11, served=4.0),
         sample("planner", "now", 3.0, 0.12, served=2.0),  # the first answer: steps start here
         sample("sim", "act", 80.0, 0.21, {"render": 50.0, "drive": 20.0}),
-        sample("perception", "candidates", 30.0, 0.25, {"fetch": 1.0, "predict": 10.0, "describe": 15.0}, 26.0),
+        sample(
+            "perception", "candidates", 30.0, 0.25, {"fetch": 1.0, "predict": 10.0, "describe": 15.0}, 26.0
+        ),
         sample("judge", "backward", 4.0, 0.26, served=3.5),
         sample("planner", "now", 3.0, 0.27, served=2.0),
     ]
