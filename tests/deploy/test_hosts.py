@@ -6,7 +6,6 @@ them, and both perception instances serve its requests."""
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -21,48 +20,21 @@ from tsnav.kernel import protocol
 from tsnav.kernel.bus import gather
 from tsnav.kernel.config import load
 from tsnav.navigator.config import NavConfig
-from tsnav.ops import local
+from tsnav.ops import local, netns
 from tsnav.ops.run_system import system_for_run
 
 pytestmark = [
     pytest.mark.slow,
-    pytest.mark.skipif(
-        os.geteuid() != 0 or shutil.which("ip") is None, reason="network namespaces need root and iproute2"
-    ),
+    pytest.mark.skipif(not netns.available(), reason="network namespaces need root and iproute2"),
 ]
 PY = sys.executable
 
 
-def ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True, text=True)
-
-
 @pytest.fixture
 def hosts():
-    """Two namespaces, A and B, each reaching this host at 10.<n>.<k>.1 over its own veth link."""
-    tag = uuid.uuid4().hex[:5]
-    made: list[tuple[str, str]] = []
-    subnet = 100 + int(tag, 16) % 100
-    try:
-        for k, name in enumerate(("a", "b"), 1):
-            ns, veth = f"tsn{tag}{name}", f"tv{tag}{name}"
-            ip("netns", "add", ns)
-            made.append((ns, veth))
-            ip("link", "add", veth, "type", "veth", "peer", "name", f"{veth}p")
-            ip("link", "set", f"{veth}p", "netns", ns)
-            ip("addr", "add", f"10.{subnet}.{k}.1/24", "dev", veth)
-            ip("link", "set", veth, "up")
-            ip("netns", "exec", ns, "ip", "addr", "add", f"10.{subnet}.{k}.2/24", "dev", f"{veth}p")
-            ip("netns", "exec", ns, "ip", "link", "set", f"{veth}p", "up")
-            ip("netns", "exec", ns, "ip", "link", "set", "lo", "up")
-        yield {
-            name: (ns, f"10.{subnet}.{k}.1")
-            for k, (name, (ns, _)) in enumerate(zip("ab", made, strict=True), 1)
-        }
-    finally:
-        for ns, veth in made:
-            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
-            subprocess.run(["ip", "link", "del", veth], capture_output=True)
+    """Two simulated hosts, a and b, each reaching this one over its own veth link."""
+    with netns.hosts(("a", "b")) as made:
+        yield made
 
 
 def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_path):
@@ -73,8 +45,8 @@ def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_
     logs = tmp_path / "logs"
     logs.mkdir()
 
-    def spawn(name: str, args: list[str], netns: str | None = None) -> None:
-        prefix = ["ip", "netns", "exec", netns] if netns else []
+    def spawn(name: str, args: list[str], host: netns.Host | None = None) -> None:
+        prefix = host.prefix() if host else []
         out = (logs / f"{name}.log").open("w")
         procs.append(subprocess.Popen([*prefix, PY, *args], env=env, stdout=out, stderr=subprocess.STDOUT))
 
@@ -82,10 +54,10 @@ def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_
         spawn("router", ["-m", "tsnav.kernel.router", "--listen", f"tcp/0.0.0.0:{port}"])
         _wait_line(logs / "router.log", "router listening")
         here = f"tcp/127.0.0.1:{port}"
-        for name, (netns, gateway) in hosts.items():  # each host reaches the router over its own link
-            there = ["--connect", f"tcp/{gateway}:{port}", "--set", "bus.mode=client"]
-            spawn(f"sim-{name}", ["-m", "tsnav.services.sim", "--workers", "2", *there], netns)
-            spawn(f"perception-{name}", ["-m", "tsnav.services.perception", *there], netns)
+        for name, host in hosts.items():  # each host reaches the router over its own link
+            there = ["--connect", f"tcp/{host.gateway}:{port}", "--set", "bus.mode=client"]
+            spawn(f"sim-{name}", ["-m", "tsnav.services.sim", "--workers", "2", *there], host)
+            spawn(f"perception-{name}", ["-m", "tsnav.services.perception", *there], host)
         for name in ("planner", "judge"):
             spawn(name, ["-m", f"tsnav.services.{name}", "--connect", here])
         cfg = load(flags={"bus.connect": (here,), "bus.namespace": ns}, env={})
