@@ -135,3 +135,48 @@ def test_oversized_frames_are_refused_before_decoding():
 def test_an_empty_array_round_trips():
     msg = protocol.decode(protocol.encode({"positions": np.zeros((0, 2))}))
     assert msg["positions"].shape == (0, 2)
+
+
+def _retold(frame: bytes, **changes) -> bytes:
+    """The frame with its one array reference changed (a hostile or broken sender)."""
+    n = int.from_bytes(frame[:4], "little")
+    head = msgpack.unpackb(frame[4 : 4 + n])
+    head["x"].update(changes)
+    packed = msgpack.packb(head)
+    return len(packed).to_bytes(4, "little") + packed + frame[4 + n :]
+
+
+def test_packed_arrays_travel_small_and_decode_to_the_same_array():
+    depth = np.full((12, 64, 64), 1500, np.uint16)
+    depth[:, 32:] = 2500  # a rendered wall and floor: long runs, as in a real panorama
+    frame = protocol.encode({"x": protocol.Packed(depth), "y": depth[0]})
+    assert len(frame) < depth.nbytes / 20 + depth[0].nbytes + 200
+    msg = protocol.decode(frame)
+    assert msg["x"].dtype == np.uint16 and msg["x"].shape == depth.shape
+    assert np.array_equal(msg["x"], depth) and np.array_equal(msg["y"], depth[0])
+    handed = protocol.unpacked({"a": [protocol.Packed(depth)], "b": 1})  # in-process: no encoding
+    assert handed["a"][0] is depth and handed["b"] == 1
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"raw": 100}, "unpack to"),  # a frame that states another size than it holds
+        ({"codec": "lz4"}, "unknown codec"),
+        ({"raw": 1 << 40}, "at most"),
+        ({"shape": [7]}, "cannot reshape"),
+    ],
+)
+def test_a_packed_array_that_lies_about_itself_is_malformed(changes, message):
+    frame = protocol.encode({"x": protocol.Packed(np.zeros((100, 100), np.uint16))})
+    with pytest.raises(ProtocolError, match=message) as err:
+        protocol.decode(_retold(frame, **changes))
+    assert err.value.code == protocol.MALFORMED
+
+
+def test_packed_bytes_that_are_no_zstd_frame_are_malformed():
+    frame = protocol.encode({"x": protocol.Packed(np.zeros(1000, np.uint8))})
+    n = int.from_bytes(frame[:4], "little")
+    broken = frame[: 4 + n] + b"\x00" * (len(frame) - 4 - n)
+    with pytest.raises(ProtocolError, match="does not unpack"):
+        protocol.decode(broken)

@@ -110,6 +110,15 @@ def test_a_view_with_four_channels_is_malformed():
         candidate_from(cand(view=np.zeros((4, 4, 4), np.uint8)), 0)
 
 
+def test_a_view_sent_as_jpeg_reaches_the_stage_as_an_image():
+    view = np.zeros((32, 32, 3), np.uint8)
+    view[:, 16:] = 200
+    got = candidate_from(cand(view_jpeg=protocol.jpeg_views(view[None], 90)[0]), 0).image
+    assert got.shape == (32, 32, 3) and abs(int(got[0, 30, 0]) - 200) < 8 and got[0, 2, 0] < 8
+    with refused(MALFORMED, "JPEG"):
+        candidate_from(cand(view_jpeg=b"not a picture"), 0)
+
+
 def test_candidate_indices_must_be_distinct_including_the_ones_taken_from_positions():
     req = forward_request({"instruction": "go", "candidates": [cand(index=7), cand()]}, 10)
     assert [c.index for c in req.initial_candidates] == [7, 1]

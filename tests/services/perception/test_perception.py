@@ -260,3 +260,45 @@ def test_a_panorama_of_another_size_than_the_learned_weights_is_a_bad_request(ob
     with pytest.raises(protocol.ProtocolError, match="depth_size") as err:
         Perception().candidates(_broken(observation, depth_mm=np.ascontiguousarray(small)))
     assert err.value.code == protocol.BAD_REQUEST
+
+
+def test_a_named_sim_frame_is_fetched_and_described_as_if_it_were_sent(observation):
+    asked: list[tuple] = []
+
+    def fetch(worker, frame, deadline):  # the service's wiring: here the frame is at hand
+        asked.append((worker, frame, deadline))
+        return observation["panorama"]
+
+    p = Perception(fetch=fetch)
+    sent = p.candidates({"panorama": observation["panorama"], "describer": "semantic"})
+    named = p.candidates({"frame": {"worker": 3, "frame": 41}, "describer": "semantic"}, deadline=9.0)
+    assert asked == [(3, 41, 9.0)]
+    strip = ("view",)
+    assert [{k: v for k, v in c.items() if k not in strip} for c in named["candidates"]] == [
+        {k: v for k, v in c.items() if k not in strip} for c in sent["candidates"]
+    ]
+    assert named["timing_ms"]["fetch"] >= 0
+
+
+def test_a_frame_without_a_way_to_fetch_it_or_with_a_bad_reference_is_refused(observation):
+    with pytest.raises(protocol.ProtocolError, match="cannot fetch") as err:
+        Perception().candidates({"frame": {"worker": 0, "frame": 1}, "describer": "semantic"})
+    assert err.value.code == protocol.BAD_REQUEST
+    p = Perception(fetch=lambda *_: observation["panorama"])
+    for ref in ({"worker": -1, "frame": 1}, {"worker": 0}, {"worker": "0", "frame": 1}, [0, 1]):
+        with pytest.raises(protocol.ProtocolError) as err:
+            p.candidates({"frame": ref, "describer": "semantic"})
+        assert err.value.code == protocol.MALFORMED
+
+
+def test_candidate_views_come_raw_as_jpeg_or_not_at_all(observation):
+    p = Perception()
+    msg = {"panorama": observation["panorama"], "describer": "semantic"}
+    raw, jpeg, none = (p.candidates({**msg, "views": v})["candidates"] for v in ("raw", "jpeg", "none"))
+    assert raw[0]["view"].shape == (224, 224, 3) and "view_jpeg" not in raw[0]
+    assert protocol.unjpeg_views([jpeg[0]["view_jpeg"]])[0].shape == (224, 224, 3)
+    assert not any("view" in c or "view_jpeg" in c for c in none)
+    assert [c["description"] for c in none] == [c["description"] for c in raw]
+    with pytest.raises(protocol.ProtocolError, match="unknown views") as err:
+        p.candidates({**msg, "views": "png"})
+    assert err.value.code == protocol.BAD_REQUEST

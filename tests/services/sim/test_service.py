@@ -90,6 +90,40 @@ def test_core_sends_jpeg_when_configured():
     w.close()
 
 
+def test_core_keeps_a_panorama_for_perception_to_fetch_by_its_frame_number(worker):
+    full = worker.handle("reset", {"episode": episode_map("val_unseen:0")})["panorama"]
+    lean = worker.handle("observe", {"pixels": False})
+    ref = lean["panorama"]
+    assert set(ref) == {"frame", "worker", "views", "hfov", "headings"}  # no pixels, no labels
+    assert ref["frame"] == full["frame"] + 1 and ref["worker"] == 0
+    fetched = worker.handle("frame", {"frame": ref["frame"]})
+    assert fetched["episode_id"] == "val_unseen_0000" and fetched["pose"] == lean["pose"]
+    pano = fetched["panorama"]
+    assert np.array_equal(pano["rgb"], full["rgb"]) and np.array_equal(pano["depth_mm"], full["depth_mm"])
+    assert pano["labels"] == full["labels"] and pano["headings"] == ref["headings"]
+    worker.handle("observe", {"pixels": False})
+    worker.handle("observe", {"pixels": False})
+    with pytest.raises(protocol.ProtocolError, match=f"no longer holds panorama frame {ref['frame']}") as err:
+        worker.handle("frame", {"frame": ref["frame"]})  # two newer ones since: it keeps its last two
+    assert err.value.code == protocol.NO_FRAME
+
+
+def test_core_packs_depth_segmentation_and_rgb_losslessly_when_configured():
+    plain, packed = SimWorker(0, SimConfig()), SimWorker(0, SimConfig(compress=True))
+    try:
+        a = plain.handle("reset", {"episode": episode_map("val_unseen:0")})["panorama"]
+        reply = packed.handle("reset", {"episode": episode_map("val_unseen:0")})
+        frame = protocol.encode(reply)
+        b = protocol.decode(frame)["panorama"]
+        for name in ("rgb", "depth_mm", "objects", "rooms"):
+            assert isinstance(reply["panorama"][name], protocol.Packed)
+            assert np.array_equal(a[name], b[name]), name
+        assert len(frame) < len(protocol.encode({"panorama": a})) / 4  # 4.2 MB raw: under a quarter
+    finally:
+        plain.close()
+        packed.close()
+
+
 def test_core_trajectory_and_geodesics_score_the_executed_path(worker):
     ep = find_episode("val_unseen:1")
     worker.handle("reset", {"episode": episode_map("val_unseen:1"), "panorama": False})
