@@ -622,21 +622,6 @@ def panorama_rgb(decoded: Any) -> np.ndarray | None:
     return None
 
 
-def panorama_image(rgb: np.ndarray, quality: int = IMAGE_QUALITY) -> bytes:
-    """The views as one panorama strip (tsnav.world.topdown.panorama_strip), JPEG-encoded."""
-    import cv2
-
-    from tsnav.world.topdown import panorama_strip
-
-    strip = panorama_strip(rgb)
-    ok, buf = cv2.imencode(
-        ".jpg", cv2.cvtColor(strip, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
-    )
-    if not ok:
-        raise ValueError("JPEG encoding failed")
-    return buf.tobytes()
-
-
 def pose_of(decoded: Any) -> tuple[float, float, float] | None:
     """(x, y, heading) of a message whose `pose` is {x, y, heading} with finite numbers, else None."""
     pose = decoded.get("pose") if isinstance(decoded, dict) else None
@@ -730,8 +715,10 @@ class McapRecorder:
     def _write_derived(self, msg: TapMessage, decoded: dict[str, Any]) -> None:
         stamp = foxglove_time(msg.t_ns)
         try:
-            rgb = panorama_rgb(decoded)
-            jpeg = panorama_image(rgb, self.image_quality) if rgb is not None else None
+            from tsnav.world.topdown import views_strip_jpeg
+
+            rgb = panorama_rgb(decoded)  # the views at their own size
+            jpeg = views_strip_jpeg(rgb, None, self.image_quality) if rgb is not None else None
         except Exception:  # someone else's odd panorama: no image, the view and raw still hold it
             jpeg = None
         if jpeg is not None:

@@ -160,10 +160,20 @@ STRIP_VIEW_PX = 160  # each view's side in a strip picture: 12 views make a 1942
 STRIP_GAP = 2
 
 
-def strip_jpeg(panorama: dict, view_px: int = STRIP_VIEW_PX, quality: int = 80) -> bytes:
-    """The panorama as one JPEG strip (`panorama_strip` order, views scaled to `view_px`), for pages."""
-    rgb = panorama_rgb(panorama)
-    small = np.stack([cv2.resize(v, (view_px, view_px), interpolation=cv2.INTER_AREA) for v in rgb])
+def strip_jpeg(panorama: dict, view_px: int | None = STRIP_VIEW_PX, quality: int = 80) -> bytes:
+    """The panorama map as one JPEG strip, for pages (see `views_strip_jpeg`); ValueError for a map that
+    is no panorama."""
+    return views_strip_jpeg(panorama_rgb(panorama), view_px, quality)
+
+
+def views_strip_jpeg(rgb: np.ndarray, view_px: int | None = STRIP_VIEW_PX, quality: int = 80) -> bytes:
+    """RGB views (views, H, W, 3) as one JPEG strip in `panorama_strip` order, each scaled to `view_px`
+    or at its own size with None (a recording's picture)."""
+    small = (
+        rgb
+        if view_px is None
+        else np.stack([cv2.resize(v, (view_px, view_px), interpolation=cv2.INTER_AREA) for v in rgb])
+    )
     ok, data = cv2.imencode(
         ".jpg", panorama_strip(small, STRIP_GAP)[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality]
     )
