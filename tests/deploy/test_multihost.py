@@ -327,9 +327,10 @@ def test_the_deploy_folder_has_the_documented_files():
         "README.md",
         "router-single-host.json5",
         "router-multi-host.json5",
-        "tsnav-host-a.toml",
-        "tsnav-host-b.toml",
-        "tsnav-host-c.toml",
+        "tsnav-router-sim.toml",
+        "tsnav-reasoners.toml",
+        "tsnav-perception.toml",
+        "tsnav-operator.toml",
         "tls/router-tls.json5",
         "tls/client-tls.json5",
         "tls/make-certs.sh",
@@ -403,11 +404,25 @@ def test_the_secure_router_in_deploy_is_the_one_tsnav_writes():
     ]
 
 
-@pytest.mark.parametrize("host", ["a", "b", "c"])
-def test_the_host_configs_load(host):
-    cfg = load(DEPLOY / f"tsnav-host-{host}.toml", env={})
+ROLES = {
+    "router-sim": ["sim"],
+    "reasoners": ["planner", "judge"],
+    "perception": ["perception"],
+    "operator": [],
+}
+
+
+@pytest.mark.parametrize("role", sorted(ROLES))
+def test_the_role_configs_load(role):
+    cfg = load(DEPLOY / f"tsnav-{role}.toml", env={})
     assert cfg.bus.namespace == "lab"
     assert any(e.endswith(":7447") for e in cfg.bus.connect)
+    if role == "router-sim":
+        assert "tcp/192.0.2.10:7447" in cfg.bus.router_listen and cfg.bus.mode == "peer"
+    else:  # every other host reaches the router's host as a client, listening on nothing
+        assert cfg.bus.connect == ("tcp/192.0.2.10:7447",) and cfg.bus.mode == "client"
+    if ROLES[role]:
+        assert list(cfg.up.services) == ROLES[role]
 
 
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="openssl is not installed")

@@ -175,6 +175,22 @@ def test_the_navigator_drives_but_cannot_read_ground_truth_and_the_evaluator_can
         assert (request(ev, key("geodesic"), 30, goal=goal)["distances"] > 0).all()
 
 
+def test_perception_and_the_navigator_fetch_frames_and_the_monitor_cannot(deployment):
+    """Perception fetches each panorama it describes from the sim (nav.perception_fetches): under the
+    access control too, or every decision falls back to a second render carried by the navigator."""
+    d = deployment
+    key = lambda op: protocol.sim_key(d.ns, 0, op)  # noqa: E731
+    with d.session("evaluator") as ev, d.session("perception") as per, d.session("monitor") as mon:
+        request(ev, key("reset"), 60, episode=_episode(), panorama=False)
+        seen = request(ev, key("observe"), 30, panorama=True, pixels=False)["panorama"]
+        assert "rgb" not in seen and "rgb_jpeg" not in seen, sorted(seen)
+        for s in (per, ev):
+            got = request(s, key("frame"), 30, frame=seen["frame"])["panorama"]
+            assert got["frame"] == seen["frame"] and got["views"] == 12
+        with pytest.raises(NoReply):
+            request(mon, key("frame"), 3, frame=seen["frame"])
+
+
 def test_the_monitor_sees_every_publication_under_any_wildcard_and_can_neither_query_nor_publish(deployment):
     d = deployment
     got: dict[str, list[str]] = {}

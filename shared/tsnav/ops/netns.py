@@ -52,11 +52,23 @@ def _veth(host: Host) -> str:
     return "tv" + host.netns.removeprefix("tsn")
 
 
+def _free_subnet(seed: int) -> int:
+    """A second octet s in 100-199 whose 10.s.0.0/16 no interface here uses yet: two sets of hosts made
+    at once (a test beside a benchmark) would otherwise share addresses, and their links would break."""
+    out = subprocess.run(["ip", "-o", "-4", "addr", "show"], capture_output=True, text=True).stdout
+    used = {int(w.split(".")[1]) for w in out.split() if w.startswith("10.") and w.count(".") == 3}
+    for k in range(100):
+        s = 100 + (seed + k) % 100
+        if s not in used:
+            return s
+    raise RuntimeError("no free 10.s.0.0/16 subnet in 10.100-10.199 for simulated hosts")
+
+
 @contextmanager
 def hosts(names: list[str] | tuple[str, ...]) -> Iterator[dict[str, Host]]:
     """Namespaces named after `names`, each reaching this machine at 10.<s>.<k>.1 over its own link."""
     tag = uuid.uuid4().hex[:5]
-    subnet = 100 + int(tag, 16) % 100
+    subnet = _free_subnet(int(tag, 16))
     made: list[tuple[str, str]] = []
     out: dict[str, Host] = {}
     try:

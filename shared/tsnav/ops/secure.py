@@ -60,11 +60,13 @@ _WATCH = (  # who is alive: `tsnav status`, `tsnav up`, the navigator's client
     Grant("egress", ("liveliness_token", "reply"), (_LIVE,)),
 )
 _WORKERS = "tsnav/*/sim/*/info"  # who serves each sim worker: discovery, no ground truth
+_FRAMES = "tsnav/*/sim/*/frame"  # a panorama the sim rendered, fetched by its number: what observe sent
 _DRIVE = (  # the sim's episode operations; trajectory and geodesic (ground truth) are not among them
     _WORKERS,
     "tsnav/*/sim/*/reset",
     "tsnav/*/sim/*/act",
     "tsnav/*/sim/*/observe",
+    _FRAMES,
     "tsnav/*/perception/**",
     "tsnav/*/planner/**",
     "tsnav/*/judge/**",
@@ -92,7 +94,12 @@ ROLES: dict[str, tuple[Grant, ...]] = {
         Grant("ingress", ("query",), (_WORKERS,)),
         Grant("egress", ("reply",), (_WORKERS,)),
     ),
-    "perception": _service("perception"),
+    # perception also fetches each panorama it describes from the sim (nav.perception_fetches)
+    "perception": (
+        *_service("perception"),
+        Grant("ingress", ("query",), (_FRAMES,)),
+        Grant("egress", ("reply",), (_FRAMES,)),
+    ),
     "planner": _service("planner"),
     "judge": _service("judge"),
     "llm": _service("llm"),
