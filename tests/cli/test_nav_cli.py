@@ -27,9 +27,30 @@ def test_a_router_named_with_connect_that_does_not_answer_is_an_error_and_leaves
     dead = f"tcp/127.0.0.1:{free_port()}"
     out = tsnav(*command, "--connect", dead, "--out", str(tmp_path / "run"), timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
-    assert f"no tsnav router answers at {dead} (--connect)" in out.stderr
+    assert f"no tsnav router answers at {dead} (bus.connect, --connect)" in out.stderr
     assert "starting one on this machine" not in out.stdout  # no local system instead
     assert not (tmp_path / "run" / "run.json").exists() and not (tmp_path / "run" / "episodes.jsonl").exists()
+
+
+def test_a_router_on_another_host_named_in_a_config_file_must_answer_too(tmp_path):
+    """The operator's file of deploy/ names the router: with nobody there, no system starts here."""
+    # not a loopback name, yet refused at once (0.0.0.0 reaches this machine): no network needed
+    there = f"tcp/0.0.0.0:{free_port()}"
+    conf = tmp_path / "operator.toml"
+    conf.write_text(f'[bus]\nmode = "client"\nconnect = ["{there}"]\n')
+    env = {k: v for k, v in os.environ.items() if not k.startswith("TSNAV")}  # the file's router only
+    command = ["eval", "--split", "val_unseen", "--config", str(conf), "--out", str(tmp_path / "run")]
+    out = subprocess.run(
+        [sys.executable, "-m", "tsnav", *command],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert f"no tsnav router answers at {there}" in out.stderr
+    assert "starting one on this machine" not in out.stdout
+    assert not (tmp_path / "run" / "run.json").exists()
 
 
 @pytest.mark.parametrize(

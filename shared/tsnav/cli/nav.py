@@ -150,7 +150,7 @@ def nav(
     from tsnav.evaluation.episode import FAULTS, score, spec_of
     from tsnav.evaluation.evaluate import check_backends, preflight, save_frame, stage_backends
     from tsnav.navigator.loop import EpisodeSpec, Navigator
-    from tsnav.ops.run_system import service_only, system_for_run
+    from tsnav.ops.run_system import named_router, service_only, system_for_run
     from tsnav.services.sim.scenes import is_seed, load_scene, parse_pose
 
     if (instruction is None) == (episode is None):
@@ -175,7 +175,7 @@ def nav(
     events: list[dict[str, Any]] = []
     keys = service_only([*(o.partition("=")[0] for o in overrides), *(["llm.cache"] if cache else [])])
     with system_for_run(
-        cfg, 1, _say, log_dir=folder / "services", required=bool(connect), service_keys=keys
+        cfg, 1, _say, log_dir=folder / "services", required=named_router(cfg, connect), service_keys=keys
     ) as client:
 
         def sink(event: dict[str, Any]) -> None:
@@ -304,7 +304,7 @@ def evaluate(
     )
     from tsnav.evaluation.evaluate import evaluate as run_eval
     from tsnav.navigator import baselines
-    from tsnav.ops.run_system import service_only, system_for_run
+    from tsnav.ops.run_system import named_router, service_only, system_for_run
 
     sets = overrides + (["eval.views=true"] if views else [])
     cfg = _config(config, sets, stages, backend, cache, connect=connect)
@@ -329,7 +329,12 @@ def evaluate(
     with (
         _abandoned_on_failure(folder),
         system_for_run(
-            cfg, parallel, _say, log_dir=folder_path / "services", required=bool(connect), service_keys=keys
+            cfg,
+            parallel,
+            _say,
+            log_dir=folder_path / "services",
+            required=named_router(cfg, connect),
+            service_keys=keys,
         ) as client,
         _progress_bar() as progress,
     ):

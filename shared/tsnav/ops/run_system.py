@@ -55,6 +55,20 @@ def service_only(keys: Iterable[str]) -> list[str]:
     return out
 
 
+LOOPBACK = ("127.", "localhost", "[::1]", "::1")
+
+
+def named_router(cfg: TsnavConfig, connect: list[str] | None = None) -> bool:
+    """Whether the run names a router that must answer (system_for_run's `required`): one given with
+    `--connect`, or a `bus.connect` endpoint on another host, from a config file, `--set` or the
+    environment (the operator's file of deploy/). A loopback endpoint there only says where to look
+    first: with nobody there, a system for the run starts on this machine."""
+    if connect:
+        return True
+    hosts = [e.split("/", 1)[-1] for e in cfg.bus.connect]
+    return any(not h.startswith(LOOPBACK) for h in hosts)
+
+
 @contextmanager
 def system_for_run(
     cfg: TsnavConfig,
@@ -66,16 +80,16 @@ def system_for_run(
 ) -> Iterator[SystemClient]:
     """A client of a system with every service and at least `workers` sim workers (None: a running
     system's every worker, on every host, or one for a system started for the run); the ids the run
-    uses are the client's `worker_ids`. With `required`
-    (the router was named with `--connect`) a router that does not answer is an error, never a reason
-    to start a system here instead. `service_keys` (`service_only` of the command line's settings) go
+    uses are the client's `worker_ids`. With `required` (the router was named: `--connect`, or a
+    `bus.connect` of its own in a config file, `--set` or the environment) a router that does not answer
+    is an error, never a reason to start a system here instead. `service_keys` (`service_only` of the command line's settings) go
     to the services of a system started for the run; a running one cannot take them: refused."""
     where = ", ".join(cfg.bus.connect)
     session = _open_client(cfg)
     if session is None and required:
         raise UserError(
-            f"no tsnav router answers at {where} (--connect): start the system there (`tsnav up`), "
-            "check the address, or leave --connect out to run a system on this machine for the run"
+            f"no tsnav router answers at {where} (bus.connect, --connect): start the system there "
+            "(`tsnav up`), check the address, or name no router to run a system on this machine for the run"
         )
     keys = list(service_keys)
     if session is not None and keys:
