@@ -20,7 +20,7 @@ import time
 import zenoh
 
 from tsnav.kernel import protocol
-from tsnav.kernel.bus import Service, gather, handle_query, sim_workers
+from tsnav.kernel.bus import Service, gather, handle_query, host_name, sim_workers
 from tsnav.kernel.errors import UserError
 from tsnav.services.sim.core import SimWorker, pose_dict
 
@@ -97,7 +97,7 @@ class SimService(Service):
     def _declare_info(self, session: zenoh.Session, ns: str, w: int):
         """`sim/<w>/info`, answered at once from the Zenoh thread: who serves worker w."""
         key = protocol.sim_key(ns, w, "info")
-        about = {"worker": w, "instance": self.instance, "since": self.since}
+        about = {"worker": w, "instance": self.instance, "since": self.since, "host": host_name()}
 
         def answer(query: zenoh.Query) -> None:
             rid = protocol.request_id_of(query.payload.to_bytes() if query.payload is not None else b"")

@@ -70,10 +70,15 @@ def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_
             owners = {w: gather(client.session, protocol.sim_key(ns, w, "info"), 5.0) for w in ids}
             assert all(len(o) == 1 for o in owners.values()), owners  # each worker served once
             assert len({o[0]["instance"] for o in owners.values()}) == 2  # two on each sim host
+            # each sim names its own host, a perception's too: what the client asks near a worker
+            sim_hosts = {o[0]["host"] for o in owners.values()}
+            assert len(sim_hosts) == 2 and sim_hosts == {client.worker_host(w) for w in ids}
             due = time.monotonic() + 60
             while len(client._live["perception"]) < 2 and time.monotonic() < due:  # one may still load
                 time.sleep(0.2)
             assert len(client._live["perception"]) == 2, _tail(logs)
+            perception_hosts = {protocol.LiveInfo.parse(k).host for k in client._live["perception"]}
+            assert perception_hosts == sim_hosts
             folder = RunFolder(tmp_path / "run", run, False)
             stats = evaluate(client, episodes, folder, NavConfig(max_steps=3), workers=ids)
         assert stats["episodes"] == 4 and stats["errors"] == 0, _tail(logs)

@@ -96,3 +96,21 @@ def test_an_instance_that_stops_answering_is_skipped(two_perceptions, panorama):
         c.close()
     assert first not in answers and len(set(answers)) == 1  # all from the instance that answers
     assert shunned == {first}  # asked once, then skipped: one wait in all, not one per request
+
+
+def test_an_instance_on_the_named_host_is_asked_first_while_one_there_is_left(two_perceptions):
+    c = SystemClient(two_perceptions.session, two_perceptions.namespace, 3.0)
+    try:
+        ns = two_perceptions.namespace
+        far, near = (
+            protocol.LiveInfo(ns, "perception", n, h, 1, "0", 0) for n, h in (("a", "h1"), ("b", "h2"))
+        )
+        with c._lock:
+            c._live["perception"] = {far.key, near.key}
+        c._in_hand["a"], c._in_hand["b"] = 0, 3  # the far one is the less loaded
+        assert c._pick("perception", [], "h2") == "b"  # the sim's own host first
+        assert c._pick("perception", [], None) == "a"  # no host named: by load
+        assert c._pick("perception", ["b"], "h2") == "a"  # the near one tried: the others
+        assert c._pick("perception", [], "h9") == "a"  # nobody on that host: by load
+    finally:
+        c.close()

@@ -21,6 +21,7 @@ SUITE: dict[str, list[str]] = {
     "waypoints": ["--per-house", "5"],
     "step": ["--episodes", "3"],
     "dashboard": ["--episodes", "4", "--rounds", "2"],
+    "scale": [],  # its defaults (6 episodes a point, 8 points): about two minutes on two cores
     "llm": ["--concurrency", "1,2", "--episodes", "2"],
 }
 

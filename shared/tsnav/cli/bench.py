@@ -40,7 +40,7 @@ def _write(result: dict, path: Path | None) -> None:
 def all_benchmarks(
     out: Path = typer.Option(Path("runs/bench"), "--out", help="Folder for each benchmark's JSON and log."),
 ) -> None:
-    """Every benchmark in turn (sim, fabric, waypoints, step, dashboard, llm), each its own process
+    """Every benchmark in turn (sim, fabric, waypoints, step, dashboard, scale, llm), each its own process
     with settings that fit the suite in about 15 minutes on two cores; says how long each took.
 
     Example: [bold]tsnav bench all --out runs/bench[/] (then copy what you keep into docs/bench/)
@@ -314,4 +314,75 @@ def llm(
             f"{note}; {r['model_calls']} model calls, {r['errors']} errors, {r['wall_s']:.0f} s",
         )
     console.print(table)
+    _write(result, json_out)
+
+
+@app.command("scale")
+def scale(
+    workers: str = typer.Option(
+        "1,2,3", "--workers", help="Sim workers on one host at each point, comma-separated (1 is always run)."
+    ),
+    episodes: int = typer.Option(
+        6, min=1, help="val_seen episodes per point (the first N, the same at each)."
+    ),
+    max_steps: int = typer.Option(8, "--max-steps", min=1, help="Look-now decisions an episode may take."),
+    hosts: bool = typer.Option(
+        True, "--hosts/--no-hosts", help="Also the two simulated hosts' points (network namespaces, root)."
+    ),
+    rate_mbit: float = typer.Option(100.0, "--rate-mbit", min=0.1, help="The shaped hosts' link rate."),
+    plot: Path | None = typer.Option(None, "--plot", help="Also draw measured against ideal (PNG)."),
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the figures to this JSON file."),
+) -> None:
+    """Episodes per minute against the number of sim workers, with the ideal line (n x the one-worker
+    rate of the same run): one host with 1..n workers (and 2 workers with 2 perceptions), then two
+    simulated hosts (their links as they are, then shaped, with perception fetching each panorama and
+    with the navigator carrying it). Prints how busy the cores were at each point.
+
+    Example: [bold]tsnav bench scale --json docs/bench/scale.json --plot docs/images/scale.png[/]
+    """
+    from tsnav.bench.scale import plot as draw
+    from tsnav.bench.scale import run_scale_bench
+    from tsnav.kernel.errors import UserError
+
+    try:
+        counts = tuple(int(w) for w in workers.split(",") if w.strip())
+    except ValueError:
+        raise UserError(f"--workers {workers!r} must be integers, e.g. 1,2,3") from None
+    if not counts or min(counts) < 1:
+        raise UserError("--workers needs counts of at least 1")
+    with console.status("benchmarking") as status:
+        result = run_scale_bench(
+            counts,
+            episodes,
+            max_steps,
+            hosts,
+            rate_mbit,
+            progress=lambda s: status.update(f"benchmarking {s}"),
+        )
+    result["machine"] = _machine()
+    table = _figures(
+        f"tsnav bench scale: {episodes} {result['split']} episodes a point, at most {max_steps} decisions each"
+    )
+    for p in result["points"]:
+        if p.get("skipped"):
+            table.add_row(p["name"], "skipped", p["skipped"])
+            continue
+        link = f"; {p['link_mb']:.1f} MB over the hosts' links" if "link_mb" in p else ""
+        table.add_row(
+            f"{p['name']}: episodes / minute",
+            f"{p['episodes_per_min']:.1f}",
+            f"ideal {p['ideal_episodes_per_min']:.1f} (efficiency {p['efficiency']:.2f}); "
+            f"{p['episodes']} episodes, {p['errors']} errors, {p['wall_s']:.1f} s, "
+            f"{p['cores_busy']:.2f} cores busy{link}",
+        )
+    table.add_row(
+        "the cores' ceiling: episodes / minute",
+        f"{result['cpu_ceiling_episodes_per_min']:.1f}",
+        f"{result['cores']} cores busy at the one-worker point's CPU seconds per episode",
+    )
+    console.print(table)
+    console.print(result["note"])
+    if plot:
+        draw(result, plot)
+        console.print(f"wrote {plot}")
     _write(result, json_out)

@@ -12,6 +12,7 @@ import logging
 import math
 import os
 import queue
+import re
 import signal
 import socket
 import threading
@@ -68,6 +69,22 @@ def zenoh_config(bus: BusConfig, mode: str | None = None, listen=None, connect=N
 def open_session(bus: BusConfig, **kw: Any) -> zenoh.Session:
     """A Zenoh session opened with zenoh_config(bus, **kw)."""
     return zenoh.open(zenoh_config(bus, **kw))
+
+
+def host_name() -> str:
+    """This host as liveliness tokens and sim `info` spell it: the host name (protocol chunks allow no
+    dots), and for a process in a named network namespace (a simulated host, `ip netns exec NAME`) that
+    name too, so that clients tell such hosts apart when they look for what is near."""
+    name = socket.gethostname()
+    try:
+        own = os.stat("/proc/self/ns/net").st_ino
+        for entry in os.scandir("/run/netns"):  # where iproute2 keeps its named namespaces
+            if entry.stat().st_ino == own:
+                name = f"{name}-{entry.name}"
+                break
+    except OSError:  # no /proc or no named namespaces: the host's own network
+        pass
+    return re.sub(r"[^A-Za-z0-9_\-]", "-", name)
 
 
 _logged_internal: set[tuple[str, str]] = set()
@@ -256,9 +273,14 @@ class Service(ABC):
 
     def live_info(self) -> protocol.LiveInfo:
         """The liveliness token this instance announces itself with, started now."""
-        host = socket.gethostname().replace(".", "-")
         return protocol.LiveInfo(
-            self.cfg.bus.namespace, self.name, self.instance, host, os.getpid(), __version__, int(time.time())
+            self.cfg.bus.namespace,
+            self.name,
+            self.instance,
+            host_name(),
+            os.getpid(),
+            __version__,
+            int(time.time()),
         )
 
     def run(self) -> int:

@@ -28,6 +28,7 @@ from tsnav.kernel.bus import Meter, NoReply, RemoteError, request, sim_workers
 log = logging.getLogger("tsnav.navigator")
 TOKEN_GRACE_S = 1.0  # a fresh client learns the live tokens asynchronously: give them this long
 HOW_TO_START = "start it with `tsnav up` (or `tsnav serve {service}` on another host)"
+INFO_WAIT_S = 3.0  # a sim worker's `info` is answered at once, from its Zenoh thread
 INFO_TIMEOUT_S = 150.0  # an info request may probe a model endpoint (a cold local model loads first)
 BUSY_WAIT_S = (0.05, 2.0)  # first and longest wait before asking a busy service again
 FROZEN_WAIT_S = 15.0  # after a silent timeout: Zenoh's lease (10 s) ends a frozen process's token
@@ -90,6 +91,7 @@ class SystemClient:
         self._fetch_refused = False
         self.meter: Meter | None = None  # told each round trip's payload bytes (a benchmark's count)
         self._in_hand: dict[str, int] = defaultdict(int)  # instance -> this client's requests it holds
+        self._worker_hosts: dict[int, str | None] = {}  # sim worker -> its host (its `info`), once asked
         self._shunned: dict[str, float] = {}  # instance -> until when it gets no request
         self._had_router = bool(session.info.routers_zid())  # a peer system may run without one
         self._sub = session.liveliness().declare_subscriber(
@@ -196,14 +198,15 @@ class SystemClient:
             time.sleep(pause)
             pause = min(2 * pause, BUSY_WAIT_S[1])
 
-    def _shared(self, service: str, key: str, /, **fields: Any) -> dict[str, Any]:
-        """A request to one instance of a stateless service: the one with the fewest of this client's
-        requests in hand, past those that left one unanswered lately; after a silence, to the next one.
+    def _shared(self, service: str, key: str, near: str | None = None, /, **fields: Any) -> dict[str, Any]:
+        """A request to one instance of a stateless service: of those on host `near` if any (else of
+        all), the one with the fewest of this client's requests in hand, past those that left one
+        unanswered lately; after a silence, to the next one.
         With no instance known by its token, or one whose instance key nothing serves (an older service
         answers at once with no route), the service's shared key, which every instance serves."""
         wait = self.budgets.get(key, self.timeout)
         tried: list[str] = []
-        while (instance := self._pick(service, tried)) is not None:
+        while (instance := self._pick(service, tried, near)) is not None:
             with self._lock:
                 self._in_hand[instance] += 1
             asked = time.monotonic()
@@ -224,13 +227,28 @@ class SystemClient:
             )
         return self._call(service, key, wait, **fields)
 
-    def _pick(self, service: str, tried: list[str]) -> str | None:
-        """The live instance of `service` to ask next, or None when there is none left to try."""
+    def _pick(self, service: str, tried: list[str], near: str | None = None) -> str | None:
+        """The live instance of `service` to ask next (on host `near` while one there is left to try),
+        or None when there is none left to try."""
         now = time.monotonic()
         with self._lock:
-            names = {protocol.LiveInfo.parse(k).instance for k in self._live[service]} - set(tried)
+            infos = [protocol.LiveInfo.parse(k) for k in self._live[service]]
+            names = {i.instance for i in infos} - set(tried)
+            close = {i.instance for i in infos if i.host == near} & names
+            names = close or names
             fresh = [n for n in names if self._shunned.get(n, 0.0) <= now] or sorted(names)
             return min(fresh, key=lambda n: (self._in_hand[n], n)) if fresh else None
+
+    def worker_host(self, worker: int) -> str | None:
+        """The host of sim worker `worker`, from its `info` (asked once); None if it does not say."""
+        if worker not in self._worker_hosts:
+            try:
+                about = self._call("sim", protocol.sim_key(self.ns, worker, "info"), INFO_WAIT_S)
+                host = about.get("host")
+            except (NoReply, RemoteError):
+                host = None
+            self._worker_hosts[worker] = host if isinstance(host, str) else None
+        return self._worker_hosts[worker]
 
     # ------------------------------------------------------------------ what the services serve
     def preflight(self, services: tuple[str, ...] = MODEL_SERVICES) -> dict[str, dict[str, Any]]:
@@ -320,8 +338,9 @@ class SystemClient:
         reply = None
         if not has_pixels(panorama):
             ref = {"worker": int(panorama["worker"]), "frame": int(panorama["frame"])}
-            try:
-                reply = self._shared("perception", key, frame=ref, **fields)
+            try:  # a perception on the sim's own host, if there is one: the frame then stays on it
+                near = self.worker_host(ref["worker"])
+                reply = self._shared("perception", key, near, frame=ref, **fields)
             except RemoteError as exc:
                 if exc.code not in (protocol.NO_FRAME, protocol.BAD_REQUEST, protocol.MALFORMED):
                     raise

@@ -22,7 +22,6 @@ import os
 import queue
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -56,8 +55,10 @@ def service_names() -> list[str]:
 
 
 def local_host() -> str:
-    """This host as liveliness tokens spell it (protocol chunks allow no dots)."""
-    return socket.gethostname().replace(".", "-")
+    """This host as liveliness tokens spell it (tsnav.kernel.bus.host_name)."""
+    from tsnav.kernel.bus import host_name
+
+    return host_name()
 
 
 def describe_exit(rc: int | None) -> str:
