@@ -52,7 +52,7 @@ def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_
 
     try:
         spawn("router", ["-m", "tsnav.kernel.router", "--listen", f"tcp/0.0.0.0:{port}"])
-        _wait_line(logs / "router.log", "router listening")
+        local.wait_for_line(logs / "router.log", "router listening")
         here = f"tcp/127.0.0.1:{port}"
         for name, host in hosts.items():  # each host reaches the router over its own link
             there = ["--connect", f"tcp/{host.gateway}:{port}", "--set", "bus.mode=client"]
@@ -86,20 +86,7 @@ def test_two_sim_hosts_and_two_perception_hosts_serve_one_evaluation(hosts, tmp_
         by_sim = {w: owners[w][0]["instance"] for w in ran_on}
         assert len(set(by_sim.values())) == 2, by_sim  # both sim hosts ran episodes
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-
-
-def _wait_line(path: Path, text: str, timeout: float = 30.0) -> None:
-    due = time.monotonic() + timeout
-    while text not in (path.read_text() if path.exists() else ""):
-        assert time.monotonic() < due, f"no {text!r} in {path.name}: {path.read_text()[-600:]}"
-        time.sleep(0.1)
+        local.stop_processes(procs)
 
 
 def _tail(logs: Path) -> str:

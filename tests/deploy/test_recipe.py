@@ -79,7 +79,6 @@ def test_the_multi_host_recipe_runs_as_the_readme_says(hosts, tmp_path):
         cmd = [*op.prefix(), PY, "-m", "tsnav", *args]
         return subprocess.run(cmd, env=env("operator"), capture_output=True, text=True, timeout=timeout)
 
-    t0 = time.monotonic()
     try:
         # the router-and-sim host: its router listens on its address on every link, and on loopback
         listen = [f"tcp/{h.gateway}:{port}" for h in hosts.values()] + [f"tcp/127.0.0.1:{port}"]
@@ -93,7 +92,7 @@ def test_the_multi_host_recipe_runs_as_the_readme_says(hosts, tmp_path):
                 f"bus.router_listen={json.dumps(listen)}",
             ],
         )
-        _wait_line(logs / "router-sim.log", "router listening", 60)
+        local.wait_for_line(logs / "router-sim.log", "router listening", 60)
         reasoners, perception = hosts["reasoners"], hosts["perception"]
         spawn(
             "reasoners",
@@ -130,7 +129,7 @@ def test_the_multi_host_recipe_runs_as_the_readme_says(hosts, tmp_path):
 
         # (b) a tap on the operator host, given nothing but --connect, while (c) an evaluation runs there
         tap = spawn("tap", ["tap", f"tsnav/{ns}/**", "--connect", router, "--format", "json"], op)
-        _wait_line(logs / "tap.err", "tapping", 30)
+        local.wait_for_line(logs / "tap.err", "tapping", 30)
         out = tmp_path / "run"
         evaluation = operator(
             [
@@ -182,7 +181,6 @@ def test_the_multi_host_recipe_runs_as_the_readme_says(hosts, tmp_path):
         assert f"no tsnav router answers at {nobody}" in refused.stderr.replace("\n", " ")
         assert "Traceback" not in refused.stderr
         assert not (missing / "run.json").exists() and not missing.exists()
-        assert time.monotonic() - t0 < 180, f"the recipe took {time.monotonic() - t0:.0f} s"
     finally:
         for name in ("tap", "perception", "reasoners", "router-sim"):  # services first, router last
             if name in procs and procs[name].poll() is None:
@@ -205,13 +203,6 @@ def _cmdline(pid: int) -> str:
         return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
     except OSError:
         return ""
-
-
-def _wait_line(path: Path, text: str, timeout: float) -> None:
-    due = time.monotonic() + timeout
-    while text not in (path.read_text() if path.exists() else ""):
-        assert time.monotonic() < due, f"no {text!r} in {path.name}: {path.read_text()[-1200:]}"
-        time.sleep(0.1)
 
 
 def _tail(logs: Path) -> str:

@@ -336,11 +336,11 @@ def _two_hosts(logs: Path) -> Iterator[tuple[SystemClient, dict[str, netns.Host]
 
     with ExitStack() as stack:
         made = stack.enter_context(netns.hosts(("a", "b")))
-        stack.callback(_stop, procs)
+        stack.callback(local.stop_processes, procs)
         # no shared memory at the router: every process is on this one machine, and a host's link to the
         # router would pass panoramas as shared-memory handles instead of bytes (its own peers keep it)
         spawn("router", ["tsnav.kernel.router", "--listen", f"tcp/0.0.0.0:{port}", *NO_SHM])
-        _wait_line(logs / "router.log", "router listening")
+        local.wait_for_line(logs / "router.log", "router listening")
         here = f"tcp/127.0.0.1:{port}"
         pids: dict[int, int] = {}
         for k, (name, host) in enumerate(made.items()):
@@ -372,26 +372,6 @@ def _ready(client: SystemClient, pids: dict[int, int]) -> bool:
     with client._lock:
         live = {protocol.LiveInfo.parse(k).pid for k in client._live["perception"]}
     return set(pids.values()) <= live
-
-
-def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in reversed(procs):
-        p.terminate()
-    for p in procs:
-        try:
-            p.wait(10)
-        except subprocess.TimeoutExpired:
-            p.kill()
-
-
-def _wait_line(path: Path, text: str, timeout: float = 30.0) -> None:
-    due = time.monotonic() + timeout
-    while text not in (path.read_text() if path.exists() else ""):
-        if time.monotonic() > due:
-            raise RuntimeError(
-                f"no {text!r} in {path.name} within {timeout:.0f} s: {path.read_text()[-400:]}"
-            )
-        time.sleep(0.1)
 
 
 def plot(result: dict[str, Any], path: Path) -> None:

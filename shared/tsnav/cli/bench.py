@@ -294,14 +294,8 @@ def llm(
     Needs the `llm` extra (pip install -e ".[llm]"). Example: [bold]tsnav bench llm --concurrency 1,2[/]
     """
     from tsnav.bench.llm import run_llm_bench
-    from tsnav.kernel.errors import UserError
 
-    try:
-        levels = tuple(int(c) for c in concurrency.split(",") if c.strip())
-    except ValueError:
-        raise UserError(f"--concurrency {concurrency!r} must be integers, e.g. 1,2,4") from None
-    if not levels or min(levels) < 1:
-        raise UserError("--concurrency needs levels of at least 1")
+    levels = _counts("--concurrency", concurrency, "1,2,4")
     with console.status("benchmarking") as status:
         result = run_llm_bench(levels, episodes, split, gguf, say=lambda text: status.update(text))
     result["machine"] = _machine()
@@ -315,6 +309,19 @@ def llm(
         )
     console.print(table)
     _write(result, json_out)
+
+
+def _counts(option: str, text: str, example: str) -> tuple[int, ...]:
+    """A comma-separated list of counts of at least 1, or a one-line error naming the option."""
+    from tsnav.kernel.errors import UserError
+
+    try:
+        counts = tuple(int(c) for c in text.split(",") if c.strip())
+    except ValueError:
+        raise UserError(f"{option} {text!r} must be integers, e.g. {example}") from None
+    if not counts or min(counts) < 1:
+        raise UserError(f"{option} needs counts of at least 1")
+    return counts
 
 
 @app.command("scale")
@@ -342,14 +349,8 @@ def scale(
     """
     from tsnav.bench.scale import plot as draw
     from tsnav.bench.scale import run_scale_bench
-    from tsnav.kernel.errors import UserError
 
-    try:
-        counts = tuple(int(w) for w in workers.split(",") if w.strip())
-    except ValueError:
-        raise UserError(f"--workers {workers!r} must be integers, e.g. 1,2,3") from None
-    if not counts or min(counts) < 1:
-        raise UserError("--workers needs counts of at least 1")
+    counts = _counts("--workers", workers, "1,2,3")
     with console.status("benchmarking") as status:
         result = run_scale_bench(
             counts,

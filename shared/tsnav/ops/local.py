@@ -84,13 +84,30 @@ def stop(system: LocalSystem) -> None:
         system.stopping.set()
     if system.session is not None:
         system.session.close()
-    for p in list(system.procs.values())[::-1]:
+    stop_processes(list(system.procs.values()))
+
+
+def stop_processes(procs: list[subprocess.Popen], grace_s: float = 10.0) -> None:
+    """Terminates the processes still running, the last started first (a router started first goes
+    last), each waited for and killed after `grace_s`."""
+    for p in reversed(procs):
         if p.poll() is None:
             p.terminate()
             try:
-                p.wait(10)
+                p.wait(grace_s)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def wait_for_line(path: Path, text: str, timeout: float = 30.0) -> None:
+    """Waits until the log file at `path` holds `text` (a process saying it is ready); RuntimeError
+    with the file's tail after `timeout` seconds."""
+    due = time.monotonic() + timeout
+    while text not in (path.read_text(errors="replace") if path.exists() else ""):
+        if time.monotonic() > due:
+            tail = path.read_text(errors="replace")[-1200:] if path.exists() else "(no such file)"
+            raise RuntimeError(f"no {text!r} in {path.name} within {timeout:.0f} s: {tail}")
+        time.sleep(0.1)
 
 
 def start(
