@@ -112,7 +112,11 @@ class SystemClient:
 
     def workers(self, timeout: float = 10.0) -> list[int]:
         """The ids of every sim worker in the namespace, on every host (each answers `sim/*/info`)."""
-        return sorted(sim_workers(self.session, self.ns, timeout))
+        found = sim_workers(self.session, self.ns, timeout)
+        for w, about in found.items():  # each says its host too: where a perception is near it
+            host = about.get("host")
+            self._worker_hosts[w] = host if isinstance(host, str) else None
+        return sorted(found)
 
     def close(self) -> None:
         """Undeclares the liveliness subscriber."""
@@ -240,7 +244,8 @@ class SystemClient:
             return min(fresh, key=lambda n: (self._in_hand[n], n)) if fresh else None
 
     def worker_host(self, worker: int) -> str | None:
-        """The host of sim worker `worker`, from its `info` (asked once); None if it does not say."""
+        """The host of sim worker `worker`, from its `info` (as `workers` found it, else asked once);
+        None if it does not say."""
         if worker not in self._worker_hosts:
             try:
                 about = self._call("sim", protocol.sim_key(self.ns, worker, "info"), INFO_WAIT_S)
@@ -370,7 +375,7 @@ class SystemClient:
 
     def frame_again(self, worker: int) -> dict[str, Any]:
         """The panorama where the agent stands, rendered again with its pixels (the world is still)."""
-        msg = {"panorama": True, **({} if self.segmentation is None else {"segmentation": self.segmentation})}
+        msg = {**self._seeing(True), "pixels": True}
         return self._call("sim", protocol.sim_key(self.ns, worker, "observe"), **msg)["panorama"]
 
     def forward(self, instruction: str, candidates: list[dict[str, Any]] | None = None) -> dict[str, Any]:
