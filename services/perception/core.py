@@ -33,7 +33,7 @@ from tsnav.llm.config import LLMConfig
 from tsnav.llm.stages import make_backend, stages_info
 from tsnav.services.perception.config import PerceptionConfig
 from tsnav.services.perception.describe import describe
-from tsnav.services.perception.views import candidate_view
+from tsnav.services.perception.views import candidate_views
 from tsnav.services.perception.waypoints.base import (
     MAX_WAYPOINTS,
     PanoramaMismatch,
@@ -320,9 +320,12 @@ class Perception:
         maps = None
         if describer == "segmenter" and waypoints:  # one pass over the panorama's RGB-D for all candidates
             maps = self.segmenter.segment(pano["rgb"], pano["depth"], pano["hfov"])
-        out, views = [], []
+        out: list[dict[str, Any]] = []
+        # the candidates' own views, made only for what reads them: the reply, the tagger, the captioner
+        need_views = form != "none" or describer in ("tagger", "mllm")
+        headings = [w.heading for w in waypoints] if need_views else []
+        views = candidate_views(pano["rgb"], headings, pano["hfov"], self.cfg.view_size)
         for k, w in enumerate(waypoints):
-            view = candidate_view(pano["rgb"], w.heading, pano["hfov"], self.cfg.view_size)
             cand: dict[str, Any] = {
                 "index": k,
                 "heading": w.heading,
@@ -330,11 +333,10 @@ class Perception:
                 "distance": w.distance,
                 "score": w.score,
             }
-            views.append(view)
             if form == "jpeg":
-                cand["view_jpeg"] = protocol.jpeg_views(view[None], 90)[0]
+                cand["view_jpeg"] = protocol.jpeg_views(views[k][None], 90)[0]
             elif form == "raw":
-                cand["view"] = view
+                cand["view"] = views[k]
             if describer in ("semantic", "mllm") and pano["objects"] is not None:
                 text, seen, here, leads = describe(
                     w.heading,
@@ -354,7 +356,7 @@ class Perception:
             elif describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags
 
-                text, tags, room, leads = describe_with_tags(self.tagger, w.heading, w.distance, view)
+                text, tags, room, leads = describe_with_tags(self.tagger, w.heading, w.distance, views[k])
                 cand.update(
                     description=text,
                     room=room,

@@ -199,18 +199,23 @@ def predict_maps(
     With `flip`, each view is also read mirrored left to right and the two readings' probabilities are
     averaged: every input channel is symmetric about the view's vertical axis, so the mirrored view is
     as valid an input, and the average is steadier on look-alike furniture (held-out mean IoU
-    0.580 -> 0.591 with the round-16 weights) for twice the model's time."""
+    0.580 -> 0.591 with the round-16 weights) for twice the model's time.
+
+    The model runs on channels-last tensors: on this CPU its convolutions and the head's bilinear
+    upsampling are 2.4x and 15x faster so (docs/BENCHMARKS.md, "One decision step")."""
     model.eval()
     out: dict[str, list[np.ndarray]] = {"cls": [], "cls_p": [], "room": [], "same": [], "colour": []}
     for s in range(0, len(x), batch):
         t = torch.from_numpy(np.asarray(x[s : s + batch], np.float32))
+        t = t.contiguous(memory_format=torch.channels_last)
         p, room, same, colour = _probabilities(model, t)
-        if flip:
-            mirrored = _probabilities(model, torch.flip(t, [3]))
-            p, room, same, colour = (
-                (a + torch.flip(b, [-1])) / 2 for a, b in zip((p, room, same, colour), mirrored, strict=True)
+        if flip:  # the class probabilities are (N, S, S, C): their width is dim 2
+            q = _probabilities(model, torch.flip(t, [3]))
+            p = (p + torch.flip(q[0], [2])) / 2
+            room, same, colour = (
+                (a + torch.flip(b, [-1])) / 2 for a, b in zip((room, same, colour), q[1:], strict=True)
             )
-        conf, arg = p.max(1)
+        conf, arg = p.max(-1)
         out["cls"].append(arg.to(torch.int16).numpy())
         out["cls_p"].append(conf.half().numpy())
         out["room"].append(room.half().numpy())
@@ -220,8 +225,17 @@ def predict_maps(
 
 
 def _probabilities(model: SegmenterNet, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Class probabilities (N, S, S, C), room type (N, R, S, S), same room (N, S, S), colour (N, K, S, S).
+
+    The logits come channels-last. The class softmax runs over each pixel's contiguous channels; the
+    room and colour maps have few channels, and their softmax is faster in the usual layout."""
     cls, room, same, colour = model(x)
-    return torch.softmax(cls, 1), torch.softmax(room, 1), torch.sigmoid(same), torch.softmax(colour, 1)
+    return (
+        torch.softmax(cls.permute(0, 2, 3, 1), -1),
+        torch.softmax(room.contiguous(), 1),
+        torch.sigmoid(same),
+        torch.softmax(colour.contiguous(), 1),
+    )
 
 
 def load_weights(path: Path) -> tuple[SegmenterNet, dict]:
@@ -261,6 +275,7 @@ class Segmenter:
             torch.set_num_threads(max(int(threads), 1))
         self.weights = Path(weights) if weights is not None else default_weights_path()
         self.model, ckpt = load_weights(self.weights)
+        self.model = self.model.to(memory_format=torch.channels_last)  # predict_maps feeds it so
         self.rooms: tuple[str, ...] = tuple(ckpt["rooms"])
         self.input_size = int(ckpt["config"]["input_size"])
 

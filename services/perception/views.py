@@ -10,6 +10,7 @@ cv2.remap over the views laid side by side. This avoids the peers' shortcut of h
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -22,6 +23,13 @@ def candidate_view(
 
     panorama: (views, H, W, C) with view i at i * 360/views degrees clockwise; heading clockwise-positive.
     """
+    return candidate_views(panorama, [heading], hfov, size)[0]
+
+
+def candidate_views(
+    panorama: np.ndarray, headings: Sequence[float], hfov: float = 90.0, size: int | None = None
+) -> list[np.ndarray]:
+    """candidate_view at each heading, the panorama's views laid side by side once for all of them."""
     views, h, w = panorama.shape[:3]
     size = size or w
     t = math.tan(math.radians(hfov) / 2)
@@ -29,18 +37,27 @@ def candidate_view(
     yo = (1 - 2 * (np.arange(size) + 0.5) / size) * t
     xx, yy = np.meshgrid(xo, yo)
     step = 2 * math.pi / views
-    azimuth = heading + np.arctan(xx)
-    k = np.rint(azimuth / step).astype(int) % views
-    beta = heading - k * step  # how far the output camera is turned clockwise from view k's
-    xs = xx * np.cos(beta) + np.sin(beta)
-    zs = -xx * np.sin(beta) + np.cos(beta)
-    u = ((xs / zs) / t + 1) * w / 2 - 0.5
-    v = (1 - (yy / zs) / t) * h / 2 - 0.5
-    u = np.clip(u, 0, w - 1) + k * w
-    strip = np.concatenate(list(panorama), axis=1)
-    return cv2.remap(
-        strip, u.astype(np.float32), v.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-    )
+    strip = np.concatenate(list(panorama), axis=1) if headings else None
+    out = []
+    for heading in headings:
+        azimuth = heading + np.arctan(xx)
+        k = np.rint(azimuth / step).astype(int) % views
+        beta = heading - k * step  # how far the output camera is turned clockwise from view k's
+        xs = xx * np.cos(beta) + np.sin(beta)
+        zs = -xx * np.sin(beta) + np.cos(beta)
+        u = ((xs / zs) / t + 1) * w / 2 - 0.5
+        v = (1 - (yy / zs) / t) * h / 2 - 0.5
+        u = np.clip(u, 0, w - 1) + k * w
+        out.append(
+            cv2.remap(
+                strip,
+                u.astype(np.float32),
+                v.astype(np.float32),
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+        )
+    return out
 
 
 def draw_candidates(rgb: np.ndarray, candidates: list[dict], hfov: float = 90.0) -> np.ndarray:

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from tsnav.services.perception.waypoints.base import (
     ANGLE_BINS,
@@ -106,11 +107,21 @@ def _pool(x: np.ndarray, size: int, reduce) -> np.ndarray:
     return reduce(x.reshape(v, size, fh, size, fw, *x.shape[3:]), axis=(2, 4))
 
 
+def _block_min(x: np.ndarray, size: int) -> np.ndarray:
+    """(V, H, W) -> (V, size, size) block minima, as _pool(x, size, np.min) gives them exactly: numpy's
+    reduction over two strided axes took 8 ms a panorama here, torch's pooling of the negation 0.8."""
+    h, w = x.shape[1:]
+    if h % size or w % size:
+        raise ValueError(f"a {h}x{w} view cannot be block-pooled to {size}x{size}")
+    with torch.inference_mode():
+        return (-F.max_pool2d(torch.from_numpy(-x), (h // size, w // size))).numpy()
+
+
 def preprocess_depth(depth: np.ndarray, input_size: int) -> np.ndarray:
     """(12, H, W) metres -> (12, 2, s, s) float32: block mean and block min, divided by DEPTH_SCALE."""
     d = np.clip(np.asarray(depth, dtype=np.float32), 0.0, DEPTH_SCALE)
     mean = _pool(d, input_size, np.mean)
-    low = _pool(d, input_size, np.min)
+    low = _block_min(d, input_size)
     return (np.stack([mean, low], axis=1) / DEPTH_SCALE).astype(np.float32)
 
 

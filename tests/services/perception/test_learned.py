@@ -121,6 +121,16 @@ def test_depth_preprocessing_keeps_metric_scale():
     assert x[0, 1, 0, 0] == pytest.approx(0.1) and x[0, 0, 0, 0] == pytest.approx(0.1)
 
 
+def test_depth_preprocessing_pools_block_means_and_exact_minima():
+    depth = np.random.default_rng(0).random((12, 256, 256), dtype=np.float32) * 10
+    blocks = depth.reshape(12, 64, 4, 64, 4)
+    x = preprocess_depth(depth, 64)
+    np.testing.assert_array_equal(x[:, 1], (blocks.min(axis=(2, 4)) / 10).astype(np.float32))
+    np.testing.assert_array_equal(x[:, 0], (blocks.mean(axis=(2, 4)) / 10).astype(np.float32))
+    with pytest.raises(ValueError, match="cannot be block-pooled"):
+        preprocess_depth(depth[:, :250, :250], 64)
+
+
 @pytest.fixture(scope="module")
 def house_2000_sample():
     return next(data.iter_samples((2000,), 1, seed=0))

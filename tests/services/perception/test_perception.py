@@ -13,7 +13,7 @@ from tsnav.kernel.descriptions import heading_word
 from tsnav.kernel.protocol import wrap
 from tsnav.services.perception.core import OTHER_WAY, OTHER_WAY_MIN_M, Perception, read_panorama
 from tsnav.services.perception.describe import describe
-from tsnav.services.perception.views import candidate_view
+from tsnav.services.perception.views import candidate_view, candidate_views
 from tsnav.services.perception.waypoints.base import (
     Waypoint,
     angle_bin,
@@ -102,6 +102,15 @@ def test_candidate_view_is_centred_on_its_heading(observation):
     # the new view's centre column is the ray 15° right of view 0's axis: column (tan 15° + 1) * 112
     col = round((math.tan(math.radians(15)) + 1) * 112 - 0.5)
     assert np.abs(v15[:, 111:113].mean(axis=1) - v0[:, col]).mean() < 10
+
+
+def test_views_of_several_headings_are_each_candidates_own(observation):
+    rgb = observation["panorama"]["rgb"]
+    headings = [0.0, math.radians(15), -2.5]
+    together = candidate_views(rgb, headings, 90.0, 96)
+    for heading, view in zip(headings, together, strict=True):
+        np.testing.assert_array_equal(view, candidate_view(rgb, heading, 90.0, 96))
+    assert candidate_views(rgb, [], 90.0) == []
 
 
 def test_description_names_the_next_room_through_the_door(two_rooms):
@@ -299,6 +308,10 @@ def test_candidate_views_come_raw_as_jpeg_or_not_at_all(observation):
     assert protocol.unjpeg_views([jpeg[0]["view_jpeg"]])[0].shape == (224, 224, 3)
     assert not any("view" in c or "view_jpeg" in c for c in none)
     assert [c["description"] for c in none] == [c["description"] for c in raw]
+    # the pixels-only describer reads the panorama, not the views: without them its texts are the same
+    seg = {**msg, "describer": "segmenter"}
+    seg_raw, seg_none = (p.candidates({**seg, "views": v})["candidates"] for v in ("raw", "none"))
+    assert [c["description"] for c in seg_none] == [c["description"] for c in seg_raw]
     with pytest.raises(protocol.ProtocolError, match="unknown views") as err:
         p.candidates({**msg, "views": "png"})
     assert err.value.code == protocol.BAD_REQUEST

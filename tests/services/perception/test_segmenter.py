@@ -219,6 +219,33 @@ def test_a_train_house_object_in_front_is_named(shipped):
     assert abs(found[0].distance - 2.0) < 1.0
 
 
+def test_the_maps_are_the_models_probabilities_in_the_usual_layout():
+    """predict_maps runs the model channels-last; its maps are still (N, C, S, S) softmaxes of the logits."""
+    model = S.SegmenterNet(TINY["channels"], TINY["decoder"]).eval()
+    x = np.random.default_rng(3).random((3, S.INPUT_CHANNELS, 16, 16)).astype(np.float32) - 0.5
+    with torch.no_grad():
+        cls, room, same, colour = model(torch.from_numpy(x))
+    p = torch.softmax(cls, 1)
+    maps = S.predict_maps(model, x, flip=False)
+    np.testing.assert_array_equal(maps["cls"], p.argmax(1).numpy())
+    np.testing.assert_allclose(maps["cls_p"].astype(np.float32), p.max(1).values.numpy(), atol=1e-3)
+    np.testing.assert_allclose(maps["room"].astype(np.float32), torch.softmax(room, 1).numpy(), atol=1e-3)
+    np.testing.assert_allclose(maps["same"].astype(np.float32), torch.sigmoid(same).numpy(), atol=1e-3)
+    np.testing.assert_allclose(maps["colour"].astype(np.float32), torch.softmax(colour, 1).numpy(), atol=1e-3)
+    assert maps["room"].shape == (3, len(ROOM_TYPES), 16, 16)
+    # mirrored too: each map the average of the plain reading and the mirrored input's, mirrored back
+    both = S.predict_maps(model, x, flip=True)
+    back = S.predict_maps(model, x[..., ::-1].copy(), flip=False)
+    for k in ("room", "same", "colour"):
+        expected = (maps[k].astype(np.float32) + back[k][..., ::-1].astype(np.float32)) / 2
+        np.testing.assert_allclose(both[k].astype(np.float32), expected, atol=2e-3)
+    with torch.no_grad():
+        q = torch.softmax(model(torch.from_numpy(x[..., ::-1].copy()))[0], 1).flip(-1)
+    np.testing.assert_allclose(
+        both["cls_p"].astype(np.float32), ((p + q) / 2).max(1).values.numpy(), atol=2e-3
+    )
+
+
 def test_the_mirrored_reading_is_the_average_of_a_view_and_its_mirror_image():
     seg = S.Segmenter()  # the shipped weights: an untrained net reads nearly the same everywhere
     model, size = seg.model, seg.input_size
