@@ -16,7 +16,7 @@ OUT=${1:-deploy/tls/certs}
 [ $# -gt 0 ] && shift
 [ $# -eq 0 ] && set -- localhost 127.0.0.1
 DAYS=${DAYS:-825}
-ROLES=${ROLES:-"sim perception planner judge navigator operator"}
+ROLES=${ROLES:-"sim perception planner judge llm navigator evaluator monitor dashboard"}
 
 command -v openssl >/dev/null 2>&1 || { echo "make-certs.sh: openssl is not installed" >&2; exit 1; }
 mkdir -p "$OUT"

@@ -24,6 +24,7 @@ import zenoh
 
 from tsnav.kernel.config import load
 from tsnav.llm.schemas import parse_backward, parse_forward, parse_now
+from tsnav.ops import secure
 from tsnav.ops.local import free_port
 
 PY = sys.executable
@@ -350,32 +351,40 @@ def test_every_zenoh_config_loads(path):
     assert mode == ("client" if "client" in path.name else "router")
 
 
-def test_the_acl_denies_by_default_and_names_every_role():
+def test_the_password_acl_in_deploy_is_the_one_tsnav_writes():
+    """deploy/acl/ enforces the roles of tsnav.ops.secure, as `tsnav up --secure` does: a copy kept by
+    hand had gone stale (no llm, monitor or dashboard role; no rule for `sim/*/info` or the progress)."""
     conf = zenoh.Config.from_file(str(DEPLOY / "acl" / "router-acl.json5"))
-    acl = json.loads(conf.get_json("access_control"))
-    assert acl["enabled"] is True and acl["default_permission"] == "deny"
-    assert {s["id"] for s in acl["subjects"]} == {
-        "sim",
-        "perception",
-        "planner",
-        "judge",
-        "navigator",
-        "evaluator",
-        "operator",
-    }
-    rules = {r["id"]: r for r in acl["rules"]}
-    assert all(set(p["rules"]) <= set(rules) for p in acl["policies"])
-    # only subscriptions may be as wide as `**` (a tap's `**` must reach the sim); the rest is tsnav's
-    assert all(
-        k.startswith("tsnav/") or r["messages"] == ["declare_subscriber"]
-        for r in acl["rules"]
-        for k in r["key_exprs"]
+    ours = secure.password_router_config(
+        ["tcp/192.0.2.10:7447"], "deploy/auth/credentials.txt", "change-me-router"
     )
+    for key in ("mode", "listen/endpoints", "transport/auth/usrpwd"):
+        want = ours
+        for part in key.split("/"):
+            want = want[part]
+        assert json.loads(conf.get_json(key)) == want, key
+    acl = ours["access_control"]
+    shipped = json.loads(conf.get_json("access_control"))  # zenoh adds its defaults to each subject
+    assert {k: shipped[k] for k in ("enabled", "default_permission", "rules", "policies")} == {
+        k: acl[k] for k in ("enabled", "default_permission", "rules", "policies")
+    }
+    assert [{k: s[k] for k in ("id", "usernames")} for s in shipped["subjects"]] == acl["subjects"]
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    assert {s["id"] for s in acl["subjects"]} == set(secure.ROLES)
+    assert all(set(s) == {"id", "usernames"} for s in acl["subjects"])  # no certificates on plain links
+    rules = {r["id"]: r for r in acl["rules"]}
     navigator = next(p for p in acl["policies"] if p["id"] == "navigator")
     reads = [k for name in navigator["rules"] for k in rules[name]["key_exprs"]]
+    assert "tsnav/*/sim/*/info" in reads
     assert not any(k.endswith(("trajectory", "geodesic")) or k == "tsnav/*/sim/**" for k in reads)
     users = {line.split(":")[0] for line in (DEPLOY / "auth" / "credentials.txt").read_text().split()}
-    assert {u for s in acl["subjects"] for u in s["usernames"]} <= users
+    assert {u for s in acl["subjects"] for u in s["usernames"]} | {"tsnav-router"} == users
+
+
+def test_the_password_acl_is_written_by_the_command_it_names(tmp_path):
+    path = tmp_path / "router-acl.json5"
+    assert secure.main([str(path), "--password-acl", "--listen", "tcp/192.0.2.10:7447"]) == 0
+    assert path.read_text() == (DEPLOY / "acl" / "router-acl.json5").read_text()
 
 
 def test_the_secure_router_in_deploy_is_the_one_tsnav_writes():
@@ -435,7 +444,7 @@ def test_make_certs_writes_a_ca_a_router_and_role_certificates(tmp_path):
     )
     assert out.returncode == 0, out.stderr
     certs = tmp_path / "certs"
-    for name in ("ca", "router", "sim", "perception", "planner", "judge", "navigator", "operator"):
+    for name in ("ca", "router", *secure.ROLES):
         assert (certs / f"{name}.pem").exists()
     text = subprocess.run(
         ["openssl", "x509", "-in", str(certs / "router.pem"), "-noout", "-text"],

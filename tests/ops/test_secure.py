@@ -317,6 +317,74 @@ def test_no_password_reaches_a_log(deployment):
         assert not any(p in text for p in passwords), log
 
 
+def test_the_password_acl_admits_each_role_to_its_own_part_over_plain_links(tmp_path):
+    """deploy/acl/'s router (user/password, the same roles, no TLS): the navigator finds the sim's worker
+    and drives it, and is refused the ground truth that the evaluator gets."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    users = ["tsnav-router", *(secure.user_of(r) for r in secure.ROLES)]
+    creds = tmp_path / "credentials.txt"
+    creds.write_text("".join(f"{u}:pw-{u}\n" for u in users))
+    router_file = tmp_path / "router.json5"
+    router_file.write_text(
+        json.dumps(secure.password_router_config([endpoint], str(creds), "pw-tsnav-router"))
+    )
+    ns = f"pwd{uuid.uuid4().hex[:6]}"
+
+    def conf(role: str) -> tuple[Path, zenoh.Config]:
+        user = secure.user_of(role)
+        path = tmp_path / f"{role}.json5"
+        path.write_text(
+            json.dumps(
+                {
+                    "mode": "client",
+                    "transport": {"auth": {"usrpwd": {"user": user, "password": f"pw-{user}"}}},
+                }
+            )
+        )
+        cfg = config.load(None, [f"bus.namespace={ns}"], env={})
+        return path, bus.zenoh_config(
+            replace(cfg.bus, zenoh_config=str(path), mode="client", connect=(endpoint,)), listen=[]
+        )
+
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    common = ["--set", f"bus.namespace={ns}"]
+    logs = {n: tmp_path / f"{n}.log" for n in ("router", "sim")}
+    procs = [
+        subprocess.Popen(
+            [PY, "-m", "tsnav.kernel.router", *common, "--set", f"bus.zenoh_config={router_file}",
+             "--set", f'bus.router_listen=["{endpoint}"]'],
+            stdout=logs["router"].open("w"), stderr=subprocess.STDOUT, env=env,
+        )
+    ]  # fmt: skip
+    try:
+        _wait_line(logs["router"], "router listening", procs[0])
+        sim_file, _ = conf("sim")
+        procs.append(
+            subprocess.Popen(
+                [PY, "-m", "tsnav.services.sim", *common, "--set", f"bus.zenoh_config={sim_file}",
+                 "--set", "bus.mode=client", "--connect", endpoint],
+                stdout=logs["sim"].open("w"), stderr=subprocess.STDOUT, env=env,
+            )
+        )  # fmt: skip
+        _wait_line(logs["sim"], "serving", procs[1])
+        key = lambda op: protocol.sim_key(ns, 0, op)  # noqa: E731
+        with zenoh.open(conf("navigator")[1]) as nav:
+            assert list(bus.sim_workers(nav, ns, timeout=20)) == [0]  # discovery: sim/*/info
+            assert request(nav, key("reset"), 60, episode=_episode(), panorama=False)["episode_id"]
+            with pytest.raises(NoReply):
+                request(nav, key("trajectory"), 3)
+        with zenoh.open(conf("evaluator")[1]) as ev:
+            assert len(request(ev, key("trajectory"), 30)["positions"]) >= 1
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
 def test_the_folder_maker_refuses_plain_endpoints_and_never_overwrites_secrets(tmp_path):
     assert secure.tls_endpoints(["tcp/0.0.0.0:7447", "tls/[::1]:7448"]) == [
         "tls/0.0.0.0:7447",

@@ -138,9 +138,10 @@ def user_of(role: str) -> str:
     return f"tsnav-{role}"
 
 
-def access_control(roles: dict[str, tuple[Grant, ...]] = ROLES) -> dict:
+def access_control(roles: dict[str, tuple[Grant, ...]] = ROLES, certificates: bool = True) -> dict:
     """Zenoh's `access_control` section: deny by default; a subject is a role's certificate common name
-    AND its user name (a stolen password without the key, or the reverse, matches nothing)."""
+    AND its user name (a stolen password without the key, or the reverse, matches nothing), or with
+    `certificates` false its user name alone (a router without TLS: deploy/acl/)."""
     rules, subjects, policies = [], [], []
     for role, grants in roles.items():
         ids = []
@@ -156,7 +157,8 @@ def access_control(roles: dict[str, tuple[Grant, ...]] = ROLES) -> dict:
                 }
             )
             ids.append(rid)
-        subjects.append({"id": role, "cert_common_names": [role], "usernames": [user_of(role)]})
+        names = {"cert_common_names": [role]} if certificates else {}
+        subjects.append({"id": role, **names, "usernames": [user_of(role)]})
         policies.append({"id": role, "subjects": [role], "rules": ids})
     return {
         "enabled": True,
@@ -302,6 +304,39 @@ def router_config(folder: Path, listen: list[str], router_password: str) -> dict
     }
 
 
+PASSWORD_ACL_HEADER = """\
+// The tsnav router with user/password authentication and access control, without TLS: everything is
+// denied unless a rule allows it, and each role may do its own part only, on its own keys. A process's
+// role is the user it logs in with (deploy/auth/client-usrpwd.json5, one copy per role; the users and
+// passwords are in the dictionary file). Off a trusted network use deploy/secure/ (mTLS) instead.
+//
+// Written by `python -m tsnav.ops.secure --password-acl FILE --listen EP` from the roles of
+// tsnav.ops.secure.ROLES, the same rules `tsnav up --secure` and deploy/secure/ enforce: edit those,
+// not this file. Zenoh reads access control at start-up only: restart the router after a change.
+//
+//   python -m tsnav.kernel.router --set bus.zenoh_config=deploy/acl/router-acl.json5 --listen EP
+"""
+
+
+def password_router_config(listen: list[str], credentials: str, router_password: str) -> dict:
+    """A router that admits the roles' users by password over plain links, with their access control."""
+    return {
+        "mode": "router",
+        "listen": {"endpoints": listen},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {
+            "auth": {
+                "usrpwd": {
+                    "user": user_of(ROUTER),
+                    "password": router_password,
+                    "dictionary_file": credentials,
+                }
+            }
+        },
+        "access_control": access_control(certificates=False),
+    }
+
+
 def client_config(folder: Path, role: str, password: str, connect: list[str]) -> dict:
     """A role's Zenoh configuration: a client over mTLS to `connect`, with the role's user and password."""
     return {
@@ -425,7 +460,23 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         help="the endpoint the others connect to (default: --listen; repeatable)",
     )
+    ap.add_argument(
+        "--password-acl",
+        action="store_true",
+        help="write FOLDER as one file instead: a router config with user/password and the roles' access "
+        "control, no TLS (deploy/acl/router-acl.json5)",
+    )
+    ap.add_argument(
+        "--credentials",
+        default="deploy/auth/credentials.txt",
+        help="with --password-acl: the user:password file the router reads",
+    )
     args = ap.parse_args(argv)
+    if args.password_acl:
+        conf = password_router_config(args.listen, args.credentials, "change-me-router")
+        args.folder.write_text(PASSWORD_ACL_HEADER + json.dumps(conf, indent=2) + "\n")
+        print(f"wrote {args.folder} (set the router's password and every role's in {args.credentials})")
+        return 0
     if args.folder.exists() and any(args.folder.iterdir()):
         print(
             f"error: {args.folder} is not empty: choose a new folder (old secrets are not overwritten)",
