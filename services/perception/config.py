@@ -20,7 +20,7 @@ class PerceptionConfig:
     )
     segmenter_mirror: bool = setting(
         "the segmenter also reads each view mirrored and averages the two (held-out mIoU 0.580 -> 0.591, "
-        "twice its model time: about 110 ms more per panorama on one core here); false for speed",
+        "twice its model time: about 35 ms more per panorama here, two threads); false for speed",
         True,
     )
     view_size: int = setting("width and height of each candidate's view, pixels", 224)

@@ -199,7 +199,7 @@ def predict_maps(
     With `flip`, each view is also read mirrored left to right and the two readings' probabilities are
     averaged: every input channel is symmetric about the view's vertical axis, so the mirrored view is
     as valid an input, and the average is steadier on look-alike furniture (held-out mean IoU
-    0.580 -> 0.591 with the round-16 weights) for twice the model's time.
+    0.580 -> 0.591 with the round-16 weights) for twice the model's time (about 35 ms a panorama here).
 
     The model runs on channels-last tensors: on this CPU its convolutions and the head's bilinear
     upsampling are 2.4x and 15x faster so (docs/BENCHMARKS.md, "One decision step")."""
