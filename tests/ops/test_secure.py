@@ -29,7 +29,7 @@ import zenoh
 from tsnav.dataset.episodes import find_episode
 from tsnav.kernel import bus, config, protocol
 from tsnav.kernel.bus import NoReply, request
-from tsnav.ops import secure
+from tsnav.ops import local, secure
 from tsnav.ops.local import free_port
 
 PY = sys.executable
@@ -119,12 +119,7 @@ def deployment(tmp_path_factory) -> Deployment:
                 assert sim.poll() is None and time.monotonic() < deadline, slog.read_text()[-3000:]
         yield d
     finally:
-        for p in procs[::-1]:
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        local.stop_processes(procs)
 
 
 def _episode() -> dict:
@@ -377,12 +372,7 @@ def test_the_password_acl_admits_each_role_to_its_own_part_over_plain_links(tmp_
         with zenoh.open(conf("evaluator")[1]) as ev:
             assert len(request(ev, key("trajectory"), 30)["positions"]) >= 1
     finally:
-        for p in procs[::-1]:
-            p.terminate()
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        local.stop_processes(procs)
 
 
 def test_the_folder_maker_refuses_plain_endpoints_and_never_overwrites_secrets(tmp_path):

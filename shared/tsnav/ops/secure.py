@@ -278,30 +278,18 @@ def _pem_cert(cert) -> bytes:
 
 def router_config(folder: Path, listen: list[str], router_password: str) -> dict:
     """The router's Zenoh configuration: TLS only with mTLS, the roles' passwords, access control."""
-    return {
-        "mode": "router",
-        "listen": {"endpoints": listen},
-        "scouting": {"multicast": {"enabled": False}},
-        "transport": {
-            "link": {
-                "protocols": ["tls"],  # no plain tcp/ link reaches this router
-                "tls": {
-                    "root_ca_certificate": str(folder / "ca.pem"),
-                    "listen_private_key": str(folder / f"{ROUTER}-key.pem"),
-                    "listen_certificate": str(folder / f"{ROUTER}.pem"),
-                    "enable_mtls": True,
-                },
-            },
-            "auth": {
-                "usrpwd": {
-                    "user": user_of(ROUTER),
-                    "password": router_password,
-                    "dictionary_file": str(folder / "credentials.txt"),
-                }
-            },
+    conf = password_router_config(listen, str(folder / "credentials.txt"), router_password)
+    conf["transport"]["link"] = {
+        "protocols": ["tls"],  # no plain tcp/ link reaches this router
+        "tls": {
+            "root_ca_certificate": str(folder / "ca.pem"),
+            "listen_private_key": str(folder / f"{ROUTER}-key.pem"),
+            "listen_certificate": str(folder / f"{ROUTER}.pem"),
+            "enable_mtls": True,
         },
-        "access_control": access_control(),
     }
+    conf["access_control"] = access_control()  # a subject needs its certificate and its password
+    return conf
 
 
 PASSWORD_ACL_HEADER = """\
