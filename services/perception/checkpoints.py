@@ -10,9 +10,12 @@ from torch import nn
 
 
 def save_half(path: Path, model: nn.Module, fmt: int, **fields: Any) -> None:
-    """Write the model's state in float16 with the format number and the given fields."""
+    """Write the model's state in float16 with the format number and the given fields, each tensor in
+    the usual layout whatever memory format the model ran in (the segmenter fits channels-last)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    state = {k: (v.half() if v.is_floating_point() else v) for k, v in model.state_dict().items()}
+    state = {
+        k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in model.state_dict().items()
+    }
     torch.save({"format": fmt, "state_dict": state, **fields}, path)
 
 

@@ -58,6 +58,9 @@ def test_tiny_training_run_saves_and_loads_identically(tmp_path):
     a, b = S.predict_maps(model, x), S.predict_maps(seg.model, x)
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
+    # the model fits channels-last; the file holds every tensor in the usual layout all the same
+    stored = torch.load(path, weights_only=True)["state_dict"]
+    assert all(t.is_contiguous() for t in stored.values())
     metrics = SF.evaluate_maps(a, labels)
     assert 0 <= metrics["mean_iou"] <= 1 and set(metrics["per_class_iou"]) <= set(S.CLASSES)
 

@@ -163,7 +163,8 @@ def fit(
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = init if init is not None else SegmenterNet(config["channels"], config["decoder"])
-    model.float()
+    # channels-last: a training step is about twice as fast on this CPU (as predict_maps reads it)
+    model = model.float().to(memory_format=torch.channels_last)
     weights = class_weights(labels, len(CLASSES))
     x_all, y_all = torch.from_numpy(x), torch.from_numpy(labels)
 
@@ -175,7 +176,7 @@ def fit(
         yb[flip] = yb[flip].flip(3)
         gain = torch.empty(len(idx), 1, 1, 1).uniform_(0.8, 1.2)
         xb[:, :3] = (xb[:, :3] + 0.5) * gain - 0.5  # brightness jitter on the colour channels
-        cls, room, same, colour = model(xb)
+        cls, room, same, colour = model(xb.contiguous(memory_format=torch.channels_last))
         loss = F.cross_entropy(cls, yb[:, 0], weight=weights)
         loss = loss + F.cross_entropy(room, yb[:, 1], ignore_index=-1)
         m = yb[:, 2] >= 0
