@@ -5,10 +5,14 @@ model is fitted on, 1036-1039), describes the 12 view-centre directions of each 
 and scores the segmenter against `semantic` (the reference, since it reads the simulator's labels):
 the agent's room, the room a direction leads into (accuracy, recall and precision of named doorways),
 and the object categories named (recall, precision, F1; colour words ignored), and the same for objects
-within 2 m alone, the ones a stop rests on (a counterpart may lie up to 1 m further off).
+within 2 m alone, the ones a stop rests on (a counterpart may lie up to 1 m further off). With
+`--near`, also the object groups the segmenter names within 2 m: how far off their distances are, the share
+that are phantoms (no object of their category within 3 m in `semantic`'s), and how well a group's
+mean class probability tells the phantoms from the rest (AUC).
 
     MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 15
     MUJOCO_GL=egl python scripts/describer_agreement.py --weights runs/seg2/segmenter.pt
+    MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 20 --near
 """
 
 from __future__ import annotations
@@ -17,12 +21,12 @@ import argparse
 import math
 import sys
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 
 import numpy as np
 
 from tsnav.services.perception import segmenter as S
-from tsnav.services.perception.describe import SeenObject, describe
+from tsnav.services.perception.describe import MAX_OBJECTS, SeenObject, describe
 from tsnav.training import segmenter as SF
 
 Described = tuple[str, list[SeenObject], str | None, str | None]  # describe()'s (text, seen, here, leads)
@@ -36,6 +40,7 @@ def category(name: str) -> str:
 
 NEAR = 2.0  # metres: objects this close decide a stop ("the bed is within 2 m")
 SLACK = 1.0  # metres a near object's counterpart may lie further off and still count
+FAR = 5.0  # metres: a group's distance is compared with its category's nearest reference object up to here
 
 
 def _near_hits(objects: list[SeenObject], others: list[SeenObject]) -> tuple[int, int]:
@@ -81,39 +86,83 @@ def agreement(pairs: Iterable[tuple[Described, Described]]) -> dict[str, float]:
     }
 
 
+def _auc(positives: Sequence[float], negatives: Sequence[float]) -> float:
+    """The chance that a positive scores above a negative (ties count half): the ROC curve's area."""
+    if not positives or not negatives:
+        return float("nan")
+    wins = sum((p > n) + 0.5 * (p == n) for p in positives for n in negatives)
+    return wins / (len(positives) * len(negatives))
+
+
+def near_report(
+    rows: Iterable[tuple[list[S.ObjectGroup], list[SeenObject]]], confidence: float = 0.6
+) -> dict[str, float]:
+    """The segmenter's object groups within NEAR against the reference objects of the same direction."""
+    errors: list[float] = []
+    real: list[float] = []  # the confidence of near groups with a counterpart
+    phantom: list[float] = []  # and of those without
+    for groups, ref in rows:
+        by_kind: dict[str, list[float]] = {}
+        for o in ref:
+            by_kind.setdefault(category(o.name), []).append(o.distance)
+        for g in groups:
+            kind = category(g.name)
+            others = by_kind.get(kind, [])
+            if others:
+                closest = min(others, key=lambda d: abs(d - g.distance))
+                if closest <= FAR:
+                    errors.append(g.distance - closest)
+            if g.distance <= NEAR:
+                has = any(d <= NEAR + SLACK for d in others)
+                (real if has else phantom).append(g.confidence)
+    near = len(real) + len(phantom)
+    return {
+        "distance_error_median": float(np.median(np.abs(errors))) if errors else float("nan"),
+        "distance_bias_median": float(np.median(errors)) if errors else float("nan"),
+        "near_groups": near,
+        "near_phantom_share": len(phantom) / max(near, 1),
+        "near_confidence_auc": _auc(real, phantom),
+        f"near_phantoms_below_{confidence}": float(np.mean([c < confidence for c in phantom]))
+        if phantom
+        else 0.0,
+        f"near_real_below_{confidence}": float(np.mean([c < confidence for c in real])) if real else 0.0,
+    }
+
+
 def view_centres(views: int = 12) -> list[float]:
     """The centre of each view, radians clockwise from ahead, in (-pi, pi]."""
     return [math.remainder(2 * math.pi * k / views, 2 * math.pi) for k in range(views)]
 
 
-def described_pairs(
+def directions(
     houses: Sequence[int], per_house: int, weights: str | None = None, seed: int = 7
-) -> list[tuple[Described, Described]]:
+) -> Iterator[tuple[S.PanoramaMaps, float, Described]]:
+    """(the segmenter's maps, a view centre's heading, `semantic`'s description of it) for the view
+    centres of `per_house` panoramas at nav-graph nodes of each house."""
     from tsnav.services.sim.navgraph import build_navgraph
     from tsnav.services.sim.world import World
     from tsnav.world.generator import generate_house
 
     seg = S.Segmenter(weights)
-    pairs = []
     for h in houses:
         house = generate_house(h)
         world = World(house)
-        graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
-        rng = np.random.default_rng([seed, h])
-        labels = {
-            "objects": {str(i): [o.colour, o.category] for i, o in enumerate(house.objects)},
-            "rooms": {str(i): r.type for i, r in enumerate(house.rooms)},
-        }
-        for node in rng.permutation(len(graph.nodes))[:per_house]:
-            x, y = graph.nodes[node]
-            world.reset(float(x), float(y), float(rng.uniform(0, 2 * math.pi)))
-            pano = world.panorama(segmentation=True)
-            maps = seg.segment(pano.rgb, pano.depth)
-            for heading in view_centres(pano.rgb.shape[0]):
-                ref = describe(heading, 2.0, pano.depth, pano.objects, pano.rooms, labels)
-                pairs.append((ref, S.describe_pixels(maps, heading, 2.0)))
-        world.close()
-    return pairs
+        try:
+            graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
+            rng = np.random.default_rng([seed, h])
+            labels = {
+                "objects": {str(i): [o.colour, o.category] for i, o in enumerate(house.objects)},
+                "rooms": {str(i): r.type for i, r in enumerate(house.rooms)},
+            }
+            for node in rng.permutation(len(graph.nodes))[:per_house]:
+                x, y = graph.nodes[node]
+                world.reset(float(x), float(y), float(rng.uniform(0, 2 * math.pi)))
+                pano = world.panorama(segmentation=True)
+                maps = seg.segment(pano.rgb, pano.depth)
+                for heading in view_centres(pano.rgb.shape[0]):
+                    yield maps, heading, describe(heading, 2.0, pano.depth, pano.objects, pano.rooms, labels)
+        finally:
+            world.close()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -123,8 +172,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--per-house", type=int, default=15, help="panoramas per house")
     ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
+    ap.add_argument("--near", action="store_true", help="also the near object groups' report")
     args = ap.parse_args(argv)
-    scores = agreement(described_pairs(args.houses, args.per_house, args.weights))
+    pairs, groups = [], []
+    for maps, heading, ref in directions(args.houses, args.per_house, args.weights):
+        pairs.append((ref, S.describe_pixels(maps, heading, 2.0)))
+        if args.near:
+            groups.append((S.object_groups(maps, heading)[:MAX_OBJECTS], ref[1]))  # the ones named
+    scores = agreement(pairs) | (near_report(groups) if args.near else {})
     for key, value in scores.items():
         print(f"{key:18s} {value:.3f}" if isinstance(value, float) else f"{key:18s} {value}")
     return 0

@@ -321,46 +321,74 @@ def _room_name(maps: PanoramaMaps, index: int | None) -> str | None:
     return None if index is None else maps.rooms[index].replace("_", " ")
 
 
+@dataclass(frozen=True)
+class ObjectGroup:
+    """One object the segmenter sees towards a heading: its class's pixels in touching floor cells."""
+
+    name: str  # the class, with its colour word when the model is sure of the colour
+    pixels: int
+    confidence: float  # the pixels' mean class probability
+    bearing: float  # radians clockwise from ahead
+    distance: float  # median horizontal metres
+
+
+def _near(maps: PanoramaMaps, heading: float) -> np.ndarray:
+    return np.abs((maps.azimuth - heading + math.pi) % (2 * math.pi) - math.pi) <= WINDOW
+
+
+def _min_pixels(maps: PanoramaMaps) -> int:
+    return max(3, round(MIN_FRACTION * maps.cls.shape[1] * maps.cls.shape[2]))
+
+
+def object_groups(maps: PanoramaMaps, heading: float) -> list[ObjectGroup]:
+    """Every object group within ±25° of `heading` with MIN_FRACTION of a view's pixels and a mean
+    class probability of MIN_CONFIDENCE, the largest first (describe_pixels names the first five)."""
+    near = _near(maps, heading)
+    min_pixels = _min_pixels(maps)
+    groups: list[ObjectGroup] = []
+    obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
+    if not obj.any():
+        return groups
+    cls = maps.cls[obj]
+    az, dist = maps.azimuth[obj], maps.dist[obj]
+    colour = maps.colour.transpose(0, 2, 3, 1)[obj].astype(np.float32)
+    conf = maps.cls_p[obj].astype(np.float32)
+    px, py = dist * np.sin(az), dist * np.cos(az)
+    for c in np.unique(cls):
+        m = cls == c
+        if m.sum() < min_pixels:
+            continue
+        gx = np.floor(px[m] / INSTANCE_CELL).astype(int)
+        gy = np.floor(py[m] / INSTANCE_CELL).astype(int)
+        gx0, gy0 = gx.min(), gy.min()
+        grid = np.zeros((gx.max() - gx0 + 1, gy.max() - gy0 + 1), bool)
+        grid[gx - gx0, gy - gy0] = True
+        lab, n = ndimage.label(grid, structure=np.ones((3, 3)))
+        inst = lab[gx - gx0, gy - gy0]
+        for k in range(1, n + 1):
+            mk = inst == k
+            count = int(mk.sum())
+            sure = float(conf[m][mk].mean())
+            if count < min_pixels or sure < MIN_CONFIDENCE:
+                continue
+            name = CLASSES[int(c)].replace("_", " ")
+            p = colour[m][mk].mean(0)
+            if p.max() >= COLOUR_MIN_P:
+                name = f"{COLOUR_WORDS[int(p.argmax())]} {name}"
+            bearing = float(np.angle(np.mean(np.exp(1j * az[m][mk]))))
+            groups.append(ObjectGroup(name, count, sure, bearing, float(np.median(dist[m][mk]))))
+    return sorted(groups, key=lambda g: -g.pixels)
+
+
 def describe_pixels(
     maps: PanoramaMaps, heading: float, distance: float
 ) -> tuple[str, list[SeenObject], str | None, str | None]:
     """(text, objects towards the candidate, the agent's room, the room the candidate leads into),
     as describe.describe gives them, from the segmenter's maps of the panorama."""
-    near = np.abs((maps.azimuth - heading + math.pi) % (2 * math.pi) - math.pi) <= WINDOW
-    per_view = maps.cls.shape[1] * maps.cls.shape[2]
-    min_pixels = max(3, round(MIN_FRACTION * per_view))
-    groups: list[tuple[int, SeenObject]] = []
-    obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
-    if obj.any():
-        cls = maps.cls[obj]
-        az, dist = maps.azimuth[obj], maps.dist[obj]
-        colour = maps.colour.transpose(0, 2, 3, 1)[obj].astype(np.float32)
-        conf = maps.cls_p[obj].astype(np.float32)
-        px, py = dist * np.sin(az), dist * np.cos(az)
-        for c in np.unique(cls):
-            m = cls == c
-            if m.sum() < min_pixels:
-                continue
-            gx = np.floor(px[m] / INSTANCE_CELL).astype(int)
-            gy = np.floor(py[m] / INSTANCE_CELL).astype(int)
-            gx0, gy0 = gx.min(), gy.min()
-            grid = np.zeros((gx.max() - gx0 + 1, gy.max() - gy0 + 1), bool)
-            grid[gx - gx0, gy - gy0] = True
-            lab, n = ndimage.label(grid, structure=np.ones((3, 3)))
-            inst = lab[gx - gx0, gy - gy0]
-            for k in range(1, n + 1):
-                mk = inst == k
-                count = int(mk.sum())
-                if count < min_pixels or conf[m][mk].mean() < MIN_CONFIDENCE:
-                    continue
-                name = CLASSES[int(c)].replace("_", " ")
-                p = colour[m][mk].mean(0)
-                if p.max() >= COLOUR_MIN_P:
-                    name = f"{COLOUR_WORDS[int(p.argmax())]} {name}"
-                bearing = float(np.angle(np.mean(np.exp(1j * az[m][mk]))))
-                groups.append((count, SeenObject(len(groups), name, bearing, float(np.median(dist[m][mk])))))
-    seen = [o for _, o in sorted(groups, key=lambda g: -g[0])[:MAX_OBJECTS]]
-    seen = [SeenObject(k, o.name, o.heading, o.distance) for k, o in enumerate(seen)]
+    near = _near(maps, heading)
+    min_pixels = _min_pixels(maps)
+    groups = object_groups(maps, heading)[:MAX_OBJECTS]
+    seen = [SeenObject(k, g.name, g.bearing, g.distance) for k, g in enumerate(groups)]
     leads = None
     room_px = near & (maps.cls != NOTHING)
     if room_px.any():

@@ -71,6 +71,15 @@ def test_describe_pixels_names_objects_in_the_window_only():
     assert abs(seen[0].heading) < math.radians(5)
 
 
+def test_object_groups_carry_their_size_and_confidence_largest_first():
+    cls = np.full((12, 16, 16), S.STRUCTURE)
+    cls[0, 4:12, 6:10] = 2 + S.CATEGORIES.index("refrigerator")  # 32 pixels ahead
+    cls[0, 12:14, 4:8] = 2 + S.CATEGORIES.index("bed")  # 8, below it
+    groups = S.object_groups(_maps(cls), 0.0)
+    assert [(g.name, g.pixels) for g in groups] == [("white refrigerator", 32), ("white bed", 8)]
+    assert all(g.confidence == pytest.approx(0.9, abs=1e-3) and g.distance == 2.0 for g in groups)
+
+
 def test_describe_pixels_names_a_doorway_into_another_room():
     cls = np.full((12, 16, 16), S.STRUCTURE)
     text, seen, here, leads = S.describe_pixels(_maps(cls, same=0.0, room="kitchen"), 0.5, 2.0)
