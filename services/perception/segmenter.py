@@ -343,8 +343,10 @@ def _min_pixels(maps: PanoramaMaps) -> int:
 def object_groups(maps: PanoramaMaps, heading: float) -> list[ObjectGroup]:
     """Every object group within ±25° of `heading` with MIN_FRACTION of a view's pixels and a mean
     class probability of MIN_CONFIDENCE, the largest first (describe_pixels names the first five)."""
-    near = _near(maps, heading)
-    min_pixels = _min_pixels(maps)
+    return _groups(maps, _near(maps, heading), _min_pixels(maps))
+
+
+def _groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> list[ObjectGroup]:
     groups: list[ObjectGroup] = []
     obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
     if not obj.any():
@@ -387,7 +389,7 @@ def describe_pixels(
     as describe.describe gives them, from the segmenter's maps of the panorama."""
     near = _near(maps, heading)
     min_pixels = _min_pixels(maps)
-    groups = object_groups(maps, heading)[:MAX_OBJECTS]
+    groups = _groups(maps, near, min_pixels)[:MAX_OBJECTS]  # the window's mask made once
     seen = [SeenObject(k, g.name, g.bearing, g.distance) for k, g in enumerate(groups)]
     leads = None
     room_px = near & (maps.cls != NOTHING)

@@ -439,7 +439,7 @@ def main(argv: list[str] | None = None) -> int:
         description="Write a CA, a certificate, key and password per role, and each role's Zenoh file "
         "(router.json5, sim.json5, ..., monitor.json5) into FOLDER (mode 0700, files 0600).",
     )
-    ap.add_argument("folder", type=Path)
+    ap.add_argument("folder", type=Path, help="the folder to write (with --password-acl: the file)")
     ap.add_argument(
         "--listen", action="append", required=True, help="the router's tls/ endpoint (repeatable)"
     )
