@@ -23,6 +23,12 @@ class PerceptionConfig:
         "twice its model time: about 35 ms more per panorama here, two threads); false for speed",
         True,
     )
+    segmenter_groups: bool = setting(
+        "the segmenter's group reader names each object group again from the group as a whole (its class "
+        "probabilities, size, height, width, colour, room; held-out group accuracy 0.56 -> 0.73), or "
+        "drops it as wall or nothing; false: the per-pixel classes alone",
+        True,
+    )
     view_size: int = setting("width and height of each candidate's view, pixels", 224)
     view_jpeg: bool = setting("send candidate views as JPEG instead of raw RGB", False)
     threads: int = setting("CPU threads a learned predictor may use", 2)

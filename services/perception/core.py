@@ -212,7 +212,9 @@ class Perception:
         if self._segmenter is None:
             from tsnav.services.perception.segmenter import Segmenter
 
-            self._segmenter = Segmenter(threads=self.cfg.threads, mirror=self.cfg.segmenter_mirror)
+            self._segmenter = Segmenter(
+                threads=self.cfg.threads, mirror=self.cfg.segmenter_mirror, groups=self.cfg.segmenter_groups
+            )
         return self._segmenter
 
     @property
@@ -351,7 +353,7 @@ class Perception:
             if maps is not None:
                 from tsnav.services.perception.segmenter import describe_pixels
 
-                text, seen, here, leads = describe_pixels(maps, w.heading, w.distance)
+                text, seen, here, leads = describe_pixels(maps, w.heading, w.distance, self.segmenter.reader)
                 _describe_as(cand, text, seen, here, leads)
             elif describer == "tagger":
                 from tsnav.services.perception.tagger import describe_with_tags

@@ -45,6 +45,7 @@ from tsnav.services.perception.describe import (
     SeenObject,
     _pixel_geometry,
 )
+from tsnav.services.perception.group_reader import READER_FILE, GroupReader, group_features
 from tsnav.services.perception.tagger import downsample
 from tsnav.world.catalogue import CATALOGUE, COLOURS
 from tsnav.world.house import ROOM_TYPES
@@ -191,10 +192,11 @@ READING = "each view and its mirror image, their probabilities averaged (predict
 
 @torch.no_grad()
 def predict_maps(
-    model: SegmenterNet, x: np.ndarray, batch: int = 64, flip: bool = True
+    model: SegmenterNet, x: np.ndarray, batch: int = 64, flip: bool = True, probs: bool = False
 ) -> dict[str, np.ndarray]:
     """(N, 7, S, S) -> class (N, S, S) int16 and its probability, room-type probabilities (N, R, S, S),
-    same-room probability (N, S, S), colour probabilities (N, K, S, S); float16 maps.
+    same-room probability (N, S, S), colour probabilities (N, K, S, S); float16 maps. With `probs`, also
+    every class's probability (N, S, S, C), which the group reader reads.
 
     With `flip`, each view is also read mirrored left to right and the two readings' probabilities are
     averaged: every input channel is symmetric about the view's vertical axis, so the mirrored view is
@@ -205,6 +207,8 @@ def predict_maps(
     upsampling are 2.4x and 15x faster so (docs/BENCHMARKS.md, "One decision step")."""
     model.eval()
     out: dict[str, list[np.ndarray]] = {"cls": [], "cls_p": [], "room": [], "same": [], "colour": []}
+    if probs:
+        out["probs"] = []
     for s in range(0, len(x), batch):
         t = torch.from_numpy(np.asarray(x[s : s + batch], np.float32))
         t = t.contiguous(memory_format=torch.channels_last)
@@ -221,6 +225,8 @@ def predict_maps(
         out["room"].append(room.half().numpy())
         out["same"].append(same.half().numpy())
         out["colour"].append(colour.half().numpy())
+        if probs:
+            out["probs"].append(p.half().numpy())
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
@@ -264,12 +270,21 @@ class PanoramaMaps:
     height: np.ndarray  # (V, S, S) metres above the floor
     rooms: tuple[str, ...] = ROOM_TYPES
     here: int | None = None  # room type index of the agent's room
+    probs: np.ndarray | None = None  # (V, S, S, C) every class's probability, kept for a group reader
 
 
 class Segmenter:
     """Segments a panorama (RGB + depth only) and describes candidates from the result."""
 
-    def __init__(self, weights: str | Path | None = None, threads: int | None = None, mirror: bool = True):
+    def __init__(
+        self,
+        weights: str | Path | None = None,
+        threads: int | None = None,
+        mirror: bool = True,
+        groups: bool = True,
+    ):
+        """`groups`: name each object group again with the group reader beside the weights
+        (group_reader.READER_FILE); its features are these weights' outputs."""
         self.mirror = mirror  # read each view mirrored too (predict_maps flip)
         if threads is not None:
             torch.set_num_threads(max(int(threads), 1))
@@ -278,14 +293,24 @@ class Segmenter:
         self.model = self.model.to(memory_format=torch.channels_last)  # predict_maps feeds it so
         self.rooms: tuple[str, ...] = tuple(ckpt["rooms"])
         self.input_size = int(ckpt["config"]["input_size"])
+        self.reader = GroupReader(self.weights.parent / READER_FILE, self.weights) if groups else None
 
-    def segment(self, rgb: np.ndarray, depth: np.ndarray, hfov: float = HFOV) -> PanoramaMaps:
-        """The maps of a (V, h, w, 3) uint8 RGB and (V, H, W) metres depth panorama; nothing else is read."""
+    def segment(
+        self, rgb: np.ndarray, depth: np.ndarray, hfov: float = HFOV, probs: bool | None = None
+    ) -> PanoramaMaps:
+        """The maps of a (V, h, w, 3) uint8 RGB and (V, H, W) metres depth panorama; nothing else is read.
+        Every class's probability is kept when `probs` (by default when the group reader reads it)."""
         if rgb.dtype != np.uint8 or rgb.ndim != 4 or rgb.shape[3] != 3:
             raise ValueError(f"rgb must be uint8 (V, H, W, 3), got {rgb.dtype} {rgb.shape}")
         size = self.input_size
         x = model_input(rgb, depth, size, hfov)
-        maps = predict_maps(self.model, x, batch=len(x), flip=self.mirror)
+        maps = predict_maps(
+            self.model,
+            x,
+            batch=len(x),
+            flip=self.mirror,
+            probs=self.reader is not None if probs is None else probs,
+        )
         z = sample_depth(depth, size)
         azimuth, horiz, up = pixel_geometry(size, rgb.shape[0], hfov)
         dist = z * horiz
@@ -300,6 +325,7 @@ class Segmenter:
             dist,
             height,
             self.rooms,
+            probs=maps.get("probs"),
         )
         # the agent's room: the type its own room's pixels show, the floor around it first
         own = (maps["cls"] != NOTHING) & (maps["same"] >= 0.5)
@@ -340,28 +366,29 @@ def _min_pixels(maps: PanoramaMaps) -> int:
     return max(3, round(MIN_FRACTION * maps.cls.shape[1] * maps.cls.shape[2]))
 
 
-def object_groups(maps: PanoramaMaps, heading: float) -> list[ObjectGroup]:
+def object_groups(maps: PanoramaMaps, heading: float, reader: GroupReader | None = None) -> list[ObjectGroup]:
     """Every object group within ±25° of `heading` with MIN_FRACTION of a view's pixels and a mean
-    class probability of MIN_CONFIDENCE, the largest first (describe_pixels names the first five)."""
-    return _groups(maps, _near(maps, heading), _min_pixels(maps))
+    class probability of MIN_CONFIDENCE, the largest first (describe_pixels names the first five);
+    with a `reader`, as it names them again."""
+    return _groups(maps, _near(maps, heading), _min_pixels(maps), reader)
 
 
-def _groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> list[ObjectGroup]:
-    groups: list[ObjectGroup] = []
+def _pixel_groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> list[tuple[int, np.ndarray]]:
+    """(class, flat indices of its pixels) of each group within `near`: pixels of one class at
+    PIXEL_MIN_P in touching INSTANCE_CELL floor cells, with `min_pixels` and MIN_CONFIDENCE."""
+    found: list[tuple[int, np.ndarray]] = []
     obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
     if not obj.any():
-        return groups
-    cls = maps.cls[obj]
-    az, dist = maps.azimuth[obj], maps.dist[obj]
-    colour = maps.colour.transpose(0, 2, 3, 1)[obj].astype(np.float32)
-    conf = maps.cls_p[obj].astype(np.float32)
-    px, py = dist * np.sin(az), dist * np.cos(az)
+        return found
+    index = np.flatnonzero(obj)
+    cls = maps.cls.ravel()[index]
+    conf = maps.cls_p.ravel()[index].astype(np.float32)
+    cell_x, cell_y = _cells(maps, index)
     for c in np.unique(cls):
         m = cls == c
         if m.sum() < min_pixels:
             continue
-        gx = np.floor(px[m] / INSTANCE_CELL).astype(int)
-        gy = np.floor(py[m] / INSTANCE_CELL).astype(int)
+        gx, gy = cell_x[m], cell_y[m]
         gx0, gy0 = gx.min(), gy.min()
         grid = np.zeros((gx.max() - gx0 + 1, gy.max() - gy0 + 1), bool)
         grid[gx - gx0, gy - gy0] = True
@@ -369,27 +396,78 @@ def _groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> list[Objec
         inst = lab[gx - gx0, gy - gy0]
         for k in range(1, n + 1):
             mk = inst == k
-            count = int(mk.sum())
-            sure = float(conf[m][mk].mean())
-            if count < min_pixels or sure < MIN_CONFIDENCE:
-                continue
-            name = CLASSES[int(c)].replace("_", " ")
-            p = colour[m][mk].mean(0)
-            if p.max() >= COLOUR_MIN_P:
-                name = f"{COLOUR_WORDS[int(p.argmax())]} {name}"
-            bearing = float(np.angle(np.mean(np.exp(1j * az[m][mk]))))
-            groups.append(ObjectGroup(name, count, sure, bearing, float(np.median(dist[m][mk]))))
+            if mk.sum() >= min_pixels and conf[m][mk].mean() >= MIN_CONFIDENCE:
+                found.append((int(c), index[m][mk]))
+    return found
+
+
+def _cells(maps: PanoramaMaps, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The INSTANCE_CELL floor cell (x, y) of each pixel in `index`."""
+    az, dist = maps.azimuth.ravel()[index], maps.dist.ravel()[index]
+    return (
+        np.floor(dist * np.sin(az) / INSTANCE_CELL).astype(int),
+        np.floor(dist * np.cos(az) / INSTANCE_CELL).astype(int),
+    )
+
+
+def _named_again(
+    maps: PanoramaMaps, found: list[tuple[int, np.ndarray]], reader: GroupReader
+) -> list[tuple[int, np.ndarray, float]]:
+    """The groups as the reader names them: (class, pixels, its probability), structure and nothing
+    dropped, and groups of one class whose floor cells touch joined (one sideboard that the pixels read
+    as a sofa and a dresser, named a sideboard twice, is one sideboard)."""
+    probs = reader(np.stack([group_features(maps, pixels) for _, pixels in found]))
+    named = [(int(p.argmax()), pixels, float(p.max())) for p, (_, pixels) in zip(probs, found, strict=True)]
+    joined: list[tuple[int, np.ndarray, float]] = []
+    for c, pixels, p in sorted((n for n in named if n[0] >= 2), key=lambda n: -len(n[1])):
+        cells = set(zip(*_cells(maps, pixels), strict=True))
+        for k, (c2, pixels2, p2) in enumerate(joined):
+            if c2 == c and _touch(cells, set(zip(*_cells(maps, pixels2), strict=True))):
+                n, n2 = len(pixels), len(pixels2)
+                joined[k] = (c, np.concatenate([pixels2, pixels]), (p * n + p2 * n2) / (n + n2))
+                break
+        else:
+            joined.append((c, pixels, p))
+    return joined
+
+
+def _touch(a: set[tuple[int, int]], b: set[tuple[int, int]]) -> bool:
+    return any((x + dx, y + dy) in b for x, y in a for dx in (-1, 0, 1) for dy in (-1, 0, 1))
+
+
+def _groups(
+    maps: PanoramaMaps, near: np.ndarray, min_pixels: int, reader: GroupReader | None = None
+) -> list[ObjectGroup]:
+    found = _pixel_groups(maps, near, min_pixels)
+    if reader is not None and found:
+        named = _named_again(maps, found, reader)
+    else:
+        named = [
+            (c, pixels, float(maps.cls_p.ravel()[pixels].astype(np.float32).mean())) for c, pixels in found
+        ]
+    colour = maps.colour.transpose(0, 2, 3, 1).reshape(-1, maps.colour.shape[1])
+    groups: list[ObjectGroup] = []
+    for c, pixels, sure in named:
+        name = CLASSES[c].replace("_", " ")
+        p = colour[pixels].astype(np.float32).mean(0)
+        if p.max() >= COLOUR_MIN_P:
+            name = f"{COLOUR_WORDS[int(p.argmax())]} {name}"
+        az = maps.azimuth.ravel()[pixels]
+        bearing = float(np.angle(np.mean(np.exp(1j * az))))
+        distance = float(np.median(maps.dist.ravel()[pixels]))
+        groups.append(ObjectGroup(name, len(pixels), sure, bearing, distance))
     return sorted(groups, key=lambda g: -g.pixels)
 
 
 def describe_pixels(
-    maps: PanoramaMaps, heading: float, distance: float
+    maps: PanoramaMaps, heading: float, distance: float, reader: GroupReader | None = None
 ) -> tuple[str, list[SeenObject], str | None, str | None]:
     """(text, objects towards the candidate, the agent's room, the room the candidate leads into),
-    as describe.describe gives them, from the segmenter's maps of the panorama."""
+    as describe.describe gives them, from the segmenter's maps of the panorama; with a `reader`, the
+    objects as it names them again (Segmenter.reader)."""
     near = _near(maps, heading)
     min_pixels = _min_pixels(maps)
-    groups = _groups(maps, near, min_pixels)[:MAX_OBJECTS]  # the window's mask made once
+    groups = _groups(maps, near, min_pixels, reader)[:MAX_OBJECTS]  # the window's mask made once
     seen = [SeenObject(k, g.name, g.bearing, g.distance) for k, g in enumerate(groups)]
     leads = None
     room_px = near & (maps.cls != NOTHING)

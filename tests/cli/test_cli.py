@@ -161,6 +161,14 @@ def test_train_segmenter_refuses_evaluation_houses_before_rendering(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+def test_train_groups_refuses_evaluation_houses_before_rendering(tmp_path):
+    out = tsnav("train", "groups", "--houses", "2000-2001", "--out-dir", str(tmp_path))
+    assert out.returncode != 0 and "val_unseen" in out.stdout + out.stderr
+    bad = tsnav("train", "groups", "--houses", "many", "--out-dir", str(tmp_path))
+    assert bad.returncode == 2 and "--houses" in bad.stdout + bad.stderr
+    assert not any(tmp_path.iterdir())
+
+
 JUNK = b"\x89\xff\x00\x13garbage\x00" * 40
 
 

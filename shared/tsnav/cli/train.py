@@ -121,3 +121,47 @@ def segmenter(
             extra_houses=extra,
         )
     console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})
+
+
+@app.command("groups")
+def groups(
+    out_dir: Path | None = typer.Option(
+        None,
+        "--out-dir",
+        help="Where to write groups.pt and its card (default: beside the segmenter weights).",
+    ),
+    weights: Path | None = typer.Option(
+        None, "--weights", help="The segmenter weights whose groups it reads (default: the package's)."
+    ),
+    houses: str = typer.Option(
+        "5240-5479", "--houses", help="Generated houses to fit on, a seed range; none may be a split's house."
+    ),
+    per_house: int = typer.Option(10, min=1, help="Panoramas per house."),
+    epochs: int = typer.Option(30, min=1, help="Training epochs."),
+    threads: int = typer.Option(1, min=1, help="CPU threads."),
+) -> None:
+    """Fit the segmenter's group reader: a small network that names each object group the segmenter
+    finds again, from the group as a whole (class probabilities, size, height, width, colour, room), or
+    drops it as wall or nothing.
+
+    Renders panoramas in generated houses the segmenter was not fitted on, labels each group with the
+    class most of its pixels show in the sim's segmentation, fits, and reports group accuracy on the
+    held-out train houses 1036-1039 (in groups_card.json). The segmenter reads the reader from beside its
+    weights; a reader fitted on other weights is refused.
+
+    Example: [bold]tsnav train groups --threads 2[/]
+    """
+    from tsnav.training.group_reader import train_group_reader
+    from tsnav.training.segmenter import check_extra_houses, parse_houses
+
+    try:
+        seeds = parse_houses(houses)
+        check_extra_houses(seeds)
+    except ValueError as e:
+        raise typer.BadParameter(str(e), param_hint="--houses") from None
+    with console.status("training") as status:
+        card = train_group_reader(
+            out_dir, weights, seeds, per_house, epochs, threads, progress=lambda msg: status.update(str(msg))
+        )
+    console.print({k: v for k, v in card.items() if not isinstance(v, dict | list)})
+    console.print(card["heldout_train_houses"])

@@ -498,6 +498,8 @@ def card_readme(card: dict) -> str:
         "",
         f"- **Files**: `{WEIGHTS_FILE}` (float16 state_dict, {card['weights_bytes']:,} bytes, "
         f"{card['parameters']:,} parameters), `card.json` (everything below, machine-readable).",
+        "- **Group reader**: `groups.pt` names each object group these weights find again; it is fitted on",
+        "  their outputs by `tsnav train groups`, and its card is `groups.md`.",
         f"- **Architecture**: {card['architecture']}.",
         f"- **Input**: {card['input']}.",
         f"- **Reading**: {card.get('reading', 'each view once')}; the metrics below are of this reading.",
