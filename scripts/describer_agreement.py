@@ -13,6 +13,7 @@ mean class probability tells the phantoms from the rest (AUC).
     MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 15
     MUJOCO_GL=egl python scripts/describer_agreement.py --weights runs/seg2/segmenter.pt
     MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 20 --near
+    MUJOCO_GL=egl python scripts/describer_agreement.py --near --no-groups   # without the group reader
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 from tsnav.services.perception import segmenter as S
 from tsnav.services.perception.describe import MAX_OBJECTS, SeenObject, describe
 from tsnav.training import segmenter as SF
+from tsnav.training.group_reader import view_centres
 
 Described = tuple[str, list[SeenObject], str | None, str | None]  # describe()'s (text, seen, here, leads)
 
@@ -129,13 +131,8 @@ def near_report(
     }
 
 
-def view_centres(views: int = 12) -> list[float]:
-    """The centre of each view, radians clockwise from ahead, in (-pi, pi]."""
-    return [math.remainder(2 * math.pi * k / views, 2 * math.pi) for k in range(views)]
-
-
 def directions(
-    houses: Sequence[int], per_house: int, weights: str | None = None, seed: int = 7
+    houses: Sequence[int], per_house: int, seg: S.Segmenter, seed: int = 7
 ) -> Iterator[tuple[S.PanoramaMaps, float, Described]]:
     """(the segmenter's maps, a view centre's heading, `semantic`'s description of it) for the view
     centres of `per_house` panoramas at nav-graph nodes of each house."""
@@ -143,7 +140,6 @@ def directions(
     from tsnav.services.sim.world import World
     from tsnav.world.generator import generate_house
 
-    seg = S.Segmenter(weights)
     for h in houses:
         house = generate_house(h)
         world = World(house)
@@ -171,14 +167,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--houses", default="1036-1039", type=SF.parse_houses, help="a house seed or a range, e.g. 1036-1039"
     )
     ap.add_argument("--per-house", type=int, default=15, help="panoramas per house")
-    ap.add_argument("--weights", default=None, help="segmenter weights (default: the shipped ones)")
+    ap.add_argument(
+        "--weights",
+        default=None,
+        help="segmenter weights (default: the shipped ones), their group reader beside them",
+    )
     ap.add_argument("--near", action="store_true", help="also the near object groups' report")
+    ap.add_argument(
+        "--no-groups", action="store_true", help="the per-pixel classes alone, without the group reader"
+    )
     args = ap.parse_args(argv)
+    seg = S.Segmenter(args.weights, groups=not args.no_groups)
     pairs, groups = [], []
-    for maps, heading, ref in directions(args.houses, args.per_house, args.weights):
-        pairs.append((ref, S.describe_pixels(maps, heading, 2.0)))
+    for maps, heading, ref in directions(args.houses, args.per_house, seg):
+        pairs.append((ref, S.describe_pixels(maps, heading, 2.0, seg.reader)))
         if args.near:
-            groups.append((S.object_groups(maps, heading)[:MAX_OBJECTS], ref[1]))  # the ones named
+            groups.append(
+                (S.object_groups(maps, heading, seg.reader)[:MAX_OBJECTS], ref[1])
+            )  # the ones named
     scores = agreement(pairs) | (near_report(groups) if args.near else {})
     for key, value in scores.items():
         print(f"{key:18s} {value:.3f}" if isinstance(value, float) else f"{key:18s} {value}")

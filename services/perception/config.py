@@ -24,9 +24,10 @@ class PerceptionConfig:
         True,
     )
     segmenter_groups: bool = setting(
-        "the segmenter's group reader names each object group again from the group as a whole (its class "
-        "probabilities, size, height, width, colour, room; held-out group accuracy 0.56 -> 0.73), or "
-        "drops it as wall or nothing; false: the per-pixel classes alone",
+        "the segmenter's group reader reads each object group again as a whole (class probabilities, "
+        "size, height, width, colour, room): a group it is sure is wall or nothing is dropped, one it is "
+        "sure is another category renamed (near objects' precision against semantic 0.68 -> 0.77); "
+        "false: the per-pixel classes alone",
         True,
     )
     view_size: int = setting("width and height of each candidate's view, pixels", 224)

@@ -74,6 +74,12 @@ MIN_CONFIDENCE = 0.4  # an object group's mean class probability
 PIXEL_MIN_P = 0.3  # an object pixel counts when its class probability reaches this
 COLOUR_MIN_P = 0.6  # a colour is named only when the group's mean probability reaches this
 OTHER_ROOM_P = 0.4  # a pixel whose same-room probability is below this shows another room
+# the group reader (group_reader.py) drops a group it reads as room structure or nothing at this
+# probability, and renames one only when this sure of another category: named outright by its argmax,
+# the groups lost the look-alike names that still guide the navigator (object recall 0.82 -> 0.73
+# against `semantic`, development SR down 2 episodes in 260); so (docs/RESULTS.md)
+READER_DROP_P = 0.7
+READER_RENAME_P = 0.8
 HERE_RADIUS = 1.5  # metres: the floor around the agent says which room it is in (as describe.py)
 
 
@@ -413,13 +419,21 @@ def _cells(maps: PanoramaMaps, index: np.ndarray) -> tuple[np.ndarray, np.ndarra
 def _named_again(
     maps: PanoramaMaps, found: list[tuple[int, np.ndarray]], reader: GroupReader
 ) -> list[tuple[int, np.ndarray, float]]:
-    """The groups as the reader names them: (class, pixels, its probability), structure and nothing
-    dropped, and groups of one class whose floor cells touch joined (one sideboard that the pixels read
-    as a sofa and a dresser, named a sideboard twice, is one sideboard)."""
+    """The groups as the reader names them: (class, pixels, the reader's probability of it). A group
+    it reads as structure or nothing at READER_DROP_P is dropped; one it reads as another category at
+    READER_RENAME_P is renamed, else it keeps the pixels' class. Groups of one class whose floor cells
+    touch are joined (one sideboard that the pixels read as a sofa and a dresser is one sideboard)."""
     probs = reader(np.stack([group_features(maps, pixels) for _, pixels in found]))
-    named = [(int(p.argmax()), pixels, float(p.max())) for p, (_, pixels) in zip(probs, found, strict=True)]
+    named: list[tuple[int, np.ndarray, float]] = []
+    for p, (c, pixels) in zip(probs, found, strict=True):
+        if p[NOTHING] + p[STRUCTURE] >= READER_DROP_P:
+            continue
+        k = 2 + int(p[2:].argmax())
+        if k != c and p[k] < READER_RENAME_P:
+            k = c
+        named.append((k, pixels, float(p[k])))
     joined: list[tuple[int, np.ndarray, float]] = []
-    for c, pixels, p in sorted((n for n in named if n[0] >= 2), key=lambda n: -len(n[1])):
+    for c, pixels, p in sorted(named, key=lambda n: -len(n[1])):
         cells = set(zip(*_cells(maps, pixels), strict=True))
         for k, (c2, pixels2, p2) in enumerate(joined):
             if c2 == c and _touch(cells, set(zip(*_cells(maps, pixels2), strict=True))):

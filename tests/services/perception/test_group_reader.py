@@ -46,15 +46,18 @@ def _class(name: str) -> int:
     return 2 + S.CATEGORIES.index(name)
 
 
-def _reader(tmp_path, says: str) -> G.GroupReader:
-    """A reader whose network names every group `says` (a category, "structure" or "nothing")."""
+def _reader(tmp_path, says: str | dict[str, float]) -> G.GroupReader:
+    """A reader whose network names every group `says` (a category, "structure" or "nothing"), or
+    gives every group these logits (the other classes' are -5)."""
+    logits = {says: 5.0} if isinstance(says, str) else says
     features = G.feature_count(len(S.CLASSES), len(ROOM_TYPES), len(S.COLOUR_WORDS))
     net = G.GroupNet(features, len(S.CLASSES))
     with torch.no_grad():
         last = net.net[-1]
         last.weight.zero_()
         last.bias.fill_(-5.0)
-        last.bias[S.CLASSES.index(says)] = 5.0
+        for name, logit in logits.items():
+            last.bias[S.CLASSES.index(name)] = logit
     weights = tmp_path / "segmenter.pt"
     weights.write_bytes(b"the segmenter weights the reader was fitted on")
     path = tmp_path / G.READER_FILE
@@ -109,6 +112,16 @@ def test_the_reader_drops_what_it_reads_as_wall_or_nothing(tmp_path):
     for says in ("structure", "nothing"):
         text, seen, _, _ = S.describe_pixels(_maps(cls), 0.0, 2.0, _reader(tmp_path, says))
         assert seen == [] and "wardrobe" not in text
+
+
+def test_an_unsure_reader_leaves_the_pixels_name(tmp_path):
+    cls = np.full((12, 16, 16), S.STRUCTURE)
+    cls[0, 4:12, 6:10] = _class("sofa")
+    maps = _maps(cls)
+    unsure = _reader(tmp_path, {"sideboard": 1.0, "sofa": 0.6})  # sideboard at 0.56
+    assert S.READER_RENAME_P > 0.56 and [g.name for g in S.object_groups(maps, 0.0, unsure)] == ["white sofa"]
+    wall = _reader(tmp_path, {"structure": 0.0, "nothing": 0.0, "sofa": 0.2})  # 0.56 wall or nothing
+    assert S.READER_DROP_P > 0.56 and [g.name for g in S.object_groups(maps, 0.0, wall)] == ["white sofa"]
 
 
 def test_one_thing_read_as_two_look_alikes_is_one_thing_again(tmp_path):
