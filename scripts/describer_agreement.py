@@ -177,7 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--no-groups", action="store_true", help="the per-pixel classes alone, without the group reader"
     )
     args = ap.parse_args(argv)
-    seg = S.Segmenter(args.weights, groups=not args.no_groups)
+    seg = S.Segmenter(args.weights, groups=False if args.no_groups else None)
     pairs, groups = [], []
     for maps, heading, ref in directions(args.houses, args.per_house, seg):
         pairs.append((ref, S.describe_pixels(maps, heading, 2.0, seg.reader)))

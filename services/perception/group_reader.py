@@ -48,21 +48,20 @@ def group_features(maps: PanoramaMaps, pixels: np.ndarray) -> np.ndarray:
     room-type and colour probabilities."""
     if maps.probs is None:
         raise ValueError("the group reader needs the segmenter's class probabilities (segment with probs)")
-    probs = maps.probs.reshape(-1, maps.probs.shape[-1])[pixels].astype(np.float32).mean(0)
-    az = maps.azimuth.ravel()[pixels].astype(np.float64)
-    dist = maps.dist.ravel()[pixels].astype(np.float64)
-    height = maps.height.ravel()[pixels]
+    view, row, col = np.unravel_index(pixels, maps.cls.shape)
+    probs = maps.probs[view, row, col].astype(np.float32, copy=False).mean(0)
+    az = maps.azimuth[view, row, col].astype(np.float64)
+    dist = maps.dist[view, row, col].astype(np.float64)
+    height = maps.height[view, row, col]
     bearing = float(np.angle(np.mean(np.exp(1j * az))))
     across, along = dist * np.sin(az - bearing), dist * np.cos(az - bearing)
-    room = maps.room.transpose(0, 2, 3, 1).reshape(-1, maps.room.shape[1])[pixels].astype(np.float32)
-    colour = maps.colour.transpose(0, 2, 3, 1).reshape(-1, maps.colour.shape[1])[pixels].astype(np.float32)
-    centiles = [5, 50, 95]
+    room = maps.room[view, :, row, col].astype(np.float32)  # (pixels, R): no copy of the whole map
+    colour = maps.colour[view, :, row, col].astype(np.float32)
+    spread = np.percentile(np.stack([height, across, along]), [5, 50, 95], axis=1).T.ravel()
     geometry = [
         [math.log(len(pixels)), float(np.median(dist))],
-        np.percentile(height, centiles),
-        np.percentile(across, centiles),
-        np.percentile(along, centiles),
-        [float(maps.same.ravel()[pixels].astype(np.float32).mean())],
+        spread,
+        [float(maps.same[view, row, col].astype(np.float32).mean())],
     ]
     return np.concatenate([probs, np.log(probs + 1e-4), *geometry, room.mean(0), colour.mean(0)]).astype(
         np.float32

@@ -202,7 +202,8 @@ def predict_maps(
 ) -> dict[str, np.ndarray]:
     """(N, 7, S, S) -> class (N, S, S) int16 and its probability, room-type probabilities (N, R, S, S),
     same-room probability (N, S, S), colour probabilities (N, K, S, S); float16 maps. With `probs`, also
-    every class's probability (N, S, S, C), which the group reader reads.
+    every class's probability (N, S, S, C), float16 values in float32 (the group reader reads them per
+    group, and numpy's float16 conversion is slow).
 
     With `flip`, each view is also read mirrored left to right and the two readings' probabilities are
     averaged: every input channel is symmetric about the view's vertical axis, so the mirrored view is
@@ -232,7 +233,7 @@ def predict_maps(
         out["same"].append(same.half().numpy())
         out["colour"].append(colour.half().numpy())
         if probs:
-            out["probs"].append(p.half().numpy())
+            out["probs"].append(p.half().float().numpy())  # float16 values; torch converts 5x faster
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
@@ -276,7 +277,9 @@ class PanoramaMaps:
     height: np.ndarray  # (V, S, S) metres above the floor
     rooms: tuple[str, ...] = ROOM_TYPES
     here: int | None = None  # room type index of the agent's room
-    probs: np.ndarray | None = None  # (V, S, S, C) every class's probability, kept for a group reader
+    probs: np.ndarray | None = (
+        None  # (V, S, S, C) every class's probability (float16 values), for a group reader
+    )
 
 
 class Segmenter:
@@ -287,10 +290,11 @@ class Segmenter:
         weights: str | Path | None = None,
         threads: int | None = None,
         mirror: bool = True,
-        groups: bool = True,
+        groups: bool | None = None,
     ):
         """`groups`: name each object group again with the group reader beside the weights
-        (group_reader.READER_FILE); its features are these weights' outputs."""
+        (group_reader.READER_FILE, fitted on these weights' outputs): True needs it, None reads it
+        when it is there (hand-made weights have none), False never."""
         self.mirror = mirror  # read each view mirrored too (predict_maps flip)
         if threads is not None:
             torch.set_num_threads(max(int(threads), 1))
@@ -299,7 +303,9 @@ class Segmenter:
         self.model = self.model.to(memory_format=torch.channels_last)  # predict_maps feeds it so
         self.rooms: tuple[str, ...] = tuple(ckpt["rooms"])
         self.input_size = int(ckpt["config"]["input_size"])
-        self.reader = GroupReader(self.weights.parent / READER_FILE, self.weights) if groups else None
+        reader = self.weights.parent / READER_FILE
+        use = reader.is_file() if groups is None else groups
+        self.reader = GroupReader(reader, self.weights) if use else None
 
     def segment(
         self, rgb: np.ndarray, depth: np.ndarray, hfov: float = HFOV, probs: bool | None = None
@@ -459,11 +465,11 @@ def _groups(
         named = [
             (c, pixels, float(maps.cls_p.ravel()[pixels].astype(np.float32).mean())) for c, pixels in found
         ]
-    colour = maps.colour.transpose(0, 2, 3, 1).reshape(-1, maps.colour.shape[1])
     groups: list[ObjectGroup] = []
     for c, pixels, sure in named:
         name = CLASSES[c].replace("_", " ")
-        p = colour[pixels].astype(np.float32).mean(0)
+        view, row, col = np.unravel_index(pixels, maps.cls.shape)
+        p = maps.colour[view, :, row, col].astype(np.float32).mean(0)  # (pixels, K), no copy of the map
         if p.max() >= COLOUR_MIN_P:
             name = f"{COLOUR_WORDS[int(p.argmax())]} {name}"
         az = maps.azimuth.ravel()[pixels]

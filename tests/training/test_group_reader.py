@@ -50,3 +50,13 @@ def test_training_writes_a_reader_the_segmenter_reads(tmp_path):
     assert card["command"] == "tsnav train groups --houses 5240-5240 --per-house 1 --epochs 1 --threads 1"
     seg = S.Segmenter(tmp_path / S.WEIGHTS_FILE, threads=1)
     assert seg.reader is not None and seg.reader.classes == S.CLASSES
+
+
+def test_the_reader_fits_on_houses_no_split_and_no_segmenter_fit_uses():
+    from tsnav.dataset.build import SPLIT_SPECS
+    from tsnav.training import segmenter as SF
+
+    houses = set(GF.HOUSES)
+    assert not houses & (set(SF.EXTRA_HOUSES) | set(SF.FIT_HOUSES) | set(SF.HELDOUT_HOUSES))
+    for split, spec in SPLIT_SPECS.items():
+        assert not houses & set(spec.houses), split

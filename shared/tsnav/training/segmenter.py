@@ -570,7 +570,7 @@ def evaluate_segmenter(
     progress: Callable[[str], None] = lambda msg: None,
 ) -> dict:
     """The maps' metrics on renders of `houses` at poses drawn with another seed than training's."""
-    seg = Segmenter(weights)
+    seg = Segmenter(weights, groups=False)  # pixel metrics: the group reader plays no part
     data = render_dataset(
         houses,
         per_house,

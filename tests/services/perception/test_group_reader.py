@@ -154,9 +154,14 @@ def test_a_reader_fitted_on_other_segmenter_weights_is_refused(tmp_path):
         G.GroupReader(tmp_path / "nope.pt", other)
 
 
-def test_the_segmenter_reads_its_groups_again_unless_told_not_to():
-    assert S.Segmenter(threads=1).reader is not None
+def test_the_segmenter_reads_its_groups_again_unless_told_not_to(tmp_path):
+    assert S.Segmenter(threads=1).reader is not None  # the shipped weights have their reader
     assert S.Segmenter(threads=1, groups=False).reader is None
+    alone = tmp_path / S.WEIGHTS_FILE  # weights with no reader beside them
+    alone.write_bytes(S.default_weights_path().read_bytes())
+    assert S.Segmenter(alone, threads=1).reader is None
+    with pytest.raises(G.ReaderWeightsError, match="not found"):
+        S.Segmenter(alone, threads=1, groups=True)
 
 
 def test_the_shipped_reader_names_groups_better_than_their_pixels():
