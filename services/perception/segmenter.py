@@ -18,6 +18,10 @@ median metric distance; the room the agent is in (its "same room" pixels), or "a
 kitchen" when another room fills DOORWAY_SHARE of the window's room pixels. So the reasoner reads it
 unchanged.
 
+Each object group is then read again as a whole by the group reader beside the weights
+(group_reader.py), which drops the groups it is sure are wall or nothing and renames the ones it is
+sure are another category.
+
 Fitting it and measuring it is tsnav.training.segmenter's (`tsnav train segmenter`).
 """
 
@@ -277,9 +281,7 @@ class PanoramaMaps:
     height: np.ndarray  # (V, S, S) metres above the floor
     rooms: tuple[str, ...] = ROOM_TYPES
     here: int | None = None  # room type index of the agent's room
-    probs: np.ndarray | None = (
-        None  # (V, S, S, C) every class's probability (float16 values), for a group reader
-    )
+    probs: np.ndarray | None = None  # (V, S, S, C) every class's probability, for a group reader
 
 
 class Segmenter:
