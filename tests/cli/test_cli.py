@@ -153,19 +153,12 @@ def test_bench_fabric_reports_its_three_figures(tmp_path):
     assert result["tap"]["ms_step_alone"] > 0
 
 
-def test_train_segmenter_refuses_evaluation_houses_before_rendering(tmp_path):
-    out = tsnav("train", "segmenter", "--extra-houses", "2000-2001", "--out-dir", str(tmp_path))
+@pytest.mark.parametrize(("model", "houses"), [("segmenter", "--extra-houses"), ("groups", "--houses")])
+def test_training_refuses_evaluation_houses_before_rendering(tmp_path, model, houses):
+    out = tsnav("train", model, houses, "2000-2001", "--out-dir", str(tmp_path))
     assert out.returncode != 0 and "val_unseen" in out.stdout + out.stderr
-    bad = tsnav("train", "segmenter", "--extra-houses", "many", "--out-dir", str(tmp_path))
-    assert bad.returncode == 2 and "--extra-houses" in bad.stdout + bad.stderr
-    assert not any(tmp_path.iterdir())
-
-
-def test_train_groups_refuses_evaluation_houses_before_rendering(tmp_path):
-    out = tsnav("train", "groups", "--houses", "2000-2001", "--out-dir", str(tmp_path))
-    assert out.returncode != 0 and "val_unseen" in out.stdout + out.stderr
-    bad = tsnav("train", "groups", "--houses", "many", "--out-dir", str(tmp_path))
-    assert bad.returncode == 2 and "--houses" in bad.stdout + bad.stderr
+    bad = tsnav("train", model, houses, "many", "--out-dir", str(tmp_path))
+    assert bad.returncode == 2 and houses in bad.stdout + bad.stderr
     assert not any(tmp_path.iterdir())
 
 
