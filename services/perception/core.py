@@ -234,8 +234,13 @@ class Perception:
         return self.llm.concurrency if self.cfg.describer == "mllm" else 1
 
     def info(self, msg: dict[str, Any], deadline: float | None = None) -> dict[str, Any]:
-        """The describer, and with `mllm` its endpoint checked (the navigator asks before any episode)."""
-        out: dict[str, Any] = {"service": "perception", "describer": self.cfg.describer}
+        """The describer, how the segmenter reads (run.json records it), and with `mllm` its endpoint
+        checked (the navigator asks before any episode)."""
+        out: dict[str, Any] = {
+            "service": "perception",
+            "describer": self.cfg.describer,
+            "segmenter": {"mirror": self.cfg.segmenter_mirror, "groups": self.cfg.segmenter_groups},
+        }
         if self.cfg.describer == "mllm":
             out["stages"] = stages_info({"describe": self.captioner}, self.llm)
         return {**out, "concurrency": self.concurrency()}

@@ -57,6 +57,7 @@ def test_eval_runs_exactly_the_listed_episodes_in_order(tmp_path):
     assert out.returncode == 0, out.stderr + out.stdout
     run = json.loads((out_dir / "run.json").read_text())
     assert run["episodes"] == ["train_0305", "train_0027"] and run["split"] == "train"
+    assert run["segmenter"] == {"mirror": True, "groups": True}  # as the perception service reads
     done = [json.loads(x)["episode_id"] for x in (out_dir / "episodes.jsonl").read_text().splitlines()]
     assert sorted(done) == ["train_0027", "train_0305"]
     assert json.loads((out_dir / "stats.json").read_text())["episodes"] == 2
@@ -66,9 +67,20 @@ def test_eval_runs_exactly_the_listed_episodes_in_order(tmp_path):
 def test_eval_on_the_human_split(tmp_path):
     out_dir = tmp_path / "human"
     out = tsnav(
-        "eval", "--split", "human_dev", "--episodes", "1", "--out", str(out_dir), "--set", "nav.max_steps=3"
+        "eval",
+        "--split",
+        "human_dev",
+        "--episodes",
+        "1",
+        "--out",
+        str(out_dir),
+        "--set",
+        "nav.max_steps=3",
+        "--set",
+        "perception.segmenter_groups=false",
     )
     assert out.returncode == 0, out.stderr + out.stdout
     run = json.loads((out_dir / "run.json").read_text())
+    assert run["segmenter"] == {"mirror": True, "groups": False}
     assert run["dataset"].startswith("tsnav-r2r-1.0/human_dev@") and run["episodes"] == ["human_dev_0000"]
     assert json.loads((out_dir / "stats.json").read_text())["episodes"] == 1

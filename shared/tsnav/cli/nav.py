@@ -340,6 +340,8 @@ def evaluate(
     ):
         if agent == "three-step":
             folder.note("llm", preflight(client, backends))
+            if run["describer"] == "segmenter" and client.segmenter_reading is not None:
+                folder.note("segmenter", client.segmenter_reading)  # how the served describer reads
         task = progress.add_task(split, total=len(eps), completed=len(eps) - todo, sr="-", spl="-", errors=0)
         on_record = _on_record(progress, task, folder, run, backends if agent == "three-step" else None)
         try:

@@ -84,6 +84,7 @@ class SystemClient:
         # perception's own describer (its `info`, asked by preflight) and whether observations carry
         # the segmentation: None, the sim's default, until a navigator that knows its describer says
         self.perception_describer: str | None = None
+        self.segmenter_reading: dict[str, Any] | None = None  # perception's, for run.json (preflight)
         self.segmentation: bool | None = None
         # whether observations carry only their frame number, for perception to fetch (the navigator
         # says, from nav.perception_fetches); off for good once perception has shown it cannot fetch
@@ -269,6 +270,8 @@ class SystemClient:
             infos[service] = info
             if service == "perception" and isinstance(info.get("describer"), str):
                 self.perception_describer = info["describer"]
+            if service == "perception" and isinstance(info.get("segmenter"), dict):
+                self.segmenter_reading = info["segmenter"]
             for stage, about in (info.get("stages") or {}).items():
                 budget = about.get("budget_s")
                 if stage in STAGE_OPS and isinstance(budget, int | float):
