@@ -387,10 +387,14 @@ def object_groups(maps: PanoramaMaps, heading: float, reader: GroupReader | None
     return _groups(maps, _near(maps, heading), _min_pixels(maps), reader)
 
 
-def _pixel_groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> list[tuple[int, np.ndarray]]:
-    """(class, flat indices of its pixels) of each group within `near`: pixels of one class at
-    PIXEL_MIN_P in touching INSTANCE_CELL floor cells, with `min_pixels` and MIN_CONFIDENCE."""
-    found: list[tuple[int, np.ndarray]] = []
+Found = list[tuple[int, np.ndarray, float]]  # (class, flat indices of its pixels, a confidence)
+
+
+def _pixel_groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> Found:
+    """(class, flat indices of its pixels, their mean class probability) of each group within `near`:
+    pixels of one class at PIXEL_MIN_P in touching INSTANCE_CELL floor cells, with `min_pixels` and
+    MIN_CONFIDENCE."""
+    found: Found = []
     obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
     if not obj.any():
         return found
@@ -410,8 +414,9 @@ def _pixel_groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> list
         inst = lab[gx - gx0, gy - gy0]
         for k in range(1, n + 1):
             mk = inst == k
-            if mk.sum() >= min_pixels and conf[m][mk].mean() >= MIN_CONFIDENCE:
-                found.append((int(c), index[m][mk]))
+            sure = float(conf[m][mk].mean())
+            if mk.sum() >= min_pixels and sure >= MIN_CONFIDENCE:
+                found.append((int(c), index[m][mk], sure))
     return found
 
 
@@ -424,33 +429,36 @@ def _cells(maps: PanoramaMaps, index: np.ndarray) -> tuple[np.ndarray, np.ndarra
     )
 
 
-def _named_again(
-    maps: PanoramaMaps, found: list[tuple[int, np.ndarray]], reader: GroupReader
-) -> list[tuple[int, np.ndarray, float]]:
+def _named_again(maps: PanoramaMaps, found: Found, reader: GroupReader) -> Found:
     """The groups as the reader names them: (class, pixels, the reader's probability of it). A group
     it reads as structure or nothing at READER_DROP_P is dropped; one it reads as another category at
     READER_RENAME_P is renamed, else it keeps the pixels' class. Groups of one class whose floor cells
     touch are joined (one sideboard that the pixels read as a sofa and a dresser is one sideboard)."""
-    probs = reader(np.stack([group_features(maps, pixels) for _, pixels in found]))
-    named: list[tuple[int, np.ndarray, float]] = []
-    for p, (c, pixels) in zip(probs, found, strict=True):
+    probs = reader(np.stack([group_features(maps, pixels) for _, pixels, _ in found]))
+    named: Found = []
+    for p, (c, pixels, _) in zip(probs, found, strict=True):
         if p[NOTHING] + p[STRUCTURE] >= READER_DROP_P:
             continue
         k = 2 + int(p[2:].argmax())
         if k != c and p[k] < READER_RENAME_P:
             k = c
         named.append((k, pixels, float(p[k])))
-    joined: list[tuple[int, np.ndarray, float]] = []
+    joined: list[tuple[int, np.ndarray, float, set[tuple[int, int]]]] = []  # and its floor cells
     for c, pixels, p in sorted(named, key=lambda n: -len(n[1])):
         cells = set(zip(*_cells(maps, pixels), strict=True))
-        for k, (c2, pixels2, p2) in enumerate(joined):
-            if c2 == c and _touch(cells, set(zip(*_cells(maps, pixels2), strict=True))):
+        for k, (c2, pixels2, p2, cells2) in enumerate(joined):
+            if c2 == c and _touch(cells, cells2):
                 n, n2 = len(pixels), len(pixels2)
-                joined[k] = (c, np.concatenate([pixels2, pixels]), (p * n + p2 * n2) / (n + n2))
+                joined[k] = (
+                    c,
+                    np.concatenate([pixels2, pixels]),
+                    (p * n + p2 * n2) / (n + n2),
+                    cells | cells2,
+                )
                 break
         else:
-            joined.append((c, pixels, p))
-    return joined
+            joined.append((c, pixels, p, cells))
+    return [(c, pixels, p) for c, pixels, p, _ in joined]
 
 
 def _touch(a: set[tuple[int, int]], b: set[tuple[int, int]]) -> bool:
@@ -461,12 +469,7 @@ def _groups(
     maps: PanoramaMaps, near: np.ndarray, min_pixels: int, reader: GroupReader | None = None
 ) -> list[ObjectGroup]:
     found = _pixel_groups(maps, near, min_pixels)
-    if reader is not None and found:
-        named = _named_again(maps, found, reader)
-    else:
-        named = [
-            (c, pixels, float(maps.cls_p.ravel()[pixels].astype(np.float32).mean())) for c, pixels in found
-        ]
+    named = _named_again(maps, found, reader) if reader is not None and found else found
     groups: list[ObjectGroup] = []
     for c, pixels, sure in named:
         name = CLASSES[c].replace("_", " ")

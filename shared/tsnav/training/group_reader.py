@@ -37,7 +37,7 @@ from tsnav.services.perception.group_reader import (
     group_features,
 )
 from tsnav.training.common import HELDOUT_HOUSES, cache_dir, cached_arrays, panoramas_at_nodes, train_epochs
-from tsnav.training.segmenter import pixel_labels
+from tsnav.training.segmenter import panorama_labels
 
 HOUSES = tuple(range(5240, 5480))  # generated, no split's and not the shipped segmenter's (5000-5239)
 PER_HOUSE = 10
@@ -75,18 +75,9 @@ def group_examples(
         for shot in shots:
             pano, house = shot.panorama, shot.house
             maps = segmenter.segment(pano.rgb, pano.depth, probs=True)
-            size, seg = maps.cls.shape[1], pano.objects.shape[1]
-            idx = ((np.arange(size) + 0.5) * seg / size).astype(int)
-            truth = pixel_labels(
-                pano.objects[:, idx][:, :, idx],
-                pano.rooms[:, idx][:, :, idx],
-                None,
-                [o.category for o in house.objects],
-                [o.colour for o in house.objects],
-                [r.type for r in house.rooms],
-            )[:, 0].ravel()
+            truth = panorama_labels(pano, house, maps.cls.shape[1], None)[:, 0].ravel()
             for heading in view_centres(len(maps.cls)):
-                for c, pixels in S._pixel_groups(maps, S._near(maps, heading), S._min_pixels(maps)):
+                for c, pixels, _ in S._pixel_groups(maps, S._near(maps, heading), S._min_pixels(maps)):
                     rows["X"].append(group_features(maps, pixels))
                     rows["y"].append(int(np.bincount(truth[pixels], minlength=len(S.CLASSES)).argmax()))
                     rows["pixels_said"].append(c)

@@ -95,6 +95,19 @@ def pixel_labels(
     return np.stack([cls, rtype, same, colour], axis=1).astype(np.int8)
 
 
+def panorama_labels(pano: Any, house: Any, size: int, here: int | None) -> np.ndarray:
+    """(V, 4, S, S) pixel_labels of a rendered panorama's views, its segmentation subsampled to S x S."""
+    idx = ((np.arange(size) + 0.5) * pano.objects.shape[1] / size).astype(int)
+    return pixel_labels(
+        pano.objects[:, idx][:, :, idx],
+        pano.rooms[:, idx][:, :, idx],
+        here,
+        [o.category for o in house.objects],
+        [o.colour for o in house.objects],
+        [r.type for r in house.rooms],
+    )
+
+
 def render_dataset(
     houses: Sequence[int],
     per_house: int,
@@ -122,14 +135,8 @@ def render_dataset(
                 int(shot.rng.integers(views // views_kept)) + np.arange(views_kept) * (views // views_kept)
             ) % views
             x = model_input(pano.rgb, pano.depth, size)[keep]
-            idx = ((np.arange(size) + 0.5) * seg / size).astype(int)
-            obj = pano.objects[keep][:, idx][:, :, idx]
-            room = pano.rooms[keep][:, idx][:, :, idx]
-            cats = [o.category for o in house.objects]
-            cols = [o.colour for o in house.objects]
-            types = [r.type for r in house.rooms]
             xs.append(x.astype(np.float16))
-            ys.append(pixel_labels(obj, room, here, cats, cols, types))
+            ys.append(panorama_labels(pano, house, size, here)[keep])
             house_of += [shot.house_id] * len(keep)
         return {"x": np.concatenate(xs), "labels": np.concatenate(ys), "house": np.array(house_of, np.int32)}
 

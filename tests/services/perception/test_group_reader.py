@@ -76,10 +76,10 @@ def test_a_groups_features_are_its_probabilities_size_and_extent():
     cls = np.full((12, 16, 16), S.STRUCTURE)
     cls[0, 4:12, 6:10] = _class("sofa")
     maps = _maps(cls, dist=2.5, height=0.4)
-    ((c, pixels),) = S._pixel_groups(maps, S._near(maps, 0.0), S._min_pixels(maps))
+    ((c, pixels, sure),) = S._pixel_groups(maps, S._near(maps, 0.0), S._min_pixels(maps))
     x = G.group_features(maps, pixels)
     n = len(S.CLASSES)
-    assert c == _class("sofa") and len(pixels) == 32
+    assert c == _class("sofa") and len(pixels) == 32 and sure == pytest.approx(0.9, abs=1e-3)
     assert x.shape == (G.feature_count(n, len(ROOM_TYPES), len(S.COLOUR_WORDS)),) and x.dtype == np.float32
     assert x[:n].argmax() == _class("sofa") and x[_class("sofa")] == pytest.approx(0.9, abs=1e-3)
     geometry = x[2 * n : 2 * n + G.GEOMETRY]
