@@ -214,7 +214,8 @@ class SimWorker:
 
     def _render(self, segmentation: bool) -> dict[str, Any]:
         """A new panorama's body, numbered: its pixels (packed with sim.compress) and geometry."""
-        pano = self.world.panorama(segmentation=segmentation)
+        into = self._frame_buffer(segmentation)
+        pano = self.world.panorama(segmentation=segmentation, into=into)
         pack = protocol.Packed if self.cfg.compress else (lambda a: a)
         self._frame_no += 1
         body: dict[str, Any] = {
@@ -223,7 +224,7 @@ class SimWorker:
             "views": int(pano.rgb.shape[0]),
             "hfov": self.cfg.sensors.hfov,
             "headings": pano.view_headings.tolist(),
-            "depth_mm": pack(protocol.depth_to_mm(pano.depth)),
+            "depth_mm": pack(protocol.depth_to_mm(pano.depth, out=into.get("depth_mm"))),
         }
         if self.cfg.jpeg:
             body["rgb_jpeg"] = protocol.jpeg_views(pano.rgb, self.cfg.jpeg_quality)
@@ -234,6 +235,23 @@ class SimWorker:
             body["rooms"] = pack(pano.rooms)
             body["labels"] = self.labels(pano.objects, pano.rooms)
         return body
+
+    def _frame_buffer(self, segmentation: bool) -> dict[str, np.ndarray]:
+        """The arrays a new panorama's pixels are rendered into: views of one FrameBuffer, so that every
+        reply and publication carrying them is encoded without copying them again. Empty when they
+        travel packed or as JPEG, which make new bytes anyway."""
+        if self.cfg.compress or self.cfg.jpeg:
+            return {}
+        s = self.cfg.sensors
+        n, seg = s.views, (s.views, s.segmentation_size, s.segmentation_size)
+        layout: dict[str, tuple[tuple[int, ...], Any]] = {
+            "depth_mm": ((n, s.depth_size, s.depth_size), np.uint16),
+            "rgb": ((n, s.rgb_size, s.rgb_size, 3), np.uint8),
+        }
+        if segmentation:
+            layout["objects"] = (seg, np.int16)
+            layout["rooms"] = (seg, np.int16)
+        return protocol.FrameBuffer(layout).arrays
 
     def frame(self, msg: dict[str, Any]) -> dict[str, Any]:
         """A panorama this worker rendered lately, by its number, with its pixels: what a perception

@@ -114,14 +114,21 @@ class PanoramaRenderer:
         # the far plane (30 m) lies beyond depth_max, so clipping also covers "nothing hit"
         return np.minimum(zbuf, self.sensors.depth_max, out=zbuf)
 
-    def render(self, data: mujoco.MjData, segmentation: bool | None = None) -> RawPanorama:
-        """All views from the current agent pose (data must have kinematics and cameras computed)."""
+    def render(
+        self, data: mujoco.MjData, segmentation: bool | None = None, rgb: np.ndarray | None = None
+    ) -> RawPanorama:
+        """All views from the current agent pose (data must have kinematics and cameras computed);
+        the RGB is written into `rgb` when given (the frame it will travel in)."""
         s = self.sensors
         segmentation = s.segmentation if segmentation is None else segmentation
         self._gl.make_current()
         scn, ctx = self._scene, self._ctx
         n, d = s.views, s.depth_size
-        rgb = np.empty((n, s.rgb_size, s.rgb_size, 3), np.uint8)
+        shape = (n, s.rgb_size, s.rgb_size, 3)
+        if rgb is None:
+            rgb = np.empty(shape, np.uint8)
+        elif rgb.shape != shape or rgb.dtype != np.uint8:
+            raise ValueError(f"rgb must be uint8 {shape}, not {rgb.dtype} {rgb.shape}")
         depth = np.empty((n, d, d), np.float32)
         mujoco.mjv_updateScene(
             self.model, data, self._opt, self._pert, self._cams[0], mujoco.mjtCatBit.mjCAT_ALL, scn

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import mujoco
@@ -272,19 +272,23 @@ class World:
         n = self.cfg.sensors.views
         return (self.pose.heading - 2 * math.pi * np.arange(n) / n) % (2 * math.pi)
 
-    def panorama(self, segmentation: bool | None = None) -> Panorama:
-        """The 12-view RGB-D panorama (and segmentation) from the current pose."""
+    def panorama(
+        self, segmentation: bool | None = None, into: Mapping[str, np.ndarray] | None = None
+    ) -> Panorama:
+        """The 12-view RGB-D panorama (and segmentation) from the current pose. `into` may hold arrays
+        for `rgb`, `objects` and `rooms` to fill instead of new ones (a frame's own memory)."""
+        into = into or {}
         if self._renderer is None:
             self._renderer = PanoramaRenderer(self.model, self.cfg.sensors)
         self._set_qpos(self.pose.x, self.pose.y, self.pose.heading)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
-        raw = self._renderer.render(self.data, segmentation)
+        raw = self._renderer.render(self.data, segmentation, into.get("rgb"))
         objects = rooms = None
         if raw.geom_ids is not None:
             shifted = raw.geom_ids + 1  # 0 for "nothing", which the tables map to -1
-            objects = self._geom_object[shifted]
-            rooms = self._geom_room[shifted]
+            objects = np.take(self._geom_object, shifted, out=into.get("objects"))
+            rooms = np.take(self._geom_room, shifted, out=into.get("rooms"))
         return Panorama(raw.rgb, raw.depth, objects, rooms, self.pose, self.view_headings())
 
     def close(self) -> None:

@@ -3,8 +3,9 @@
 1. A full panorama observation through the sim service from another process, against rendering the
    same panorama in this process.
 2. The observation's exact payload served by a plain zenoh-python queryable and fetched with a plain
-   get (no tsnav encoding, decoding or service code), against the same bytes through tsnav's protocol
-   (request envelope, msgpack, the reply decoded to arrays).
+   get (no tsnav encoding, decoding or service code), against the same message through tsnav's
+   protocol (request envelope, msgpack, the reply decoded to arrays): its pixels held in a FrameBuffer
+   as the sim holds what it renders, and, for comparison, as plain arrays, a fresh frame per reply.
 3. The sim's step time (an act round trip) with and without a `tsnav tap --hz` on the pose topic.
 Everything runs as separate processes meeting at a router on free local ports, torn down at the end.
 """
@@ -19,21 +20,36 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from tsnav.dataset.episodes import find_episode
 from tsnav.kernel import protocol
 from tsnav.kernel.bus import open_session, request
 from tsnav.kernel.config import load
 from tsnav.ops import local
 
+MODES = ("raw", "tsnav", "fresh")
+
 
 def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     """A stand-in server (run in its own process): replies to every query with a recorded observation,
-    either as the raw bytes with plain zenoh-python ("raw") or through tsnav's handler ("tsnav")."""
+    either as the raw bytes with plain zenoh-python ("raw") or through tsnav's handler, its panorama
+    held in a FrameBuffer as the sim holds what it renders ("tsnav") or held as plain arrays, so that
+    every reply builds a fresh frame ("fresh")."""
     from tsnav.kernel.bus import handle_query
 
     cfg = load(flags={"bus.connect": (endpoint,), "bus.namespace": ns}, env={})
     payload = Path(path).read_bytes()
     cached = {k: v for k, v in protocol.decode(payload).items() if k not in ("v", "id", "ok")}
+    pano = cached["panorama"]
+    pixels = {k: v for k, v in pano.items() if isinstance(v, np.ndarray)}
+    if mode == "tsnav":
+        held = protocol.FrameBuffer({k: (v.shape, v.dtype) for k, v in pixels.items()}).arrays
+    else:
+        held = {k: np.empty_like(v) for k, v in pixels.items()}
+    for k, v in pixels.items():
+        held[k][...] = v
+    cached["panorama"] = {**pano, **held}
     session = open_session(cfg.bus)
 
     def raw(query) -> None:
@@ -119,7 +135,7 @@ def _protocol_overhead(system, rounds: int, progress) -> dict:
     with open(blob, "wb") as f:
         f.write(payload)
     servers = []
-    for mode in ("raw", "tsnav"):
+    for mode in MODES:
         code = (
             f"from tsnav.bench.fabric import serve_blob; serve_blob({endpoint!r}, {ns!r}, {blob!r}, {mode!r})"
         )
@@ -139,21 +155,24 @@ def _protocol_overhead(system, rounds: int, progress) -> dict:
             for rep in session.get(f"bench/{ns}/raw", timeout=30):
                 rep.ok.payload.to_bytes()
 
-        def tsnav_get() -> None:
-            request(session, f"bench/{ns}/tsnav", 30)
+        def tsnav_get(mode: str) -> Callable[[], object]:
+            return lambda: request(session, f"bench/{ns}/{mode}", 30)
 
-        raw_ms, ours_ms = [], []
-        raw_get()
-        tsnav_get()
-        for _ in range(rounds):
-            raw_ms.append(_median_ms(raw_get, 1))
-            ours_ms.append(_median_ms(tsnav_get, 1))
-        r, o = statistics.median(raw_ms), statistics.median(ours_ms)
+        gets = {"raw": raw_get, "tsnav": tsnav_get("tsnav"), "fresh": tsnav_get("fresh")}
+        samples: dict[str, list[float]] = {mode: [] for mode in MODES}
+        for get in gets.values():
+            get()
+        for _ in range(rounds):  # interleaved round by round
+            for mode, get in gets.items():
+                samples[mode].append(_median_ms(get, 1))
+        r, o, f = (statistics.median(samples[m]) for m in MODES)
         return {
             "payload_bytes": len(payload),
             "ms_raw_zenoh_get": round(r, 2),
             "ms_tsnav_request": round(o, 2),
             "protocol_overhead": round(o / r - 1, 3),
+            "ms_tsnav_request_fresh_frame": round(f, 2),
+            "fresh_frame_overhead": round(f / r - 1, 3),
         }
     finally:
         for p in servers:

@@ -111,10 +111,14 @@ def handle_query(query: zenoh.Query, handler: Handler) -> None:
     delays even a sent reply until the client's timeout (measured: 5 s instead of 3 ms).
     """
     payload = query.payload.to_bytes() if query.payload is not None else b""
-    rid = protocol.request_id_of(payload)
+    rid = None
     try:
-        msg = protocol.decode(payload)
-        rid = msg.get("id") if isinstance(msg.get("id"), str) else rid
+        try:
+            msg = protocol.decode(payload)
+        except protocol.ProtocolError:
+            rid = protocol.request_id_of(payload)  # the error reply still names the request if it can
+            raise
+        rid = msg.get("id") if isinstance(msg.get("id"), str) else None
         out = protocol.reply(rid, **handler(msg))
     except Expired as exc:
         log.info("dropped request %s to %s unserved: %s", rid, query.key_expr, exc)

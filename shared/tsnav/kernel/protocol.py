@@ -153,14 +153,21 @@ class Packed:
         return len(self.data)
 
 
-def encode(message: Mapping[str, Any]) -> bytes:
-    """A message map to a frame, with the schema version added."""
+def encode(message: Mapping[str, Any]) -> bytes | FrameBuffer:
+    """A message map to a frame, with the schema version added.
+
+    A message whose arrays are exactly the arrays of one FrameBuffer is encoded in that buffer and
+    the buffer itself is returned (valid until its next encode); any other is a fresh `bytes`."""
+    full = {"v": SCHEMA_VERSION, **message}
     blobs: list[memoryview] = []
     offset = 0
+    owner: FrameBuffer | None = None
 
     def default(obj: Any) -> Any:
-        nonlocal offset
+        nonlocal offset, owner
         if isinstance(obj, np.ndarray):
+            if not blobs and owner is None and (owner := _owner(obj)) is not None:
+                raise _InPlace  # the first array lies in a FrameBuffer: try to encode the frame there
             arr = obj if obj.flags.c_contiguous else np.ascontiguousarray(obj)
             ref = {
                 "__nd__": 1,
@@ -189,8 +196,108 @@ def encode(message: Mapping[str, Any]) -> bytes:
             return obj.item()
         raise TypeError(f"cannot encode {type(obj).__name__}")
 
-    head = msgpack.packb({"v": SCHEMA_VERSION, **message}, default=default, use_bin_type=True)
+    try:
+        head = msgpack.packb(full, default=default, use_bin_type=True)
+    except _InPlace:
+        framed = owner.encode_in_place(full)
+        if framed is not None:
+            return framed
+        head = msgpack.packb(full, default=default, use_bin_type=True)  # owner is set: no second try
     return b"".join([len(head).to_bytes(HEADER, "little"), head, *blobs])
+
+
+class _InPlace(Exception):
+    """Raised inside msgpack's packing to leave it for FrameBuffer.encode_in_place."""
+
+
+HEAD_ROOM = 8 << 10  # what a FrameBuffer keeps before its arrays for the length and map (a panorama: ~1 kB)
+ALIGN = 64  # a FrameBuffer's arrays start at multiples of this
+
+
+class FrameBuffer(bytearray):
+    """A frame's memory, laid out before its arrays are filled in (the sim renders into them).
+
+    A message whose arrays are exactly `arrays` is encoded where it lies: its map is written into the
+    head room, the array references point at the arrays' places, and this one buffer goes to Zenoh,
+    which copies it once. A fresh frame costs one more pass over every array first, and zenoh-python
+    takes neither a list of buffers nor foreign memory, so this is how a reply skips that pass. The
+    unused head room travels as a gap before the arrays, which the frame format allows.
+
+    Encoding rewrites the head in place: the bytes `encode` returns are valid until the next encode of
+    a message from the same buffer, so encode from one thread and hand the result on at once.
+    """
+
+    def __init__(self, layout: Mapping[str, tuple[tuple[int, ...], Any]], head_room: int = HEAD_ROOM):
+        """`layout`: each array's name, shape and dtype, in the order they lie."""
+        places, at = {}, head_room
+        for name, (shape, dtype) in layout.items():
+            dt = np.dtype(dtype)
+            n = math.prod(shape) * dt.itemsize
+            places[name] = (at, n, tuple(shape), dt)
+            at += -(-n // ALIGN) * ALIGN
+        super().__init__(at)
+        self.head_room = head_room
+        self._head = 0
+        whole = np.frombuffer(self, np.uint8)
+        self.arrays = {
+            name: whole[at : at + n].view(dt).reshape(shape) for name, (at, n, shape, dt) in places.items()
+        }
+        # where each handed-out array lies, by identity: a message must carry these very arrays
+        self._at = {id(self.arrays[name]): at for name, (at, *_) in places.items()}
+
+    def encode_in_place(self, full: Mapping[str, Any]) -> FrameBuffer | None:
+        """`full` (with its version) encoded in this buffer, or None when it cannot be: an array that is
+        not one of ours, one of ours left out (the frame would carry its bytes for nothing), or a map
+        too large for the head room."""
+        n, seen = self._head, set()  # the last map's length: the next one's is most often the same
+
+        def default(obj: Any) -> Any:
+            if isinstance(obj, np.ndarray):
+                at = self._at.get(id(obj))
+                if at is None:  # a view of a view, or another array
+                    raise _InPlace
+                seen.add(at)
+                return {
+                    "__nd__": 1,
+                    "dtype": obj.dtype.str,
+                    "shape": list(obj.shape),
+                    "at": at - HEADER - n,
+                    "n": obj.nbytes,
+                }
+            if isinstance(obj, np.generic):
+                return obj.item()
+            raise _InPlace  # a Packed array (new bytes) or something encode will refuse
+
+        try:
+            # the references' offsets count from the map's end, so the map's length settles them: one
+            # packing when the guess is right, two when not, unless an offset's msgpack width changes
+            for _ in range(4):
+                head = msgpack.packb(full, default=default, use_bin_type=True)
+                if len(head) == n:
+                    break
+                n = len(head)
+            else:
+                return None
+        except _InPlace:
+            return None
+        if len(seen) != len(self._at) or HEADER + n > self.head_room:
+            return None
+        if n < self._head:  # what is left of a longer map before: the gap carries zeros
+            self[HEADER + n : HEADER + self._head] = bytes(self._head - n)
+        self._head = n
+        self[:HEADER] = n.to_bytes(HEADER, "little")
+        self[HEADER : HEADER + n] = head
+        return self
+
+
+def _owner(obj: Any) -> FrameBuffer | None:
+    """The FrameBuffer an array is a view of, if any."""
+    base = obj.base if isinstance(obj, np.ndarray) else None
+    while isinstance(base, np.ndarray):
+        base = base.base
+    if isinstance(base, memoryview):
+        base = base.obj
+    return base if isinstance(base, FrameBuffer) else None
 
 
 def unpacked(value: Any) -> Any:
@@ -209,7 +316,7 @@ MAX_FRAME_BYTES = 256 << 20  # a raw panorama is about 4 MB; nothing tsnav sends
 MAX_HEAD_BYTES = 16 << 20  # the msgpack map without its arrays: a house is about 20 kB
 
 
-def _split(payload: bytes | bytearray | memoryview) -> tuple[dict, memoryview]:
+def _split(payload: bytes | bytearray | memoryview) -> tuple[Any, memoryview]:
     view = memoryview(payload).cast("B")
     if len(view) < HEADER:
         raise ProtocolError(MALFORMED, f"payload of {len(view)} bytes is too short to be a tsnav frame")
@@ -232,25 +339,40 @@ def _split(payload: bytes | bytearray | memoryview) -> tuple[dict, memoryview]:
 MAX_NESTING = 32  # no tsnav message nests deeper than a few levels; a deeper one is hostile
 
 
-def _arrays(value: Any, tail: memoryview, depth: int = 0) -> Any:
-    """The map with its array references replaced by arrays (views on the frame's tail)."""
-    if depth > MAX_NESTING and isinstance(value, dict | list):
-        raise ProtocolError(MALFORMED, f"payload nests deeper than {MAX_NESTING} levels")
-    if isinstance(value, dict):
-        if value.get("__nd__") == 1:
-            try:
-                dtype = np.dtype(value["dtype"])
-                at, n = int(value["at"]), int(value["n"])
-                if at < 0 or at + n > len(tail):
-                    raise ValueError(f"bytes {at}..{at + n} lie outside the frame's {len(tail)}")
-                data = tail[at : at + n] if "codec" not in value else _unpack(value, tail[at : at + n])
-                return np.frombuffer(data, dtype=dtype).reshape([int(s) for s in value["shape"]])
-            except (KeyError, TypeError, ValueError) as exc:
-                raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
-        return {k: _arrays(v, tail, depth + 1) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_arrays(v, tail, depth + 1) for v in value]
-    return value
+def _arrays(msg: dict, tail: memoryview) -> dict:
+    """The map with its array references replaced by arrays (views on the frame's tail), in place,
+    refused when it nests deeper than MAX_NESTING. Level by level, containers only: a panorama's map
+    of a few hundred values is decoded on every step, and a call per value cost twice as much."""
+    level: list = [msg]
+    for _ in range(MAX_NESTING + 1):
+        below = []
+        for container in level:
+            for k, v in container.items() if type(container) is dict else enumerate(container):
+                kind = type(v)
+                if kind is dict:
+                    if v.get("__nd__") == 1:
+                        container[k] = _array(v, tail)
+                    else:
+                        below.append(v)
+                elif kind is list:
+                    below.append(v)
+        if not below:
+            return msg
+        level = below
+    raise ProtocolError(MALFORMED, f"payload nests deeper than {MAX_NESTING} levels")
+
+
+def _array(ref: dict, tail: memoryview) -> np.ndarray:
+    """The array a reference names: a view on the frame's tail, or its packed bytes unpacked."""
+    try:
+        dtype = np.dtype(ref["dtype"])
+        at, n = int(ref["at"]), int(ref["n"])
+        if at < 0 or at + n > len(tail):
+            raise ValueError(f"bytes {at}..{at + n} lie outside the frame's {len(tail)}")
+        data = tail[at : at + n] if "codec" not in ref else _unpack(ref, tail[at : at + n])
+        return np.frombuffer(data, dtype=dtype).reshape([int(s) for s in ref["shape"]])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
 
 
 def _unpack(ref: dict, data: memoryview) -> bytes:
@@ -306,8 +428,8 @@ def new_request_id() -> str:
     return uuid.uuid4().hex[:16]
 
 
-def reply(request_id: str | None, **fields: Any) -> bytes:
-    """A success reply frame to request `request_id`, carrying `fields`."""
+def reply(request_id: str | None, **fields: Any) -> bytes | FrameBuffer:
+    """A success reply frame to request `request_id`, carrying `fields` (see encode)."""
     return encode({"id": request_id, "ok": True, **fields})
 
 
@@ -335,9 +457,14 @@ def wrap(angle: float) -> float:
 
 
 # ------------------------------------------------------------------------------------------ images
-def depth_to_mm(depth_m: np.ndarray) -> np.ndarray:
-    """Metres (float) to uint16 millimetres: 1 mm steps up to 65.5 m, half the bytes of float32."""
-    return np.clip(np.rint(depth_m * 1000.0), 0, 65535).astype(np.uint16)
+def depth_to_mm(depth_m: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Metres (float) to uint16 millimetres: 1 mm steps up to 65.5 m, half the bytes of float32;
+    written into `out` when given."""
+    mm = np.clip(np.rint(depth_m * 1000.0), 0, 65535)
+    if out is None:
+        return mm.astype(np.uint16)
+    np.copyto(out, mm, casting="unsafe")
+    return out
 
 
 def mm_to_depth(depth_mm: np.ndarray) -> np.ndarray:

@@ -108,6 +108,21 @@ def test_core_keeps_a_panorama_for_perception_to_fetch_by_its_frame_number(worke
     assert err.value.code == protocol.NO_FRAME
 
 
+@pytest.mark.parametrize("segmentation", [True, False])
+def test_core_renders_a_panorama_into_the_frame_it_travels_in(worker, segmentation):
+    full = worker.handle("reset", {"episode": episode_map("val_unseen:0"), "segmentation": segmentation})
+    fetched = worker.handle("frame", {"frame": full["panorama"]["frame"]})
+    for reply in (full, fetched):  # the observation with its pixels, and perception's fetch of them
+        payload = protocol.reply("r", **reply)
+        assert isinstance(payload, protocol.FrameBuffer)  # encoded where it was rendered: no new frame
+        pano = protocol.decode(bytes(payload))["panorama"]
+        assert ("objects" in pano) is segmentation
+        for name in ("rgb", "depth_mm", "objects", "rooms"):
+            if name in pano:
+                assert np.array_equal(pano[name], full["panorama"][name]), name
+    assert pano["rgb"].std() > 10 and pano["depth_mm"].max() > 500  # a real render came through
+
+
 def test_core_packs_depth_segmentation_and_rgb_losslessly_when_configured():
     plain, packed = SimWorker(0, SimConfig()), SimWorker(0, SimConfig(compress=True))
     try:
