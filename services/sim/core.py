@@ -251,7 +251,7 @@ class SimWorker:
         if segmentation:
             layout["objects"] = (seg, np.int16)
             layout["rooms"] = (seg, np.int16)
-        return protocol.FrameBuffer(layout).arrays
+        return protocol.FrameBuffer.arrays(layout)
 
     def frame(self, msg: dict[str, Any]) -> dict[str, Any]:
         """A panorama this worker rendered lately, by its number, with its pixels: what a perception

@@ -182,35 +182,53 @@ def test_packed_bytes_that_are_no_zstd_frame_are_malformed():
         protocol.decode(broken)
 
 
-def _filled_frame_buffer() -> protocol.FrameBuffer:
-    buffer = protocol.FrameBuffer(
+def _frame_arrays() -> dict[str, np.ndarray]:
+    arrays = protocol.FrameBuffer.arrays(
         {"rgb": ((2, 4, 4, 3), np.uint8), "depth_mm": ((2, 5, 5), np.uint16), "none": ((0,), np.int16)}
     )
     rng = np.random.default_rng(1)
-    buffer.arrays["rgb"][...] = rng.integers(0, 255, (2, 4, 4, 3))
-    buffer.arrays["depth_mm"][...] = rng.integers(0, 9000, (2, 5, 5))
-    return buffer
+    arrays["rgb"][...] = rng.integers(0, 255, (2, 4, 4, 3))
+    arrays["depth_mm"][...] = rng.integers(0, 9000, (2, 5, 5))
+    return arrays
 
 
 def test_a_message_of_a_frame_buffers_arrays_is_encoded_in_that_buffer():
-    buffer = _filled_frame_buffer()
-    pano = {"headings": [0.5, 1.0], **buffer.arrays}
+    arrays = _frame_arrays()
+    pano = {"headings": [0.5, 1.0], **arrays}
+    buffer = None
     for rid, extra in (("a-long-request-id", "x" * 300), ("b", ""), ("c", "y" * 40)):  # longer, shorter maps
         payload = protocol.reply(rid, panorama=pano, note=extra)
-        assert payload is buffer  # no new frame: the map was written before the arrays
+        assert isinstance(
+            payload, protocol.FrameBuffer
+        )  # no new frame: the map was written before the arrays
+        assert buffer is None or payload is buffer
+        buffer = payload
         msg = protocol.decode(bytes(payload))
         assert msg["id"] == rid and msg["note"] == extra and msg["panorama"]["headings"] == [0.5, 1.0]
-        for name, array in buffer.arrays.items():
+        for name, array in arrays.items():
             assert np.array_equal(msg["panorama"][name], array) and msg["panorama"][name].dtype == array.dtype
         n = int.from_bytes(payload[:4], "little")
-        assert not any(payload[4 + n : buffer.head_room])  # what a longer map left before is zeroed
+        assert not any(payload[4 + n : payload.head_room])  # what a longer map left before is zeroed
+
+
+def test_a_frame_buffer_is_freed_with_its_last_array():
+    import weakref
+
+    arrays = _frame_arrays()
+    buffer = weakref.ref(protocol.encode(arrays))
+    assert buffer() is not None
+    del arrays
+    assert buffer() is None  # no reference cycle: freed at once, not at the collector's next pass
 
 
 @pytest.mark.parametrize(
     "message",
     [
-        lambda arrays: {"rgb": arrays["rgb"]},  # one of its arrays left out: its bytes would travel for nothing
-        lambda arrays: {**arrays, "rgb": arrays["rgb"][:1]},  # a view of a view
+        lambda arrays: {
+            "rgb": arrays["rgb"]
+        },  # one of its arrays left out: its bytes would travel for nothing
+        lambda arrays: {**arrays, "rgb": arrays["rgb"][:1]},  # part of one of its arrays
+        lambda arrays: {**arrays, "rgb": arrays["rgb"][:, ::-1]},  # a view that is no longer contiguous
         lambda arrays: {**arrays, "other": np.zeros(3)},  # an array of no frame buffer
         lambda arrays: {"other": np.zeros(3), **arrays},
         lambda arrays: {**arrays, "packed": protocol.Packed(np.zeros(3))},
@@ -218,8 +236,7 @@ def test_a_message_of_a_frame_buffers_arrays_is_encoded_in_that_buffer():
     ],
 )
 def test_any_other_message_with_a_frame_buffers_arrays_gets_a_fresh_frame(message):
-    buffer = _filled_frame_buffer()
-    fields = message(buffer.arrays)
+    fields = message(_frame_arrays())
     payload = protocol.encode(fields)
     assert type(payload) is bytes
     msg = protocol.decode(payload)

@@ -44,7 +44,7 @@ def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     pano = cached["panorama"]
     pixels = {k: v for k, v in pano.items() if isinstance(v, np.ndarray)}
     if mode == "tsnav":
-        held = protocol.FrameBuffer({k: (v.shape, v.dtype) for k, v in pixels.items()}).arrays
+        held = protocol.FrameBuffer.arrays({k: (v.shape, v.dtype) for k, v in pixels.items()})
     else:
         held = {k: np.empty_like(v) for k, v in pixels.items()}
     for k, v in pixels.items():

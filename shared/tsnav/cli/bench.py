@@ -229,6 +229,11 @@ def fabric(
         f"(protocol adds {100 * q['protocol_overhead']:.0f} %)",
     )
     table.add_row(
+        "the same with a fresh frame per reply",
+        f"{q['ms_tsnav_request_fresh_frame']:.2f} ms",
+        f"what the sim's FrameBuffer saves (protocol adds {100 * q['fresh_frame_overhead']:.0f} %)",
+    )
+    table.add_row(
         "sim step (act round trip) with tap --hz on poses",
         f"{t['ms_step_with_tap_hz']:.3f} ms",
         f"without the tap {t['ms_step_alone']:.3f} ms (ratio {t['ratio']:.2f})",

@@ -217,7 +217,7 @@ ALIGN = 64  # a FrameBuffer's arrays start at multiples of this
 class FrameBuffer(bytearray):
     """A frame's memory, laid out before its arrays are filled in (the sim renders into them).
 
-    A message whose arrays are exactly `arrays` is encoded where it lies: its map is written into the
+    A message whose arrays are exactly the buffer's `arrays` is encoded where it lies: its map is written into the
     head room, the array references point at the arrays' places, and this one buffer goes to Zenoh,
     which copies it once. A fresh frame costs one more pass over every array first, and zenoh-python
     takes neither a list of buffers nor foreign memory, so this is how a reply skips that pass. The
@@ -227,23 +227,31 @@ class FrameBuffer(bytearray):
     a message from the same buffer, so encode from one thread and hand the result on at once.
     """
 
-    def __init__(self, layout: Mapping[str, tuple[tuple[int, ...], Any]], head_room: int = HEAD_ROOM):
-        """`layout`: each array's name, shape and dtype, in the order they lie."""
-        places, at = {}, head_room
+    def __init__(self, size: int, head_room: int, places: set[tuple[int, int]]):
+        super().__init__(size)
+        self.head_room = head_room
+        self._head = 0
+        self._places = places  # (offset, size) of every array, all of which a message must carry
+        self._address = np.frombuffer(self, np.uint8).ctypes.data
+
+    @classmethod
+    def arrays(
+        cls, layout: Mapping[str, tuple[tuple[int, ...], Any]], head_room: int = HEAD_ROOM
+    ) -> dict[str, np.ndarray]:
+        """A new buffer's arrays, by name (`layout`: each one's shape and dtype, in the order they lie).
+        The buffer lives as long as they do: it holds no reference to them, so that it is freed, and
+        its memory reused, as soon as the last frame that carries them is dropped."""
+        shapes, at = {}, head_room
         for name, (shape, dtype) in layout.items():
             dt = np.dtype(dtype)
             n = math.prod(shape) * dt.itemsize
-            places[name] = (at, n, tuple(shape), dt)
+            shapes[name] = (at, n, tuple(shape), dt)
             at += -(-n // ALIGN) * ALIGN
-        super().__init__(at)
-        self.head_room = head_room
-        self._head = 0
-        whole = np.frombuffer(self, np.uint8)
-        self.arrays = {
-            name: whole[at : at + n].view(dt).reshape(shape) for name, (at, n, shape, dt) in places.items()
+        places = {(at, n) for at, n, _, _ in shapes.values() if n}  # an empty array has no place
+        whole = np.frombuffer(cls(at, head_room, places), np.uint8)
+        return {
+            name: whole[at : at + n].view(dt).reshape(shape) for name, (at, n, shape, dt) in shapes.items()
         }
-        # where each handed-out array lies, by identity: a message must carry these very arrays
-        self._at = {id(self.arrays[name]): at for name, (at, *_) in places.items()}
 
     def encode_in_place(self, full: Mapping[str, Any]) -> FrameBuffer | None:
         """`full` (with its version) encoded in this buffer, or None when it cannot be: an array that is
@@ -253,9 +261,15 @@ class FrameBuffer(bytearray):
 
         def default(obj: Any) -> Any:
             if isinstance(obj, np.ndarray):
-                at = self._at.get(id(obj))
-                if at is None:  # a view of a view, or another array
-                    raise _InPlace
+                if not obj.size:  # no bytes: its reference may point anywhere
+                    return {"__nd__": 1, "dtype": obj.dtype.str, "shape": list(obj.shape), "at": 0, "n": 0}
+                at = obj.ctypes.data - self._address
+                if (
+                    (at, obj.nbytes) not in self._places
+                    or _owner(obj) is not self
+                    or not obj.flags.c_contiguous
+                ):
+                    raise _InPlace  # part of one of ours, or another array
                 seen.add(at)
                 return {
                     "__nd__": 1,
@@ -280,7 +294,7 @@ class FrameBuffer(bytearray):
                 return None
         except _InPlace:
             return None
-        if len(seen) != len(self._at) or HEADER + n > self.head_room:
+        if len(seen) != len(self._places) or HEADER + n > self.head_room:
             return None
         if n < self._head:  # what is left of a longer map before: the gap carries zeros
             self[HEADER + n : HEADER + self._head] = bytes(self._head - n)
