@@ -295,29 +295,40 @@ def test_an_evaluation_killed_at_five_random_points_resumes_to_the_same_stats(sy
         "--set", f"bus.namespace={system.namespace}",
     ]  # fmt: skip
 
-    def run(out, resume=False, kill_after=None):
+    def written(out) -> int:  # bytes of records and episode logs: grows as soon as an episode moves on
+        return sum(f.stat().st_size for f in [*out.glob("episodes.jsonl"), *out.glob("logs/*.jsonl")])
+
+    def run(out, resume=False, kill_at=None):
+        """Runs the evaluation; with `kill_at` (0..1), kills it -9 that share of an episode's time after
+        it first writes anything, wherever it is then: mid-episode, mid-write. A share, not seconds, so
+        that the kill lands in an episode whether this machine runs fast or slow."""
+        before = written(out)
+        began = time.monotonic()
         proc = subprocess.Popen(
             [*args, "--out", str(out), *(["--resume"] if resume else [])],
             env=system.env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
         )  # fmt: skip
-        if kill_after is None:
+        if kill_at is None:
             _, err = proc.communicate(timeout=600)
             assert proc.returncode == 0, err.decode()[-2000:]
-            return
+            return time.monotonic() - began
+        while proc.poll() is None and written(out) == before:
+            time.sleep(0.02)
         try:
-            proc.wait(kill_after)  # it may finish first
+            proc.wait(kill_at * per_episode)  # it may finish first
         except subprocess.TimeoutExpired:
-            proc.kill()  # kill -9, wherever it is: mid-episode, mid-write
-            kills.append(kill_after)
+            proc.kill()
+            kills.append(kill_at)
         proc.communicate(timeout=60)
+        return None
 
     kills: list[float] = []
-    run(tmp_path / "whole")
+    per_episode = run(tmp_path / "whole") / 6  # an upper bound: the run's start-up is in it too
     rng = random.Random(19)
     cut = tmp_path / "cut"
-    run(cut, kill_after=rng.uniform(3.0, 9.0))
+    run(cut, kill_at=rng.random())
     for _ in range(4):
-        run(cut, resume=True, kill_after=rng.uniform(3.0, 9.0))
+        run(cut, resume=True, kill_at=rng.random())
     run(cut, resume=True)
     assert len(kills) >= 3, kills  # most kills landed while it ran
     whole, resumed = (json.loads((d / "stats.json").read_text()) for d in (tmp_path / "whole", cut))
