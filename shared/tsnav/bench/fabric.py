@@ -41,15 +41,14 @@ def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     cfg = load(flags={"bus.connect": (endpoint,), "bus.namespace": ns}, env={})
     payload = Path(path).read_bytes()
     cached = {k: v for k, v in protocol.decode(payload).items() if k not in ("v", "id", "ok")}
-    pano = cached["panorama"]
-    pixels = {k: v for k, v in pano.items() if isinstance(v, np.ndarray)}
+    pixels = {k: v for k, v in cached["panorama"].items() if isinstance(v, np.ndarray)}
     if mode == "tsnav":
         held = protocol.FrameBuffer.arrays({k: (v.shape, v.dtype) for k, v in pixels.items()})
     else:
         held = {k: np.empty_like(v) for k, v in pixels.items()}
     for k, v in pixels.items():
-        held[k][...] = v
-    cached["panorama"] = {**pano, **held}
+        held[k][...] = v  # the bytes copied out of the recording, which the decoded views point into
+    cached["panorama"] = {**cached["panorama"], **held}
     session = open_session(cfg.bus)
 
     def raw(query) -> None:

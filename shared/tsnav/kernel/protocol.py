@@ -215,10 +215,11 @@ ALIGN = 64  # a FrameBuffer's arrays start at multiples of this
 
 
 class FrameBuffer(bytearray):
-    """A frame's memory, laid out before its arrays are filled in (the sim renders into them).
+    """A frame's memory, laid out before its arrays are filled in (the sim renders into them); made by
+    `FrameBuffer.arrays`, which hands out the arrays.
 
-    A message whose arrays are exactly the buffer's `arrays` is encoded where it lies: its map is written into the
-    head room, the array references point at the arrays' places, and this one buffer goes to Zenoh,
+    A message whose arrays are exactly those arrays is encoded where it lies: its map is written into
+    the head room, the array references point at the arrays' places, and this one buffer goes to Zenoh,
     which copies it once. A fresh frame costs one more pass over every array first, and zenoh-python
     takes neither a list of buffers nor foreign memory, so this is how a reply skips that pass. The
     unused head room travels as a gap before the arrays, which the frame format allows.
