@@ -18,6 +18,7 @@ import numpy as np
 
 from tsnav.kernel import protocol
 from tsnav.kernel.errors import UserError
+from tsnav.kernel.shm import SharedFrames
 from tsnav.services.sim.config import SimConfig
 from tsnav.services.sim.scenes import default_pose, reset_key, scene_for_reset
 from tsnav.services.sim.world import Action, Pose, World
@@ -47,6 +48,9 @@ class SimWorker:
         self.on_step = None  # forwarded to each world: publishes poses
         self.last_panorama: dict[str, Any] | None = None  # the newest, until the service publishes it
         self._frames: deque[dict[str, Any]] = deque(maxlen=FRAMES_KEPT)
+        # where panoramas are rendered when the service gives a shared-memory ring (tsnav.kernel.shm);
+        # else each into a FrameBuffer of its own
+        self.frames: SharedFrames | None = None
         # numbers every panorama this worker renders, across episodes, from a random start: a reference
         # to a frame of a sim that has since restarted names none of the new one's
         self._frame_no = int.from_bytes(os.urandom(5), "little")
@@ -237,9 +241,10 @@ class SimWorker:
         return body
 
     def _frame_buffer(self, segmentation: bool) -> dict[str, np.ndarray]:
-        """The arrays a new panorama's pixels are rendered into: views of one FrameBuffer, so that every
-        reply and publication carrying them is encoded without copying them again. Empty when they
-        travel packed or as JPEG, which make new bytes anyway."""
+        """The arrays a new panorama's pixels are rendered into: a slot of the service's shared-memory
+        ring, whose `frame` replies to this host then carry only a pointer, or else views of one
+        FrameBuffer, so that every reply and publication carrying them is encoded without copying them
+        again. Empty when they travel packed or as JPEG, which make new bytes anyway."""
         if self.cfg.compress or self.cfg.jpeg:
             return {}
         s = self.cfg.sensors
@@ -251,7 +256,8 @@ class SimWorker:
         if segmentation:
             layout["objects"] = (seg, np.int16)
             layout["rooms"] = (seg, np.int16)
-        return protocol.FrameBuffer.arrays(layout)
+        shared = self.frames.arrays(layout) if self.frames is not None else None
+        return shared if shared is not None else protocol.FrameBuffer.arrays(layout)
 
     def frame(self, msg: dict[str, Any]) -> dict[str, Any]:
         """A panorama this worker rendered lately, by its number, with its pixels: what a perception

@@ -19,10 +19,10 @@ import time
 
 import zenoh
 
-from tsnav.kernel import protocol
+from tsnav.kernel import protocol, shm
 from tsnav.kernel.bus import Service, gather, handle_query, host_name, sim_workers
 from tsnav.kernel.errors import UserError
-from tsnav.services.sim.core import SimWorker, pose_dict
+from tsnav.services.sim.core import FRAMES_KEPT, SimWorker, pose_dict
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +35,9 @@ OPS = (
     "geodesic",
     "frame",
 )  # a worker's queryables; `info` is answered apart
+# replies whose arrays may stay in shared memory: a `frame` may be asked again (tsnav.kernel.shm), an
+# `act` may not, and an `observe` renders anew
+SHARED_OPS = ("frame",)
 DISCOVER_S = 10.0  # how long a starting sim waits at most for the other sims' workers to say who they are (as soon as all have, it goes on)
 SETTLE_S = 0.5  # how long it waits before it looks again for a sim that took the same ids at once
 SETTLE_ROUNDS = 4
@@ -125,7 +128,11 @@ class SimService(Service):
 
     def _serve(self, worker: SimWorker, inbox: queue.Queue, pano_pub) -> None:
         """A worker thread's loop: answers its queued queries in order until the service stops, publishing
-        each new panorama if configured, then closes the worker."""
+        each new panorama if configured, then closes the worker. With bus.shared_memory, panoramas are
+        rendered into the thread's ring in /dev/shm, and a `frame` reply to a client on this host
+        points there."""
+        ring = shm.SharedFrames(FRAMES_KEPT + 2) if self.cfg.bus.shared_memory and shm.HOST else None
+        worker.frames = ring
         try:
             while not self.stopping.is_set():
                 try:
@@ -140,15 +147,18 @@ class SimService(Service):
                     return worker.handle(op, msg)
 
                 try:
-                    handle_query(query, serve)
+                    handle_query(query, serve, ring if op in SHARED_OPS else None)
                 finally:
                     del query  # finishes the request: see handle_query
                     self.untrack()
                 if worker.last_panorama is not None and self.cfg.sim.publish_panorama:
-                    pano_pub.put(protocol.encode(worker.last_panorama))
+                    if pano_pub.matching_status.matching:  # 4 MB encoded and sent for nobody, else
+                        pano_pub.put(protocol.encode(worker.last_panorama))
                     worker.last_panorama = None
         finally:
             worker.close()
+            if ring is not None:
+                ring.close()
 
     def stop(self) -> None:
         """Undeclares the queryables and waits a few seconds for the worker threads."""

@@ -151,9 +151,9 @@ def test_bench_fabric_reports_its_three_figures(tmp_path):
         result["panorama"]["ms_through_sim_service"] > 0 and result["protocol"]["payload_bytes"] > 1_000_000
     )
     assert result["tap"]["ms_step_alone"] > 0
-    assert (
-        result["protocol"]["ms_tsnav_request"] > 0 and result["protocol"]["ms_tsnav_request_fresh_frame"] > 0
-    )
+    q = result["protocol"]
+    assert q["ms_tsnav_request"] > 0 and q["ms_tsnav_request_inline"] > 0
+    assert q["ms_tsnav_request_fresh_frame"] > 0
 
 
 @pytest.mark.parametrize(("model", "houses"), [("segmenter", "--extra-houses"), ("groups", "--houses")])

@@ -4,8 +4,10 @@
    same panorama in this process.
 2. The observation's exact payload served by a plain zenoh-python queryable and fetched with a plain
    get (no tsnav encoding, decoding or service code), against the same message through tsnav's
-   protocol (request envelope, msgpack, the reply decoded to arrays): its pixels held in a FrameBuffer
-   as the sim holds what it renders, and, for comparison, as plain arrays, a fresh frame per reply.
+   protocol (request envelope, msgpack, the reply decoded to arrays), served as the sim serves a
+   `frame`: rendered into shared memory, the reply a pointer to it for this same-host client. For
+   comparison, the same from a FrameBuffer (bus.shared_memory off: the frame encoded where it lies)
+   and from plain arrays, a fresh frame per reply (what a client on another host gets).
 3. The sim's step time (an act round trip) with and without a `tsnav tap --hz` on the pose topic.
 Everything runs as separate processes meeting at a router on free local ports, torn down at the end.
 """
@@ -28,22 +30,31 @@ from tsnav.kernel.bus import open_session, request
 from tsnav.kernel.config import load
 from tsnav.ops import local
 
-MODES = ("raw", "tsnav", "fresh")
+MODES = ("raw", "tsnav", "inline", "fresh")
 
 
 def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
     """A stand-in server (run in its own process): replies to every query with a recorded observation,
     either as the raw bytes with plain zenoh-python ("raw") or through tsnav's handler, its panorama
-    held in a FrameBuffer as the sim holds what it renders ("tsnav") or held as plain arrays, so that
-    every reply builds a fresh frame ("fresh")."""
+    held in a slot of a shared-memory ring as the sim renders it, answered as the sim answers `frame`
+    ("tsnav": a pointer, to this same-host client), held in a FrameBuffer as the sim renders it with
+    bus.shared_memory off ("inline"), or held as plain arrays, so that every reply builds a fresh
+    frame ("fresh": what a client on another host gets from the ring, and every reply before round 24)."""
+    from tsnav.kernel import shm
     from tsnav.kernel.bus import handle_query
 
     cfg = load(flags={"bus.connect": (endpoint,), "bus.namespace": ns}, env={})
     payload = Path(path).read_bytes()
     cached = {k: v for k, v in protocol.decode(payload).items() if k not in ("v", "id", "ok")}
     pixels = {k: v for k, v in cached["panorama"].items() if isinstance(v, np.ndarray)}
-    if mode == "tsnav":
-        held = protocol.FrameBuffer.arrays({k: (v.shape, v.dtype) for k, v in pixels.items()})
+    layout = {k: (v.shape, v.dtype) for k, v in pixels.items()}
+    ring = shm.SharedFrames() if mode == "tsnav" else None
+    if ring is not None:
+        held = ring.arrays(layout)
+        if held is None:
+            raise RuntimeError(f"{shm.SHM_DIR} has no room for a ring of frames")
+    elif mode == "inline":
+        held = protocol.FrameBuffer.arrays(layout)
     else:
         held = {k: np.empty_like(v) for k, v in pixels.items()}
     for k, v in pixels.items():
@@ -55,13 +66,15 @@ def serve_blob(endpoint: str, ns: str, path: str, mode: str) -> None:
         query.reply(query.key_expr, payload)
 
     def ours(query) -> None:
-        handle_query(query, lambda _msg: cached)
+        handle_query(query, lambda _msg: cached, ring)
 
     queryable = session.declare_queryable(f"bench/{ns}/{mode}", raw if mode == "raw" else ours)
     print("ready", flush=True)
     sys.stdin.read()  # until the benchmark closes our stdin
     queryable.undeclare()
     session.close()
+    if ring is not None:
+        ring.close()
 
 
 def _median_ms(fn: Callable[[], object], rounds: int) -> float:
@@ -157,19 +170,21 @@ def _protocol_overhead(system, rounds: int, progress) -> dict:
         def tsnav_get(mode: str) -> Callable[[], object]:
             return lambda: request(session, f"bench/{ns}/{mode}", 30)
 
-        gets = {"raw": raw_get, "tsnav": tsnav_get("tsnav"), "fresh": tsnav_get("fresh")}
+        gets = {"raw": raw_get, **{mode: tsnav_get(mode) for mode in MODES[1:]}}
         samples: dict[str, list[float]] = {mode: [] for mode in MODES}
         for get in gets.values():
             get()
         for _ in range(rounds):  # interleaved round by round
             for mode, get in gets.items():
                 samples[mode].append(_median_ms(get, 1))
-        r, o, f = (statistics.median(samples[m]) for m in MODES)
+        r, o, i, f = (statistics.median(samples[m]) for m in MODES)
         return {
             "payload_bytes": len(payload),
             "ms_raw_zenoh_get": round(r, 2),
             "ms_tsnav_request": round(o, 2),
             "protocol_overhead": round(o / r - 1, 3),
+            "ms_tsnav_request_inline": round(i, 2),
+            "inline_overhead": round(i / r - 1, 3),
             "ms_tsnav_request_fresh_frame": round(f, 2),
             "fresh_frame_overhead": round(f / r - 1, 3),
         }

@@ -223,15 +223,20 @@ def fabric(
         f"(transport adds {100 * p['transport_overhead']:.0f} %)",
     )
     table.add_row(
-        f"tsnav request, {q['payload_bytes'] / 1e6:.1f} MB observation",
+        f"tsnav request, {q['payload_bytes'] / 1e6:.1f} MB observation, as the sim serves a frame",
         f"{q['ms_tsnav_request']:.2f} ms",
         f"raw zenoh get of the same bytes {q['ms_raw_zenoh_get']:.2f} ms "
-        f"(protocol adds {100 * q['protocol_overhead']:.0f} %)",
+        f"(protocol adds {100 * q['protocol_overhead']:.0f} %; shared memory, this host)",
     )
     table.add_row(
-        "the same with a fresh frame per reply",
+        "the same from a FrameBuffer (bus.shared_memory off)",
+        f"{q['ms_tsnav_request_inline']:.2f} ms",
+        f"the same get (protocol adds {100 * q['inline_overhead']:.0f} %)",
+    )
+    table.add_row(
+        "the same, a fresh frame per reply (a client on another host)",
         f"{q['ms_tsnav_request_fresh_frame']:.2f} ms",
-        f"what the sim's FrameBuffer saves (protocol adds {100 * q['fresh_frame_overhead']:.0f} %)",
+        f"the same get (protocol adds {100 * q['fresh_frame_overhead']:.0f} %)",
     )
     table.add_row(
         "sim step (act round trip) with tap --hz on poses",

@@ -25,7 +25,7 @@ from typing import Any
 import zenoh
 
 from tsnav import __version__
-from tsnav.kernel import protocol
+from tsnav.kernel import protocol, shm
 from tsnav.kernel.config import BusConfig, ConfigError, TsnavConfig
 
 log = logging.getLogger("tsnav.kernel.bus")
@@ -103,8 +103,10 @@ def _log_internal(key: str, exc: BaseException) -> None:
     log.error("handler for %s failed (a bug; later ones are logged in one line):\n%s", key, tb.rstrip())
 
 
-def handle_query(query: zenoh.Query, handler: Handler) -> None:
+def handle_query(query: zenoh.Query, handler: Handler, shared: shm.SharedFrames | None = None) -> None:
     """Decodes a request, runs the handler, replies; any failure becomes a structured error reply.
+    With `shared` (for requests that may be asked again), a reply whose arrays lie in that ring goes
+    to a client on this host as a pointer to them (tsnav.kernel.shm).
 
     The caller must drop its last reference to `query` right after this returns: Zenoh finishes the
     request (and the client's get returns) only when the Query object is dropped; a query kept alive
@@ -119,7 +121,12 @@ def handle_query(query: zenoh.Query, handler: Handler) -> None:
             rid = protocol.request_id_of(payload)  # the error reply still names the request if it can
             raise
         rid = msg.get("id") if isinstance(msg.get("id"), str) else None
-        out = protocol.reply(rid, **handler(msg))
+        result = handler(msg)
+        out = None
+        if shared is not None:
+            out = shared.encode({"v": protocol.SCHEMA_VERSION, "id": rid, "ok": True, **result}, msg)
+        if out is None:
+            out = protocol.reply(rid, **result)
     except Expired as exc:
         log.info("dropped request %s to %s unserved: %s", rid, query.key_expr, exc)
         return
@@ -154,7 +161,22 @@ def request(
 
     The request carries `deadline_s` (the client's wait), so a service drops it unserved once the
     client has given up instead of doing the work for nobody. The first three are positional, so a
-    request may carry a field named `key`, `timeout` or `session` (the fuzzer found `key`)."""
+    request may carry a field named `key`, `timeout` or `session` (the fuzzer found `key`).
+
+    It names this host too (`shm_host`), so that a sim on the same host may leave a frame's arrays in
+    shared memory; a frame that can no longer be read there is asked for again, inline."""
+    began = time.monotonic()
+    try:
+        return _ask(session, key, timeout, meter, {"shm_host": shm.HOST, **fields})
+    except shm.SharedFrameLost as exc:
+        log.info("%s: %s; asking again for the reply inline", key, exc)
+        left = max(0.1, timeout - (time.monotonic() - began))
+        return _ask(session, key, left, meter, {**fields, "shm_host": None})
+
+
+def _ask(
+    session: zenoh.Session, key: str, timeout: float, meter: Meter | None, fields: dict[str, Any]
+) -> dict[str, Any]:
     rid = protocol.new_request_id()
     payload = protocol.encode({"id": rid, "deadline_s": round(float(timeout), 3), **fields})
     # no consolidation: the first answer is delivered as it comes, so a second instance of a service
@@ -166,7 +188,7 @@ def request(
         answer = rep.ok.payload.to_bytes()
         if meter is not None:
             meter(len(payload), len(answer))
-        msg = protocol.decode(answer)
+        msg = protocol.decode(answer, shm.read_tail)
         if not msg.get("ok"):
             err = msg.get("error") or {}
             raise RemoteError(key, str(err.get("code")), str(err.get("message")))

@@ -57,7 +57,10 @@ class BusConfig:
         "it exits (code 70) so that `tsnav up` restarts it; 0: never",
         default=120.0,
     )
-    shared_memory: bool = setting("let Zenoh use shared memory between processes on one host", default=True)
+    shared_memory: bool = setting(
+        "use shared memory between processes on one host: Zenoh's, and /dev/shm for a sim frame's reply",
+        default=True,
+    )
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import re
 import uuid
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -412,14 +412,22 @@ def _unpack(ref: dict, data: memoryview) -> bytes:
     return out
 
 
-def decode(payload: bytes | bytearray | memoryview) -> dict[str, Any]:
-    """A frame to a message map; raises ProtocolError for anything that is not one of ours."""
+def decode(
+    payload: bytes | bytearray | memoryview, shared: Callable[[Any], bytes] | None = None
+) -> dict[str, Any]:
+    """A frame to a message map; raises ProtocolError for anything that is not one of ours.
+
+    With `shared` (a client's tsnav.kernel.shm.read_tail), a frame whose arrays stay in a sim's
+    shared memory (`shm_tail`, docs/PROTOCOL.md) has them copied from there; `shared` raises when
+    it cannot."""
     msg, tail = _split(payload)
     if not isinstance(msg, dict):
         raise ProtocolError(MALFORMED, f"payload is a {type(msg).__name__}, not a map")
     v = msg.get("v")
     if type(v) is not int or v != SCHEMA_VERSION:  # True and 1.0 equal 1, and are not a version
         raise ProtocolError(VERSION, f"schema version {v!r}; this side speaks {SCHEMA_VERSION}")
+    if shared is not None and "shm_tail" in msg:
+        tail = memoryview(shared(msg.pop("shm_tail")))
     return _arrays(msg, tail)
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tsnav.dataset.episodes import find_episode
-from tsnav.kernel import protocol
+from tsnav.kernel import protocol, shm
 from tsnav.kernel.bus import NoReply, RemoteError, request
 from tsnav.services.sim.config import SimConfig
 from tsnav.services.sim.core import SimWorker
@@ -283,6 +283,23 @@ def test_round_trip_returns_the_right_observation(system):
     world.close()
 
 
+@pytest.mark.skipif(shm.HOST is None, reason="no usable /dev/shm on this host")
+def test_a_frame_fetched_from_this_host_stays_in_shared_memory(system):
+    s, ns = system["session"], system["ns"]
+    request(s, protocol.sim_key(ns, 1, "reset"), 60, episode=episode_map("val_unseen:4"))
+    got: list[int] = []
+    meter = lambda _sent, received: got.append(received)  # noqa: E731
+    moved = request(s, protocol.sim_key(ns, 1, "act"), 30, meter, action="TURN_LEFT")
+    frame = moved["panorama"]["frame"]
+    near = request(s, protocol.sim_key(ns, 1, "frame"), 30, meter, frame=frame)["panorama"]
+    far = request(s, protocol.sim_key(ns, 1, "frame"), 30, meter, frame=frame, shm_host="another-host")
+    assert got[0] > 4_000_000 and got[1] < 4_000 and got[2] > 4_000_000  # an act never points
+    for name in ("rgb", "depth_mm", "objects", "rooms"):
+        assert np.array_equal(near[name], moved["panorama"][name]), name
+        assert np.array_equal(far["panorama"][name], near[name]), name
+    assert near["labels"] == moved["panorama"]["labels"] and near["rgb"].std() > 10
+
+
 def test_two_workers_serve_two_episodes_without_cross_talk(system):
     s, ns = system["session"], system["ns"]
     results: dict[int, list] = {0: [], 1: []}
@@ -340,6 +357,23 @@ def test_poses_are_published_at_every_low_level_step(system):
     sub.undeclare()
     assert len(got) == out["steps"] == 2 + 4
     assert protocol.decode(got[-1])["pose"]["x"] == pytest.approx(out["pose"]["x"])
+
+
+def test_a_panorama_is_published_to_a_subscriber(system):
+    s, ns = system["session"], system["ns"]
+    request(s, protocol.sim_key(ns, 0, "reset"), 60, episode=episode_map("val_unseen:0"), panorama=False)
+    got = []
+    sub = s.declare_subscriber(
+        protocol.sim_key(ns, 0, "panorama"), lambda sample: got.append(sample.payload.to_bytes())
+    )
+    deadline = time.time() + 10
+    while not got and time.time() < deadline:  # the sim publishes once it has seen the subscriber
+        out = request(s, protocol.sim_key(ns, 0, "act"), 30, action="TURN_LEFT", pixels=False)
+        time.sleep(0.2)
+    sub.undeclare()
+    pano = protocol.decode(got[-1])
+    assert pano["frame"] <= out["panorama"]["frame"] and pano["rgb"].shape[0] == 12
+    assert pano["rgb"].std() > 10 and pano["depth_mm"].max() > 500
 
 
 def test_killing_the_service_is_seen_at_once(system):

@@ -1,0 +1,302 @@
+"""A sim frame handed to a process on the same host through shared memory, not the link.
+
+A `frame` reply carries 4.2 MB of panorama. Through Zenoh those bytes are copied into its buffers,
+twice through the loopback socket and once out of `ZBytes`. Between two processes of one host the sim
+instead renders the panorama straight into a slot of a file in /dev/shm; the reply carries its usual
+map with a pointer to the slot, and the client copies the arrays out once (docs/PROTOCOL.md,
+"Shared-memory frames"; docs/BENCHMARKS.md, "The fabric").
+
+- A client names its host in every request (`shm_host`: `HOST`, which tells network namespaces and
+  /dev/shm mounts apart, so a simulated host is another host). A reply to a request from the ring's
+  own host whose arrays all lie in one of its slots is sent as a pointer (`SharedFrames.encode`); any
+  other gets a frame of its own bytes, as before.
+- The ring is one file of SLOTS slots. Each has a sequence number that is odd while the slot is
+  rendered into (a seqlock): `read_tail` copies the arrays out and then checks that the number did not
+  move, so a slot rendered into again meanwhile is `SharedFrameLost`, never torn pixels. Pointers are
+  offered only for requests that may be asked again (a sim `frame`), and `bus.request` then asks for
+  the reply inline.
+- The file is deleted when its ring is closed. A process that was killed leaves its file behind,
+  unlocked: the next ring made on the host deletes such files (each ring holds a lock on its own).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import logging
+import math
+import mmap
+import os
+import re
+import struct
+import threading
+import time
+import uuid
+from collections import OrderedDict
+from collections.abc import Mapping
+from typing import Any
+
+import msgpack
+import numpy as np
+
+from tsnav.kernel import protocol
+
+log = logging.getLogger("tsnav.kernel.shm")
+
+SHM_DIR = "/dev/shm"
+PREFIX = "tsnav-frames-"
+MAGIC = b"tsnavshm"
+LAYOUT_VERSION = 1
+HEAD = struct.Struct("<8sIIQ")  # magic, layout version, slots, slot size
+SEQ = struct.Struct("<Q")
+DATA = 4096  # where the slots begin: the header and the slots' sequence numbers come before
+# a slot is rendered into again after this many more panoramas of its worker, which keeps the last
+# two (sim.core.FRAMES_KEPT): two more slots leave every frame it holds untouched
+SLOTS = 4
+SPARE = 1 << 20  # a slot's room beyond its first layout: a panorama with segmentation fits in it too
+MAX_SLOT = 256 << 20  # as protocol.MAX_FRAME_BYTES
+ALIGN = 64
+STALE_S = 60.0  # an unlocked file younger than this may be a ring being made: left alone
+OPEN_MAPS = 8  # the rings a reader keeps mapped
+_NAME = re.compile(rf"^{PREFIX}[0-9a-f]{{32}}$")
+
+
+class SharedFrameLost(Exception):
+    """A pointer's arrays cannot be read: their ring is gone, unreadable, or the slot was rendered
+    into again."""
+
+
+def host_token() -> str | None:
+    """This process's host as shared memory sees it: the boot, the network namespace (a simulated host
+    is another host) and the /dev/shm mount; None where there is no usable /dev/shm."""
+    try:
+        with open("/proc/sys/kernel/random/boot_id") as f:
+            boot = f.read().strip()
+        net = os.stat("/proc/self/ns/net").st_ino
+        shm = os.stat(SHM_DIR)
+    except OSError:
+        return None
+    if not os.access(SHM_DIR, os.W_OK | os.X_OK):
+        return None
+    return f"{boot}:{net}:{shm.st_dev}"
+
+
+HOST = host_token()
+
+
+class SharedFrames:
+    """One sim worker's ring of frame slots in a file of /dev/shm, for one thread. The file appears
+    with the first frame, sized for it; a larger frame makes a new file (the arrays of the old one stay
+    valid as long as they are referenced)."""
+
+    def __init__(self, slots: int = SLOTS):
+        self.slots = slots
+        self.name: str | None = None
+        self.slot_size = 0
+        self._map: mmap.mmap | None = None
+        self._whole: np.ndarray | None = None  # the map as bytes; its address places an array in a slot
+        self._next = 0
+        self._seq = [0] * slots
+
+    def arrays(self, layout: Mapping[str, tuple[tuple[int, ...], Any]]) -> dict[str, np.ndarray] | None:
+        """The next slot's arrays, by name (`layout`: each one's shape and dtype), to render into; None
+        when /dev/shm has no room for the ring (the frame is then made in private memory)."""
+        places, end = {}, 0
+        for name, (shape, dtype) in layout.items():
+            dt = np.dtype(dtype)
+            places[name] = (end, tuple(shape), dt)
+            end += -(-math.prod(shape) * dt.itemsize // ALIGN) * ALIGN
+        if self._map is None or end > self.slot_size:
+            try:
+                self._make(end)
+            except OSError as exc:
+                log.warning("frames are made in private memory: %s has no room for them (%s)", SHM_DIR, exc)
+                return None
+        k = self._next
+        self._next = (k + 1) % self.slots
+        self._seq[k] += 1  # odd: every pointer to this slot's last frame is void from now on
+        SEQ.pack_into(self._map, HEAD.size + 8 * k, self._seq[k])
+        base = DATA + k * self.slot_size
+        return {
+            name: self._whole[base + at : base + at + math.prod(shape) * dt.itemsize].view(dt).reshape(shape)
+            for name, (at, shape, dt) in places.items()
+        }
+
+    def encode(self, full: Mapping[str, Any], request: Mapping[str, Any]) -> bytes | None:
+        """A message map (`full`, with its version) as a frame whose arrays stay in this ring, with the
+        pointer that finds them (`shm_tail`), for a client on this host (`request` names it) when all
+        its arrays lie in one slot; None for any other (it is then encoded as usual)."""
+        if self._whole is None or HOST is None or request.get("shm_host") != HOST:
+            return None
+        address = self._whole.ctypes.data + DATA
+        slots: set[int] = set()
+        extent = 0
+
+        def default(obj: Any) -> Any:
+            nonlocal extent
+            if isinstance(obj, np.ndarray):
+                ref = {
+                    "__nd__": 1,
+                    "dtype": obj.dtype.str,
+                    "shape": list(obj.shape),
+                    "at": 0,
+                    "n": obj.nbytes,
+                }
+                if obj.size:  # an empty array has no place: its reference may point anywhere
+                    at = obj.ctypes.data - address
+                    k = at // self.slot_size
+                    at -= k * self.slot_size
+                    if (
+                        not (0 <= k < self.slots and at + obj.nbytes <= self.slot_size)
+                        or not obj.flags.c_contiguous
+                    ):
+                        raise _NotShared
+                    slots.add(k)
+                    extent = max(extent, at + obj.nbytes)
+                    ref["at"] = at
+                return ref
+            if isinstance(obj, np.generic):
+                return obj.item()
+            raise _NotShared  # a Packed array, or something protocol.encode refuses
+
+        try:
+            msgpack.packb(full, default=default, use_bin_type=True)  # which slot, how far into it
+        except _NotShared:
+            return None
+        if len(slots) != 1:  # no array with bytes, or arrays of two frames
+            return None
+        (slot,) = slots
+        if self._seq[slot] % 2:  # its panorama is rendered by now: seal it
+            self._seq[slot] += 1
+            SEQ.pack_into(self._map, HEAD.size + 8 * slot, self._seq[slot])
+        pointer = {"name": self.name, "slot": slot, "seq": self._seq[slot], "size": extent}
+        head = msgpack.packb({**full, "shm_tail": pointer}, default=default, use_bin_type=True)
+        return len(head).to_bytes(protocol.HEADER, "little") + head
+
+    def _make(self, need: int) -> None:
+        """A new file with slots of `need` bytes and SPARE, replacing any older one."""
+        self.close()
+        sweep()
+        slot = min(MAX_SLOT, -(-(need + SPARE) // mmap.PAGESIZE) * mmap.PAGESIZE)
+        name = PREFIX + uuid.uuid4().hex
+        path = os.path.join(SHM_DIR, name)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # held while the map lives: see sweep()
+            size = DATA + self.slots * slot
+            os.posix_fallocate(fd, 0, size)  # ENOSPC now, not SIGBUS on a write later
+            ring = mmap.mmap(fd, size)  # keeps its own duplicate of fd, and so the lock
+        except OSError:
+            os.unlink(path)
+            raise
+        finally:
+            os.close(fd)
+        HEAD.pack_into(ring, 0, MAGIC, LAYOUT_VERSION, self.slots, slot)
+        self._map, self.name, self.slot_size = ring, name, slot
+        self._whole = np.frombuffer(ring, np.uint8)
+        self._seq, self._next = [0] * self.slots, 0
+
+    def close(self) -> None:
+        """Deletes the ring's file: a pointer into it is SharedFrameLost from now on. Arrays still
+        referenced keep their memory until they are dropped."""
+        if self._map is None:
+            return
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(os.path.join(SHM_DIR, self.name))
+        self._whole = None
+        with contextlib.suppress(BufferError):  # frames still held: the map goes with the last of them
+            self._map.close()
+        self._map = None
+
+
+class _NotShared(Exception):
+    """Raised inside msgpack's packing: the message cannot travel as a pointer."""
+
+
+def sweep() -> int:
+    """Deletes the rings of processes that died without closing them (no lock held, older than
+    STALE_S); returns how many."""
+    gone, now = 0, time.time()
+    try:
+        entries = list(os.scandir(SHM_DIR))
+    except OSError:
+        return 0
+    for entry in entries:
+        if not _NAME.match(entry.name):
+            continue
+        try:
+            fd = os.open(entry.path, os.O_RDONLY)
+        except OSError:
+            continue
+        try:
+            if now - os.fstat(fd).st_mtime < STALE_S:
+                continue
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # locked: its ring's process lives
+            continue
+        finally:
+            os.close(fd)  # also releases a lock we took
+        try:
+            os.unlink(entry.path)
+            gone += 1
+        except OSError:
+            pass
+    if gone:
+        log.info("deleted %d shared-memory ring(s) of processes that are gone", gone)
+    return gone
+
+
+_maps: OrderedDict[str, tuple[mmap.mmap, int, int]] = OrderedDict()  # name -> (map, slots, slot size)
+_maps_lock = threading.Lock()
+
+
+def _ring(name: str) -> tuple[mmap.mmap, int, int]:
+    """A ring mapped for reading, kept among the last OPEN_MAPS."""
+    with _maps_lock:
+        if name in _maps:
+            _maps.move_to_end(name)
+            return _maps[name]
+        try:
+            fd = os.open(os.path.join(SHM_DIR, name), os.O_RDONLY)
+        except OSError as exc:
+            raise SharedFrameLost(f"shared-memory ring {name} cannot be opened: {exc.strerror}") from exc
+        try:
+            size = os.fstat(fd).st_size
+            if size < DATA:
+                raise SharedFrameLost(f"shared-memory ring {name} has {size} bytes: not a tsnav ring")
+            ring = mmap.mmap(fd, size, prot=mmap.PROT_READ)
+        finally:
+            os.close(fd)
+        magic, version, slots, slot_size = HEAD.unpack_from(ring, 0)
+        if magic != MAGIC or version != LAYOUT_VERSION or size < DATA + slots * slot_size:
+            ring.close()
+            raise SharedFrameLost(f"shared-memory ring {name} is not a tsnav ring of layout {LAYOUT_VERSION}")
+        _maps[name] = (ring, slots, slot_size)
+        while len(_maps) > OPEN_MAPS:
+            _maps.popitem(last=False)[1][0].close()
+        return _maps[name]
+
+
+def read_tail(pointer: Any) -> bytes:
+    """The arrays a frame's `shm_tail` points at, copied out of their ring; SharedFrameLost when they
+    cannot be read."""
+    if not isinstance(pointer, dict):
+        raise SharedFrameLost("the shared-memory pointer is not a map")
+    name, slot, seq, size = (pointer.get(k) for k in ("name", "slot", "seq", "size"))
+    if not (isinstance(name, str) and _NAME.match(name)):
+        raise SharedFrameLost(f"{str(name)[:60]!r} names no tsnav shared-memory ring")
+    if not all(type(v) is int for v in (slot, seq, size)):
+        raise SharedFrameLost("the shared-memory pointer's slot, seq and size must be integers")
+    ring, slots, slot_size = _ring(name)
+    if not (0 <= slot < slots and 0 < size <= slot_size and seq % 2 == 0):
+        raise SharedFrameLost(f"slot {slot} of {size} bytes (seq {seq}) lies outside ring {name}")
+    where, at = HEAD.size + 8 * slot, DATA + slot * slot_size
+    try:
+        if SEQ.unpack_from(ring, where)[0] != seq:
+            raise SharedFrameLost(f"slot {slot} of ring {name} was rendered into again before it was read")
+        data = ring[at : at + size]
+        if SEQ.unpack_from(ring, where)[0] != seq:
+            raise SharedFrameLost(f"slot {slot} of ring {name} was rendered into again while it was read")
+    except ValueError as exc:  # another thread closed the map (more than OPEN_MAPS rings in use)
+        raise SharedFrameLost(f"ring {name} was closed while it was read") from exc
+    return data
