@@ -242,7 +242,7 @@ class SimWorker:
 
     def _frame_buffer(self, segmentation: bool) -> dict[str, np.ndarray]:
         """The arrays a new panorama's pixels are rendered into: a slot of the service's shared-memory
-        ring, whose `frame` replies to this host then carry only a pointer, or else views of one
+        ring, whose `frame` and `observe` replies to this host then carry only a pointer, or else views of one
         FrameBuffer, so that every reply and publication carrying them is encoded without copying them
         again. Empty when they travel packed or as JPEG, which make new bytes anyway."""
         if self.cfg.compress or self.cfg.jpeg:

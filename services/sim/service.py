@@ -35,9 +35,9 @@ OPS = (
     "geodesic",
     "frame",
 )  # a worker's queryables; `info` is answered apart
-# replies whose arrays may stay in shared memory: a `frame` may be asked again (tsnav.kernel.shm), an
-# `act` may not, and an `observe` renders anew
-SHARED_OPS = ("frame",)
+# replies whose arrays may stay in shared memory, for they may be asked again (tsnav.kernel.shm): a
+# `frame`, and an `observe`, which renders the same still world again; an `act` would move twice
+SHARED_OPS = ("frame", "observe")
 DISCOVER_S = 10.0  # how long a starting sim waits at most for the other sims' workers to say who they are (as soon as all have, it goes on)
 SETTLE_S = 0.5  # how long it waits before it looks again for a sim that took the same ids at once
 SETTLE_ROUNDS = 4
@@ -129,8 +129,8 @@ class SimService(Service):
     def _serve(self, worker: SimWorker, inbox: queue.Queue, pano_pub) -> None:
         """A worker thread's loop: answers its queued queries in order until the service stops, publishing
         each new panorama if configured, then closes the worker. With bus.shared_memory, panoramas are
-        rendered into the thread's ring in /dev/shm, and a `frame` reply to a client on this host
-        points there."""
+        rendered into the thread's ring in /dev/shm, and a `frame` or `observe` reply to a client on
+        this host points there."""
         ring = shm.SharedFrames(FRAMES_KEPT + 2) if self.cfg.bus.shared_memory and shm.HOST else None
         worker.frames = ring
         try:

@@ -13,8 +13,8 @@ map with a pointer to the slot, and the client copies the arrays out once (docs/
 - The ring is one file of SLOTS slots. Each has a sequence number that is odd while the slot is
   rendered into (a seqlock): `read_tail` copies the arrays out and then checks that the number did not
   move, so a slot rendered into again meanwhile is `SharedFrameLost`, never torn pixels. Pointers are
-  offered only for requests that may be asked again (a sim `frame`), and `bus.request` then asks for
-  the reply inline.
+  offered only for requests that may be asked again (a sim `frame` or `observe`), and `bus.request`
+  then asks for the reply inline.
 - The file is deleted when its ring is closed. A process that was killed leaves its file behind,
   unlocked: the next ring made on the host deletes such files (each ring holds a lock on its own).
 """

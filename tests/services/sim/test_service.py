@@ -298,6 +298,8 @@ def test_a_frame_fetched_from_this_host_stays_in_shared_memory(system):
         assert np.array_equal(near[name], moved["panorama"][name]), name
         assert np.array_equal(far["panorama"][name], near[name]), name
     assert near["labels"] == moved["panorama"]["labels"] and near["rgb"].std() > 10
+    seen = request(s, protocol.sim_key(ns, 1, "observe"), 30, meter)["panorama"]  # the same still world
+    assert got[3] < 4_000 and np.array_equal(seen["rgb"], near["rgb"]) and seen["frame"] > frame
 
 
 def test_two_workers_serve_two_episodes_without_cross_talk(system):
