@@ -262,3 +262,25 @@ def test_a_ring_without_room_in_dev_shm_leaves_frames_in_private_memory(monkeypa
     ring = shm.SharedFrames()
     assert ring.arrays(LAYOUT) is None and ring.name is None
     assert set(os.listdir(shm.SHM_DIR)) <= before  # no file was left behind
+
+
+def test_a_server_that_points_nowhere_gets_a_protocol_error_after_one_more_ask(zenoh_pair):
+    server, client, key = zenoh_pair
+    bogus = {"name": "tsnav-frames-" + "e" * 32, "slot": 0, "seq": 2, "size": 100}
+    ref = {"__nd__": 1, "dtype": "|u1", "shape": [100], "at": 0, "n": 100}
+    head = msgpack.packb({"v": 1, "ok": True, "shm_tail": bogus, "rgb": ref})
+    asked: list = []
+
+    def answer(query):
+        asked.append(protocol.decode(query.payload.to_bytes()).get("shm_host"))
+        query.reply(query.key_expr, len(head).to_bytes(protocol.HEADER, "little") + head)
+
+    queryable = server.declare_queryable(key, answer)
+    try:
+        _until_linked(client, key)
+        asked.clear()
+        with pytest.raises(protocol.ProtocolError, match="outside the frame"):
+            request(client, key, 10.0)
+        assert asked == [shm.HOST, None]  # the pointer of the second answer was not followed
+    finally:
+        queryable.undeclare()

@@ -167,15 +167,21 @@ def request(
     shared memory; a frame that can no longer be read there is asked for again, inline."""
     began = time.monotonic()
     try:
-        return _ask(session, key, timeout, meter, {"shm_host": shm.HOST, **fields})
+        return _ask(session, key, timeout, meter, {"shm_host": shm.HOST, **fields}, shm.read_tail)
     except shm.SharedFrameLost as exc:
         log.info("%s: %s; asking again for the reply inline", key, exc)
         left = max(0.1, timeout - (time.monotonic() - began))
-        return _ask(session, key, left, meter, {**fields, "shm_host": None})
+        # a pointer in the answer to this one is not followed: its arrays lie outside it, `malformed`
+        return _ask(session, key, left, meter, {**fields, "shm_host": None}, None)
 
 
 def _ask(
-    session: zenoh.Session, key: str, timeout: float, meter: Meter | None, fields: dict[str, Any]
+    session: zenoh.Session,
+    key: str,
+    timeout: float,
+    meter: Meter | None,
+    fields: dict[str, Any],
+    shared: Callable[[Any], bytes] | None,
 ) -> dict[str, Any]:
     rid = protocol.new_request_id()
     payload = protocol.encode({"id": rid, "deadline_s": round(float(timeout), 3), **fields})
@@ -188,7 +194,7 @@ def _ask(
         answer = rep.ok.payload.to_bytes()
         if meter is not None:
             meter(len(payload), len(answer))
-        msg = protocol.decode(answer, shm.read_tail)
+        msg = protocol.decode(answer, shared)
         if not msg.get("ok"):
             err = msg.get("error") or {}
             raise RemoteError(key, str(err.get("code")), str(err.get("message")))
