@@ -98,6 +98,13 @@ def test_a_larger_frame_makes_a_new_ring_and_a_closed_one_is_gone(ring):
     name = ring.name
     ring.close()
     assert not os.path.exists(os.path.join(shm.SHM_DIR, name))
+    assert name in shm._maps  # the reader still maps it, until it opens another ring
+    again = shm.SharedFrames()
+    try:
+        _through(again, {"rgb": _render(again, 7)["rgb"]})
+        assert name not in shm._maps and again.name in shm._maps  # a ring that is gone is unmapped
+    finally:
+        again.close()
 
 
 @pytest.mark.parametrize(

@@ -57,7 +57,7 @@ SPARE = 1 << 20  # a slot's room beyond its first layout: a panorama with segmen
 MAX_SLOT = 256 << 20  # as protocol.MAX_FRAME_BYTES
 ALIGN = 64
 STALE_S = 60.0  # an unlocked file younger than this may be a ring being made: left alone
-OPEN_MAPS = 8  # the rings a reader keeps mapped
+OPEN_MAPS = 16  # the rings a reader keeps mapped (one per sim worker it fetches from)
 _NAME = re.compile(rf"^{PREFIX}[0-9a-f]{{32}}$")
 
 
@@ -246,16 +246,27 @@ def sweep() -> int:
     return gone
 
 
-_maps: OrderedDict[str, tuple[mmap.mmap, int, int]] = OrderedDict()  # name -> (map, slots, slot size)
+# name -> (map, its file's descriptor, slots, slot size): the descriptor tells when the file is gone
+_maps: OrderedDict[str, tuple[mmap.mmap, int, int, int]] = OrderedDict()
 _maps_lock = threading.Lock()
 
 
+def _forget(name: str) -> None:
+    ring, fd, _, _ = _maps.pop(name)
+    ring.close()
+    os.close(fd)
+
+
 def _ring(name: str) -> tuple[mmap.mmap, int, int]:
-    """A ring mapped for reading, kept among the last OPEN_MAPS."""
+    """A ring mapped for reading, kept among the last OPEN_MAPS. Opening one drops the maps of rings
+    whose files are gone (a sim that closed or was swept): their memory is freed only when unmapped."""
     with _maps_lock:
         if name in _maps:
             _maps.move_to_end(name)
-            return _maps[name]
+            ring, _, slots, slot_size = _maps[name]
+            return ring, slots, slot_size
+        for old in [n for n, (_, fd, _, _) in _maps.items() if os.fstat(fd).st_nlink == 0]:
+            _forget(old)
         try:
             fd = os.open(os.path.join(SHM_DIR, name), os.O_RDONLY)
         except OSError as exc:
@@ -265,16 +276,19 @@ def _ring(name: str) -> tuple[mmap.mmap, int, int]:
             if size < DATA:
                 raise SharedFrameLost(f"shared-memory ring {name} has {size} bytes: not a tsnav ring")
             ring = mmap.mmap(fd, size, prot=mmap.PROT_READ)
-        finally:
+            magic, version, slots, slot_size = HEAD.unpack_from(ring, 0)
+            if magic != MAGIC or version != LAYOUT_VERSION or size < DATA + slots * slot_size:
+                ring.close()
+                raise SharedFrameLost(
+                    f"shared-memory ring {name} is not a tsnav ring of layout {LAYOUT_VERSION}"
+                )
+        except BaseException:
             os.close(fd)
-        magic, version, slots, slot_size = HEAD.unpack_from(ring, 0)
-        if magic != MAGIC or version != LAYOUT_VERSION or size < DATA + slots * slot_size:
-            ring.close()
-            raise SharedFrameLost(f"shared-memory ring {name} is not a tsnav ring of layout {LAYOUT_VERSION}")
-        _maps[name] = (ring, slots, slot_size)
+            raise
+        _maps[name] = (ring, fd, slots, slot_size)
         while len(_maps) > OPEN_MAPS:
-            _maps.popitem(last=False)[1][0].close()
-        return _maps[name]
+            _forget(next(iter(_maps)))
+        return ring, slots, slot_size
 
 
 def read_tail(pointer: Any) -> bytes:
