@@ -50,7 +50,7 @@ class SimWorker:
         self._frames: deque[dict[str, Any]] = deque(maxlen=FRAMES_KEPT)
         # where panoramas are rendered when the service gives a shared-memory ring (tsnav.kernel.shm);
         # else each into a FrameBuffer of its own
-        self.frames: SharedFrames | None = None
+        self.ring: SharedFrames | None = None
         # numbers every panorama this worker renders, across episodes, from a random start: a reference
         # to a frame of a sim that has since restarted names none of the new one's
         self._frame_no = int.from_bytes(os.urandom(5), "little")
@@ -242,9 +242,9 @@ class SimWorker:
 
     def _frame_buffer(self, segmentation: bool) -> dict[str, np.ndarray]:
         """The arrays a new panorama's pixels are rendered into: a slot of the service's shared-memory
-        ring, whose `frame` and `observe` replies to this host then carry only a pointer, or else views of one
-        FrameBuffer, so that every reply and publication carrying them is encoded without copying them
-        again. Empty when they travel packed or as JPEG, which make new bytes anyway."""
+        ring, so that `frame` and `observe` replies to this host carry only a pointer to them; else
+        views of one FrameBuffer, so that every reply and publication carrying them is encoded without
+        copying them again. Empty when they travel packed or as JPEG, which make new bytes anyway."""
         if self.cfg.compress or self.cfg.jpeg:
             return {}
         s = self.cfg.sensors
@@ -256,7 +256,7 @@ class SimWorker:
         if segmentation:
             layout["objects"] = (seg, np.int16)
             layout["rooms"] = (seg, np.int16)
-        shared = self.frames.arrays(layout) if self.frames is not None else None
+        shared = self.ring.arrays(layout) if self.ring is not None else None
         return shared if shared is not None else protocol.FrameBuffer.arrays(layout)
 
     def frame(self, msg: dict[str, Any]) -> dict[str, Any]:

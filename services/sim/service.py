@@ -132,7 +132,7 @@ class SimService(Service):
         rendered into the thread's ring in /dev/shm, and a `frame` or `observe` reply to a client on
         this host points there."""
         ring = shm.SharedFrames(FRAMES_KEPT + 2) if self.cfg.bus.shared_memory and shm.HOST else None
-        worker.frames = ring
+        worker.ring = ring
         try:
             while not self.stopping.is_set():
                 try:
