@@ -267,7 +267,9 @@ def test_a_ring_without_room_in_dev_shm_leaves_frames_in_private_memory(monkeypa
     monkeypatch.setattr(shm.os, "posix_fallocate", no_room)
     before = set(os.listdir(shm.SHM_DIR))
     ring = shm.SharedFrames()
-    assert ring.arrays(LAYOUT) is None and ring.name is None
+    assert ring.arrays(LAYOUT) is None and ring.name is None and "no room" in ring.failed
+    monkeypatch.undo()
+    assert ring.arrays(LAYOUT) is None  # not tried again: the log says it once
     assert set(os.listdir(shm.SHM_DIR)) <= before  # no file was left behind
 
 

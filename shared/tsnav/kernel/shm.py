@@ -97,6 +97,7 @@ class SharedFrames:
         self._whole: np.ndarray | None = None  # the map as bytes; its address places an array in a slot
         self._next = 0
         self._seq = [0] * slots
+        self.failed: str | None = None  # why no ring could be made (it is not tried again)
 
     def arrays(self, layout: Mapping[str, tuple[tuple[int, ...], Any]]) -> dict[str, np.ndarray] | None:
         """The next slot's arrays, by name (`layout`: each one's shape and dtype), to render into; None
@@ -106,11 +107,14 @@ class SharedFrames:
             dt = np.dtype(dtype)
             places[name] = (end, tuple(shape), dt)
             end += -(-math.prod(shape) * dt.itemsize // ALIGN) * ALIGN
+        if self.failed is not None:
+            return None
         if self._map is None or end > self.slot_size:
             try:
                 self._make(end)
             except OSError as exc:
-                log.warning("frames are made in private memory: %s has no room for them (%s)", SHM_DIR, exc)
+                self.failed = f"{SHM_DIR} has no room for a ring of {self.slots} slots of {end} bytes: {exc}"
+                log.warning("frames are made in private memory from now on: %s", self.failed)
                 return None
         k = self._next
         self._next = (k + 1) % self.slots
