@@ -238,7 +238,8 @@ def predict_maps(
         out["colour"].append(colour.half().numpy())
         if probs:
             out["probs"].append(p.half().float().numpy())  # float16 values; torch converts 5x faster
-    return {k: np.concatenate(v) for k, v in out.items()}
+    # one batch (a panorama's views) is returned as it is: concatenating it copied its 12 MB of maps again
+    return {k: v[0] if len(v) == 1 else np.concatenate(v) for k, v in out.items()}
 
 
 def _probabilities(model: SegmenterNet, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
