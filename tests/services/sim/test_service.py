@@ -123,6 +123,26 @@ def test_core_renders_a_panorama_into_the_frame_it_travels_in(worker, segmentati
     assert pano["rgb"].std() > 10 and pano["depth_mm"].max() > 500  # a real render came through
 
 
+@pytest.mark.skipif(shm.HOST is None, reason="no usable /dev/shm on this host")
+def test_core_renders_into_its_ring_and_into_private_memory_when_the_ring_cannot_be_made(worker):
+    ring = shm.SharedFrames()
+    worker.ring = ring
+    try:
+        obs = worker.handle("reset", {"episode": episode_map("val_unseen:0")})
+        full = {"v": protocol.SCHEMA_VERSION, "ok": True, **obs}
+        frame = ring.encode(full, {"shm_host": shm.HOST})  # its pixels lie in the ring
+        assert frame is not None and len(frame) < 4_000
+        back = protocol.decode(frame, shm.read_tail)["panorama"]
+        assert np.array_equal(back["rgb"], obs["panorama"]["rgb"]) and back["rgb"].std() > 10
+        ring.failed = "no room (a test)"
+        again = worker.handle("observe", {})
+        assert isinstance(protocol.reply("r", **again), protocol.FrameBuffer)  # private memory, in place
+        assert np.array_equal(again["panorama"]["rgb"], obs["panorama"]["rgb"])  # the world is still
+    finally:
+        worker.ring = None
+        ring.close()
+
+
 def test_core_packs_depth_segmentation_and_rgb_losslessly_when_configured():
     plain, packed = SimWorker(0, SimConfig()), SimWorker(0, SimConfig(compress=True))
     try:
