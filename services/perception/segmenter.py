@@ -224,12 +224,11 @@ def predict_maps(
         t = torch.from_numpy(np.asarray(x[s : s + batch], np.float32))
         t = t.contiguous(memory_format=torch.channels_last)
         p, room, same, colour = _probabilities(model, t)
-        if flip:  # the class probabilities are (N, S, S, C): their width is dim 2
-            q = _probabilities(model, torch.flip(t, [3]))
-            p = (p + torch.flip(q[0], [2])) / 2
-            room, same, colour = (
-                (a + torch.flip(b, [-1])) / 2 for a, b in zip((room, same, colour), q[1:], strict=True)
-            )
+        if flip:  # averaged in place: x * 0.5 is x / 2 exactly
+            for a, b in zip(
+                (p, room, same, colour), _probabilities(model, torch.flip(t, [3]), True), strict=True
+            ):
+                a.add_(b).mul_(0.5)
         conf, arg = p.max(-1)
         out["cls"].append(arg.to(torch.int16).numpy())
         out["cls_p"].append(conf.half().numpy())
@@ -242,16 +241,29 @@ def predict_maps(
     return {k: v[0] if len(v) == 1 else np.concatenate(v) for k, v in out.items()}
 
 
-def _probabilities(model: SegmenterNet, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """Class probabilities (N, S, S, C), room type (N, R, S, S), same room (N, S, S), colour (N, K, S, S).
+def _probabilities(model: SegmenterNet, x: torch.Tensor, mirrored: bool = False) -> tuple[torch.Tensor, ...]:
+    """Class probabilities (N, S, S, C), room type (N, R, S, S), same room (N, S, S), colour (N, K, S, S);
+    of `x` read mirrored, the logits are first flipped back to the view's own left and right.
 
     The logits come channels-last. The class softmax runs over each pixel's contiguous channels; the
-    room and colour maps have few channels, and their softmax is faster in the usual layout."""
+    room and colour maps have few channels, and their softmax is faster in the usual layout. Each
+    softmax is per pixel, so flipping the logits gives the same values as flipping the probabilities
+    (bit for bit, docs/BENCHMARKS.md), and the flip's contiguous copy is one the class softmax would
+    otherwise make itself."""
     cls, room, same, colour = model(x)
+    cls = cls.permute(0, 2, 3, 1)
+    same = torch.sigmoid(same)  # on the head's own layout, as the first reading: flipped after
+    if mirrored:  # (N, S, S, C): the width is dim 2; the others' is the last
+        cls, room, same, colour = (
+            torch.flip(cls, [2]),
+            torch.flip(room, [-1]),
+            torch.flip(same, [-1]),
+            torch.flip(colour, [-1]),
+        )
     return (
-        torch.softmax(cls.permute(0, 2, 3, 1), -1),
+        torch.softmax(cls, -1),
         torch.softmax(room.contiguous(), 1),
-        torch.sigmoid(same),
+        same,
         torch.softmax(colour.contiguous(), 1),
     )
 

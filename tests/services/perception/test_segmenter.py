@@ -255,6 +255,37 @@ def test_the_maps_are_the_models_probabilities_in_the_usual_layout():
     )
 
 
+def test_the_mirrored_reading_flips_its_logits_and_gives_the_probabilities_flipped_bit_for_bit():
+    """predict_maps flips the mirrored reading's logits back before its softmaxes and averages in place;
+    its maps equal the plain formula's (each reading's probabilities, the mirror's flipped back, (a + b)
+    / 2), bit for bit, so the descriptions do not move."""
+    seg = S.Segmenter(groups=False)
+    x = np.random.default_rng(5).random((4, S.INPUT_CHANNELS, 64, 64)).astype(np.float32) - 0.5
+    t = torch.from_numpy(x).contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        readings = []
+        for inp in (t, torch.flip(t, [3])):
+            cls, room, same, colour = seg.model(inp)
+            readings.append(
+                (
+                    torch.softmax(cls.permute(0, 2, 3, 1), -1),
+                    torch.softmax(room.contiguous(), 1),
+                    torch.sigmoid(same),
+                    torch.softmax(colour.contiguous(), 1),
+                )
+            )
+    (p, room, same, colour), q = readings
+    p = (p + torch.flip(q[0], [2])) / 2
+    room, same, colour = (
+        (a + torch.flip(b, [-1])) / 2 for a, b in zip((room, same, colour), q[1:], strict=True)
+    )
+    maps = S.predict_maps(seg.model, x, probs=True)
+    np.testing.assert_array_equal(maps["probs"], p.half().float().numpy())
+    np.testing.assert_array_equal(maps["cls"], p.max(-1).indices.numpy())
+    for k, v in (("room", room), ("same", same), ("colour", colour)):
+        np.testing.assert_array_equal(maps[k], v.half().numpy())
+
+
 def test_the_mirrored_reading_is_the_average_of_a_view_and_its_mirror_image():
     seg = S.Segmenter()  # the shipped weights: an untrained net reads nearly the same everywhere
     model, size = seg.model, seg.input_size
