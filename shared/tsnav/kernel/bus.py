@@ -124,7 +124,7 @@ def handle_query(query: zenoh.Query, handler: Handler, shared: shm.SharedFrames 
         result = handler(msg)
         out = None
         if shared is not None:
-            out = shared.encode({"v": protocol.SCHEMA_VERSION, "id": rid, "ok": True, **result}, msg)
+            out = shared.encode(protocol.reply_message(rid, result), msg)
         if out is None:
             out = protocol.reply(rid, **result)
     except Expired as exc:

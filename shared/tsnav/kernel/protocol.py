@@ -153,6 +153,18 @@ class Packed:
         return len(self.data)
 
 
+def array_ref(arr: np.ndarray, at: int, n: int | None = None) -> dict[str, Any]:
+    """The map's reference to an array whose bytes lie at `at` in the tail (`n` of them: its own
+    size unless packed)."""
+    return {
+        "__nd__": 1,
+        "dtype": arr.dtype.str,
+        "shape": list(arr.shape),
+        "at": at,
+        "n": arr.nbytes if n is None else n,
+    }
+
+
 def encode(message: Mapping[str, Any]) -> bytes | FrameBuffer:
     """A message map to a frame, with the schema version added.
 
@@ -169,26 +181,12 @@ def encode(message: Mapping[str, Any]) -> bytes | FrameBuffer:
             if not blobs and owner is None and (owner := _owner(obj)) is not None:
                 raise _InPlace  # the first array lies in a FrameBuffer: try to encode the frame there
             arr = obj if obj.flags.c_contiguous else np.ascontiguousarray(obj)
-            ref = {
-                "__nd__": 1,
-                "dtype": arr.dtype.str,
-                "shape": list(arr.shape),
-                "at": offset,
-                "n": arr.nbytes,
-            }
+            ref = array_ref(arr, offset)
             blobs.append(memoryview(arr).cast("B") if arr.size else memoryview(b""))  # cast refuses 0-size
             offset += arr.nbytes
             return ref
         if isinstance(obj, Packed):
-            ref = {
-                "__nd__": 1,
-                "dtype": obj.array.dtype.str,
-                "shape": list(obj.array.shape),
-                "at": offset,
-                "n": len(obj.data),
-                "codec": "zstd",
-                "raw": obj.array.nbytes,
-            }
+            ref = {**array_ref(obj.array, offset, len(obj.data)), "codec": "zstd", "raw": obj.array.nbytes}
             blobs.append(memoryview(obj.data))
             offset += len(obj.data)
             return ref
@@ -242,17 +240,9 @@ class FrameBuffer(bytearray):
         """A new buffer's arrays, by name (`layout`: each one's shape and dtype, in the order they lie).
         The buffer lives as long as they do: it holds no reference to them, so that it is freed, and
         its memory reused, as soon as the last frame that carries them is dropped."""
-        shapes, at = {}, head_room
-        for name, (shape, dtype) in layout.items():
-            dt = np.dtype(dtype)
-            n = math.prod(shape) * dt.itemsize
-            shapes[name] = (at, n, tuple(shape), dt)
-            at += -(-n // ALIGN) * ALIGN
-        places = {(at, n) for at, n, _, _ in shapes.values() if n}  # an empty array has no place
-        whole = np.frombuffer(cls(at, head_room, places), np.uint8)
-        return {
-            name: whole[at : at + n].view(dt).reshape(shape) for name, (at, n, shape, dt) in shapes.items()
-        }
+        places, end = lay_out(layout, head_room)
+        held = {(at, n) for at, n, _, _ in places.values() if n}  # an empty array has no place
+        return views(np.frombuffer(cls(end, head_room, held), np.uint8), places)
 
     def encode_in_place(self, full: Mapping[str, Any]) -> FrameBuffer | None:
         """`full` (with its version) encoded in this buffer, or None when it cannot be: an array that is
@@ -263,7 +253,7 @@ class FrameBuffer(bytearray):
         def default(obj: Any) -> Any:
             if isinstance(obj, np.ndarray):
                 if not obj.size:  # no bytes: its reference may point anywhere
-                    return {"__nd__": 1, "dtype": obj.dtype.str, "shape": list(obj.shape), "at": 0, "n": 0}
+                    return array_ref(obj, 0)
                 at = obj.ctypes.data - self._address
                 if (
                     (at, obj.nbytes) not in self._places
@@ -272,13 +262,7 @@ class FrameBuffer(bytearray):
                 ):
                     raise _InPlace  # part of one of ours, or another array
                 seen.add(at)
-                return {
-                    "__nd__": 1,
-                    "dtype": obj.dtype.str,
-                    "shape": list(obj.shape),
-                    "at": at - HEADER - n,
-                    "n": obj.nbytes,
-                }
+                return array_ref(obj, at - HEADER - n)
             if isinstance(obj, np.generic):
                 return obj.item()
             raise _InPlace  # a Packed array (new bytes) or something encode will refuse
@@ -303,6 +287,34 @@ class FrameBuffer(bytearray):
         self[:HEADER] = n.to_bytes(HEADER, "little")
         self[HEADER : HEADER + n] = head
         return self
+
+
+Places = dict[str, tuple[int, int, tuple[int, ...], np.dtype]]  # name -> (offset, bytes, shape, dtype)
+
+
+def lay_out(layout: Mapping[str, tuple[tuple[int, ...], Any]], start: int = 0) -> tuple[Places, int]:
+    """Where each array of `layout` (name -> shape and dtype, in order) lies from `start`, each at a
+    multiple of ALIGN, and where the last one ends."""
+    places, at = {}, start
+    for name, (shape, dtype) in layout.items():
+        dt = np.dtype(dtype)
+        n = math.prod(shape) * dt.itemsize
+        places[name] = (at, n, tuple(shape), dt)
+        at += -(-n // ALIGN) * ALIGN
+    return places, at
+
+
+def views(whole: np.ndarray, places: Places, base: int = 0) -> dict[str, np.ndarray]:
+    """The arrays laid out at `places` in the bytes `whole`, from `base`."""
+    return {
+        name: whole[base + at : base + at + n].view(dt).reshape(shape)
+        for name, (at, n, shape, dt) in places.items()
+    }
+
+
+def reply_message(request_id: str | None, fields: Mapping[str, Any]) -> dict[str, Any]:
+    """A success reply's map, before it is encoded (see reply)."""
+    return {"id": request_id, "ok": True, **fields}
 
 
 def _owner(obj: Any) -> FrameBuffer | None:
@@ -453,7 +465,7 @@ def new_request_id() -> str:
 
 def reply(request_id: str | None, **fields: Any) -> bytes | FrameBuffer:
     """A success reply frame to request `request_id`, carrying `fields` (see encode)."""
-    return encode({"id": request_id, "ok": True, **fields})
+    return encode(reply_message(request_id, fields))
 
 
 def error_reply(request_id: str | None, code: str, message: str) -> bytes:

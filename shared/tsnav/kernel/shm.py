@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import logging
-import math
 import mmap
 import os
 import re
@@ -55,7 +54,6 @@ DATA = 4096  # where the slots begin: the header and the slots' sequence numbers
 SLOTS = 4
 SPARE = 1 << 20  # a slot's room beyond its first layout: a panorama with segmentation fits in it too
 MAX_SLOT = 256 << 20  # as protocol.MAX_FRAME_BYTES
-ALIGN = 64
 STALE_S = 60.0  # an unlocked file younger than this may be a ring being made: left alone
 OPEN_MAPS = 16  # the rings a reader keeps mapped (one per sim worker it fetches from)
 _NAME = re.compile(rf"^{PREFIX}[0-9a-f]{{32}}$")
@@ -102,13 +100,9 @@ class SharedFrames:
     def arrays(self, layout: Mapping[str, tuple[tuple[int, ...], Any]]) -> dict[str, np.ndarray] | None:
         """The next slot's arrays, by name (`layout`: each one's shape and dtype), to render into; None
         when /dev/shm has no room for the ring (the frame is then made in private memory)."""
-        places, end = {}, 0
-        for name, (shape, dtype) in layout.items():
-            dt = np.dtype(dtype)
-            places[name] = (end, tuple(shape), dt)
-            end += -(-math.prod(shape) * dt.itemsize // ALIGN) * ALIGN
         if self.failed is not None:
             return None
+        places, end = protocol.lay_out(layout)
         if self._map is None or end > self.slot_size:
             try:
                 self._make(end)
@@ -120,15 +114,11 @@ class SharedFrames:
         self._next = (k + 1) % self.slots
         self._seq[k] += 1  # odd: every pointer to this slot's last frame is void from now on
         SEQ.pack_into(self._map, HEAD.size + 8 * k, self._seq[k])
-        base = DATA + k * self.slot_size
-        return {
-            name: self._whole[base + at : base + at + math.prod(shape) * dt.itemsize].view(dt).reshape(shape)
-            for name, (at, shape, dt) in places.items()
-        }
+        return protocol.views(self._whole, places, DATA + k * self.slot_size)
 
-    def encode(self, full: Mapping[str, Any], request: Mapping[str, Any]) -> bytes | None:
-        """A message map (`full`, with its version) as a frame whose arrays stay in this ring, with the
-        pointer that finds them (`shm_tail`), for a client on this host (`request` names it) when all
+    def encode(self, message: Mapping[str, Any], request: Mapping[str, Any]) -> bytes | None:
+        """A message map as a frame, with the schema version added, whose arrays stay in this ring, with
+        the pointer that finds them (`shm_tail`), for a client on this host (`request` names it) when all
         its arrays lie in one slot; None for any other (it is then encoded as usual)."""
         if self._whole is None or HOST is None or request.get("shm_host") != HOST:
             return None
@@ -139,43 +129,43 @@ class SharedFrames:
         def default(obj: Any) -> Any:
             nonlocal extent
             if isinstance(obj, np.ndarray):
-                ref = {
-                    "__nd__": 1,
-                    "dtype": obj.dtype.str,
-                    "shape": list(obj.shape),
-                    "at": 0,
-                    "n": obj.nbytes,
-                }
-                if obj.size:  # an empty array has no place: its reference may point anywhere
-                    at = obj.ctypes.data - address
-                    k = at // self.slot_size
-                    at -= k * self.slot_size
-                    if (
-                        not (0 <= k < self.slots and at + obj.nbytes <= self.slot_size)
-                        or not obj.flags.c_contiguous
-                    ):
-                        raise _NotShared
-                    slots.add(k)
-                    extent = max(extent, at + obj.nbytes)
-                    ref["at"] = at
-                return ref
+                if not obj.size:  # an empty array has no place: its reference may point anywhere
+                    return protocol.array_ref(obj, 0)
+                at = obj.ctypes.data - address
+                k = at // self.slot_size
+                at -= k * self.slot_size
+                if (
+                    not (0 <= k < self.slots and at + obj.nbytes <= self.slot_size)
+                    or not obj.flags.c_contiguous
+                ):
+                    raise _NotShared
+                slots.add(k)
+                extent = max(extent, at + obj.nbytes)
+                return protocol.array_ref(obj, at)
+            if obj is _TAIL:  # packed last: every array has been placed by now
+                if len(slots) != 1:  # no array with bytes, or arrays of two frames
+                    raise _NotShared
+                return self._pointer(next(iter(slots)), extent)
             if isinstance(obj, np.generic):
                 return obj.item()
             raise _NotShared  # a Packed array, or something protocol.encode refuses
 
         try:
-            msgpack.packb(full, default=default, use_bin_type=True)  # which slot, how far into it
+            head = msgpack.packb(
+                {"v": protocol.SCHEMA_VERSION, **message, "shm_tail": _TAIL},
+                default=default,
+                use_bin_type=True,
+            )
         except _NotShared:
             return None
-        if len(slots) != 1:  # no array with bytes, or arrays of two frames
-            return None
-        (slot,) = slots
-        if self._seq[slot] % 2:  # its panorama is rendered by now: seal it
+        return len(head).to_bytes(protocol.HEADER, "little") + head
+
+    def _pointer(self, slot: int, size: int) -> dict[str, Any]:
+        """Where a reply's `size` bytes of arrays lie in `slot`, sealed: its panorama is rendered by now."""
+        if self._seq[slot] % 2:
             self._seq[slot] += 1
             SEQ.pack_into(self._map, HEAD.size + 8 * slot, self._seq[slot])
-        pointer = {"name": self.name, "slot": slot, "seq": self._seq[slot], "size": extent}
-        head = msgpack.packb({**full, "shm_tail": pointer}, default=default, use_bin_type=True)
-        return len(head).to_bytes(protocol.HEADER, "little") + head
+        return {"name": self.name, "slot": slot, "seq": self._seq[slot], "size": size}
 
     def _make(self, need: int) -> None:
         """A new file with slots of `need` bytes and SPARE, replacing any older one."""
@@ -215,6 +205,9 @@ class SharedFrames:
 
 class _NotShared(Exception):
     """Raised inside msgpack's packing: the message cannot travel as a pointer."""
+
+
+_TAIL = object()  # stands for the pointer in the map until the arrays before it are placed
 
 
 def sweep() -> int:

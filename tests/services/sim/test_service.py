@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -362,21 +363,28 @@ def test_bad_messages_get_errors_and_the_service_keeps_serving(system):
     assert request(s, protocol.sim_key(ns, 1, "observe"), 30, panorama=False)["worker"] == 1
 
 
+@contextlib.contextmanager
+def _collecting(session, key: str):
+    """The payloads published on `key` while the block runs, as they arrive."""
+    got: list[bytes] = []
+    sub = session.declare_subscriber(key, lambda sample: got.append(sample.payload.to_bytes()))
+    try:
+        yield got
+    finally:
+        sub.undeclare()
+
+
 def test_poses_are_published_at_every_low_level_step(system):
     s, ns = system["session"], system["ns"]
     request(s, protocol.sim_key(ns, 0, "reset"), 60, episode=episode_map("val_unseen:0"), panorama=False)
-    got = []
-    sub = s.declare_subscriber(
-        protocol.sim_key(ns, 0, "pose"), lambda sample: got.append(sample.payload.to_bytes())
-    )
-    time.sleep(0.3)
-    out = request(
-        s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.5, "distance": 1.0}, panorama=False
-    )
-    deadline = time.time() + 5
-    while len(got) < out["steps"] and time.time() < deadline:
-        time.sleep(0.05)
-    sub.undeclare()
+    with _collecting(s, protocol.sim_key(ns, 0, "pose")) as got:
+        time.sleep(0.3)
+        out = request(
+            s, protocol.sim_key(ns, 0, "act"), 30, move_to={"heading": 0.5, "distance": 1.0}, panorama=False
+        )
+        deadline = time.time() + 5
+        while len(got) < out["steps"] and time.time() < deadline:
+            time.sleep(0.05)
     assert len(got) == out["steps"] == 2 + 4
     assert protocol.decode(got[-1])["pose"]["x"] == pytest.approx(out["pose"]["x"])
 
@@ -384,15 +392,11 @@ def test_poses_are_published_at_every_low_level_step(system):
 def test_a_panorama_is_published_to_a_subscriber(system):
     s, ns = system["session"], system["ns"]
     request(s, protocol.sim_key(ns, 0, "reset"), 60, episode=episode_map("val_unseen:0"), panorama=False)
-    got = []
-    sub = s.declare_subscriber(
-        protocol.sim_key(ns, 0, "panorama"), lambda sample: got.append(sample.payload.to_bytes())
-    )
-    deadline = time.time() + 10
-    while not got and time.time() < deadline:  # the sim publishes once it has seen the subscriber
-        out = request(s, protocol.sim_key(ns, 0, "act"), 30, action="TURN_LEFT", pixels=False)
-        time.sleep(0.2)
-    sub.undeclare()
+    with _collecting(s, protocol.sim_key(ns, 0, "panorama")) as got:
+        deadline = time.time() + 10
+        while not got and time.time() < deadline:  # the sim publishes once it has seen the subscriber
+            out = request(s, protocol.sim_key(ns, 0, "act"), 30, action="TURN_LEFT", pixels=False)
+            time.sleep(0.2)
     pano = protocol.decode(got[-1])
     assert pano["frame"] <= out["panorama"]["frame"] and pano["rgb"].shape[0] == 12
     assert pano["rgb"].std() > 10 and pano["depth_mm"].max() > 500
