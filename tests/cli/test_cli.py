@@ -189,7 +189,8 @@ JUNK = b"\x89\xff\x00\x13garbage\x00" * 40
         ),
         (
             "val_unseen.json.gz",
-            gzip.compress(b'{"episodes": [{"episode_id": 7}]}'),
+            # no clock in the bytes, which are in the test's id: both xdist workers must collect it alike
+            gzip.compress(b'{"episodes": [{"episode_id": 7}]}', mtime=0),
             ("dataset", "show", "val_unseen"),
             {"TSNAV_DATA": "{d}"},
             "unreadable or malformed",
