@@ -37,8 +37,9 @@ class SimConfig:
     jpeg: bool = setting("send RGB as JPEG per view (for thin links) instead of raw", False)
     jpeg_quality: int = setting("JPEG quality 1-100 when jpeg is on", 90)
     compress: bool = setting(
-        "send depth, segmentation and raw RGB zstd-compressed (lossless): a panorama 4.2 MB -> about "
-        "0.4 MB for about 10 ms of packing; for thin links",
+        "send depth, segmentation and raw RGB zstd-compressed (lossless) to other hosts: a panorama "
+        "4.2 MB -> about 0.4 MB for about 10 ms of packing; for thin links (this host's clients still "
+        "get them through shared memory, unpacked)",
         False,
     )
     first_worker: int = setting(

@@ -242,22 +242,25 @@ class SimWorker:
 
     def _frame_buffer(self, segmentation: bool) -> dict[str, np.ndarray]:
         """The arrays a new panorama's pixels are rendered into: a slot of the service's shared-memory
-        ring, so that `frame` and `observe` replies to this host carry only a pointer to them; else
-        views of one FrameBuffer, so that every reply and publication carrying them is encoded without
-        copying them again. Empty when they travel packed or as JPEG, which make new bytes anyway."""
-        if self.cfg.compress or self.cfg.jpeg:
-            return {}
+        ring, so that `frame` and `observe` replies to this host carry only a pointer to them (with
+        sim.compress too: arrays are packed only into a frame that carries them, for another host);
+        else views of one FrameBuffer, so that every reply and publication carrying them is encoded
+        without copying them again, unless the frame is made anew anyway (packed arrays, JPEG views
+        larger than its head room): then none. RGB sent as JPEG (sim.jpeg) goes so to every client."""
         s = self.cfg.sensors
         n, seg = s.views, (s.views, s.segmentation_size, s.segmentation_size)
         layout: dict[str, tuple[tuple[int, ...], Any]] = {
-            "depth_mm": ((n, s.depth_size, s.depth_size), np.uint16),
-            "rgb": ((n, s.rgb_size, s.rgb_size, 3), np.uint8),
+            "depth_mm": ((n, s.depth_size, s.depth_size), np.uint16)
         }
+        if not self.cfg.jpeg:
+            layout["rgb"] = ((n, s.rgb_size, s.rgb_size, 3), np.uint8)
         if segmentation:
             layout["objects"] = (seg, np.int16)
             layout["rooms"] = (seg, np.int16)
         shared = self.ring.arrays(layout) if self.ring is not None else None
-        return shared if shared is not None else protocol.FrameBuffer.arrays(layout)
+        if shared is not None:
+            return shared
+        return {} if self.cfg.compress or self.cfg.jpeg else protocol.FrameBuffer.arrays(layout)
 
     def frame(self, msg: dict[str, Any]) -> dict[str, Any]:
         """A panorama this worker rendered lately, by its number, with its pixels: what a perception

@@ -11,6 +11,7 @@ import pytest
 
 from tsnav.dataset.episodes import find_episode
 from tsnav.evaluation.episode import spec_of
+from tsnav.kernel import shm
 from tsnav.navigator.client import SystemClient, has_pixels
 
 pytestmark = pytest.mark.slow
@@ -60,7 +61,10 @@ def test_fetched_panoramas_give_the_candidates_a_carried_one_does_in_a_fraction_
     fetched = client.candidates(lean["panorama"], views=False)
     assert _without_views(fetched) == _without_views(by_hand)
     assert sum(moved) < carried_bytes / 50  # 4 MB each way carried; a few kB named
+    moved[:] = []
     full = client.pixels(lean["panorama"])  # what a run that keeps its views fetches itself
+    if shm.HOST is not None:  # from this host, packed or not: a pointer into the sim's shared memory
+        assert sum(moved) < 8_000
     assert np.array_equal(full["rgb"], client.pixels(carried["panorama"])["rgb"])
 
 

@@ -12,6 +12,7 @@ and `n` is the packed size; it decodes to the same array.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import uuid
@@ -139,13 +140,19 @@ ZSTD_LEVEL = 1  # rendered depth packs 40x at level 1 in 2 ms; higher levels gai
 
 
 class Packed:
-    """An array that travels zstd-compressed (lossless): packed once, however often it is encoded."""
+    """An array that travels zstd-compressed (lossless): packed when first encoded into a frame, and
+    once however often. A reply whose arrays stay in shared memory (tsnav.kernel.shm) carries the
+    array itself, so a client on the sim's host never waits for a packing it would only undo."""
 
     def __init__(self, array: np.ndarray):
+        self.array = np.ascontiguousarray(array)
+
+    @functools.cached_property
+    def data(self) -> bytes:
+        """The packed bytes (the array must not change before this is first read)."""
         import zstandard
 
-        self.array = np.ascontiguousarray(array)
-        self.data = zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(memoryview(self.array).cast("B"))
+        return zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress(memoryview(self.array).cast("B"))
 
     @property
     def nbytes(self) -> int:

@@ -128,6 +128,8 @@ class SharedFrames:
 
         def default(obj: Any) -> Any:
             nonlocal extent
+            if isinstance(obj, protocol.Packed):  # packed only for a frame that carries its bytes
+                obj = obj.array
             if isinstance(obj, np.ndarray):
                 if not obj.size:  # an empty array has no place: its reference may point anywhere
                     return protocol.array_ref(obj, 0)
@@ -148,7 +150,7 @@ class SharedFrames:
                 return self._pointer(next(iter(slots)), extent)
             if isinstance(obj, np.generic):
                 return obj.item()
-            raise _NotShared  # a Packed array, or something protocol.encode refuses
+            raise _NotShared  # something protocol.encode refuses
 
         try:
             head = msgpack.packb(

@@ -160,6 +160,36 @@ def test_core_packs_depth_segmentation_and_rgb_losslessly_when_configured():
         packed.close()
 
 
+@pytest.mark.skipif(shm.HOST is None, reason="no usable /dev/shm on this host")
+def test_core_packs_and_jpegs_only_what_leaves_the_host_when_it_renders_into_a_ring():
+    packed, jpeg = SimWorker(0, SimConfig(compress=True)), SimWorker(0, SimConfig(jpeg=True))
+    rings = [shm.SharedFrames(), shm.SharedFrames()]
+    packed.ring, jpeg.ring = rings
+    try:
+        obs = packed.handle("reset", {"episode": episode_map("val_unseen:0")})
+        full = {"v": protocol.SCHEMA_VERSION, "ok": True, **obs}
+        near = rings[0].encode(full, {"shm_host": shm.HOST})
+        assert near is not None and len(near) < 4_000
+        assert "data" not in vars(obs["panorama"]["rgb"])  # a client on this host waits for no packing
+        far = protocol.encode(full)  # to another host: packed
+        assert len(far) < len(protocol.encode(protocol.unpacked(full))) / 4
+        a, b = protocol.decode(near, shm.read_tail)["panorama"], protocol.decode(far)["panorama"]
+        for name in ("rgb", "depth_mm", "objects", "rooms"):
+            assert np.array_equal(a[name], b[name]), name
+        assert a["rgb"].std() > 10
+        seen = jpeg.handle("reset", {"episode": episode_map("val_unseen:0"), "segmentation": False})
+        views = seen["panorama"]["rgb_jpeg"]
+        near = rings[1].encode({"v": protocol.SCHEMA_VERSION, "ok": True, **seen}, {"shm_host": shm.HOST})
+        assert near is not None and len(near) < sum(map(len, views)) + 4_000  # JPEG to every client
+        c = protocol.decode(near, shm.read_tail)["panorama"]
+        assert c["rgb_jpeg"] == views and np.array_equal(c["depth_mm"], b["depth_mm"])
+    finally:
+        for w, ring in zip((packed, jpeg), rings, strict=True):
+            w.ring = None
+            w.close()
+            ring.close()
+
+
 def test_core_trajectory_and_geodesics_score_the_executed_path(worker):
     ep = find_episode("val_unseen:1")
     worker.handle("reset", {"episode": episode_map("val_unseen:1"), "panorama": False})
