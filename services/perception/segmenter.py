@@ -27,6 +27,7 @@ Fitting it and measuring it is tsnav.training.segmenter's (`tsnav train segmente
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -296,6 +297,29 @@ class PanoramaMaps:
     here: int | None = None  # room type index of the agent's room
     probs: np.ndarray | None = None  # (V, S, S, C) every class's probability, for a group reader
 
+    # what every candidate's description asks of the maps alike, made once for all of them
+    @functools.cached_property
+    def object_pixels(self) -> np.ndarray:
+        """Pixels that may belong to an object: an object class at PIXEL_MIN_P."""
+        return (self.cls >= 2) & (self.cls_p >= PIXEL_MIN_P)
+
+    @functools.cached_property
+    def surfaces(self) -> np.ndarray:
+        """Pixels that show a room's structure or an object (not nothing)."""
+        return self.cls != NOTHING
+
+    @functools.cached_property
+    def elsewhere(self) -> np.ndarray:
+        """Surfaces of another room than the agent's (same-room probability under OTHER_ROOM_P)."""
+        return self.surfaces & (self.same < OTHER_ROOM_P)
+
+    @functools.cached_property
+    def azimuth_row(self) -> np.ndarray | None:
+        """(V, 1, S): each view's azimuths, when every row of the view has the same (a pinhole view's
+        azimuth depends on the column only), so that a window is found on one row; else None."""
+        row = self.azimuth[:, :1, :]
+        return row if np.array_equal(self.azimuth, np.broadcast_to(row, self.azimuth.shape)) else None
+
 
 class Segmenter:
     """Segments a panorama (RGB + depth only) and describes candidates from the result."""
@@ -386,7 +410,11 @@ class ObjectGroup:
 
 
 def _near(maps: PanoramaMaps, heading: float) -> np.ndarray:
-    return np.abs((maps.azimuth - heading + math.pi) % (2 * math.pi) - math.pi) <= WINDOW
+    """The pixels within WINDOW of `heading` (a read-only view when found on one row per view)."""
+    row = maps.azimuth_row
+    azimuth = maps.azimuth if row is None else row
+    near = np.abs((azimuth - heading + math.pi) % (2 * math.pi) - math.pi) <= WINDOW
+    return near if row is None else np.broadcast_to(near, maps.azimuth.shape)
 
 
 def _min_pixels(maps: PanoramaMaps) -> int:
@@ -408,7 +436,7 @@ def _pixel_groups(maps: PanoramaMaps, near: np.ndarray, min_pixels: int) -> Foun
     pixels of one class at PIXEL_MIN_P in touching INSTANCE_CELL floor cells, with `min_pixels` and
     MIN_CONFIDENCE."""
     found: Found = []
-    obj = near & (maps.cls >= 2) & (maps.cls_p >= PIXEL_MIN_P)
+    obj = near & maps.object_pixels
     if not obj.any():
         return found
     index = np.flatnonzero(obj)
@@ -508,9 +536,9 @@ def describe_pixels(
     groups = _groups(maps, near, min_pixels, reader)[:MAX_OBJECTS]  # the window's mask made once
     seen = [SeenObject(k, g.name, g.bearing, g.distance) for k, g in enumerate(groups)]
     leads = None
-    room_px = near & (maps.cls != NOTHING)
+    room_px = near & maps.surfaces
     if room_px.any():
-        other = room_px & (maps.same < OTHER_ROOM_P)
+        other = near & maps.elsewhere
         if other.sum() >= DOORWAY_SHARE * room_px.sum() and other.sum() >= min_pixels:
             leads = room_type(maps.room.transpose(0, 2, 3, 1)[other])
             d_leads = float(np.percentile(maps.dist[other], 2))

@@ -71,6 +71,18 @@ def test_describe_pixels_names_objects_in_the_window_only():
     assert abs(seen[0].heading) < math.radians(5)
 
 
+def test_a_window_found_on_one_row_per_view_is_the_window_of_every_pixel():
+    maps = _maps(np.full((12, 16, 16), S.STRUCTURE))
+    assert maps.azimuth_row is not None and maps.azimuth_row.shape == (12, 1, 16)
+    tilted = _maps(np.full((12, 16, 16), S.STRUCTURE))
+    tilted.azimuth = tilted.azimuth + np.linspace(0, 0.3, 16)[None, :, None]  # rows that differ
+    assert tilted.azimuth_row is None
+    for m in (maps, tilted):
+        for heading in np.linspace(-math.pi, math.pi, 37):
+            every = np.abs((m.azimuth - heading + math.pi) % (2 * math.pi) - math.pi) <= S.WINDOW
+            assert np.array_equal(S._near(m, heading), every)
+
+
 def test_object_groups_carry_their_size_and_confidence_largest_first():
     cls = np.full((12, 16, 16), S.STRUCTURE)
     cls[0, 4:12, 6:10] = 2 + S.CATEGORIES.index("refrigerator")  # 32 pixels ahead
