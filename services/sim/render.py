@@ -94,6 +94,18 @@ class PanoramaRenderer:
         self._near = model.vis.map.znear * extent
         self._far = model.vis.map.zfar * extent
 
+    def gl_strings(self) -> dict[str, str]:
+        """Which OpenGL renders, as its context names it: vendor, renderer and version (a benchmark
+        says so; "llvmpipe" is Mesa's rasteriser on the CPU)."""
+        from OpenGL import GL  # PyOpenGL comes with mujoco
+
+        self._gl.make_current()
+        return {
+            "vendor": GL.glGetString(GL.GL_VENDOR).decode(),
+            "renderer": GL.glGetString(GL.GL_RENDERER).decode(),
+            "version": GL.glGetString(GL.GL_VERSION).decode(),
+        }
+
     def close(self) -> None:
         """Frees the MuJoCo and GL contexts; calling it again does nothing."""
         if self._gl is not None:

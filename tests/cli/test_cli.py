@@ -93,6 +93,7 @@ def test_bench_sim_reports_ratios(tmp_path):
     p = result["panorama"]
     assert p["ms"]["tsnav"] > 0 and p["ms"]["bare"] > 0 and p["ratio_vs_bare"] > 0
     assert p["drawn_geoms_unmerged"] > p["drawn_geoms_rgb_pass"]
+    assert p["gl"]["platform"] in ("egl", "osmesa", "glfw") and p["gl"]["renderer"] and p["gl"]["version"]
     assert result["actions"]["us_per_action"] > 0 and result["geodesic"]["us_per_query"] > 0
 
 

@@ -6,6 +6,7 @@ medians; ratios against the same-run baseline are the figures to compare across 
 
 from __future__ import annotations
 
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -95,6 +96,7 @@ def bench_panorama(seed: int, rounds: int) -> dict:
         "ratio_vs_bare_no_seg": round(times["tsnav_no_seg"] / times["bare_no_seg"], 3),
         "merging_speedup": round(times["unmerged"] / times["tsnav"], 2),
         "shadow_cost": round(times["shadows"] / times["tsnav"], 2),
+        "gl": {"platform": os.environ.get("MUJOCO_GL", "egl"), **world._renderer.gl_strings()},
     }
     for w in (world, unmerged, shadows):
         w.close()

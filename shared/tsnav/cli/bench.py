@@ -98,6 +98,8 @@ def sim(
         f"({p['drawn_geoms_unmerged']} vs {p['drawn_geoms_rgb_pass']} drawn geoms)",
     )
     table.add_row("with shadows", f"{ms['shadows']:.1f} ms", f"{p['shadow_cost']:.1f}x the default")
+    gl = p["gl"]
+    table.add_row("rendered by", gl["renderer"], f"{gl['vendor']}, OpenGL {gl['version']} ({gl['platform']})")
     table.add_row(
         "low-level action with collision check",
         f"{a['us_per_action']:.0f} us",
