@@ -1,12 +1,14 @@
 """Shared-memory replies: the ring's round trip, every way a pointer can fail to be read (a slot written
 again, a ring gone or replaced, a hostile pointer), the sweep of dead processes' rings, and the reply
 path over a real Zenoh router: a pointer on this host, inline for another host or once a pointer is lost,
-inline for good when /dev/shm has no room."""
+inline for good when /dev/shm has no room or for a client the rings refuse."""
 
 from __future__ import annotations
 
 import fcntl
+import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -258,6 +260,58 @@ def test_a_frame_crosses_as_a_pointer_and_a_lost_one_is_asked_again(zenoh_pair, 
     finally:
         queryable.undeclare()
         ring.close()
+
+
+BARRED_CLIENT = """
+import json, sys, time
+from tsnav.kernel import protocol
+from tsnav.kernel.bus import open_session, request
+from tsnav.kernel.config import load
+endpoint, namespace, key = sys.argv[1:4]
+session = open_session(load(flags={"bus.connect": (endpoint,), "bus.namespace": namespace}, env={}).bus)
+while not list(session.get(key, payload=protocol.encode({"id": "x"}), timeout=1.0)):
+    time.sleep(0.1)
+print(json.dumps([int(request(session, key, 10.0)["panorama"]["rgb"].sum()) for _ in range(3)]))
+"""
+
+
+def test_a_client_the_rings_refuse_asks_for_frames_inline_from_then_on():
+    if not shutil.which("setpriv"):
+        pytest.skip("setpriv (util-linux) is not installed")
+    system = local.start([], "shm")
+    cfg = load(flags={"bus.connect": (system.endpoint,), "bus.namespace": system.namespace}, env={})
+    server = open_session(cfg.bus)
+    key = f"tsnav/{system.namespace}/test/frame"
+    ring = shm.SharedFrames()
+    pano = _render(ring, 3)
+    os.chown(os.path.join(shm.SHM_DIR, ring.name), 65534, 65534)  # another user's ring, mode 0600
+    asked: list = []
+
+    def answer(query):
+        handle_query(query, lambda msg: asked.append(msg.get("shm_host")) or {"panorama": pano}, ring)
+
+    queryable = server.declare_queryable(key, answer)
+    try:
+        # the client runs as root without the capabilities that let root open any user's files
+        without = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search"]
+        out = subprocess.run(
+            [*without, sys.executable, "-c", BARRED_CLIENT, system.endpoint, system.namespace, key],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        if "setpriv" in out.stderr and out.returncode != 0:
+            pytest.skip(f"cannot drop capabilities here: {out.stderr.strip()[:200]}")
+        assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout) == [int(pano["rgb"].sum())] * 3
+        named = [h for h in asked if h is not None]
+        assert named == [shm.HOST] and len(asked) >= 4  # refused once, then inline at once
+        assert out.stderr.count("asking for sim frames inline from now on") == 1
+    finally:
+        queryable.undeclare()
+        ring.close()
+        server.close()
+        local.stop(system)
 
 
 def test_a_ring_without_room_in_dev_shm_leaves_frames_in_private_memory(monkeypatch):

@@ -167,7 +167,7 @@ def request(
     shared memory; a frame that can no longer be read there is asked for again, inline."""
     began = time.monotonic()
     try:
-        return _ask(session, key, timeout, meter, {"shm_host": shm.HOST, **fields}, shm.read_tail)
+        return _ask(session, key, timeout, meter, {"shm_host": shm.client_host(), **fields}, shm.read_tail)
     except shm.SharedFrameLost as exc:
         log.info("%s: %s; asking again for the reply inline", key, exc)
         left = max(0.1, timeout - (time.monotonic() - began))

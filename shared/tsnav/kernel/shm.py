@@ -22,6 +22,7 @@ map with a pointer to the slot, and the client copies the arrays out once (docs/
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import logging
 import mmap
@@ -80,6 +81,21 @@ def host_token() -> str | None:
 
 
 HOST = host_token()
+_barred: str | None = None  # why this process may not open the rings of its host, once it found out
+
+
+def client_host() -> str | None:
+    """The host this process names in a request (`shm_host`): HOST, or None once it found that the
+    rings here refuse it (another user's files, mode 0600). Its frames then come inline at once,
+    instead of as pointers it cannot follow and asks for again."""
+    return HOST if _barred is None else None
+
+
+def _bar(reason: str) -> None:
+    global _barred
+    if _barred is None:
+        _barred = reason
+        log.warning("%s: asking for sim frames inline from now on", reason)
 
 
 class SharedFrames:
@@ -269,6 +285,10 @@ def _ring(name: str) -> tuple[mmap.mmap, int, int]:
         try:
             fd = os.open(os.path.join(SHM_DIR, name), os.O_RDONLY)
         except OSError as exc:
+            if exc.errno in (errno.EACCES, errno.EPERM):  # not for a moment: every ring here is so
+                _bar(
+                    f"this process may not open the shared-memory rings of its host ({name}: {exc.strerror})"
+                )
             raise SharedFrameLost(f"shared-memory ring {name} cannot be opened: {exc.strerror}") from exc
         try:
             size = os.fstat(fd).st_size
