@@ -9,6 +9,7 @@ a kitchen 2.1 m ahead").
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -33,13 +34,19 @@ class SeenObject:
     distance: float  # metres, horizontal
 
 
+@functools.lru_cache(maxsize=8)
 def _pixel_geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Azimuth (V, S, S), 1/cos factor and tan of elevation (1, S, S) of every pixel: the same for
+    every panorama of a sensor, so made once each and read-only."""
     t = math.tan(math.radians(hfov) / 2)
     x = (2 * (np.arange(size) + 0.5) / size - 1) * t
     y = (1 - 2 * (np.arange(size) + 0.5) / size) * t
     xx, yy = np.meshgrid(x, y)
     azimuth = (2 * math.pi * np.arange(views) / views)[:, None, None] + np.arctan(xx)[None]
-    return (azimuth + math.pi) % (2 * math.pi) - math.pi, np.sqrt(1 + xx**2)[None], yy[None]
+    out = ((azimuth + math.pi) % (2 * math.pi) - math.pi, np.sqrt(1 + xx**2)[None], yy[None])
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def describe(
