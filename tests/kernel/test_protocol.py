@@ -70,6 +70,31 @@ def test_an_array_pointing_outside_the_frame_is_refused():
         protocol.decode(len(head).to_bytes(4, "little") + head + b"12345")
 
 
+@pytest.mark.parametrize(
+    "dtype", ["0 8", "i4,i4", "(2)i4", "O", "|O", "<U4", "V8", "S4", "<M8[s]", 7, None, "<f3"]
+)
+def test_an_array_of_any_dtype_but_a_plain_number_is_malformed(dtype):
+    # "0 8" is what the fuzzer found: numpy handed it to ast.literal_eval, which raised SyntaxError
+    head = msgpack.packb({"v": 1, "a": {"__nd__": 1, "dtype": dtype, "shape": [1], "at": 0, "n": 8}})
+    with pytest.raises(ProtocolError, match="bad array") as err:
+        protocol.decode(len(head).to_bytes(4, "little") + head + bytes(8))
+    assert err.value.code == protocol.MALFORMED
+
+
+@pytest.mark.parametrize(
+    "dtype", [np.bool_, np.uint8, np.int16, np.uint16, np.int64, np.float16, np.float32, np.complex64]
+)
+def test_arrays_of_plain_numbers_round_trip(dtype):
+    a = (np.arange(6) % 2).astype(dtype).reshape(2, 3)
+    back = protocol.decode(protocol.encode({"a": a}))["a"]
+    assert back.dtype == a.dtype and np.array_equal(back, a)
+
+
+def test_an_array_of_anything_else_is_refused_when_encoded():
+    with pytest.raises(TypeError, match="cannot encode an array of <U1"):
+        protocol.encode({"a": np.array(["x"])})
+
+
 def test_fields_are_checked_by_name_and_type():
     msg = {"a": 1, "b": "x", "c": True}
     assert protocol.field(msg, "a", float) == 1.0

@@ -162,7 +162,9 @@ class Packed:
 
 def array_ref(arr: np.ndarray, at: int, n: int | None = None) -> dict[str, Any]:
     """The map's reference to an array whose bytes lie at `at` in the tail (`n` of them: its own
-    size unless packed)."""
+    size unless packed). Only arrays of plain numbers travel (a decoder refuses any other dtype)."""
+    if arr.dtype.kind not in "biufc" or arr.dtype.fields is not None:
+        raise TypeError(f"cannot encode an array of {arr.dtype}: only bool, integer, float or complex")
     return {
         "__nd__": 1,
         "dtype": arr.dtype.str,
@@ -396,9 +398,18 @@ def _arrays(msg: dict, tail: memoryview) -> dict:
     raise ProtocolError(MALFORMED, f"payload nests deeper than {MAX_NESTING} levels")
 
 
+# an array's dtype: a scalar of bool, integer, float or complex, its byte order first (`arr.dtype.str`);
+# numpy parses richer strings itself ("i4,i4" through ast.literal_eval, objects), so none reach it
+_DTYPE = re.compile(r"^[<>|=]?[biufc][1-9][0-9]?$")
+
+
 def _array(ref: dict, tail: memoryview) -> np.ndarray:
     """The array a reference names: a view on the frame's tail, or its packed bytes unpacked."""
     try:
+        if not (isinstance(ref["dtype"], str) and _DTYPE.match(ref["dtype"])):
+            raise ValueError(
+                f"dtype {str(ref['dtype'])[:40]!r} is not a bool, integer, float or complex type"
+            )
         dtype = np.dtype(ref["dtype"])
         at, n = int(ref["at"]), int(ref["n"])
         if at < 0 or at + n > len(tail):
