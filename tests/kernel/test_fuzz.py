@@ -9,6 +9,7 @@ correct answer. Frame decoding is fuzzed on its own, in this process, first.
 from __future__ import annotations
 
 import copy
+import math
 import struct
 from typing import Any
 
@@ -60,7 +61,7 @@ HOSTILE = st.one_of(
     st.booleans(),
     st.integers(min_value=-(2**63), max_value=2**64 - 1),
     st.floats(allow_nan=True, allow_infinity=True),
-    st.sampled_from([1e308, -1e308, 2**63, -1, 0, 1.0, True]),
+    st.sampled_from([1e308, -1e308, 2**63, -1, 0, 1.0, True, math.inf, -math.inf, math.nan]),
     st.text(max_size=40),
     st.binary(max_size=40),
     st.sampled_from(["x" * 5000, "/dev/zero", "/proc/self/fd/1", "../../etc/passwd", "9" * 5000]),
@@ -149,6 +150,23 @@ def test_frame_decoding_of_hostile_maps_and_lengths(value, length):
             protocol.decode(payload)
         except protocol.ProtocolError as exc:
             assert exc.code in (protocol.MALFORMED, protocol.VERSION)
+
+
+GOOD_REF = {"__nd__": 1, "dtype": "<i8", "shape": [4], "at": 0, "n": 32}
+REF_FIELDS = ["dtype", "shape", "at", "n", "codec", "raw"]
+
+
+@settings(max_examples=CASES, deadline=None)
+@given(st.sampled_from(REF_FIELDS), HOSTILE, st.booleans())
+def test_an_array_reference_with_a_hostile_field_is_a_protocol_error(name, value, packed):
+    # each field of a good reference (packed or not) set to a hostile value: a dtype numpy would parse
+    # with ast.literal_eval, an infinite offset, a float length, a map for a shape...
+    ref = {**GOOD_REF, **({"codec": "zstd", "raw": 32} if packed else {}), name: value}
+    head = msgpack.packb({"v": 1, "a": ref}, default=lambda o: f"{type(o).__name__}{getattr(o, 'shape', '')}")
+    try:
+        protocol.decode(len(head).to_bytes(4, "little") + head + np.arange(4).tobytes())
+    except protocol.ProtocolError as exc:
+        assert exc.code == protocol.MALFORMED
 
 
 # ------------------------------------------------------------------------------------------ services

@@ -1,3 +1,5 @@
+import math
+
 import msgpack
 import numpy as np
 import pytest
@@ -78,6 +80,25 @@ def test_an_array_of_any_dtype_but_a_plain_number_is_malformed(dtype):
     head = msgpack.packb({"v": 1, "a": {"__nd__": 1, "dtype": dtype, "shape": [1], "at": 0, "n": 8}})
     with pytest.raises(ProtocolError, match="bad array") as err:
         protocol.decode(len(head).to_bytes(4, "little") + head + bytes(8))
+    assert err.value.code == protocol.MALFORMED
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"at": math.inf},
+        {"n": 4.0},
+        {"shape": [math.inf]},
+        {"shape": {"a": 1}},
+        {"shape": [-1]},
+        {"shape": [True]},
+    ],
+)
+def test_an_array_reference_with_a_count_that_is_no_whole_number_is_malformed(change):
+    ref = {"__nd__": 1, "dtype": "|u1", "shape": [4], "at": 0, "n": 4, **change}
+    head = msgpack.packb({"v": 1, "a": ref})
+    with pytest.raises(ProtocolError, match="bad array") as err:
+        protocol.decode(len(head).to_bytes(4, "little") + head + bytes(4))
     assert err.value.code == protocol.MALFORMED
 
 

@@ -411,13 +411,24 @@ def _array(ref: dict, tail: memoryview) -> np.ndarray:
                 f"dtype {str(ref['dtype'])[:40]!r} is not a bool, integer, float or complex type"
             )
         dtype = np.dtype(ref["dtype"])
-        at, n = int(ref["at"]), int(ref["n"])
-        if at < 0 or at + n > len(tail):
+        at, n = _count(ref["at"], "at"), _count(ref["n"], "n")
+        if at + n > len(tail):
             raise ValueError(f"bytes {at}..{at + n} lie outside the frame's {len(tail)}")
+        if not isinstance(ref["shape"], list):
+            raise ValueError("shape must be a list")
+        shape = [_count(s, "a shape's length") for s in ref["shape"]]
         data = tail[at : at + n] if "codec" not in ref else _unpack(ref, tail[at : at + n])
-        return np.frombuffer(data, dtype=dtype).reshape([int(s) for s in ref["shape"]])
+        return np.frombuffer(data, dtype=dtype).reshape(shape)
     except (KeyError, TypeError, ValueError) as exc:
         raise ProtocolError(MALFORMED, f"bad array: {exc}") from exc
+
+
+def _count(value: Any, what: str) -> int:
+    """A reference's offset, size or length: a non-negative integer (no float, however whole; an
+    infinite one would overflow)."""
+    if type(value) is not int or value < 0:
+        raise ValueError(f"{what} must be a non-negative integer, not {str(value)[:40]}")
+    return value
 
 
 def _unpack(ref: dict, data: memoryview) -> bytes:
@@ -427,8 +438,8 @@ def _unpack(ref: dict, data: memoryview) -> bytes:
 
     if ref["codec"] != "zstd":
         raise ValueError(f"unknown codec {ref['codec']!r} (zstd)")
-    raw = int(ref["raw"])
-    if not 0 <= raw <= MAX_FRAME_BYTES:
+    raw = _count(ref["raw"], "raw")
+    if raw > MAX_FRAME_BYTES:
         raise ValueError(f"a packed array of {raw} bytes unpacked; at most {MAX_FRAME_BYTES >> 20} MiB")
     try:
         stated = zstandard.frame_content_size(data)  # the frame's own size, -1 if it omits it
