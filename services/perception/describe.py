@@ -34,10 +34,17 @@ class SeenObject:
     distance: float  # metres, horizontal
 
 
-@functools.lru_cache(maxsize=8)
+CACHED_SIZE = 256  # views up to this size keep their geometry (a sensor's; a request's may be larger)
+
+
 def _pixel_geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Azimuth (V, S, S), 1/cos factor and tan of elevation (1, S, S) of every pixel: the same for
-    every panorama of a sensor, so made once each and read-only."""
+    """Azimuth (V, S, S), 1/cos factor and tan of elevation (1, S, S) of every pixel, read-only: the
+    same for every panorama of a sensor, so made once each. Larger views, which only a request
+    can bring, are not kept: a few would hold gigabytes."""
+    return (_kept_geometry if size <= CACHED_SIZE else _geometry)(views, size, hfov)
+
+
+def _geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     t = math.tan(math.radians(hfov) / 2)
     x = (2 * (np.arange(size) + 0.5) / size - 1) * t
     y = (1 - 2 * (np.arange(size) + 0.5) / size) * t
@@ -47,6 +54,9 @@ def _pixel_geometry(views: int, size: int, hfov: float) -> tuple[np.ndarray, np.
     for a in out:
         a.flags.writeable = False
     return out
+
+
+_kept_geometry = functools.lru_cache(maxsize=8)(_geometry)
 
 
 def describe(

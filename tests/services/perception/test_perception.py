@@ -315,3 +315,14 @@ def test_candidate_views_come_raw_as_jpeg_or_not_at_all(observation):
     with pytest.raises(protocol.ProtocolError, match="unknown views") as err:
         p.candidates({**msg, "views": "png"})
     assert err.value.code == protocol.BAD_REQUEST
+
+
+def test_a_sensors_pixel_geometry_is_made_once_and_a_larger_requests_is_not_kept():
+    from tsnav.services.perception import describe as D
+
+    first, again = D._pixel_geometry(12, 128, 90.0), D._pixel_geometry(12, 128, 90.0)
+    assert all(a is b and not a.flags.writeable for a, b in zip(first, again, strict=True))
+    large = D.CACHED_SIZE + 1
+    one, other = D._pixel_geometry(12, large, 90.0), D._pixel_geometry(12, large, 90.0)
+    assert one[0] is not other[0] and np.array_equal(one[0], other[0])
+    assert one[0].shape == (12, large, large) and not one[0].flags.writeable
