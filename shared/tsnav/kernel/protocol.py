@@ -163,7 +163,7 @@ class Packed:
 def array_ref(arr: np.ndarray, at: int, n: int | None = None) -> dict[str, Any]:
     """The map's reference to an array whose bytes lie at `at` in the tail (`n` of them: its own
     size unless packed). Only arrays of plain numbers travel (a decoder refuses any other dtype)."""
-    if arr.dtype.kind not in "biufc" or arr.dtype.fields is not None:
+    if arr.dtype.kind not in "biufc":  # a structured dtype is kind "V"
         raise TypeError(f"cannot encode an array of {arr.dtype}: only bool, integer, float or complex")
     return {
         "__nd__": 1,
