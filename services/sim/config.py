@@ -26,6 +26,12 @@ class SensorConfig:
     depth_max: float = setting("depth is clipped to this, metres", 10.0)
     shadows: bool = setting("render shadows (about 50x the cost with every room light casting)", False)
     segmentation: bool = setting("render the segmentation view (object and room ids)", True)
+    rasteriser_threads: int = setting(
+        "threads of Mesa's CPU rasteriser (llvmpipe, Mesa's LP_NUM_THREADS) when no GPU renders; -1: one "
+        "more than the CPUs (a panorama in x 0.92 of the time on two cores); 0: Mesa's one per CPU. "
+        "LP_NUM_THREADS in the environment wins; it applies from a process's first GL context on",
+        -1,
+    )
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,6 @@ depth resolution and resampled, so one pass serves both sensors (same frustum, H
 
 from __future__ import annotations
 
-import contextlib
 import importlib
 import os
 from dataclasses import dataclass
@@ -28,8 +27,23 @@ class RawPanorama:
     geom_ids: np.ndarray | None  # (views, seg, seg) int32 model geom id per pixel, -1 for nothing
 
 
-def _gl_context(size: int):
-    """An offscreen GL context of the platform MUJOCO_GL names (EGL by default).
+def rasteriser_threads(setting: int) -> int | None:
+    """LP_NUM_THREADS for `sensors.rasteriser_threads`: None leaves Mesa's default (one per CPU).
+
+    One thread more than the CPUs renders a panorama in x 0.88-0.93 of the time on two cores (paired
+    runs, docs/BENCHMARKS.md): a view's rasterisation waits on the thread that issues it, and the
+    extra thread keeps both cores busy while that one builds the next view. With several renderers at
+    once (sim workers) the cores are busy anyway, and it made no difference there."""
+    if setting < -1:
+        raise ValueError(f"sim.sensors.rasteriser_threads must be -1, 0 or a thread count, not {setting}")
+    if setting == 0:
+        return None
+    return len(os.sched_getaffinity(0)) + 1 if setting == -1 else setting
+
+
+def _gl_context(size: int, threads: int = -1):
+    """An offscreen GL context of the platform MUJOCO_GL names (EGL by default), Mesa's CPU rasteriser
+    given `rasteriser_threads(threads)` unless LP_NUM_THREADS says otherwise.
 
     Chosen here rather than through mujoco.GLContext, which fixes its platform when mujoco is first
     imported: a program that imported mujoco before tsnav would otherwise get GLFW and need a display.
@@ -37,6 +51,9 @@ def _gl_context(size: int):
     platform = os.environ.get("MUJOCO_GL", "egl").lower()
     if platform not in ("egl", "osmesa", "glfw"):
         raise RuntimeError(f"MUJOCO_GL={platform!r} is not one of egl, osmesa, glfw")
+    lp = rasteriser_threads(threads)
+    if lp is not None:  # Mesa reads it when it opens its first screen; a GPU's driver ignores it
+        os.environ.setdefault("LP_NUM_THREADS", str(lp))
     if platform != "glfw":
         os.environ.setdefault("PYOPENGL_PLATFORM", platform)
     try:
@@ -62,7 +79,7 @@ class PanoramaRenderer:
         self.model = model
         self.sensors = sensors
         size = max(sensors.depth_size, sensors.segmentation_size, sensors.rgb_size)
-        self._gl = _gl_context(size)
+        self._gl = _gl_context(size, sensors.rasteriser_threads)
         self._gl.make_current()
         self._ctx = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
@@ -101,6 +118,7 @@ class PanoramaRenderer:
 
         self._gl.make_current()
         return {
+            "rasteriser_threads": os.environ.get("LP_NUM_THREADS", "one per CPU (Mesa's default)"),
             "vendor": GL.glGetString(GL.GL_VENDOR).decode(),
             "renderer": GL.glGetString(GL.GL_RENDERER).decode(),
             "version": GL.glGetString(GL.GL_VERSION).decode(),
@@ -114,8 +132,10 @@ class PanoramaRenderer:
             self._gl = None
 
     def __del__(self) -> None:  # a renderer left for the collector still releases its context
-        with contextlib.suppress(Exception):
+        try:  # noqa: SIM105 - not contextlib: at interpreter exit this module's globals may be None
             self.close()
+        except Exception:
+            pass
 
     def _linear_depth(self, zbuf: np.ndarray) -> np.ndarray:
         """OpenGL depth buffer (0..1, non-linear) to metres along the optical axis, in place."""

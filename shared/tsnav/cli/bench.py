@@ -99,7 +99,10 @@ def sim(
     )
     table.add_row("with shadows", f"{ms['shadows']:.1f} ms", f"{p['shadow_cost']:.1f}x the default")
     gl = p["gl"]
-    table.add_row("rendered by", gl["renderer"], f"{gl['vendor']}, OpenGL {gl['version']} ({gl['platform']})")
+    threads = f", LP_NUM_THREADS {gl['rasteriser_threads']}" if "rasteriser_threads" in gl else ""
+    table.add_row(
+        "rendered by", gl["renderer"], f"{gl['vendor']}, OpenGL {gl['version']} ({gl['platform']}{threads})"
+    )
     table.add_row(
         "low-level action with collision check",
         f"{a['us_per_action']:.0f} us",

@@ -1,10 +1,15 @@
+import json
 import math
+import os
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from tsnav.services.sim.config import SensorConfig, SimConfig
+from tsnav.services.sim.render import rasteriser_threads
 from tsnav.services.sim.world import World
 
 
@@ -83,3 +88,60 @@ def test_merged_meshes_look_like_the_primitives(world):
     plain.close()
     assert np.abs(merged.depth - prims.depth).mean() < 0.02
     assert np.abs(merged.rgb.astype(int) - prims.rgb.astype(int)).mean() < 12
+
+
+def test_rasteriser_threads_follow_the_setting():
+    assert rasteriser_threads(-1) == len(os.sched_getaffinity(0)) + 1
+    assert rasteriser_threads(0) is None  # Mesa's own default
+    assert rasteriser_threads(5) == 5
+    with pytest.raises(ValueError, match="rasteriser_threads"):
+        rasteriser_threads(-2)
+
+
+RENDER_AND_COUNT = """
+import hashlib, json, os, sys
+import numpy as np
+from dataclasses import replace
+from tsnav.services.sim.config import SensorConfig, SimConfig
+from tsnav.services.sim.world import World
+from tsnav.world.generator import generate_house
+sensors = SensorConfig(views=2, rgb_size=64, depth_size=64, segmentation_size=32, rasteriser_threads=int(sys.argv[1]))
+world = World(generate_house(4), replace(SimConfig(), sensors=sensors))
+x, y = world.grid.spec.centre_of(np.argwhere(world.grid.largest_component()))[0]
+world.reset(x, y, 0.0)
+p = world.panorama(segmentation=False)
+names = [open(f"/proc/self/task/{t}/comm").read().strip() for t in os.listdir("/proc/self/task")]
+print(json.dumps({"renderer": world._renderer.gl_strings()["renderer"],
+                  "threads": sum(n.startswith("llvmpipe") for n in names),
+                  "pixels": hashlib.sha256(p.rgb.tobytes() + p.depth.tobytes()).hexdigest()}))
+"""
+
+
+def _render_in_a_fresh_process(setting: int, lp_num_threads: str | None = None) -> tuple[dict, str]:
+    env = {k: v for k, v in os.environ.items() if k != "LP_NUM_THREADS"}
+    if lp_num_threads is not None:
+        env["LP_NUM_THREADS"] = lp_num_threads
+    run = subprocess.run(
+        [sys.executable, "-c", RENDER_AND_COUNT, str(setting)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    return json.loads(run.stdout.splitlines()[-1]), run.stderr
+
+
+def test_the_rasteriser_runs_the_threads_asked_for_and_draws_the_same_pixels():
+    """The setting reaches Mesa's CPU rasteriser in a process that renders for the first time, the
+    environment's LP_NUM_THREADS wins over it, and the thread count changes no pixel."""
+    asked, stderr = _render_in_a_fresh_process(3)
+    if not asked["renderer"].startswith("llvmpipe"):
+        pytest.skip(f"rendered by {asked['renderer']}, not Mesa's CPU rasteriser")
+    assert asked["threads"] == 3
+    assert "Exception ignored" not in stderr  # the renderer left for exit frees its context quietly
+    environment, _ = _render_in_a_fresh_process(3, lp_num_threads="2")
+    assert environment["threads"] == 2
+    default, _ = _render_in_a_fresh_process(0)
+    assert default["threads"] == len(os.sched_getaffinity(0))
+    assert asked["pixels"] == environment["pixels"] == default["pixels"]
