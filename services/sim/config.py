@@ -26,12 +26,33 @@ class SensorConfig:
     depth_max: float = setting("depth is clipped to this, metres", 10.0)
     shadows: bool = setting("render shadows (about 50x the cost with every room light casting)", False)
     segmentation: bool = setting("render the segmentation view (object and room ids)", True)
+    multisample: int = setting(
+        "samples per pixel of the RGB-D render (multisample antialiasing); 0: none, as habitat-sim's "
+        "sensors render; 4: MuJoCo's default, smoother edges for about 1.8x the render on a CPU",
+        4,
+    )
     rasteriser_threads: int = setting(
         "threads of Mesa's CPU rasteriser (llvmpipe, Mesa's LP_NUM_THREADS) when no GPU renders; -1: one "
         "more than the CPUs (a panorama in x 0.92 of the time on two cores); 0: Mesa's one per CPU. "
         "LP_NUM_THREADS in the environment wins; it applies from a process's first GL context on",
         -1,
     )
+
+    def __post_init__(self) -> None:
+        """ValueError naming the first key that cannot be rendered (the loader says which file)."""
+        for key in ("views", "rgb_size", "depth_size", "segmentation_size"):
+            if getattr(self, key) < 1:
+                raise ValueError(f"sim.sensors.{key} must be at least 1, not {getattr(self, key)}")
+        if not 0 < self.hfov < 180:
+            raise ValueError(f"sim.sensors.hfov must be between 0 and 180 degrees, not {self.hfov}")
+        if not self.depth_max > 0:
+            raise ValueError(f"sim.sensors.depth_max must be positive, not {self.depth_max}")
+        if not 0 <= self.multisample <= 16:
+            raise ValueError(f"sim.sensors.multisample must be 0-16 samples, not {self.multisample}")
+        if self.rasteriser_threads < -1:
+            raise ValueError(
+                f"sim.sensors.rasteriser_threads must be -1, 0 or a thread count, not {self.rasteriser_threads}"
+            )
 
 
 @dataclass(frozen=True)

@@ -322,7 +322,7 @@ def house_to_mjcf(house: House, cfg: SimConfig | None = None, merge: bool = True
         f'<global offwidth="{size}" offheight="{size}"/>',
         f'<map znear="{ZNEAR / EXTENT}" zfar="{ZFAR / EXTENT}"/>',
         '<headlight ambient="0.33 0.33 0.33" diffuse="0.22 0.22 0.22" specular="0 0 0"/>',
-        '<quality shadowsize="0"/>' if not s.shadows else '<quality shadowsize="2048"/>',
+        f'<quality offsamples="{s.multisample}" shadowsize="{2048 if s.shadows else 0}"/>',
         "</visual>",
         "<asset>",
         *_materials(),

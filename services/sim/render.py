@@ -34,8 +34,6 @@ def rasteriser_threads(setting: int) -> int | None:
     runs, docs/BENCHMARKS.md): a view's rasterisation waits on the thread that issues it, and the
     extra thread keeps both cores busy while that one builds the next view. With several renderers at
     once (sim workers) the cores are busy anyway, and it made no difference there."""
-    if setting < -1:
-        raise ValueError(f"sim.sensors.rasteriser_threads must be -1, 0 or a thread count, not {setting}")
     if setting == 0:
         return None
     return len(os.sched_getaffinity(0)) + 1 if setting == -1 else setting

@@ -95,7 +95,7 @@ def test_rasteriser_threads_follow_the_setting():
     assert rasteriser_threads(0) is None  # Mesa's own default
     assert rasteriser_threads(5) == 5
     with pytest.raises(ValueError, match="rasteriser_threads"):
-        rasteriser_threads(-2)
+        SensorConfig(rasteriser_threads=-2)
 
 
 RENDER_AND_COUNT = """
