@@ -59,7 +59,8 @@ def _interleaved(variants: dict[str, Callable[[], None]], rounds: int) -> dict[s
 
 
 def bench_panorama(seed: int, rounds: int) -> dict:
-    """Median panorama times against bare MuJoCo rendering, and what mesh merging saves and shadows cost."""
+    """Median panorama times against bare MuJoCo rendering, what mesh merging saves, and what shadows and
+    the other multisampling setting (4 samples against none, or none against 4) cost."""
     house = generate_house(seed)
     world = World(house)
     x, y, heading = default_pose(world)
@@ -71,6 +72,10 @@ def bench_panorama(seed: int, rounds: int) -> dict:
     shadows = World(house, replace(world.cfg, sensors=replace(world.cfg.sensors, shadows=True)))
     shadows.reset(x, y, heading)
     shadows.panorama()
+    samples = 0 if world.cfg.sensors.multisample else 4
+    resampled = World(house, replace(world.cfg, sensors=replace(world.cfg.sensors, multisample=samples)))
+    resampled.reset(x, y, heading)
+    resampled.panorama()
     times = _interleaved(
         {
             "tsnav": lambda: world.panorama(),
@@ -79,6 +84,7 @@ def bench_panorama(seed: int, rounds: int) -> dict:
             "bare_no_seg": _bare_loop(world, segmentation=False),
             "unmerged": lambda: unmerged.panorama(),
             "shadows": lambda: shadows.panorama(),
+            "multisample_other": lambda: resampled.panorama(),
         },
         rounds,
     )
@@ -96,9 +102,14 @@ def bench_panorama(seed: int, rounds: int) -> dict:
         "ratio_vs_bare_no_seg": round(times["tsnav_no_seg"] / times["bare_no_seg"], 3),
         "merging_speedup": round(times["unmerged"] / times["tsnav"], 2),
         "shadow_cost": round(times["shadows"] / times["tsnav"], 2),
+        "multisample": {
+            "default": world.cfg.sensors.multisample,
+            "other": samples,
+            "other_ratio": round(times["multisample_other"] / times["tsnav"], 3),
+        },
         "gl": {"platform": os.environ.get("MUJOCO_GL", "egl"), **world._renderer.gl_strings()},
     }
-    for w in (world, unmerged, shadows):
+    for w in (world, unmerged, shadows, resampled):
         w.close()
     return out
 

@@ -145,3 +145,21 @@ def test_the_rasteriser_runs_the_threads_asked_for_and_draws_the_same_pixels():
     default, _ = _render_in_a_fresh_process(0)
     assert default["threads"] == len(os.sched_getaffinity(0))
     assert asked["pixels"] == environment["pixels"] == default["pixels"]
+
+
+def test_multisampling_is_the_setting_s_and_changes_only_edges(two_rooms):
+    """sim.sensors.multisample reaches the compiled model, and the same pose drawn with and without
+    antialiasing differs at edges only."""
+    drawn = {}
+    for samples in (0, 4):
+        sensors = SensorConfig(views=4, rgb_size=96, depth_size=96, segmentation_size=32, multisample=samples)
+        world = World(two_rooms.house, replace(SimConfig(), sensors=sensors))
+        assert world.model.vis.quality.offsamples == samples
+        world.reset(2.0, 1.5, 0.3)
+        drawn[samples] = world.panorama(segmentation=False)
+        world.close()
+    rgb = np.abs(drawn[0].rgb.astype(int) - drawn[4].rgb.astype(int))
+    depth = np.abs(drawn[0].depth - drawn[4].depth)
+    assert rgb.any()  # the setting reached the renderer
+    # a multisampled depth is one sample's, off the pixel centre: millimetres on a slanted floor
+    assert rgb.mean() < 2.0 and np.median(depth) < 0.01 and depth.mean() < 0.05
