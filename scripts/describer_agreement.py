@@ -14,6 +14,7 @@ mean class probability tells the phantoms from the rest (AUC).
     MUJOCO_GL=egl python scripts/describer_agreement.py --weights runs/seg2/segmenter.pt
     MUJOCO_GL=egl python scripts/describer_agreement.py --houses 1036-1039 --per-house 20 --near
     MUJOCO_GL=egl python scripts/describer_agreement.py --near --no-groups   # without the group reader
+    MUJOCO_GL=egl python scripts/describer_agreement.py --near --multisample 4   # 4 samples per pixel
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import math
 import sys
 from collections import Counter
 from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -132,17 +134,22 @@ def near_report(
 
 
 def directions(
-    houses: Sequence[int], per_house: int, seg: S.Segmenter, seed: int = 7
+    houses: Sequence[int], per_house: int, seg: S.Segmenter, seed: int = 7, multisample: int | None = None
 ) -> Iterator[tuple[S.PanoramaMaps, float, Described]]:
     """(the segmenter's maps, a view centre's heading, `semantic`'s description of it) for the view
-    centres of `per_house` panoramas at nav-graph nodes of each house."""
+    centres of `per_house` panoramas at nav-graph nodes of each house, rendered with `multisample`
+    samples per pixel (None: the sim's default)."""
+    from tsnav.services.sim.config import SimConfig
     from tsnav.services.sim.navgraph import build_navgraph
     from tsnav.services.sim.world import World
     from tsnav.world.generator import generate_house
 
+    cfg = SimConfig()
+    if multisample is not None:
+        cfg = replace(cfg, sensors=replace(cfg.sensors, multisample=multisample))
     for h in houses:
         house = generate_house(h)
-        world = World(house)
+        world = World(house, cfg)
         try:
             graph = build_navgraph(house, world.grid, np.random.default_rng([h, 17]))
             rng = np.random.default_rng([seed, h])
@@ -176,10 +183,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--no-groups", action="store_true", help="the per-pixel classes alone, without the group reader"
     )
+    ap.add_argument(
+        "--multisample", type=int, default=None, help="samples per pixel of the render (default: the sim's)"
+    )
     args = ap.parse_args(argv)
     seg = S.Segmenter(args.weights, groups=False if args.no_groups else None)
     pairs, groups = [], []
-    for maps, heading, ref in directions(args.houses, args.per_house, seg):
+    for maps, heading, ref in directions(args.houses, args.per_house, seg, multisample=args.multisample):
         pairs.append((ref, S.describe_pixels(maps, heading, 2.0, seg.reader)))
         if args.near:
             groups.append(

@@ -27,13 +27,14 @@ class SensorConfig:
     shadows: bool = setting("render shadows (about 50x the cost with every room light casting)", False)
     segmentation: bool = setting("render the segmentation view (object and room ids)", True)
     multisample: int = setting(
-        "samples per pixel of the RGB-D render (multisample antialiasing); 0: none, as habitat-sim's "
-        "sensors render; 4: MuJoCo's default, smoother edges for about 1.8x the render on a CPU",
+        "samples per pixel of the RGB-D render (multisample antialiasing). 4, MuJoCo's default, is what "
+        "every shipped model was fitted on and every result measured with; 0 renders none, as habitat-sim's "
+        "sensors do, in x 0.54 of the time on a CPU (its development results: docs/RESULTS.md)",
         4,
     )
     rasteriser_threads: int = setting(
         "threads of Mesa's CPU rasteriser (llvmpipe, Mesa's LP_NUM_THREADS) when no GPU renders; -1: one "
-        "more than the CPUs (a panorama in x 0.92 of the time on two cores); 0: Mesa's one per CPU. "
+        "more than the CPUs (a panorama in x 0.90-0.93 of the time on two cores); 0: Mesa's one per CPU. "
         "LP_NUM_THREADS in the environment wins; it applies from a process's first GL context on",
         -1,
     )

@@ -30,10 +30,10 @@ class RawPanorama:
 def rasteriser_threads(setting: int) -> int | None:
     """LP_NUM_THREADS for `sensors.rasteriser_threads`: None leaves Mesa's default (one per CPU).
 
-    One thread more than the CPUs renders a panorama in x 0.88-0.93 of the time on two cores (paired
-    runs, docs/BENCHMARKS.md): a view's rasterisation waits on the thread that issues it, and the
-    extra thread keeps both cores busy while that one builds the next view. With several renderers at
-    once (sim workers) the cores are busy anyway, and it made no difference there."""
+    One thread more than the CPUs renders a panorama in x 0.90-0.93 of the time on two cores (paired
+    runs, docs/BENCHMARKS.md), presumably as the extra thread fills a core while the calling thread
+    sets up the next view. With several renderers at once (sim workers) the cores are busy anyway,
+    and it made no difference there."""
     if setting == 0:
         return None
     return len(os.sched_getaffinity(0)) + 1 if setting == -1 else setting
