@@ -94,6 +94,8 @@ def test_bench_sim_reports_ratios(tmp_path):
     assert p["ms"]["tsnav"] > 0 and p["ms"]["bare"] > 0 and p["ratio_vs_bare"] > 0
     assert p["drawn_geoms_unmerged"] > p["drawn_geoms_rgb_pass"]
     assert p["gl"]["platform"] in ("egl", "osmesa", "glfw") and p["gl"]["renderer"] and p["gl"]["version"]
+    assert p["multisample"]["default"] == 4 and p["multisample"]["other"] == 0
+    assert p["ms"]["multisample_other"] > 0 and "0 samples per pixel" in out.stdout
     assert result["actions"]["us_per_action"] > 0 and result["geodesic"]["us_per_query"] > 0
 
 

@@ -98,17 +98,17 @@ def sim(
         f"({p['drawn_geoms_unmerged']} vs {p['drawn_geoms_rgb_pass']} drawn geoms)",
     )
     table.add_row("with shadows", f"{ms['shadows']:.1f} ms", f"{p['shadow_cost']:.1f}x the default")
-    if "multisample" in p:  # records from before the setting have no such row
-        m = p["multisample"]
-        table.add_row(
-            f"{m['other']} samples per pixel",
-            f"{ms['multisample_other']:.1f} ms",
-            f"{m['other_ratio']:.2f}x the default's {m['default']} (sim.sensors.multisample)",
-        )
-    gl = p["gl"]
-    threads = f", LP_NUM_THREADS {gl['rasteriser_threads']}" if "rasteriser_threads" in gl else ""
+    m = p["multisample"]
     table.add_row(
-        "rendered by", gl["renderer"], f"{gl['vendor']}, OpenGL {gl['version']} ({gl['platform']}{threads})"
+        f"{m['other']} samples per pixel",
+        f"{ms['multisample_other']:.1f} ms",
+        f"{m['other_ratio']:.2f}x the default's {m['default']} (sim.sensors.multisample)",
+    )
+    gl = p["gl"]
+    table.add_row(
+        "rendered by",
+        gl["renderer"],
+        f"{gl['vendor']}, OpenGL {gl['version']} ({gl['platform']}, LP_NUM_THREADS {gl['rasteriser_threads']})",
     )
     table.add_row(
         "low-level action with collision check",
