@@ -36,7 +36,11 @@ def rasteriser_threads(setting: int) -> int | None:
     and it made no difference there."""
     if setting == 0:
         return None
-    return len(os.sched_getaffinity(0)) + 1 if setting == -1 else setting
+    if setting > 0:
+        return setting
+    # the CPUs this process may run on (a container's or taskset's share), where the OS says so
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return cpus + 1
 
 
 def _gl_context(size: int, threads: int = -1):
