@@ -131,6 +131,17 @@ def test_depth_preprocessing_pools_block_means_and_exact_minima():
         preprocess_depth(depth[:, :250, :250], 64)
 
 
+@pytest.mark.parametrize("block", [1, 2, 3, 4, 5, 8])
+def test_block_means_are_numpy_s_to_the_bit(block):
+    from tsnav.services.perception.waypoints.learned import _block_mean
+
+    depth = np.random.default_rng(block).random((3, 12 * block, 12 * block), dtype=np.float32) * 10
+    expected = depth.reshape(3, 12, block, 12, block).mean(axis=(2, 4))
+    got = _block_mean(depth, 12)
+    assert got.dtype == np.float32
+    np.testing.assert_array_equal(got, expected)
+
+
 @pytest.fixture(scope="module")
 def house_2000_sample():
     return next(data.iter_samples((2000,), 1, seed=0))
