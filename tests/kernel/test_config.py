@@ -60,6 +60,19 @@ def test_bad_files_are_named(tmp_path, text, message):
     assert "bad.toml" in str(err.value)
 
 
+def test_a_value_that_cannot_be_used_names_where_it_came_from(tmp_path):
+    with pytest.raises(
+        ConfigError, match=r"multisample must be 0-16.*\(from --set sim.sensors.multisample=-1\)"
+    ):
+        load(overrides=["sim.sensors.multisample=-1"], env={})
+    with pytest.raises(ConfigError, match=r"views must be at least 1.*\$TSNAV__SIM__SENSORS__VIEWS"):
+        load(env={"TSNAV__SIM__SENSORS__VIEWS": "0"})
+    f = tmp_path / "hfov.toml"
+    f.write_text("[sim.sensors]\nhfov = 180.0\n")
+    with pytest.raises(ConfigError, match=r"hfov must be between 0 and 180.*hfov\.toml"):
+        load(f, env={})
+
+
 def test_bad_overrides():
     with pytest.raises(ConfigError, match=r"section\.key=value"):
         load(overrides=["workers"], env={})

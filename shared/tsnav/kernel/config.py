@@ -182,7 +182,6 @@ def load(
     env = os.environ if env is None else env
     tree: dict = {}
     path = path or env.get("TSNAV_CONFIG") or None
-    source = "defaults"
     if path:
         p = Path(path)
         try:
@@ -195,11 +194,14 @@ def load(
             ) from exc
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config file {p} is not valid TOML: {exc}") from exc
-        source = str(p)
     layer: dict = {}
+    given = [f"file {path}" if path else ""]  # where the values came from, for an error's message
     for name, value in env.items():
         if name.upper().startswith(ENV_PREFIX):
             _set_path(layer, name[len(ENV_PREFIX) :].lower().split("__"), _parse_value(value))
+            given.append(f"${name}")
+    overrides = list(overrides)
+    given += [f"--set {item}" for item in overrides]
     for item in overrides:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
@@ -208,13 +210,12 @@ def load(
     for key, value in (flags or {}).items():
         if value is not None:
             _set_path(layer, key.split("."), list(value) if isinstance(value, tuple) else value)
+            given.append(f"the option for {key}")
     try:
         cfg = build(TsnavConfig, _merge(tree, layer), "config")
         cfg.llm.check()
-    except ConfigError as exc:
-        raise ConfigError(f"{exc} (file: {source})") from exc
-    except ValueError as exc:
-        raise ConfigError(f"{exc} (file: {source})") from exc
+    except (ConfigError, ValueError) as exc:
+        raise ConfigError(f"{exc} (from {', '.join(g for g in given if g) or 'the defaults'})") from exc
     return cfg
 
 
