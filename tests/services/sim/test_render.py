@@ -143,7 +143,8 @@ def test_the_rasteriser_runs_the_threads_asked_for_and_draws_the_same_pixels():
     environment, _ = _render_in_a_fresh_process(3, lp_num_threads="2")
     assert environment["threads"] == 2
     default, _ = _render_in_a_fresh_process(0)
-    assert default["threads"] == len(os.sched_getaffinity(0))
+    # Mesa's own count: the CPUs this process may use, or those online, by its version
+    assert default["threads"] in (len(os.sched_getaffinity(0)), os.cpu_count())
     assert asked["pixels"] == environment["pixels"] == default["pixels"]
 
 
