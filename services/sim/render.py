@@ -43,7 +43,7 @@ def rasteriser_threads(setting: int) -> int | None:
     return cpus + 1
 
 
-def _gl_context(size: int, threads: int = -1):
+def _gl_context(size: int, threads: int):
     """An offscreen GL context of the platform MUJOCO_GL names (EGL by default), Mesa's CPU rasteriser
     given `rasteriser_threads(threads)` unless LP_NUM_THREADS says otherwise.
 

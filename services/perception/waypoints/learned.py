@@ -99,35 +99,35 @@ def heatmap_to_views(heat: torch.Tensor) -> torch.Tensor:
     return torch.roll(heat, shifts=HALF_VIEW, dims=1).reshape(b, VIEWS, BINS_PER_VIEW, DISTANCE_BINS)
 
 
-def _pool(x: np.ndarray, size: int, reduce) -> np.ndarray:
-    v, h, w = x.shape[:3]
+def _block(x: np.ndarray, size: int) -> tuple[int, int]:
+    """The (height, width) of the blocks that pool a (V, H, W, ...) panorama to size x size views."""
+    h, w = x.shape[1:3]
     if h % size or w % size:
         raise ValueError(f"a {h}x{w} view cannot be block-pooled to {size}x{size}")
-    fh, fw = h // size, w // size
-    return reduce(x.reshape(v, size, fh, size, fw, *x.shape[3:]), axis=(2, 4))
+    return h // size, w // size
+
+
+def _pool(x: np.ndarray, size: int, reduce) -> np.ndarray:
+    fh, fw = _block(x, size)
+    return reduce(x.reshape(x.shape[0], size, fh, size, fw, *x.shape[3:]), axis=(2, 4))
 
 
 def _block_min(x: np.ndarray, size: int) -> np.ndarray:
     """(V, H, W) -> (V, size, size) block minima, as _pool(x, size, np.min) gives them exactly: numpy's
     reduction over two strided axes took 8 ms a panorama here, torch's pooling of the negation 0.8."""
-    h, w = x.shape[1:]
-    if h % size or w % size:
-        raise ValueError(f"a {h}x{w} view cannot be block-pooled to {size}x{size}")
+    block = _block(x, size)
     with torch.inference_mode():
-        return (-F.max_pool2d(torch.from_numpy(-x), (h // size, w // size))).numpy()
+        return (-F.max_pool2d(torch.from_numpy(-x), block)).numpy()
 
 
 def _block_mean(x: np.ndarray, size: int) -> np.ndarray:
     """(V, H, W) float32 -> (V, size, size) block means, bit for bit as _pool(x, size, np.mean) gives
     them, in a fifth of the time: numpy adds each block row's fewer than 8 values in turn, then the
     rows in turn, and divides; wider blocks (where numpy sums pairwise) are left to numpy."""
-    v, h, w = x.shape
-    if h % size or w % size:
-        raise ValueError(f"a {h}x{w} view cannot be block-pooled to {size}x{size}")
-    fh, fw = h // size, w // size
+    fh, fw = _block(x, size)
     if fw >= 8 or x.dtype != np.float32:
         return _pool(x, size, np.mean)
-    blocks = x.reshape(v, size, fh, size, fw)
+    blocks = x.reshape(x.shape[0], size, fh, size, fw)
     total = None
     for r in range(fh):
         row = blocks[:, :, r, :, 0].copy()
